@@ -1,0 +1,112 @@
+"""Angle and frame conventions, converted in this one place.
+
+Three conventions meet in this project; every angle's name says which one it is in.
+
+* **Mission frame** (inside the core): a local Cartesian frame (x1, x2) in metres, with x2
+  90 degrees counter-clockwise from x1 seen from above. Angles (``heading``, ``*_rad``) are
+  radians, counter-clockwise from +x1. With no geographic origin, +x1 points east.
+* **Compass / NED** (at the edges: YAML, MAVLink, the CLI): degrees or radians clockwise from
+  north (``*_compass_deg``, ``yaw_ned``).
+* **Wind**: sailors and ArduPilot give the direction the wind comes *from*
+  (``wind_from_compass_deg``); the model of paper eq. 20 wants the direction it blows *toward*
+  in the mission frame (``wind_toward_rad``).
+
+The mission frame is tied to the compass by ``x1_bearing_deg``, the compass bearing of +x1
+(90 = east, the default).
+
+>>> round(compass_to_heading(math.radians(90.0), x1_bearing_deg=90.0), 9)  # due east is +x1
+0.0
+>>> round(math.degrees(wind_from_to_toward(0.0, x1_bearing_deg=90.0)), 6)  # northerly -> -x2
+-90.0
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+__all__ = [
+    "DEFAULT_X1_BEARING_DEG",
+    "Wind",
+    "compass_to_heading",
+    "heading_to_compass",
+    "wind_from_to_toward",
+    "wind_toward_to_from",
+    "wrap_pi",
+    "wrap_two_pi",
+]
+
+DEFAULT_X1_BEARING_DEG = 90.0  # +x1 east, +x2 north
+
+
+def wrap_pi(angle: ArrayLike) -> np.ndarray:
+    """Wrap to [-pi, pi): the sawtooth of paper §2.2, ``2 atan(tan(x/2))``.
+
+    >>> float(wrap_pi(3 * math.pi / 2))
+    -1.5707963267948966
+    """
+    return np.mod(np.add(angle, math.pi), 2.0 * math.pi) - math.pi
+
+
+def wrap_two_pi(angle: ArrayLike) -> np.ndarray:
+    """Wrap to [0, 2 pi)."""
+    return np.mod(np.asarray(angle, dtype=float), 2.0 * math.pi)
+
+
+def compass_to_heading(yaw_ned: ArrayLike, x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG):
+    """Compass/NED yaw (rad, clockwise from north) -> mission heading (rad, CCW from +x1)."""
+    return wrap_pi(math.radians(x1_bearing_deg) - np.asarray(yaw_ned, dtype=float))
+
+
+def heading_to_compass(heading: ArrayLike, x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG):
+    """Mission heading (rad, CCW from +x1) -> compass/NED yaw (rad, clockwise from north, 0..2pi).
+
+    The inverse of :func:`compass_to_heading`.
+    """
+    return wrap_two_pi(math.radians(x1_bearing_deg) - np.asarray(heading, dtype=float))
+
+
+def wind_from_to_toward(
+    wind_from_compass_deg: ArrayLike, x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG
+) -> np.ndarray:
+    """Wind direction FROM, compass degrees -> direction it blows TOWARD, mission radians."""
+    toward_compass = np.radians(np.asarray(wind_from_compass_deg, dtype=float) + 180.0)
+    return compass_to_heading(toward_compass, x1_bearing_deg)
+
+
+def wind_toward_to_from(
+    wind_toward_rad: ArrayLike, x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG
+) -> np.ndarray:
+    """Inverse of :func:`wind_from_to_toward`: mission 'toward' radians -> compass 'from' degrees
+    in [0, 360)."""
+    toward_compass = np.degrees(heading_to_compass(wind_toward_rad, x1_bearing_deg))
+    return np.mod(toward_compass + 180.0, 360.0)
+
+
+@dataclass(frozen=True)
+class Wind:
+    """The true wind in the mission frame, as the model of paper eq. 20 takes it.
+
+    >>> w = Wind.from_compass(2.0, wind_from_compass_deg=0.0)  # 2 m/s from the north
+    >>> round(w.toward, 6), round(w.from_compass_deg(), 6)
+    (-1.570796, 0.0)
+    """
+
+    speed: float  # a_w [m/s]
+    toward: float  # psi_w [rad], mission frame: the direction the wind blows TOWARD
+
+    @classmethod
+    def from_compass(
+        cls,
+        speed: float,
+        wind_from_compass_deg: float,
+        x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG,
+    ) -> Wind:
+        return cls(speed, float(wind_from_to_toward(wind_from_compass_deg, x1_bearing_deg)))
+
+    def from_compass_deg(self, x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> float:
+        """The direction the wind comes FROM, compass degrees in [0, 360)."""
+        return float(wind_toward_to_from(self.toward, x1_bearing_deg))

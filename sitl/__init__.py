@@ -1,0 +1,1 @@
+"""Boat models, the offline simulator and the built-in MAVLink SITL boat."""
