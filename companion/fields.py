@@ -3,8 +3,8 @@
 Every field implements :class:`VectorField`: ``value(p1, p2)`` gives psi(p) = (a, b), the
 direction the boat should move at p, and ``jacobian(p1, p2)`` gives J(p) as rows
 ((da/dp1, da/dp2), (db/dp1, db/dp2)), so that (adot, bdot) = J(p) . pdot for any field (paper
-eq. 13 needs this). Coordinates are metres, floats or same-shape arrays, so one call serves one
-boat or a batch; components are passed separately because that keeps one control step cheap.
+eq. 13 needs this). Coordinates are metres, floats or same-shape numpy arrays, so one call serves
+one boat or a batch (see :mod:`companion.numeric`); components are passed separately because that keeps one control step cheap.
 Each field also knows the path it is attracted to and gives the true (shortest) distance to
 it, ``cross_track(p1, p2)``.
 
@@ -21,6 +21,8 @@ from typing import Protocol, TypeAlias, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
+
+from companion.numeric import xp
 
 __all__ = ["Jacobian", "LineField", "SineSlalomField", "VanDerPolField", "Vector", "VectorField"]
 
@@ -45,11 +47,6 @@ class VectorField(Protocol):
         ...
 
 
-def _like(x: ArrayLike, value: float) -> np.ndarray:
-    """``value`` in the shape of x; arithmetic rather than np.full keeps scalars cheap."""
-    return np.multiply(x, 0.0) + value
-
-
 @dataclass(frozen=True)
 class SineSlalomField:
     """The slalom of paper §3: path e(p) = A sin(p1 / L) - p2 = 0 (eq. 21).
@@ -69,23 +66,26 @@ class SineSlalomField:
 
     def error(self, p1: ArrayLike, p2: ArrayLike) -> np.ndarray:
         """e(p) = A sin(p1/L) - p2 (eq. 21), signed, metres; not the distance to the path."""
-        return self.amplitude * np.sin(np.divide(p1, self.wavelength)) - p2
+        return self.amplitude * xp(p1).sin(p1 / self.wavelength) - p2
 
     def path_x2(self, x1: ArrayLike) -> np.ndarray:
         """The path's x2 at x1."""
-        return self.amplitude * np.sin(np.divide(x1, self.wavelength))
+        return self.amplitude * xp(x1).sin(x1 / self.wavelength)
 
     def value(self, p1: ArrayLike, p2: ArrayLike) -> Vector:
-        s, big_a, big_l = float(self.direction), self.amplitude, self.wavelength
-        b = s * (big_a / big_l) * np.cos(np.divide(p1, big_l)) + self.gain * self.error(p1, p2)
-        return _like(b, s), b
+        s, big_a, big_l, k = float(self.direction), self.amplitude, self.wavelength, self.gain
+        m = xp(p1, p2)
+        phase = p1 / big_l
+        b = s * (big_a / big_l) * m.cos(phase) + k * (big_a * m.sin(phase) - p2)  # eq. 23
+        return m.like(b, s), b
 
     def jacobian(self, p1: ArrayLike, p2: ArrayLike) -> Jacobian:
         s, big_a, big_l, k = float(self.direction), self.amplitude, self.wavelength, self.gain
-        phase = np.divide(p1, big_l)
-        db_dp1 = -s * (big_a / big_l**2) * np.sin(phase) + k * (big_a / big_l) * np.cos(phase)
-        zero = _like(db_dp1, 0.0)
-        return (zero, zero), (db_dp1, _like(db_dp1, -k))
+        m = xp(p1, p2)
+        phase = p1 / big_l
+        db_dp1 = -s * (big_a / big_l**2) * m.sin(phase) + k * (big_a / big_l) * m.cos(phase)
+        zero = m.like(db_dp1, 0.0)
+        return (zero, zero), (db_dp1, m.like(db_dp1, -k))
 
     def cross_track(self, p1: ArrayLike, p2: ArrayLike) -> np.ndarray:
         """Shortest distance to the curve x2 = A sin(x1/L), by Newton on the foot point.
@@ -135,19 +135,19 @@ class LineField:
     def offset(self, p1: ArrayLike, p2: ArrayLike) -> np.ndarray:
         """Signed distance (m) to the line, positive to the left of the direction of travel."""
         d1, d2 = self._direction
-        return -d2 * np.subtract(p1, self.start[0]) + d1 * np.subtract(p2, self.start[1])
+        return -d2 * (p1 - self.start[0]) + d1 * (p2 - self.start[1])
 
     def value(self, p1: ArrayLike, p2: ArrayLike) -> Vector:
         d1, d2 = self._direction
         e = self.offset(p1, p2)
-        e = e + self.sliding * np.sign(e)
+        e = e + self.sliding * xp(e).sign(e)
         return d1 + d2 * e, d2 - d1 * e  # d - e n with n = (-d2, d1)
 
     def jacobian(self, p1: ArrayLike, p2: ArrayLike) -> Jacobian:
         d1, d2 = self._direction
-        shape = np.broadcast(p1, p2).shape
-        n1, n2 = np.full(shape, -d2), np.full(shape, d1)
-        return (-n1 * n1, -n1 * n2), (-n2 * n1, -n2 * n2)
+        like = xp(p1, p2).like
+        n1, n2 = -d2, d1
+        return (like(p1, -n1 * n1), like(p1, -n1 * n2)), (like(p1, -n2 * n1), like(p1, -n2 * n2))
 
     def cross_track(self, p1: ArrayLike, p2: ArrayLike) -> np.ndarray:
         return np.abs(self.offset(p1, p2))
@@ -166,14 +166,12 @@ class VanDerPolField:
     cycle_points: int = 4000
 
     def value(self, p1: ArrayLike, p2: ArrayLike) -> Vector:
-        p1, p2 = np.asarray(p1, dtype=float), np.asarray(p2, dtype=float)
-        return p2, -(self.mu * p1**2 - 1.0) * p2 - p1
+        return p2 + 0.0 * p1, -(self.mu * p1 * p1 - 1.0) * p2 - p1
 
     def jacobian(self, p1: ArrayLike, p2: ArrayLike) -> Jacobian:
-        p1, p2 = np.asarray(p1, dtype=float), np.asarray(p2, dtype=float)
-        shape = np.broadcast(p1, p2).shape
-        row_a = (np.zeros(shape), np.ones(shape))
-        row_b = (-2.0 * self.mu * p1 * p2 - 1.0, -(self.mu * p1**2 - 1.0) + np.zeros(shape))
+        like = xp(p1, p2).like
+        row_a = (like(p1, 0.0), like(p1, 1.0))
+        row_b = (-2.0 * self.mu * p1 * p2 - 1.0, -(self.mu * p1 * p1 - 1.0) + 0.0 * p2)
         return row_a, row_b
 
     def limit_cycle(self) -> np.ndarray:

@@ -43,12 +43,15 @@ DEFAULT_X1_BEARING_DEG = 90.0  # +x1 east, +x2 north
 
 
 def wrap_pi(angle: ArrayLike) -> np.ndarray:
-    """Wrap to [-pi, pi): the sawtooth of paper §2.2, ``2 atan(tan(x/2))``.
+    """Wrap to [-pi, pi): the sawtooth of paper §2.2, ``2 atan(tan(x/2))``; a float stays a
+    float, anything else becomes an array.
 
-    >>> float(wrap_pi(3 * math.pi / 2))
+    >>> wrap_pi(3 * math.pi / 2)
     -1.5707963267948966
     """
-    return np.mod(np.add(angle, math.pi), 2.0 * math.pi) - math.pi
+    if not isinstance(angle, float | np.ndarray):
+        angle = np.asarray(angle, dtype=float)
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi  # floor modulo, as np.mod
 
 
 def wrap_two_pi(angle: ArrayLike) -> np.ndarray:

@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike
 
 from companion.fields import VectorField
 from companion.frames import wrap_pi
+from companion.numeric import xp
 
 __all__ = [
     "BoatState",
@@ -55,7 +56,8 @@ class ControlGains:
 
 @dataclass(frozen=True)
 class BoatState:
-    """What the law needs to know of the boat; fields are floats or same-shape arrays."""
+    """What the law needs to know of the boat; fields are floats or same-shape numpy arrays
+    (one boat or a batch, see :mod:`companion.numeric`)."""
 
     x1: ArrayLike  # [m], mission frame
     x2: ArrayLike  # [m]
@@ -74,7 +76,7 @@ class Command:
 
 def heading_error(heading: ArrayLike, a: ArrayLike, b: ArrayLike) -> np.ndarray:
     """y = sawtooth(theta - atan2(b, a)) (paper §2.2, Figure 2)."""
-    return wrap_pi(np.subtract(heading, np.arctan2(b, a)))
+    return wrap_pi(heading - xp(a, b).arctan2(b, a))
 
 
 def turn_rate_request(
@@ -90,8 +92,9 @@ def turn_rate_request(
     if not anticipation:
         return omega
     (a1, a2), (b1, b2) = field.jacobian(state.x1, state.x2)
-    x1dot = state.speed * np.cos(state.heading)
-    x2dot = state.speed * np.sin(state.heading)
+    m = xp(state.heading, state.speed)
+    x1dot = state.speed * m.cos(state.heading)  # the real velocity (erratum to eq. 27)
+    x2dot = state.speed * m.sin(state.heading)
     adot = a1 * x1dot + a2 * x2dot
     bdot = b1 * x1dot + b2 * x2dot
     return omega + (a * bdot - b * adot) / (a * a + b * b)
@@ -105,8 +108,9 @@ def rudder_angle(
     tanh saturates a request the boat cannot meet: the rudder then does its best, and
     |u1| <= pi/4. v is floored so that a boat at rest gets a bounded, sensible command.
     """
-    v = np.maximum(np.asarray(speed, dtype=float), speed_floor)
-    return -0.5 * np.arcsin(np.tanh(np.asarray(omega_hat) / (effectiveness * v)))
+    m = xp(omega_hat, speed)
+    v = m.maximum(speed, speed_floor)
+    return -0.5 * m.arcsin(m.tanh(omega_hat / (effectiveness * v)))
 
 
 def sail_opening(heading: ArrayLike, wind_toward: ArrayLike, exponent: float = 1.0) -> np.ndarray:
@@ -115,7 +119,7 @@ def sail_opening(heading: ArrayLike, wind_toward: ArrayLike, exponent: float = 1
     The sheet is eased fully with the wind astern (psi_w = theta) and pulled tight when
     heading into it: the sail then sits near the apparent wind, the usual trim.
     """
-    c = np.cos(np.asarray(wind_toward) - np.asarray(heading))
+    c = xp(heading, wind_toward).cos(wind_toward - heading)
     return SAIL_MAX * ((c + 1.0) / 2.0) ** exponent
 
 
