@@ -3,10 +3,10 @@
 Every field implements :class:`VectorField`: ``value(p1, p2)`` gives psi(p) = (a, b), the
 direction the boat should move at p, and ``jacobian(p1, p2)`` gives J(p) as rows
 ((da/dp1, da/dp2), (db/dp1, db/dp2)), so that (adot, bdot) = J(p) . pdot for any field (paper
-eq. 13 needs this). Coordinates are metres, floats or same-shape numpy arrays, so one call serves
-one boat or a batch (see :mod:`companion.numeric`); components are passed separately because that keeps one control step cheap.
-Each field also knows the path it is attracted to and gives the true (shortest) distance to
-it, ``cross_track(p1, p2)``.
+eq. 13 needs this). Coordinates are metres, floats or same-shape numpy arrays, so one call
+serves one boat or a batch (see :mod:`companion.numeric`); components are passed separately
+because that keeps one control step cheap. Each field also knows the path it is attracted to
+and gives the true (shortest) distance to it, ``cross_track(p1, p2)``.
 
 Source: Le Gallic, Tillet, Le Bars, Jaulin, "Tight Slalom Control for Sailboat Robots", IRSC
 2018: §2.1 (line), §2.3 (Van der Pol cycle), §3 eq. 21-23 (sine slalom).

@@ -14,7 +14,7 @@ Three conventions meet in this project; every angle's name says which one it is 
 The mission frame is tied to the compass by ``x1_bearing_deg``, the compass bearing of +x1
 (90 = east, the default).
 
->>> round(compass_to_heading(math.radians(90.0), x1_bearing_deg=90.0), 9)  # due east is +x1
+>>> float(compass_to_heading(math.radians(90.0), x1_bearing_deg=90.0))  # due east is +x1
 0.0
 >>> round(math.degrees(wind_from_to_toward(0.0, x1_bearing_deg=90.0)), 6)  # northerly -> -x2
 -90.0

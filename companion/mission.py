@@ -8,6 +8,7 @@ in ``docs/missions.md``; the shipped missions under ``missions/`` are examples o
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -38,6 +39,7 @@ class MissionError(ValueError):
     """One problem in a mission file, printable as one line."""
 
     def __init__(self, source: str, key: str, message: str, line: int | None = None):
+        message = " ".join(message.split())  # one line, whatever the parser said
         self.source, self.key, self.message, self.line = source, key, message, line
         where = f"{source}:{line}" if line else source
         super().__init__(f"{where}: {key}: {message}" if key else f"{where}: {message}")
@@ -109,7 +111,8 @@ class _Located:
 
     def error(self, key: str, message: str) -> MissionError:
         path = self.key_path(key) if key else self.path
-        return MissionError(self.source, path, message, self.lines.get(path))
+        line = self.lines.get(path, self.lines.get(self.path))  # a missing key: its section
+        return MissionError(self.source, path, message, line)
 
     def has(self, key: str) -> bool:
         return key in self.data
@@ -121,7 +124,12 @@ class _Located:
         self.used.add(key)
         if self._absent(key):
             if default is _REQUIRED:
-                raise self.error(key, "is required")
+                typo = difflib.get_close_matches(key, [str(k) for k in self.data], n=1)
+                if not typo:
+                    raise self.error(key, "is required")
+                err = self.error(key, f"is required (is '{typo[0]}' a typo for it?)")
+                err.line = self.lines.get(self.key_path(typo[0]), err.line)
+                raise MissionError(err.source, err.key, err.message, err.line)
             return default
         return self.data[key]
 

@@ -26,7 +26,7 @@ def _where(cond: Any, a: Any, b: Any) -> Any:
 
 
 def _sign(v: float) -> float:
-    return float((v > 0.0) - (v < 0.0))
+    return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
 
 
 def _like(x: Any, value: float) -> float:

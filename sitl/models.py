@@ -19,11 +19,9 @@ Source: Le Gallic, Tillet, Le Bars, Jaulin, "Tight Slalom Control for Sailboat R
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
-
 from collections.abc import Sequence
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 

@@ -81,7 +81,7 @@ def simulate(
     boats = starts.shape[0]
     rows0 = [model.initial_state(*row) for row in starts]
     # one boat: a tuple of floats (the fast scalar path); a batch: a tuple of arrays
-    x: tuple = rows0[0] if boats == 1 else tuple(np.array(col) for col in zip(*rows0))
+    x: tuple = rows0[0] if boats == 1 else tuple(np.array(col) for col in zip(*rows0, strict=False))
     wind = mission.wind or _CALM
 
     period = 1.0 / mission.rate_hz
@@ -91,12 +91,7 @@ def simulate(
     tracker = GateTracker(mission.gates, boats)
     stop_at = math.inf
 
-    rows = cycles * substeps + 1
-    states = np.zeros((rows, len(x), boats))
-    cmds = np.zeros((rows, 3, boats))
-    next_gate = np.zeros((rows, boats), dtype=int)
-    states[0] = np.reshape(x, (len(x), -1))
-    k = 0
+    states, cmds, next_gate = [x], [], [tracker.next_gate.copy()]
     for cycle in range(cycles):
         if cycle * period >= stop_at:
             break
@@ -105,20 +100,21 @@ def simulate(
         start = x
         for _ in range(substeps):
             x = rk4_step(model, x, u, wind, dt)
-            k += 1
-            states[k] = np.reshape(x, (len(x), -1))
-            cmds[k] = np.reshape((cmd.omega_hat, cmd.rudder, cmd.sail), (3, -1))
+            states.append(x)
         # gates are checked on the move between control cycles, as the live loop samples
         tracker.update(start[0], start[1], x[0], x[1], (cycle + 1) * period)
-        next_gate[k - substeps + 1 : k + 1] = tracker.next_gate
+        cmds.extend([(cmd.omega_hat, cmd.rudder, cmd.sail)] * substeps)
+        next_gate.extend([tracker.next_gate.copy()] * substeps)
         if mission.end.after_last_gate and stop_at == math.inf and tracker.done.all():
             stop_at = (cycle + 1) * period + mission.end.linger
         if progress is not None and cycle % 500 == 0:
             progress(cycle / cycles)
     if progress is not None:
         progress(1.0)
-    cmds[0] = cmds[min(1, k)]
-    return Trajectory(mission=mission, t=np.arange(k + 1) * dt, state=states[: k + 1],
-                      omega_hat=cmds[: k + 1, 0], rudder=cmds[: k + 1, 1],
-                      sail=cmds[: k + 1, 2], next_gate=next_gate[: k + 1],
-                      pass_time=tracker.pass_time.copy())
+    cmds.insert(0, cmds[0] if cmds else (0.0, 0.0, 0.0))  # the first sample has no history
+    steps = len(states)
+    state_arr = np.array(states, dtype=float).reshape(steps, len(x), boats)
+    cmd_arr = np.array(cmds, dtype=float).reshape(steps, 3, boats)
+    return Trajectory(mission=mission, t=np.arange(steps) * dt, state=state_arr,
+                      omega_hat=cmd_arr[:, 0], rudder=cmd_arr[:, 1], sail=cmd_arr[:, 2],
+                      next_gate=np.array(next_gate), pass_time=tracker.pass_time.copy())

@@ -1,0 +1,189 @@
+"""``slalom``: the command line. Thin: it parses, calls the core, prints and sets the exit code.
+
+Exit status: 0 success, 1 the run did not achieve its mission (gates missed), 2 bad input
+(a mission file, a CLI option), 3 a link or autopilot problem.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from companion import __version__
+from companion.mission import Mission, MissionError, load_mission
+
+__all__ = ["main"]
+
+EXIT_OK, EXIT_MISSED, EXIT_INPUT, EXIT_LINK = 0, 1, 2, 3
+
+
+class Progress:
+    """A one-line progress bar on stderr, shown only when stderr is a terminal."""
+
+    def __init__(self, label: str, stream=None):
+        self.label, self.stream = label, stream or sys.stderr
+        self.enabled = self.stream.isatty()
+
+    def __call__(self, fraction: float) -> None:
+        if not self.enabled:
+            return
+        filled = int(30 * fraction)
+        end = "\n" if fraction >= 1.0 else ""
+        self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (30 - filled)}] "
+                          f"{100 * fraction:5.1f}%{end}")
+        self.stream.flush()
+
+
+def _mission(path: str) -> Mission:
+    return load_mission(path)
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    mission = _mission(args.mission)
+    print(f"{args.mission}: ok: {mission.path_kind} path, {len(mission.gates)} gates, "
+          f"{mission.boat.model} boat, control at {mission.rate_hz:g} Hz")
+    return EXIT_OK
+
+
+def _cmd_sim(args: argparse.Namespace) -> int:
+    from companion.records import write_record
+    from sitl.simulate import simulate, start_states
+
+    mission = _mission(args.mission)
+    anticipation = False if args.no_anticipation else None
+    starts = start_states(mission, args.boats, args.spread)
+    traj = simulate(mission, starts, anticipation=anticipation,
+                    progress=Progress(f"simulating {mission.name}"))
+    summary = traj.summary(0)
+    label = "classical (no anticipation)" if args.no_anticipation else "field-following law"
+    print(f"{mission.name}: {label}, {mission.boat.model} boat")
+    for line in summary.lines():
+        print(f"  {line}")
+    if traj.boats > 1:
+        ok = sum(traj.summary(i).all_gates for i in range(traj.boats))
+        print(f"  batch: {ok}/{traj.boats} boats passed every gate")
+    if args.csv:
+        n = write_record(args.csv, args.mission, _sim_rows(traj))
+        print(f"  wrote {n} rows to {args.csv}")
+    if args.plot:
+        from companion.plot import plot_run
+
+        x = traj.state[:, :, 0]
+        plot_run(mission, traj.t, x[:, 0], x[:, 1], args.plot,
+                 title=f"{mission.name}: {label}")
+        print(f"  wrote {args.plot}")
+    return EXIT_OK if summary.all_gates else EXIT_MISSED
+
+
+def _sim_rows(traj):
+    mission = traj.mission
+    x = traj.state[:, :, 0]
+    xte = mission.field.cross_track(x[:, 0], x[:, 1])
+    wind = mission.wind
+    for k in range(len(traj.t)):
+        yield {
+            "t_s": traj.t[k], "x1_m": x[k, 0], "x2_m": x[k, 1], "heading_rad": x[k, 2],
+            "speed_mps": x[k, 3], "wind_speed_mps": wind.speed if wind else None,
+            "wind_toward_rad": wind.toward if wind else None,
+            "omega_hat_radps": traj.omega_hat[k, 0], "rudder_rad": traj.rudder[k, 0],
+            "sail_rad": traj.sail[k, 0], "next_gate": int(traj.next_gate[k, 0]),
+            "cross_track_m": xte[k],
+        }
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from companion.plot import plot_run
+    from companion.records import read_record
+
+    try:
+        record = read_record(args.record)
+    except (OSError, ValueError) as exc:
+        print(f"slalom plot: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    mission_path = args.mission or record.mission_path
+    mission = _mission(mission_path)
+    out = args.output or str(Path(args.record).with_suffix(".png"))
+    c = record.columns
+    plot_run(mission, c["t_s"], c["x1_m"], c["x2_m"], out, title=f"{mission.name}: {args.record}")
+    print(f"wrote {out}")
+    return EXIT_OK
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected at least 1, got {value}")
+    return value
+
+
+def _nonneg_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value >= 0.0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="slalom",
+        description="Tight slalom control for sailboat robots (Le Gallic et al., IRSC 2018): "
+                    "offline simulation, a MAVLink SITL boat and the companion process.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("check", help="validate a mission file without running it")
+    p.add_argument("mission", help="mission YAML file")
+    p.set_defaults(func=_cmd_check)
+
+    p = sub.add_parser("sim", help="fly a mission offline, as fast as the machine allows")
+    p.add_argument("mission", help="mission YAML file")
+    p.add_argument("--plot", metavar="FILE.png", help="draw path, gates, trajectory and error")
+    p.add_argument("--csv", metavar="FILE", help="write the trajectory and commands per step")
+    p.add_argument("--no-anticipation", action="store_true",
+                   help="drop the curvature term of eq. 13: the classical baseline")
+    p.add_argument("--boats", type=_positive_int, default=1,
+                   help="simulate a batch of N boats at once (starts jittered; summary of boat 0)")
+    p.add_argument("--spread", type=_nonneg_float, default=2.0,
+                   help="start jitter of the batch [m] (default 2)")
+    p.set_defaults(func=_cmd_sim)
+
+    p = sub.add_parser("plot", help="draw a run's CSV record (from 'sim --csv' or 'run')")
+    p.add_argument("record", help="CSV record")
+    p.add_argument("mission", nargs="?", help="mission YAML (default: the one the record names)")
+    p.add_argument("-o", "--output", metavar="FILE.png", help="default: RECORD with .png")
+    p.set_defaults(func=_cmd_plot)
+
+    for register in _extensions():
+        register(sub)
+    return parser
+
+
+def _extensions():
+    """Subcommands that live beside their subsystem (the SITL, the companion run)."""
+    return ()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except MissionError as exc:
+        print(exc, file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

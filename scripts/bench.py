@@ -1,0 +1,98 @@
+#!/usr/bin/env python3
+"""Benchmarks: prints figures, asserts nothing. Run: ``python scripts/bench.py [--quick]``.
+
+* one control step (field, law, rudder eq. 29, sail) for one boat, microseconds;
+* the offline simulator in simulated seconds per wall second, one boat and a batch;
+* the SITL's real-time factor with one client attached (scripts/bench_sitl.py), and the
+  companion's end-to-end latency and CPU per cycle (scripts/bench_companion.py), where present.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import math
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from companion.law import BoatState, control_step  # noqa: E402
+from companion.mission import load_mission  # noqa: E402
+from sitl.simulate import simulate, start_states  # noqa: E402
+
+PAPER = ROOT / "missions" / "paper-slalom.yaml"
+
+
+def _best_of(fn, repeat: int) -> float:
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def bench_control_step(n: int) -> float:
+    mission = load_mission(PAPER)
+    field, gains, toward = mission.field, mission.gains, mission.wind.toward
+    state = BoatState(x1=12.0, x2=8.5, heading=0.4, speed=3.1)
+
+    def run() -> None:
+        for _ in range(n):
+            control_step(field, gains, state, toward)
+
+    return _best_of(run, 5) / n * 1e6
+
+
+def bench_simulator(boats: int, repeat: int) -> tuple[float, float]:
+    mission = load_mission(PAPER)
+    starts = start_states(mission, boats, 2.0)
+    sim_seconds = 0.0
+
+    def run() -> None:
+        nonlocal sim_seconds
+        traj = simulate(mission, starts)
+        sim_seconds = float(traj.t[-1]) * boats
+
+    wall = _best_of(run, repeat)
+    return sim_seconds / wall, wall
+
+
+def _optional(name: str):
+    path = ROOT / "scripts" / f"{name}.py"
+    if not path.exists():
+        return None
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions")
+    parser.add_argument("--batch", type=int, default=1000, help="boats in the batch run")
+    parser.add_argument("--skip-live", action="store_true", help="skip the SITL/companion runs")
+    args = parser.parse_args()
+    repeat = 2 if args.quick else 5
+
+    print(f"control step (law + rudder + sail), one boat: {bench_control_step(20000):.2f} us")
+    rtf, wall = bench_simulator(1, repeat)
+    print(f"offline simulator, one boat: {rtf:,.0f} x real time ({wall * 1e3:.0f} ms per run)")
+    rtf, wall = bench_simulator(args.batch, max(1, repeat // 2))
+    print(f"offline simulator, batch of {args.batch}: {rtf:,.0f} boat-seconds per wall second "
+          f"({wall:.2f} s per run)")
+    if args.skip_live:
+        return 0
+    for name in ("bench_sitl", "bench_companion"):
+        module = _optional(name)
+        if module is not None:
+            module.main()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
