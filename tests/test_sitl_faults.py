@@ -1,0 +1,162 @@
+"""Injected faults and lockstep, seen by a real pymavlink client over loopback."""
+
+from __future__ import annotations
+
+import itertools
+import subprocess
+import sys
+import time
+
+import pytest
+
+from sitl.testing import ROOT, SitlProcess
+from tests.sitl_client import Client, mavlink
+
+FAST = ["--speedup", "10", "--ekf-settle", "1"]
+
+
+def _connect(sitl: SitlProcess, hz: int = 10) -> Client:
+    c = Client(sitl.tcp)
+    c.conn.wait_heartbeat(timeout=15)
+    c.stream_all(hz)
+    return c
+
+
+def test_gps_dropout_stops_positions_and_reports_no_fix():
+    with SitlProcess([*FAST, "--gps-dropout", "3,2"]) as sitl:
+        c = _connect(sitl)
+        try:
+            gone = c.wait("GPS_RAW_INT", lambda m: m.fix_type == mavlink.GPS_FIX_TYPE_NO_FIX)
+            assert 3.0 <= gone.time_usec / 1e6 < 5.0
+            positions = []
+            back = c.wait(
+                "GPS_RAW_INT",
+                lambda m: m.fix_type == mavlink.GPS_FIX_TYPE_3D_FIX and m.time_usec > 5e6,
+                each=lambda: positions.append(c.last.get("GLOBAL_POSITION_INT")),
+            )
+            assert back.time_usec / 1e6 >= 5.0
+            times = {p.time_boot_ms for p in positions if p is not None}
+            assert times and not any(3000 < t < 5000 for t in times)
+        finally:
+            c.close()
+
+
+def test_wind_shift_and_gusts():
+    args = [*FAST, "--wind", "4,0", "--wind-shift", "3,90", "--gusts", "1,2", "--seed", "7"]
+    with SitlProcess(args) as sitl:
+        c = _connect(sitl)
+        try:
+            speeds = []
+            first = c.wait("WIND")
+            assert first.direction == pytest.approx(0.0)
+            shifted = c.wait(
+                "WIND",
+                lambda m: abs(m.direction - 90.0) < 1e-3,
+                each=lambda: speeds.append(c.last["WIND"].speed) if "WIND" in c.last else None,
+            )
+            assert shifted.direction == pytest.approx(90.0)
+            assert max(speeds) - min(speeds) > 0.5  # gusts: +-1 m/s over 2 s
+            assert min(speeds) >= 2.9 and max(speeds) <= 5.1
+        finally:
+            c.close()
+
+
+def test_packet_loss_drops_a_share_of_the_packets():
+    with SitlProcess([*FAST, "--loss", "30", "--seed", "1"]) as sitl:
+        c = _connect(sitl, hz=20)
+        try:
+            seqs = []
+            while len(seqs) < 400:
+                msg = c.recv()
+                if msg is not None and msg.get_srcSystem() == 1:
+                    seqs.append(msg.get_seq())
+            missing = sum((b - a - 1) % 256 for a, b in itertools.pairwise(seqs))
+            share = missing / (missing + len(seqs))
+            assert 0.15 < share < 0.45
+        finally:
+            c.close()
+
+
+def test_latency_delays_every_reply():
+    with SitlProcess([*FAST, "--latency-ms", "300"]) as sitl:
+        c = _connect(sitl)
+        try:
+            start = time.monotonic()
+            c.mav.timesync_send(0, 42)
+            c.wait("TIMESYNC", lambda m: m.ts1 == 42)
+            assert time.monotonic() - start >= 0.3  # a lower bound: load cannot shorten it
+        finally:
+            c.close()
+
+
+def test_silence_after_stops_everything():
+    with SitlProcess([*FAST, "--silence-after", "2"]) as sitl:
+        c = _connect(sitl)
+        try:
+            last = c.wait("ATTITUDE", lambda m: m.time_boot_ms >= 1500)
+            assert last.time_boot_ms < 2000
+            late = []
+            end = time.monotonic() + 1.5  # 15 s of sim time at speed-up 10
+            while time.monotonic() < end:
+                msg = c.recv(timeout=0.2)
+                if msg is not None:
+                    late.append(msg)
+            assert all(getattr(m, "time_boot_ms", 0) <= 2000 for m in late)
+            assert not any(m.get_type() == "HEARTBEAT" for m in late[3:])
+        finally:
+            c.close()
+
+
+def _lockstep_run(overrides: int) -> tuple[list[int], tuple[float, float]]:
+    args = ["--lockstep", "--ekf-settle", "0.5", "--start-speed", "2", "--home", "48,-4,0,90"]
+    with SitlProcess(args) as sitl:
+        c = Client(sitl.tcp)
+        try:
+            c.conn.wait_heartbeat(timeout=15)
+            c.stream_all(10)
+            c.wait("ATTITUDE")  # the snapshot a new client gets at once
+            times = []
+            for k in range(1, overrides + 1):
+                c.override(ch1=1700, ch3=1800)
+                att = c.wait("ATTITUDE", lambda m, k=k: m.time_boot_ms >= 100 * k)
+                times.append(att.time_boot_ms)
+            pos = c.last["LOCAL_POSITION_NED"]  # sent just before ATTITUDE in each window
+            assert pos.time_boot_ms == times[-1]
+            # no override: time stands still, only heartbeats come
+            c.wait("HEARTBEAT")
+            c.mav.request_data_stream_send(1, 1, mavlink.MAV_DATA_STREAM_EXTRA1, 10, 1)
+            c.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_ATTITUDE)
+            assert c.wait("ATTITUDE").time_boot_ms == times[-1]
+            return times, (pos.x, pos.y)
+        finally:
+            c.close()
+
+
+def test_lockstep_advances_one_period_per_override_and_repeats():
+    times, pos = _lockstep_run(30)
+    assert times == [100 * k for k in range(1, 31)]
+    _, pos2 = _lockstep_run(30)
+    assert pos2 == pos  # same inputs, same boat: machine load does not matter
+    assert pos[1] > 4.0  # it sailed east at about 2 m/s for 3 s
+
+
+@pytest.mark.parametrize(
+    ("args", "option"),
+    [
+        (["--wind", "abc"], "--wind"),
+        (["--home", "95,0,0,0"], "--home"),
+        (["--speedup", "0"], "--speedup"),
+        (["--link", "serial:/dev/x"], "--link"),
+        (["--model-param", "nope=1"], "--model-param"),
+        (["--param", "NO_SUCH_PARAM=1"], "--param"),
+        (["--gps-dropout", "5"], "--gps-dropout"),
+    ],
+)
+def test_bad_cli_input_is_one_line_and_exit_2(args, option):
+    proc = subprocess.run(
+        [sys.executable, "-m", "sitl.cli", "--link", "tcpin:127.0.0.1:0", *args],
+        cwd=ROOT, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and option in lines[0] and "Traceback" not in proc.stderr
