@@ -169,7 +169,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _extensions():
     """Subcommands that live beside their subsystem (the SITL, the companion run)."""
-    return ()
+    from companion import run_cli
+    from sitl import cli as sitl_cli
+
+    return (sitl_cli.register, run_cli.register)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -33,6 +33,8 @@ __all__ = [
     "Wind",
     "compass_to_heading",
     "heading_to_compass",
+    "mission_to_ned",
+    "ned_to_mission",
     "wind_from_to_toward",
     "wind_toward_to_from",
     "wrap_pi",
@@ -70,6 +72,29 @@ def heading_to_compass(heading: ArrayLike, x1_bearing_deg: float = DEFAULT_X1_BE
     The inverse of :func:`compass_to_heading`.
     """
     return wrap_two_pi(math.radians(x1_bearing_deg) - np.asarray(heading, dtype=float))
+
+
+def ned_to_mission(north: ArrayLike, east: ArrayLike,
+                   x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> tuple:
+    """A vector (north, east) -> its mission-frame components (along x1, along x2).
+
+    +x1 points at compass bearing b, so its unit vector is (north, east) = (cos b, sin b);
+    +x2, 90 degrees counter-clockwise, is (sin b, -cos b).
+
+    >>> [round(float(c), 9) for c in ned_to_mission(1.0, 0.0)]  # north is +x2 by default
+    [0.0, 1.0]
+    """
+    b = math.radians(x1_bearing_deg)
+    cb, sb = math.cos(b), math.sin(b)
+    return north * cb + east * sb, north * sb - east * cb
+
+
+def mission_to_ned(v1: ArrayLike, v2: ArrayLike,
+                   x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> tuple:
+    """Inverse of :func:`ned_to_mission`: mission components -> (north, east)."""
+    b = math.radians(x1_bearing_deg)
+    cb, sb = math.cos(b), math.sin(b)
+    return v1 * cb + v2 * sb, v1 * sb - v2 * cb
 
 
 def wind_from_to_toward(

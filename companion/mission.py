@@ -17,13 +17,14 @@ from typing import Any
 
 import yaml
 
+from companion.actuators import Channel
 from companion.fields import LineField, SineSlalomField, VanDerPolField, VectorField
 from companion.frames import DEFAULT_X1_BEARING_DEG, Wind
 from companion.gates import GATE_PLACES, Gate, sine_gates
 from companion.law import ControlGains
 
-__all__ = ["BOAT_MODELS", "BoatSpec", "EndSpec", "Mission", "MissionError", "Origin", "Start",
-           "load_mission", "parse_mission"]
+__all__ = ["BOAT_MODELS", "BoatSpec", "CompanionSpec", "EndSpec", "Mission", "MissionError",
+           "Origin", "Start", "load_mission", "parse_mission"]
 
 # Each boat model's parameters and their defaults (see sitl/models.py, sitl/realistic.py).
 BOAT_MODELS: dict[str, dict[str, float]] = {
@@ -32,6 +33,7 @@ BOAT_MODELS: dict[str, dict[str, float]] = {
     "realistic": {},
 }
 SAILBOATS = ("paper", "realistic")
+END_MODES = ("HOLD", "MANUAL", "ACRO", "LOITER", "RTL", "SMART_RTL", "AUTO", "GUIDED")
 RATE_RANGE_HZ = (10.0, 50.0)
 
 
@@ -76,6 +78,19 @@ class EndSpec:
 
 
 @dataclass(frozen=True)
+class CompanionSpec:
+    """How the companion drives a real (or SITL) autopilot; all optional in the file."""
+
+    gcs_sysid: int = 255  # the system id the board obeys overrides from (MAV_GCS_SYSID)
+    end_mode: str = "HOLD"  # the mode to hand back in at the end
+    stale_after: float = 1.0  # [s] telemetry older than this: rudder centred, sail eased
+    release_after: float = 2.0  # [s] more: release the overrides and hand back
+    rudder: Channel | None = None  # None: read RCMAP_ROLL and its SERVOn_* from the board
+    sail: Channel | None = None  # None: the throttle channel or the RCn_OPTION 207 one
+    deadzone_us: int = 30
+
+
+@dataclass(frozen=True)
 class Mission:
     name: str
     source: str
@@ -91,6 +106,7 @@ class Mission:
     step: float  # physics step of the offline simulator [s]
     seed: int
     origin: Origin | None
+    companion: CompanionSpec = field(default_factory=CompanionSpec)
 
 
 _REQUIRED = object()
@@ -315,10 +331,46 @@ def _build(doc: _Located) -> Mission:
         raise sim.error("step_s", f"must not exceed the control period 1/rate_hz = {1 / rate:g} s")
     seed = sim.integer("seed", 0)
     sim.finish()
+    companion = _companion(doc.section("companion", required=False))
     doc.finish()
     return Mission(name=name, source=doc.source, path_kind=kind, field=field_, gates=gates,
                    wind=wind, boat=boat, gains=gains, rate_hz=rate, start=start, end=end,
-                   step=step, seed=seed, origin=origin)
+                   step=step, seed=seed, origin=origin, companion=companion)
+
+
+def _companion(doc: _Located | None) -> CompanionSpec:
+    if doc is None:
+        return CompanionSpec()
+    spec = CompanionSpec(
+        gcs_sysid=doc.integer("gcs_sysid", 255, low=1),
+        end_mode=doc.choice("end_mode", END_MODES, "HOLD"),
+        stale_after=doc.number("stale_after_s", 1.0, positive=True),
+        release_after=doc.number("release_after_s", 2.0, positive=True),
+        rudder=_channel(doc.section("rudder", required=False)),
+        sail=_channel(doc.section("sail", required=False)),
+        deadzone_us=doc.integer("deadzone_us", 30, low=0),
+    )
+    if spec.gcs_sysid > 255:
+        raise doc.error("gcs_sysid", f"must be a system id 1..255, got {spec.gcs_sysid}")
+    doc.finish()
+    return spec
+
+
+def _channel(doc: _Located | None) -> Channel | None:
+    if doc is None:
+        return None
+    ch = Channel(number=doc.integer("channel", low=1),
+                 min=doc.integer("min_us", 1000, low=800),
+                 trim=doc.integer("trim_us", 1500, low=800),
+                 max=doc.integer("max_us", 2000, low=800),
+                 reversed=doc.boolean("reversed", False))
+    if ch.number > 8:
+        raise doc.error("channel", f"must be 1..8 (RC override channels), got {ch.number}")
+    if not ch.min < ch.trim < ch.max or ch.max > 2200:
+        raise doc.error("trim_us", f"needs min_us < trim_us < max_us <= 2200, got "
+                                   f"{ch.min} < {ch.trim} < {ch.max}")
+    doc.finish()
+    return ch
 
 
 def _path(doc: _Located) -> tuple[str, VectorField]:

@@ -1,0 +1,264 @@
+"""``slalom run``, ``slalom demo`` and ``slalom calibrate``: the companion against a live
+autopilot. Parsing, pre-flight checks, signals and files live here; the loop is
+:mod:`companion.loop`, the links :mod:`companion.link_ardupilot` and :mod:`companion.link_px4`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import math
+import signal
+import sys
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from companion.actuators import Channel, PwmMap
+from companion.geo import LocalFrame
+from companion.link import Link, LinkError
+from companion.loop import FlightResult, LockstepClock, LoopSettings, WallClock, fly
+from companion.mission import Mission, MissionError, Origin, load_mission
+
+__all__ = ["open_link", "preflight", "register"]
+
+EXIT_OK, EXIT_MISSED, EXIT_INPUT, EXIT_LINK = 0, 1, 2, 3
+MAINSAIL_OPTION = 207  # RCn_OPTION of a dedicated mainsail channel
+
+
+def say(text: str) -> None:
+    print(f"[companion] {text}", flush=True)
+
+
+def _origin_arg(text: str) -> Origin:
+    parts = text.split(",")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        values = []
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected LAT,LON[,X1_BEARING_DEG], got {text!r}")
+    if not (-90 <= values[0] <= 90 and -180 <= values[1] <= 180):
+        raise argparse.ArgumentTypeError(f"latitude/longitude out of range: {text!r}")
+    return Origin(*values)
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return value
+
+
+def _frame(mission: Mission, origin: Origin | None) -> LocalFrame:
+    origin = origin or mission.origin
+    if origin is None:
+        raise MissionError(mission.source, "origin",
+                           "is required to fly on real water: add origin: {latitude_deg, "
+                           "longitude_deg, x1_bearing_deg} or pass --origin LAT,LON[,BEARING]")
+    return LocalFrame(origin)
+
+
+def board_pwm_map(link, mission: Mission) -> PwmMap:
+    """The steering and mainsail channels: the mission's, else read from the board
+    (RCMAP_ROLL; RCn_OPTION 207 or RCMAP_THROTTLE; SERVOn_MIN/TRIM/MAX/REVERSED)."""
+    spec = mission.companion
+
+    def channel(number: int) -> Channel:
+        def p(name: str, default: float) -> float:
+            value = link.read_param(f"SERVO{number}_{name}")
+            return default if value is None else value
+
+        return Channel(number, int(p("MIN", 1000)), int(p("TRIM", 1500)), int(p("MAX", 2000)),
+                       bool(p("REVERSED", 0)))
+
+    rudder = spec.rudder
+    if rudder is None:
+        roll = link.read_param("RCMAP_ROLL")
+        rudder = channel(int(roll) if roll else 1)
+    sail = spec.sail
+    if sail is None:
+        number = None
+        for n in range(1, 9):
+            if link.read_param(f"RC{n}_OPTION", timeout=0.5) == MAINSAIL_OPTION:
+                number = n
+                break
+        if number is None:
+            throttle = link.read_param("RCMAP_THROTTLE")
+            number = int(throttle) if throttle else 3
+        sail = channel(number)
+    return PwmMap(rudder=rudder, sail=sail, deadzone=spec.deadzone_us)
+
+
+def open_link(args, mission: Mission, tlog: str | None) -> Link:
+    if args.autopilot == "px4":
+        from companion.link_px4 import Px4Link
+
+        link = Px4Link(args.connect, tlog=tlog, log=say)
+        link.open(args.timeout)
+        return link
+    from companion.link_ardupilot import ArduPilotLink
+
+    sysid = args.gcs_sysid or mission.companion.gcs_sysid
+    link = ArduPilotLink(args.connect, gcs_sysid=sysid, tlog=tlog, log=say)
+    link.open(args.timeout)
+    link.pwm = board_pwm_map(link, mission)
+    r, s = link.pwm.rudder, link.pwm.sail
+    say(f"steering on RC{r.number} ({r.min}/{r.trim}/{r.max}{' reversed' if r.reversed else ''}), "
+        f"mainsail on RC{s.number} ({s.min}/{s.trim}/{s.max}{' reversed' if s.reversed else ''})"
+        f"; overrides sent as system id {sysid}")
+    return link
+
+
+def preflight(link: Link, arm: bool, timeout: float) -> None:
+    """Link alive, position estimate ready, steering mode, armed; raises LinkError."""
+    deadline = time.monotonic() + timeout
+    while True:
+        tel = link.telemetry()
+        if tel.position_ready and tel.has_position:
+            break
+        if time.monotonic() > deadline:
+            raise LinkError("the autopilot's position estimate is not ready (no fix or EKF "
+                            f"still settling after {timeout:g} s); wait and try again")
+        time.sleep(0.05)
+    say(f"position ready: {tel.latitude_deg:.7f}, {tel.longitude_deg:.7f}; mode {tel.mode}, "
+        f"{'armed' if tel.armed else 'disarmed'}")
+    if not tel.armed:
+        if not arm:
+            raise LinkError("the vehicle is disarmed: arm it from the radio or ground station, "
+                            "or pass --arm")
+        link.arm()
+        say("armed (sticks neutral first)")
+    if tel.mode != link.manual_mode:
+        link.set_mode(link.manual_mode)
+        say(f"mode {link.manual_mode}")
+
+
+def _out_dir(args, mission: Mission) -> Path:
+    out = Path(args.out) if args.out else Path("runs") / (
+        f"{mission.name}-{time.strftime('%Y%m%d-%H%M%S')}")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _write_outputs(out: Path, mission: Mission, result: FlightResult, plot: bool) -> None:
+    from companion.records import write_record
+
+    write_record(out / "run.csv", mission.source, result.rows)
+    lines = [f"{mission.name}: {result.reason}"]
+    if result.summary is not None:
+        lines += result.summary.lines()
+    lines += result.timing_lines(1.0 / mission.rate_hz)
+    (out / "summary.txt").write_text("\n".join(lines) + "\n")
+    for line in lines:
+        print(f"  {line}")
+    if plot and result.rows:
+        from companion.plot import plot_run
+        from companion.records import read_record
+
+        c = read_record(out / "run.csv").columns
+        plot_run(mission, c["t_s"], c["x1_m"], c["x2_m"], out / "run.png",
+                 title=f"{mission.name}: companion run")
+    print(f"  records in {out}/ (run.csv, run.tlog, summary.txt{', run.png' if plot else ''})")
+
+
+class _Signals:
+    """SIGINT/SIGTERM set ``stop`` instead of killing the process mid-command."""
+
+    def __init__(self, stop: threading.Event):
+        self.stop, self._old = stop, {}
+
+    def __enter__(self):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        say(f"{signal.Signals(signum).name}: stopping, handing back")
+        self.stop.set()
+
+    def __exit__(self, *exc) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def cmd_run(args) -> int:
+    mission = load_mission(args.mission)
+    if args.no_anticipation:
+        mission = replace(mission, gains=replace(mission.gains, anticipation=False))
+    if args.rudder_effectiveness:
+        mission = replace(mission, gains=replace(mission.gains,
+                                                 rudder_effectiveness=args.rudder_effectiveness))
+    frame = _frame(mission, args.origin)
+    out = _out_dir(args, mission)
+    stop = threading.Event()
+    settings = LoopSettings(stale_after=mission.companion.stale_after,
+                            release_after=mission.companion.release_after,
+                            end_mode=args.end_mode or mission.companion.end_mode,
+                            wind_source=args.wind)
+    with _Signals(stop):
+        try:
+            link = open_link(args, mission, str(out / "run.tlog"))
+        except LinkError as exc:
+            print(f"slalom run: {exc}", file=sys.stderr)
+            return EXIT_LINK
+        try:
+            preflight(link, args.arm, args.timeout)
+            link.request_rates(min(25.0, mission.rate_hz))
+            clock = (LockstepClock(link) if args.lockstep else WallClock(args.speedup))
+            say(f"flying {mission.name}: {len(mission.gates)} gates, {mission.rate_hz:g} Hz, "
+                f"{'lockstep' if args.lockstep else f'x{args.speedup:g} clock'}")
+            result = fly(mission, link, frame, clock, settings, stop, on_event=say)
+        except LinkError as exc:
+            print(f"slalom run: {exc}", file=sys.stderr)
+            with contextlib.suppress(LinkError, OSError):
+                link.release()
+            link.close()
+            return EXIT_LINK
+        link.close()
+    _write_outputs(out, mission, result, args.plot)
+    if result.completed:
+        return EXIT_OK if result.summary and result.summary.all_gates else EXIT_MISSED
+    return EXIT_OK if result.reason == "stopped" else EXIT_LINK
+
+
+def _link_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
+                   help="ArduPilot Rover (RC override in MANUAL, pymavlink) or PX4 (MAVSDK "
+                        "actuator commands); default ardupilot")
+    p.add_argument("--gcs-sysid", type=int, metavar="ID",
+                   help="system id to send as; must equal the board's MAV_GCS_SYSID "
+                        "(default: the mission's, else 255)")
+    p.add_argument("--timeout", type=_positive, default=15.0,
+                   help="seconds to wait for the autopilot and its position (default 15)")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("run", help="fly a mission against a live MAVLink autopilot",
+                       description="Fly MISSION against an autopilot. Steering mode MANUAL "
+                                   "(ArduPilot); the pilot switching away stops the companion.")
+    p.add_argument("mission", help="mission YAML file")
+    p.add_argument("--connect", required=True, metavar="URL",
+                   help="pymavlink connection: /dev/serial0:921600, udpin:0.0.0.0:14550, "
+                        "tcp:127.0.0.1:5760 (PX4: MAVSDK URLs, udpin://0.0.0.0:14540)")
+    _link_options(p)
+    p.add_argument("--arm", action="store_true", help="arm (sticks neutral first) if disarmed")
+    p.add_argument("--origin", type=_origin_arg, metavar="LAT,LON[,BEARING]",
+                   help="the mission frame's origin, if the mission has none")
+    p.add_argument("--out", metavar="DIR", help="records folder (default runs/MISSION-TIME)")
+    p.add_argument("--plot", action="store_true", help="also draw run.png")
+    p.add_argument("--speedup", type=_positive, default=1.0,
+                   help="the autopilot's time runs this much faster (a SITL's --speedup)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="follow the autopilot's clock (a SITL started with --lockstep)")
+    p.add_argument("--wind", choices=("auto", "mission"), default="auto",
+                   help="auto: the autopilot's WIND message when present, else the mission's")
+    p.add_argument("--end-mode", metavar="MODE", help="mode at the end (default HOLD)")
+    p.add_argument("--no-anticipation", action="store_true", help="the classical baseline")
+    p.add_argument("--rudder-effectiveness", type=_positive, metavar="RAD_PER_M",
+                   help="override the mission's (what 'slalom calibrate' measures)")
+    p.set_defaults(func=cmd_run)
