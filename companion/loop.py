@@ -88,7 +88,7 @@ class LockstepClock:
         return (self._monotonic() - tel.position_at) * self.scale
 
     def wait_until(self, t: float, link: Link, stop: threading.Event) -> None:
-        deadline = self._monotonic() + 0.5
+        deadline = self._monotonic() + 0.15  # then re-send: a lost packet
         while not stop.is_set() and self.now() < t - 1e-6 and self._monotonic() < deadline:
             link.wait_telemetry(t - 1e-6 + (self._t0 or 0.0), 0.05)
 
@@ -107,15 +107,16 @@ class FlightResult:
     def completed(self) -> bool:
         return self.reason == "mission complete"
 
-    def timing_lines(self, nominal: float) -> list[str]:
+    def timing_lines(self) -> list[str]:
+        """Wall-clock figures; jitter is the spread of the period about its mean, which holds
+        for any clock (real time, a SITL's speed-up, lockstep)."""
         if len(self.periods) < 2:
             return []
-        jitter = [abs(p - nominal) for p in self.periods]
+        mean = statistics.mean(self.periods)
         return [
-            f"loop period       {statistics.mean(self.periods) * 1e3:.2f} ms mean "
-            f"(nominal {nominal * 1e3:.1f} ms wall)",
-            f"loop jitter       {statistics.mean(jitter) * 1e3:.2f} ms mean, "
-            f"{max(jitter) * 1e3:.2f} ms max",
+            f"loop period       {mean * 1e3:.2f} ms mean (wall clock)",
+            f"loop jitter       {statistics.pstdev(self.periods) * 1e3:.2f} ms std, "
+            f"{max(abs(p - mean) for p in self.periods) * 1e3:.2f} ms max",
             f"compute per cycle {statistics.mean(self.compute) * 1e6:.0f} us mean, "
             f"{max(self.compute) * 1e6:.0f} us max",
         ]

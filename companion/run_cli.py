@@ -114,8 +114,12 @@ def open_link(args, mission: Mission, tlog: str | None) -> Link:
     return link
 
 
-def preflight(link: Link, arm: bool, timeout: float) -> None:
-    """Link alive, position estimate ready, steering mode, armed; raises LinkError."""
+def preflight(link: Link, arm: bool, timeout: float, lockstep: bool = False) -> None:
+    """Link alive, position estimate ready, steering mode, armed; raises LinkError.
+
+    A lockstep SITL's clock moves only when it is served, so there the wait sends
+    sticks-neutral commands (rudder centred, sheet tight) to let its estimate settle.
+    """
     deadline = time.monotonic() + timeout
     while True:
         tel = link.telemetry()
@@ -124,7 +128,9 @@ def preflight(link: Link, arm: bool, timeout: float) -> None:
         if time.monotonic() > deadline:
             raise LinkError("the autopilot's position estimate is not ready (no fix or EKF "
                             f"still settling after {timeout:g} s); wait and try again")
-        time.sleep(0.05)
+        if lockstep:
+            link.send(0.0, 0.0)
+        time.sleep(0.02)
     say(f"position ready: {tel.latitude_deg:.7f}, {tel.longitude_deg:.7f}; mode {tel.mode}, "
         f"{'armed' if tel.armed else 'disarmed'}")
     if not tel.armed:
@@ -152,7 +158,7 @@ def _write_outputs(out: Path, mission: Mission, result: FlightResult, plot: bool
     lines = [f"{mission.name}: {result.reason}"]
     if result.summary is not None:
         lines += result.summary.lines()
-    lines += result.timing_lines(1.0 / mission.rate_hz)
+    lines += result.timing_lines()
     (out / "summary.txt").write_text("\n".join(lines) + "\n")
     for line in lines:
         print(f"  {line}")
@@ -207,7 +213,7 @@ def cmd_run(args) -> int:
             print(f"slalom run: {exc}", file=sys.stderr)
             return EXIT_LINK
         try:
-            preflight(link, args.arm, args.timeout)
+            preflight(link, args.arm, args.timeout, args.lockstep)
             link.request_rates(min(25.0, mission.rate_hz))
             clock = (LockstepClock(link) if args.lockstep else WallClock(args.speedup))
             say(f"flying {mission.name}: {len(mission.gates)} gates, {mission.rate_hz:g} Hz, "
@@ -224,6 +230,73 @@ def cmd_run(args) -> int:
     if result.completed:
         return EXIT_OK if result.summary and result.summary.all_gates else EXIT_MISSED
     return EXIT_OK if result.reason == "stopped" else EXIT_LINK
+
+
+DEFAULT_ORIGIN = Origin(48.3904, -4.4861, 90.0)  # Brest harbour, where the paper's authors sail
+DEMO_MISSION = Path(__file__).resolve().parents[1] / "missions" / "paper-slalom.yaml"
+
+
+def free_udp_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def sitl_argv(mission: Mission, origin: Origin, autopilot: str, link: str, speedup: float,
+              lockstep: bool, extra: list[str] = ()) -> list[str]:
+    """The ``slalom sitl`` command line that puts the boat at the mission's start, in its wind."""
+    from companion.frames import heading_to_compass
+
+    frame = LocalFrame(origin)
+    lat, lon = frame.to_geodetic(mission.start.x1, mission.start.x2)
+    heading = math.degrees(float(heading_to_compass(mission.start.heading, origin.x1_bearing_deg)))
+    argv = [sys.executable, "-m", "sitl.cli", "--link", link,
+            "--home", f"{lat:.8f},{lon:.8f},0,{heading:.3f}",
+            "--model", mission.boat.model, "--profile", autopilot,
+            "--start-speed", f"{mission.start.speed:g}",
+            "--duration", f"{mission.end.duration + 30:g}"]
+    if mission.wind is not None:
+        argv += ["--wind", f"{mission.wind.speed:g},"
+                           f"{mission.wind.from_compass_deg(origin.x1_bearing_deg):.3f}"]
+    for name, value in mission.boat.params.items():
+        argv += ["--model-param", f"{name}={value:g}"]
+    argv += ["--lockstep", "--lockstep-period", f"{1.0 / mission.rate_hz:g}"] if lockstep else [
+        "--speedup", f"{speedup:g}"]
+    return [*argv, *extra]
+
+
+def cmd_demo(args) -> int:
+    """The SITL in its own process, the companion against it over UDP, summary and plot."""
+    import subprocess
+
+    mission = load_mission(args.mission)
+    origin = args.origin or mission.origin or DEFAULT_ORIGIN
+    out = _out_dir(args, mission)
+    port = free_udp_port()
+    argv = sitl_argv(mission, origin, args.autopilot, f"udpout:127.0.0.1:{port}", args.speedup,
+                     args.lockstep)
+    say(f"starting the SITL boat ({args.autopilot} profile, {mission.boat.model} model, "
+        f"{'lockstep' if args.lockstep else f'x{args.speedup:g}'}); log in {out}/sitl.log")
+    with open(out / "sitl.log", "w") as log:
+        sitl = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
+                                cwd=Path(__file__).resolve().parents[1])
+    try:
+        url = (f"udpin://127.0.0.1:{port}" if args.autopilot == "px4"
+               else f"udpin:127.0.0.1:{port}")
+        run_args = argparse.Namespace(
+            mission=args.mission, connect=url, autopilot=args.autopilot, gcs_sysid=None,
+            timeout=args.timeout, arm=True, origin=origin, out=str(out), plot=True,
+            speedup=args.speedup, lockstep=args.lockstep, wind="auto", end_mode=None,
+            no_anticipation=args.no_anticipation, rudder_effectiveness=None)
+        return cmd_run(run_args)
+    finally:
+        sitl.terminate()
+        try:
+            sitl.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            sitl.kill()
 
 
 def _link_options(p: argparse.ArgumentParser) -> None:
@@ -262,3 +335,22 @@ def register(sub) -> None:
     p.add_argument("--rudder-effectiveness", type=_positive, metavar="RAD_PER_M",
                    help="override the mission's (what 'slalom calibrate' measures)")
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("demo", help="the slalom flown by the companion against the built-in SITL",
+                       description="Start the SITL boat in its own process at the mission's "
+                                   "start, fly the mission against it over UDP, print the "
+                                   "summary and draw the plot.")
+    p.add_argument("mission", nargs="?", default=str(DEMO_MISSION),
+                   help="mission YAML (default: the paper's slalom)")
+    p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
+    p.add_argument("--speedup", type=_positive, default=5.0,
+                   help="simulated time runs this much faster than real time (default 5)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="lockstep instead: as fast as both sides go, independent of load")
+    p.add_argument("--origin", type=_origin_arg, metavar="LAT,LON[,BEARING]",
+                   help="where on Earth (default: the mission's, else Brest harbour)")
+    p.add_argument("--out", metavar="DIR", help="records folder (default runs/MISSION-TIME)")
+    p.add_argument("--timeout", type=_positive, default=20.0,
+                   help="seconds to wait for the SITL and its position (default 20)")
+    p.add_argument("--no-anticipation", action="store_true", help="the classical baseline")
+    p.set_defaults(func=cmd_demo)
