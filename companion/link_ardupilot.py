@@ -222,14 +222,18 @@ class ArduPilotLink:
                 raise LinkError(f"the autopilot did not answer the request to {what} within "
                                 f"{timeout:g} s")
 
-    def read_param(self, name: str, timeout: float = 2.0) -> float | None:
+    def read_param(self, name: str, timeout: float = 0.4, tries: int = 3) -> float | None:
+        """The board's value of ``name``, or None if it does not answer (asked ``tries``
+        times: a lossy link drops requests)."""
         with self._ack_cond:
             self._params.pop(name, None)
-        self._send("param_request_read_send", self.target_system, self.target_component,
-                   name.encode(), -1)
-        with self._ack_cond:
-            self._ack_cond.wait_for(lambda: name in self._params, timeout)
-            return self._params.get(name)
+        for _ in range(tries):
+            self._send("param_request_read_send", self.target_system, self.target_component,
+                       name.encode(), -1)
+            with self._ack_cond:
+                if self._ack_cond.wait_for(lambda: name in self._params, timeout):
+                    return self._params[name]
+        return None
 
     def set_mode(self, mode: str, timeout: float = 3.0) -> None:
         if mode not in ROVER_MODES:

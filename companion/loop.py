@@ -98,7 +98,7 @@ class FlightResult:
     reason: str  # why the loop ended
     handed_back: bool  # overrides released and end mode requested
     summary: RunSummary | None
-    rows: list[dict] = field(default_factory=list)
+    cycles: int = 0
     periods: list[float] = field(default_factory=list)  # [s] wall, between cycles
     compute: list[float] = field(default_factory=list)  # [s] wall, telemetry to link.send
     wind_source: str = ""
@@ -199,7 +199,7 @@ def fly(
             "next_gate": int(tracker.next_gate[0]),
             "cross_track_m": float(mission.field.cross_track(state.x1, state.x2)),
         }
-        result.rows.append(row)
+        result.cycles += 1
         if on_row is not None:
             on_row(row)
         if mission.end.after_last_gate and tracker.done[0] and end_at > now + mission.end.linger:

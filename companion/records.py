@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["COLUMNS", "Record", "read_record", "write_record"]
+__all__ = ["COLUMNS", "Record", "RecordWriter", "read_record", "write_record"]
 
 COLUMNS = (
     "t_s", "x1_m", "x2_m", "heading_rad", "speed_mps", "wind_speed_mps", "wind_toward_rad",
@@ -28,17 +28,39 @@ class Record:
     columns: Mapping[str, np.ndarray]
 
 
+class RecordWriter:
+    """Writes rows as they come, flushed every ``flush_every`` rows, so a run that is killed
+    still leaves a readable record of all but its last moments."""
+
+    def __init__(self, path: str | Path, mission_path: str, flush_every: int = 10):
+        self._out = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115 - close()
+        self._out.write(f"{_HEADER}{mission_path}\n")
+        self._writer = csv.DictWriter(self._out, fieldnames=COLUMNS, extrasaction="ignore")
+        self._writer.writeheader()
+        self._flush_every, self.rows = flush_every, 0
+
+    def write(self, row: Mapping[str, float]) -> None:
+        self._writer.writerow({k: _fmt(row.get(k)) for k in COLUMNS})
+        self.rows += 1
+        if self.rows % self._flush_every == 0:
+            self._out.flush()
+
+    def close(self) -> None:
+        self._out.close()
+
+    def __enter__(self) -> RecordWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 def write_record(path: str | Path, mission_path: str, rows: Iterable[Mapping[str, float]]) -> int:
     """Write rows (mappings over :data:`COLUMNS`; missing values blank); returns the count."""
-    n = 0
-    with open(path, "w", newline="", encoding="utf-8") as out:
-        out.write(f"{_HEADER}{mission_path}\n")
-        writer = csv.DictWriter(out, fieldnames=COLUMNS, extrasaction="ignore")
-        writer.writeheader()
+    with RecordWriter(path, mission_path, flush_every=1000) as writer:
         for row in rows:
-            writer.writerow({k: _fmt(row.get(k)) for k in COLUMNS})
-            n += 1
-    return n
+            writer.write(row)
+        return writer.rows
 
 
 def _fmt(value: float | None) -> str:

@@ -20,6 +20,7 @@ from companion.geo import LocalFrame
 from companion.link import Link, LinkError
 from companion.loop import FlightResult, LockstepClock, LoopSettings, WallClock, fly
 from companion.mission import Mission, MissionError, Origin, load_mission
+from companion.records import RecordWriter
 
 __all__ = ["open_link", "preflight", "register"]
 
@@ -64,34 +65,30 @@ def _frame(mission: Mission, origin: Origin | None) -> LocalFrame:
 
 
 def board_pwm_map(link, mission: Mission) -> PwmMap:
-    """The steering and mainsail channels: the mission's, else read from the board
-    (RCMAP_ROLL; RCn_OPTION 207 or RCMAP_THROTTLE; SERVOn_MIN/TRIM/MAX/REVERSED)."""
+    """The steering and mainsail channels: the mission's, else read from the board.
+
+    Channels: RCMAP_ROLL for steering; the one with RCn_OPTION 207 (MainSail), else
+    RCMAP_THROTTLE, for the sail. Ranges: RCn_MIN/TRIM/MAX/REVERSED/DZ, the input calibration
+    an override goes through (SERVOn_* shape the outputs to the servos, after it).
+    """
     spec = mission.companion
 
+    def param(name: str, default: float) -> float:
+        value = link.read_param(name)
+        return default if value is None else value
+
     def channel(number: int) -> Channel:
-        def p(name: str, default: float) -> float:
-            value = link.read_param(f"SERVO{number}_{name}")
-            return default if value is None else value
+        return Channel(number, int(param(f"RC{number}_MIN", 1000)),
+                       int(param(f"RC{number}_TRIM", 1500)), int(param(f"RC{number}_MAX", 2000)),
+                       bool(param(f"RC{number}_REVERSED", 0)))
 
-        return Channel(number, int(p("MIN", 1000)), int(p("TRIM", 1500)), int(p("MAX", 2000)),
-                       bool(p("REVERSED", 0)))
-
-    rudder = spec.rudder
-    if rudder is None:
-        roll = link.read_param("RCMAP_ROLL")
-        rudder = channel(int(roll) if roll else 1)
+    rudder = spec.rudder or channel(int(param("RCMAP_ROLL", 1)))
     sail = spec.sail
     if sail is None:
-        number = None
-        for n in range(1, 9):
-            if link.read_param(f"RC{n}_OPTION", timeout=0.5) == MAINSAIL_OPTION:
-                number = n
-                break
-        if number is None:
-            throttle = link.read_param("RCMAP_THROTTLE")
-            number = int(throttle) if throttle else 3
-        sail = channel(number)
-    return PwmMap(rudder=rudder, sail=sail, deadzone=spec.deadzone_us)
+        options = [n for n in range(1, 9) if param(f"RC{n}_OPTION", 0) == MAINSAIL_OPTION]
+        sail = channel(options[0] if options else int(param("RCMAP_THROTTLE", 3)))
+    deadzone = int(param(f"RC{rudder.number}_DZ", spec.deadzone_us))
+    return PwmMap(rudder=rudder, sail=sail, deadzone=deadzone)
 
 
 def open_link(args, mission: Mission, tlog: str | None) -> Link:
@@ -152,9 +149,6 @@ def _out_dir(args, mission: Mission) -> Path:
 
 
 def _write_outputs(out: Path, mission: Mission, result: FlightResult, plot: bool) -> None:
-    from companion.records import write_record
-
-    write_record(out / "run.csv", mission.source, result.rows)
     lines = [f"{mission.name}: {result.reason}"]
     if result.summary is not None:
         lines += result.summary.lines()
@@ -162,7 +156,7 @@ def _write_outputs(out: Path, mission: Mission, result: FlightResult, plot: bool
     (out / "summary.txt").write_text("\n".join(lines) + "\n")
     for line in lines:
         print(f"  {line}")
-    if plot and result.rows:
+    if plot and result.cycles:
         from companion.plot import plot_run
         from companion.records import read_record
 
@@ -218,7 +212,9 @@ def cmd_run(args) -> int:
             clock = (LockstepClock(link) if args.lockstep else WallClock(args.speedup))
             say(f"flying {mission.name}: {len(mission.gates)} gates, {mission.rate_hz:g} Hz, "
                 f"{'lockstep' if args.lockstep else f'x{args.speedup:g} clock'}")
-            result = fly(mission, link, frame, clock, settings, stop, on_event=say)
+            with RecordWriter(out / "run.csv", mission.source) as record:
+                result = fly(mission, link, frame, clock, settings, stop, on_event=say,
+                             on_row=record.write)
         except LinkError as exc:
             print(f"slalom run: {exc}", file=sys.stderr)
             with contextlib.suppress(LinkError, OSError):
@@ -244,18 +240,17 @@ def free_udp_port() -> int:
         return sock.getsockname()[1]
 
 
-def sitl_argv(mission: Mission, origin: Origin, autopilot: str, link: str, speedup: float,
-              lockstep: bool, extra: list[str] = ()) -> list[str]:
-    """The ``slalom sitl`` command line that puts the boat at the mission's start, in its wind."""
+def sitl_options(mission: Mission, origin: Origin, autopilot: str, speedup: float,
+                 lockstep: bool) -> list[str]:
+    """``slalom sitl`` options that put the boat at the mission's start, in its wind. It waits
+    there at rest, sheet tight, until the companion takes it."""
     from companion.frames import heading_to_compass
 
     frame = LocalFrame(origin)
     lat, lon = frame.to_geodetic(mission.start.x1, mission.start.x2)
     heading = math.degrees(float(heading_to_compass(mission.start.heading, origin.x1_bearing_deg)))
-    argv = [sys.executable, "-m", "sitl.cli", "--link", link,
-            "--home", f"{lat:.8f},{lon:.8f},0,{heading:.3f}",
+    argv = ["--home", f"{lat:.8f},{lon:.8f},0,{heading:.3f}",
             "--model", mission.boat.model, "--profile", autopilot,
-            "--start-speed", f"{mission.start.speed:g}",
             "--duration", f"{mission.end.duration + 30:g}"]
     if mission.wind is not None:
         argv += ["--wind", f"{mission.wind.speed:g},"
@@ -264,7 +259,7 @@ def sitl_argv(mission: Mission, origin: Origin, autopilot: str, link: str, speed
         argv += ["--model-param", f"{name}={value:g}"]
     argv += ["--lockstep", "--lockstep-period", f"{1.0 / mission.rate_hz:g}"] if lockstep else [
         "--speedup", f"{speedup:g}"]
-    return [*argv, *extra]
+    return argv
 
 
 def cmd_demo(args) -> int:
@@ -275,8 +270,8 @@ def cmd_demo(args) -> int:
     origin = args.origin or mission.origin or DEFAULT_ORIGIN
     out = _out_dir(args, mission)
     port = free_udp_port()
-    argv = sitl_argv(mission, origin, args.autopilot, f"udpout:127.0.0.1:{port}", args.speedup,
-                     args.lockstep)
+    argv = [sys.executable, "-m", "sitl.cli", "--link", f"udpout:127.0.0.1:{port}",
+            *sitl_options(mission, origin, args.autopilot, args.speedup, args.lockstep)]
     say(f"starting the SITL boat ({args.autopilot} profile, {mission.boat.model} model, "
         f"{'lockstep' if args.lockstep else f'x{args.speedup:g}'}); log in {out}/sitl.log")
     with open(out / "sitl.log", "w") as log:

@@ -1,0 +1,452 @@
+"""The PX4 link: MAVSDK 4 (the in-process native binding), actuator commands.
+
+The companion speaks as MAVSDK's COMPANION_COMPUTER (system 1, component 195). The rudder and
+the sail are actuators 1 and 2 of ``MAV_CMD_DO_SET_ACTUATOR`` (``Action.set_actuator``,
+-1..1; the board maps them with its "Offboard Actuator Set" outputs). Telemetry comes from
+MAVSDK's subscriptions, whose callbacks run on MAVSDK's one callback thread and only copy
+values into a :class:`~companion.link.TelemetryBox`: a blocking MAVSDK call from a callback
+would deadlock that thread for good.
+
+With a ``tlog``, this module owns the socket: MAVSDK gets a ``raw://`` connection, every
+received datagram goes to ``Mavsdk.pass_received_raw_bytes`` and every byte MAVSDK sends comes
+out of ``subscribe_raw_bytes_to_be_sent``; both streams are split into frames by pymavlink's
+parser and written to the .tlog. Without one, MAVSDK opens the URL itself.
+
+PX4 has no RC override: a DO_SET_ACTUATOR value stays until the next one, so
+:meth:`Px4Link.release` leaves the actuators safe (rudder centred, sail eased) and the
+hand-back proper is the end-mode switch that follows it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
+from mavsdk.plugins.action import Action, ActionError
+from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkDirectError, MavlinkMessage
+from mavsdk.plugins.telemetry import FlightMode, Telemetry, TelemetryError
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from companion.actuators import normalized_rudder, normalized_sail
+from companion.link import Actuation, LinkError, TelemetryBox
+from companion.telemetry import Telemetry as Snapshot
+from companion.tlog import TlogWriter
+
+__all__ = ["RUDDER_ACTUATOR", "SAIL_ACTUATOR", "Endpoint", "Px4Link", "parse_url"]
+
+RUDDER_ACTUATOR, SAIL_ACTUATOR = 1, 2  # DO_SET_ACTUATOR index (MAVSDK counts from 1)
+MAX_STREAM_HZ = 25.0
+CLOSE_WAIT = 3.0  # [s] longer than MAVSDK's command timeout (4 tries x 0.5 s)
+_RECV_POLL = 0.1  # [s] how often the receiving thread looks at the stop flag
+_SCHEMES = ("udpin", "udpout", "tcpin", "tcpout", "serial")
+_PYMAVLINK_SCHEMES = {"udpin": "udpin", "udp": "udpin", "udpout": "udpout", "tcp": "tcpout",
+                      "tcpin": "tcpin"}
+_RAW_SCHEMES = ("udpin", "udpout", "tcpout")  # what this module can own the socket of
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    """A checked MAVSDK connection URL, ``scheme://host:port`` (serial: ``serial://dev:baud``)."""
+
+    scheme: str
+    host: str
+    port: int
+
+    @property
+    def url(self) -> str:
+        return f"{self.scheme}://{self.host}:{self.port}"
+
+
+def parse_url(url: str) -> Endpoint:
+    """A MAVSDK URL, or pymavlink's ``udpin:HOST:PORT`` / ``udpout:`` / ``tcp:`` spelling of one.
+
+    >>> parse_url("udpin://0.0.0.0:14540").url
+    'udpin://0.0.0.0:14540'
+    >>> parse_url("udpin:127.0.0.1:14550").url  # pymavlink syntax
+    'udpin://127.0.0.1:14550'
+    >>> parse_url("tcp:127.0.0.1:5760").url
+    'tcpout://127.0.0.1:5760'
+    >>> parse_url("udp://:14540")
+    Traceback (most recent call last):
+    ...
+    companion.link.LinkError: bad PX4 connection URL 'udp://:14540': expected \
+udpin://HOST:PORT, udpout://HOST:PORT, tcpout://HOST:PORT, tcpin://HOST:PORT or \
+serial:///dev/ttyX:BAUD
+    """
+    why = ("expected udpin://HOST:PORT, udpout://HOST:PORT, tcpout://HOST:PORT, "
+           "tcpin://HOST:PORT or serial:///dev/ttyX:BAUD")
+    text = url.strip()
+    if "://" in text:
+        scheme, _, rest = text.partition("://")
+    else:
+        scheme, _, rest = text.partition(":")
+        scheme = _PYMAVLINK_SCHEMES.get(scheme, "")
+    host, _, port_text = rest.rpartition(":")
+    try:
+        port = int(port_text)
+    except ValueError:
+        port = -1
+    if scheme not in _SCHEMES or not host or not 0 < port <= (10_000_000 if scheme == "serial"
+                                                               else 65535):
+        raise LinkError(f"bad PX4 connection URL {url!r}: {why}")
+    if scheme == "udpout" and host == "0.0.0.0":
+        raise LinkError(f"bad PX4 connection URL {url!r}: udpout needs the autopilot's address, "
+                        "not 0.0.0.0 (to listen, use udpin://0.0.0.0:PORT)")
+    return Endpoint(scheme, host, port)
+
+
+def wind_from_ned(north: float, east: float) -> tuple[float, float]:
+    """WIND_COV's wind vector (m/s toward north, east) -> (speed, compass deg it comes FROM).
+
+    >>> wind_from_ned(-2.0, 0.0)  # blowing toward the south: a northerly
+    (2.0, 0.0)
+    >>> wind_from_ned(0.0, 3.0)[1]  # blowing toward the east comes from the west
+    270.0
+    """
+    return math.hypot(north, east), math.degrees(math.atan2(-east, -north)) % 360.0
+
+
+class _RawTransport:
+    """The socket under MAVSDK's ``raw://`` connection, with both directions in a .tlog."""
+
+    def __init__(self, endpoint: Endpoint, tlog: TlogWriter, log: Callable[[str], None]):
+        self.endpoint, self._tlog, self._log = endpoint, tlog, log
+        self._rx_parser, self._tx_parser = mavlink.MAVLink(None), mavlink.MAVLink(None)
+        for parser in (self._rx_parser, self._tx_parser):
+            parser.robust_parsing = True
+        self._peer: tuple | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.bad_frames = 0
+        e = endpoint
+        try:
+            if e.scheme == "tcpout":
+                self._sock = socket.create_connection((e.host, e.port), timeout=2.0)
+            else:
+                self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                if e.scheme == "udpin":
+                    self._sock.bind((e.host, e.port))
+                else:
+                    self._peer = (socket.gethostbyname(e.host), e.port)
+            self._sock.settimeout(_RECV_POLL)
+        except OSError as exc:
+            raise LinkError(f"cannot open {e.url}: {exc}") from None
+
+    def start(self, sdk: Mavsdk) -> None:
+        self._thread = threading.Thread(target=self._receive, args=(sdk,), name="px4-rx",
+                                        daemon=True)
+        self._thread.start()
+
+    def send(self, data: bytes) -> None:
+        """MAVSDK's outgoing bytes (called on a MAVSDK thread: never blocks, never raises)."""
+        try:
+            if self.endpoint.scheme == "tcpout":
+                self._sock.sendall(data)
+            elif self._peer is not None:  # udpin: nobody to send to before the first packet
+                self._sock.sendto(data, self._peer)
+            else:
+                return
+        except OSError:
+            return
+        self._record(self._tx_parser, data)
+
+    def _receive(self, sdk: Mavsdk) -> None:
+        while not self._stop.is_set():
+            try:
+                if self.endpoint.scheme == "tcpout":
+                    data = self._sock.recv(65536)
+                    if not data:
+                        self._log(f"{self.endpoint.url}: the autopilot closed the connection")
+                        return
+                else:
+                    data, sender = self._sock.recvfrom(65536)
+                    if self.endpoint.scheme == "udpin":
+                        self._peer = sender
+            except TimeoutError:
+                continue
+            except OSError:
+                if self._stop.wait(_RECV_POLL):
+                    return
+                continue
+            sdk.pass_received_raw_bytes(data)
+            self._record(self._rx_parser, data)
+
+    def _record(self, parser, data: bytes) -> None:
+        try:
+            frames = parser.parse_buffer(data) or []
+        except Exception:  # pymavlink raises on some malformed input even when robust
+            self.bad_frames += 1
+            return
+        for msg in frames:
+            if msg.get_type() == "BAD_DATA":
+                self.bad_frames += 1
+            else:
+                self._tlog.write(msg.get_msgbuf())
+
+    def stop(self) -> None:
+        """Stop receiving (before MAVSDK is destroyed: nothing may feed a dead instance)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+
+    def close(self) -> None:
+        self.stop()
+        self._sock.close()
+
+
+class Px4Link:
+    """:class:`~companion.link.Link` to a PX4 autopilot through MAVSDK 4."""
+
+    autopilot = "px4"
+
+    def __init__(
+        self,
+        url: str,
+        tlog: str | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        log: Callable[[str], None] = lambda _line: None,
+    ):
+        self.endpoint = parse_url(url)
+        self.url = self.endpoint.url
+        self._tlog_path, self._clock, self._log = tlog, clock, log
+        self._box = TelemetryBox()
+        self._cmd_lock = threading.Lock()  # one blocking MAVSDK call at a time, none at close
+        self._closed = False
+        self._have_attitude = False
+        self._global_position_ok = False
+        self._tlog: TlogWriter | None = None
+        self._raw: _RawTransport | None = None
+        self._sdk: Mavsdk | None = None
+        self._system = None
+        self._tel: Telemetry | None = None
+        self._action: Action | None = None
+        self.manual_mode = "UNKNOWN"  # set by open(): the mode the vehicle is in then
+
+    # --- connection -------------------------------------------------------------------
+    def open(self, timeout: float = 10.0) -> None:
+        deadline = self._clock() + timeout
+        self._sdk = Mavsdk(Configuration.create_with_component_type(
+            ComponentType.COMPANION_COMPUTER))
+        try:
+            self._connect()
+            system = self._sdk.first_autopilot(max(timeout, 0.0))
+            if system is None:
+                raise LinkError(
+                    f"no autopilot heartbeat on {self.url} within {timeout:g} s: is the "
+                    "autopilot powered and sending MAVLink to this address and port "
+                    "(PX4: the onboard link, mavlink start -u ... -o PORT)?")
+            self._system = system
+            self._tel, self._action = Telemetry(system), Action(system)
+            self._subscribe()
+            while (mode := self._box.get().mode) == "UNKNOWN":
+                if self._clock() > deadline:
+                    raise LinkError(f"the autopilot on {self.url} reports no flight mode "
+                                    f"within {timeout:g} s")
+                time.sleep(0.02)
+        except BaseException:
+            self.close()
+            raise
+        self.manual_mode = mode
+        self._log(f"PX4 link on {self.url}: system {system.get_system_id()}, mode {mode}"
+                  + (f", .tlog {self._tlog_path}" if self._tlog else ""))
+
+    def _connect(self) -> None:
+        e = self.endpoint
+        if self._tlog_path and e.scheme in _RAW_SCHEMES:
+            self._tlog = TlogWriter(self._tlog_path)
+            self._raw = _RawTransport(e, self._tlog, self._log)
+            result = self._sdk.add_any_connection("raw://")
+            self._sdk.subscribe_raw_bytes_to_be_sent(self._raw.send)
+            self._raw.start(self._sdk)
+        else:
+            if self._tlog_path:
+                self._log(f"no .tlog over {e.scheme}: only udpin, udpout and tcpout are "
+                          "recorded")
+            result = self._sdk.add_any_connection(self.url)
+        if result != ConnectionResult.SUCCESS:
+            raise LinkError(f"MAVSDK cannot open {self.url}: {result.name}")
+
+    def _subscribe(self) -> None:
+        """Callbacks run on MAVSDK's callback thread: copy into the box, nothing more."""
+        tel, box, clock = self._tel, self._box, self._clock
+
+        def on_position(p, _ud) -> None:
+            if math.isfinite(p.latitude_deg) and math.isfinite(p.longitude_deg):
+                now = clock()
+                box.update(position_at=now, latitude_deg=p.latitude_deg,
+                           longitude_deg=p.longitude_deg, heartbeat_at=now,
+                           position_ready=self._global_position_ok)
+
+        def on_velocity(v, _ud) -> None:
+            box.update(velocity_north=v.north_m_s, velocity_east=v.east_m_s)
+
+        def on_attitude(a, _ud) -> None:
+            if not math.isfinite(a.yaw_deg):
+                return
+            self._have_attitude = True
+            changes = {"yaw_ned": math.radians(a.yaw_deg) % (2 * math.pi)}
+            if a.timestamp_us > 0:  # ATTITUDE.time_boot_ms: the autopilot's clock
+                # same MAVLink cycle as the position just before it; position_at (unchanged)
+                # is passed so that wait_telemetry() wakes up on the new time
+                changes.update(boot_time=a.timestamp_us * 1e-6,
+                               position_at=box.get().position_at)
+            box.update(**changes)
+
+        def on_rates(w, _ud) -> None:
+            if math.isfinite(w.yaw_rad_s):
+                box.update(yaw_rate_ned=w.yaw_rad_s)  # body z ~ down for a boat
+
+        def on_heading(h, _ud) -> None:
+            if not self._have_attitude and math.isfinite(h.heading_deg):
+                box.update(yaw_ned=math.radians(h.heading_deg) % (2 * math.pi))
+
+        def on_health(h, _ud) -> None:
+            # SYS_STATUS: PX4 refuses to arm before its estimator has a global position
+            self._global_position_ok = bool(h.is_global_position_ok)
+            box.update(position_ready=self._global_position_ok and box.get().has_position)
+
+        def on_armed(armed, _ud) -> None:
+            box.update(armed=bool(armed), heartbeat_at=clock())
+
+        def on_mode(mode, _ud) -> None:
+            box.update(mode=FlightMode(mode).name, heartbeat_at=clock())
+
+        def on_wind(w, _ud) -> None:
+            if math.isfinite(w.wind_x_ned_m_s) and math.isfinite(w.wind_y_ned_m_s):
+                speed, from_deg = wind_from_ned(w.wind_x_ned_m_s, w.wind_y_ned_m_s)
+                box.update(wind_at=clock(), wind_speed=speed, wind_from_compass_deg=from_deg)
+
+        tel.subscribe_position(on_position)
+        tel.subscribe_velocity_ned(on_velocity)
+        tel.subscribe_attitude_euler(on_attitude)
+        tel.subscribe_attitude_angular_velocity_body(on_rates)
+        tel.subscribe_heading(on_heading)
+        tel.subscribe_health(on_health)
+        tel.subscribe_armed(on_armed)
+        tel.subscribe_flight_mode(on_mode)
+        tel.subscribe_wind(on_wind)
+        # the mode and arming state of the heartbeat that discovery already consumed
+        box.update(mode=tel.flight_mode().name, armed=bool(tel.armed()))
+
+    def close(self) -> None:
+        """Stop commanding, stop receiving, then destroy MAVSDK (never with a call in flight,
+        which would leave that call blocked for good)."""
+        got = self._cmd_lock.acquire(timeout=CLOSE_WAIT)
+        self._closed = True
+        try:
+            if self._raw is not None:
+                self._raw.stop()
+            if self._sdk is not None:
+                self._sdk.destroy()
+            if self._raw is not None:
+                self._raw.close()
+            if self._tlog is not None:
+                self._tlog.close()
+        finally:
+            if got:
+                self._cmd_lock.release()
+
+    def _call(self, what: str, fn: Callable[[], object]):
+        """One blocking MAVSDK call, from the caller's thread (never a MAVSDK callback)."""
+        with self._cmd_lock:
+            if self._closed or self._action is None:
+                raise LinkError(f"cannot {what}: the PX4 link is not open")
+            try:
+                return fn()
+            except ActionError as exc:
+                raise LinkError(f"the autopilot refused to {what}: {exc.result.name}") from None
+
+    # --- the Link interface -----------------------------------------------------------
+    def telemetry(self) -> Snapshot:
+        return self._box.get()
+
+    def wait_telemetry(self, after_boot_time: float, timeout: float) -> Snapshot:
+        return self._box.wait_position(after_boot_time, timeout)
+
+    def request_rates(self, hz: float) -> None:
+        """SET_MESSAGE_INTERVAL through MAVSDK: GLOBAL_POSITION_INT and ATTITUDE at the
+        control rate (at most 25 Hz); a refusal only costs resolution, so it is logged."""
+        rate = min(MAX_STREAM_HZ, hz)
+        for name in ("position", "velocity_ned", "attitude_euler"):
+            with self._cmd_lock:
+                if self._closed or self._tel is None:
+                    raise LinkError("cannot request rates: the PX4 link is not open")
+                try:
+                    getattr(self._tel, f"set_rate_{name}")(rate)
+                except TelemetryError as exc:
+                    self._log(f"the autopilot kept its rate for {name} ({exc.result.name})")
+
+    def set_mode(self, mode: str, timeout: float = 3.0) -> None:
+        """The modes MAVSDK's Action can set: HOLD, RETURN_TO_LAUNCH (or RTL)."""
+        if mode == self._box.get().mode:
+            return
+        actions = {"HOLD": (FlightMode.HOLD, lambda: self._action.hold()),
+                   "RETURN_TO_LAUNCH": (FlightMode.RETURN_TO_LAUNCH,
+                                        lambda: self._action.return_to_launch())}
+        actions["RTL"] = actions["RETURN_TO_LAUNCH"]
+        if mode not in actions:
+            raise LinkError(f"MAVSDK cannot switch a PX4 autopilot to {mode!r} (it can: "
+                            f"{', '.join(actions)}); switch it from the radio")
+        target, method = actions[mode]
+        self._call(f"switch to {mode}", method)
+        deadline = self._clock() + timeout
+        while self._box.get().mode != target.name:
+            if self._clock() > deadline:
+                raise LinkError(f"the autopilot accepted {mode} but still reports "
+                                f"{self._box.get().mode}")
+            time.sleep(0.02)
+
+    def arm(self, timeout: float = 5.0) -> None:
+        """MAV_CMD_COMPONENT_ARM_DISARM with param1 = 1 and param2..7 = 0 (MAVLink's "arm,
+        not forced"), through MAVSDK's command sender (retries, ACK matching). Not
+        ``Action.arm()``: that sends NaN in param2..7, which PX4 reads as "not forced" too
+        but which the project's SITL cannot parse and never answers (a 2 s timeout at every
+        start). An autopilot that ignores the explicit form still gets ``Action.arm()``."""
+        command = {"target_system": self._system.get_system_id(), "target_component": 1,
+                   "command": mavlink.MAV_CMD_COMPONENT_ARM_DISARM, "confirmation": 0,
+                   "param1": 1.0, **{f"param{i}": 0.0 for i in range(2, 8)}}
+        message = MavlinkMessage("COMMAND_LONG", 0, 0, command["target_system"], 1,
+                                 json.dumps(command))
+        with self._cmd_lock:
+            if self._closed:
+                raise LinkError("cannot arm: the PX4 link is not open")
+            try:
+                ack = MavlinkDirect(self._system).send_command(message)
+                result = json.loads(ack.fields_json).get("result")
+            except MavlinkDirectError as exc:
+                result = None
+                self._log(f"arm: no answer to COMPONENT_ARM_DISARM ({exc.result.name}); "
+                          "trying MAVSDK's Action.arm()")
+        if result is None:
+            self._call("arm", lambda: self._action.arm())
+        elif result != mavlink.MAV_RESULT_ACCEPTED:
+            why = mavlink.enums["MAV_RESULT"][result].name if result in mavlink.enums[
+                "MAV_RESULT"] else f"result {result}"
+            raise LinkError(f"the autopilot refused to arm: {why}")
+        deadline = self._clock() + timeout
+        while not self._box.get().armed:
+            if self._clock() > deadline:
+                raise LinkError("the autopilot accepted arming but still reports disarmed")
+            time.sleep(0.02)
+
+    def send(self, rudder: float, sail: float) -> Actuation:
+        """Rudder -1..1 (-pi/4..pi/4, positive turns clockwise) and sail -1..1 (0..pi/2) as
+        DO_SET_ACTUATOR 1 and 2; each is acknowledged or raises :class:`LinkError`."""
+        r = normalized_rudder(rudder)
+        s = 2.0 * normalized_sail(sail) - 1.0
+        self._call("set the rudder", lambda: self._action.set_actuator(RUDDER_ACTUATOR, r))
+        self._call("set the sail", lambda: self._action.set_actuator(SAIL_ACTUATOR, s))
+        return Actuation(r, s)
+
+    def send_safe(self) -> Actuation:
+        return self.send(0.0, math.pi / 2)
+
+    def release(self) -> None:
+        """PX4 has no override to hand back: actuator values persist, so leave them safe."""
+        self.send_safe()

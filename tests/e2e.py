@@ -1,0 +1,92 @@
+"""Shared by the end-to-end tests: the SITL and the companion as two real processes on
+loopback, and the .tlog the companion writes, read back with pymavlink."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil
+
+from companion.mission import Mission, Origin, load_mission
+from companion.run_cli import DEFAULT_ORIGIN, sitl_options
+from sitl.testing import ROOT, SitlProcess, free_udp_port
+
+MISSIONS = ROOT / "missions"
+ORIGIN: Origin = DEFAULT_ORIGIN
+COMPANION_SYSID = 255
+
+
+def sitl_for(mission: Mission, port: int, *, lockstep: bool = True, speedup: float = 4.0,
+             autopilot: str = "ardupilot", extra=(), tcp: bool = False) -> SitlProcess:
+    links = [f"udpout:127.0.0.1:{port}"] + (["tcpin:127.0.0.1:0"] if tcp else [])
+    return SitlProcess([*sitl_options(mission, ORIGIN, autopilot, speedup, lockstep), *extra],
+                       links=links)
+
+
+def companion_cmd(mission_path: Path, port: int, out: Path, *, lockstep: bool = True,
+                  speedup: float = 4.0, extra=()) -> list[str]:
+    clock = ["--lockstep"] if lockstep else ["--speedup", f"{speedup:g}"]
+    return [sys.executable, "-m", "companion.cli", "run", str(mission_path), "--connect",
+            f"udpin:127.0.0.1:{port}", "--origin", f"{ORIGIN.latitude_deg},{ORIGIN.longitude_deg}",
+            "--arm", "--out", str(out), *clock, *extra]
+
+
+@dataclass
+class Flight:
+    returncode: int
+    stdout: str
+    out: Path
+    sitl_lines: list[str]
+
+    def summary(self) -> dict[str, str]:
+        text = (self.out / "summary.txt").read_text()
+        fields = {}
+        for line in text.splitlines()[1:]:
+            key, _, value = line.partition("  ")
+            fields[key.strip()] = value.strip()
+        fields["reason"] = text.splitlines()[0].split(": ", 1)[1]
+        return fields
+
+    def rms(self) -> float:
+        return float(self.summary()["cross-track RMS"].split()[0])
+
+    def gates(self) -> tuple[int, int]:
+        passed, total = self.summary()["gates passed"].split()[0].split("/")
+        return int(passed), int(total)
+
+
+def fly(mission_name: str, tmp: Path, *, lockstep: bool = True, speedup: float = 4.0,
+        sitl_extra=(), companion_extra=(), timeout: float = 240.0) -> Flight:
+    path = MISSIONS / mission_name
+    mission = load_mission(path)
+    port = free_udp_port()
+    with sitl_for(mission, port, lockstep=lockstep, speedup=speedup, extra=sitl_extra) as sitl:
+        proc = subprocess.run(companion_cmd(path, port, tmp, lockstep=lockstep, speedup=speedup,
+                                            extra=companion_extra),
+                              capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+    return Flight(proc.returncode, proc.stdout + proc.stderr, tmp, sitl.lines)
+
+
+@dataclass(frozen=True)
+class Frame:
+    t: float  # [s] UNIX time the companion logged it
+    msg: object
+    ours: bool  # sent by the companion
+
+
+def read_tlog(path: Path) -> list[Frame]:
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    frames = []
+    while True:
+        msg = log.recv_match()
+        if msg is None:
+            break
+        if msg.get_type() == "BAD_DATA":
+            continue
+        frames.append(Frame(msg._timestamp, msg, msg.get_srcSystem() == COMPANION_SYSID))
+    return frames

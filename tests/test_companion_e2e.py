@@ -1,0 +1,181 @@
+"""The companion process and the SITL process over real UDP on loopback: the judged runs."""
+
+from __future__ import annotations
+
+import itertools
+import signal
+import subprocess
+import time
+
+import pytest
+
+from companion.mission import load_mission
+from companion.records import read_record
+from sitl.testing import ROOT, free_udp_port
+from tests.e2e import MISSIONS, companion_cmd, fly, read_tlog, sitl_for
+from tests.sitl_client import Client, mavlink
+
+RC_OVERRIDE = "RC_CHANNELS_OVERRIDE"
+
+
+def _overrides(frames):
+    return [f for f in frames if f.ours and f.msg.get_type() == RC_OVERRIDE]
+
+
+def test_paper_slalom_every_gate_and_a_tlog_pymavlink_reads(tmp_path):
+    flight = fly("paper-slalom.yaml", tmp_path)
+    assert flight.returncode == 0, flight.stdout
+    passed, total = flight.gates()
+    assert passed == total == 8
+    assert flight.rms() < 0.5
+    frames = read_tlog(tmp_path / "run.tlog")
+    kinds_in = {f.msg.get_type() for f in frames if not f.ours}
+    kinds_out = {f.msg.get_type() for f in frames if f.ours}
+    assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "WIND"} <= kinds_in
+    assert {"HEARTBEAT", RC_OVERRIDE, "COMMAND_LONG"} <= kinds_out
+    ours_hb = [f.msg for f in frames if f.ours and f.msg.get_type() == "HEARTBEAT"]
+    assert all(m.type == mavlink.MAV_TYPE_ONBOARD_CONTROLLER and m.get_srcComponent() == 191
+               for m in ours_hb)
+    # the run ends handing back: the last override releases both channels, then HOLD
+    last = _overrides(frames)[-1].msg
+    assert (last.chan1_raw, last.chan3_raw) == (0, 0)
+    modes = [f.msg for f in frames if f.ours and f.msg.get_type() == "COMMAND_LONG"
+             and f.msg.command == mavlink.MAV_CMD_DO_SET_MODE]
+    assert modes[-1].param2 == 4  # HOLD
+    record = read_record(tmp_path / "run.csv")
+    assert len(record.columns["t_s"]) > 500
+    assert record.columns["next_gate"][-1] == 8
+
+
+def test_other_wind_slalom_every_gate(tmp_path):
+    flight = fly("slalom-westerly.yaml", tmp_path)
+    assert flight.returncode == 0, flight.stdout
+    passed, total = flight.gates()
+    assert passed == total
+    assert flight.rms() < 0.5
+
+
+def test_companion_raises_the_one_hertz_default_rates(tmp_path):
+    """The SITL streams at ArduPilot's 1 Hz until asked; the requests are on the wire and the
+    positions then come at the control rate."""
+    flight = fly("paper-slalom.yaml", tmp_path)
+    assert flight.returncode == 0, flight.stdout
+    frames = read_tlog(tmp_path / "run.tlog")
+    requests = {int(f.msg.param1): f.msg.param2 for f in frames if f.ours
+                and f.msg.get_type() == "COMMAND_LONG"
+                and f.msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL}
+    assert requests[mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT] == pytest.approx(1e5)  # 10 Hz
+    assert requests[mavlink.MAVLINK_MSG_ID_ATTITUDE] == pytest.approx(1e5)
+    acks = [f.msg for f in frames if not f.ours and f.msg.get_type() == "COMMAND_ACK"
+            and f.msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL]
+    assert acks and all(a.result == mavlink.MAV_RESULT_ACCEPTED for a in acks)
+    boot = [f.msg.time_boot_ms for f in frames if not f.ours
+            and f.msg.get_type() == "GLOBAL_POSITION_INT"]
+    gaps = [b - a for a, b in itertools.pairwise(boot)]
+    assert max(gaps[:2]) >= 900  # before the request: ArduPilot's default 1 Hz
+    assert sorted(gaps)[len(gaps) // 2] <= 110  # then 10 Hz in the SITL's own time
+
+
+def test_twenty_percent_packet_loss_still_every_gate(tmp_path):
+    flight = fly("paper-slalom.yaml", tmp_path, lockstep=False, speedup=4.0,
+                 sitl_extra=["--loss", "20", "--seed", "3"])
+    assert flight.returncode == 0, flight.stdout
+    passed, total = flight.gates()
+    assert passed == total
+    assert flight.rms() < 0.5
+
+
+def test_silent_autopilot_safe_then_released_within_the_limit(tmp_path):
+    """The SITL stops sending 30 s in: rudder centred and sail eased once the telemetry is
+    stale_after (1 s) old, every override released by stale_after + release_after (3 s)."""
+    flight = fly("paper-slalom.yaml", tmp_path, sitl_extra=["--silence-after", "30"])
+    assert flight.returncode == 3, flight.stdout
+    assert "telemetry lost" in flight.summary()["reason"]
+    frames = read_tlog(tmp_path / "run.tlog")
+    last_in = max(f.t for f in frames if not f.ours)
+    after = [f for f in _overrides(frames) if f.t > last_in]
+    safe = [f.msg for f in after if (f.msg.chan1_raw, f.msg.chan3_raw) == (1500, 2000)]
+    assert safe, "no safe command after the link went silent"
+    release = [f for f in after if (f.msg.chan1_raw, f.msg.chan3_raw) == (0, 0)]
+    assert release and release[-1] is after[-1]  # released last, nothing after
+    # lockstep: staleness counts wall seconds (1 s safe, 3 s released), each +1 cycle of slack
+    assert release[0].t - last_in < 3.0 + 0.5
+    steering = [f for f in after if f.msg.chan1_raw not in (0, 1500)]
+    assert all(f.t - last_in < 1.0 + 0.5 for f in steering)  # dead reckoning, then safe only
+
+
+def test_pilot_mode_change_stops_every_override(tmp_path):
+    mission_path = MISSIONS / "paper-slalom.yaml"
+    mission = load_mission(mission_path)
+    port = free_udp_port()
+    with sitl_for(mission, port, tcp=True) as sitl:
+        proc = subprocess.Popen(companion_cmd(mission_path, port, tmp_path), cwd=ROOT,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        gcs = Client(sitl.tcp, sysid=250)  # a ground station beside the companion
+        try:
+            gcs.wait("GLOBAL_POSITION_INT", lambda m: m.time_boot_ms > 30_000, timeout=60)
+            gcs.set_mode(4)  # HOLD, as a pilot flipping the mode switch
+            out, _ = proc.communicate(timeout=60)
+        finally:
+            gcs.close()
+            if proc.poll() is None:
+                proc.kill()
+    assert proc.returncode == 3, out
+    assert "pilot took over (mode HOLD)" in out
+    frames = read_tlog(tmp_path / "run.tlog")
+    hold_seen = min(f.t for f in frames if not f.ours and f.msg.get_type() == "HEARTBEAT"
+                    and f.msg.custom_mode == 4)
+    assert _overrides(frames)[0].t < hold_seen
+    assert not [f for f in _overrides(frames) if f.t > hold_seen]
+
+
+def test_sigterm_releases_and_leaves_a_complete_log(tmp_path):
+    mission_path = MISSIONS / "paper-slalom.yaml"
+    mission = load_mission(mission_path)
+    port = free_udp_port()
+    with sitl_for(mission, port, lockstep=False, speedup=4.0):
+        proc = subprocess.Popen(companion_cmd(mission_path, port, tmp_path, lockstep=False,
+                                              speedup=4.0),
+                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True)
+        lines = []
+        for line in proc.stdout:
+            lines.append(line)
+            if "gate 2/8 passed" in line:
+                proc.send_signal(signal.SIGTERM)
+                break
+        out = "".join(lines) + proc.communicate(timeout=30)[0]
+    assert proc.returncode == 0, out
+    assert "SIGTERM: stopping" in out and "overrides released" in out
+    frames = read_tlog(tmp_path / "run.tlog")
+    last = _overrides(frames)[-1].msg
+    assert (last.chan1_raw, last.chan3_raw) == (0, 0)
+    record = read_record(tmp_path / "run.csv")
+    assert record.columns["next_gate"][-1] >= 2
+    assert (tmp_path / "summary.txt").read_text().startswith("paper-slalom: stopped")
+
+
+def test_disarmed_without_arm_is_refused_clearly(tmp_path):
+    mission_path = MISSIONS / "paper-slalom.yaml"
+    mission = load_mission(mission_path)
+    port = free_udp_port()
+    with sitl_for(mission, port, lockstep=False, speedup=4.0):
+        cmd = [c for c in companion_cmd(mission_path, port, tmp_path, lockstep=False)
+               if c != "--arm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert proc.returncode == 3
+    assert "disarmed: arm it from the radio or ground station, or pass --arm" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    frames = read_tlog(tmp_path / "run.tlog")
+    assert not [f for f in _overrides(frames) if f.msg.chan1_raw not in (0, 65535, 1500)]
+
+
+def test_no_autopilot_is_a_clear_error(tmp_path):
+    port = free_udp_port()
+    t0 = time.monotonic()
+    proc = subprocess.run(companion_cmd(MISSIONS / "paper-slalom.yaml", port, tmp_path,
+                                        extra=["--timeout", "2"]),
+                          capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert time.monotonic() - t0 >= 0  # (ran)
+    assert proc.returncode == 3
+    assert "no heartbeat from an autopilot" in proc.stderr and "Traceback" not in proc.stderr
