@@ -12,6 +12,7 @@ The full rudder angle is the law's bound pi/4 (eq. 29); the boat's own rudder ef
 lives in the controller gains, not here. PX4 (DO_SET_ACTUATOR): rudder -1..1 = -pi/4..pi/4,
 sail -1..1 = 0..pi/2.
 
+>>> import math
 >>> m = PwmMap()
 >>> rudder_pwm(0.0, m), rudder_pwm(math.pi / 4, m), rudder_pwm(-math.pi / 8, m)
 (1500, 2000, 1235)

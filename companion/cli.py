@@ -40,10 +40,30 @@ def _mission(path: str) -> Mission:
     return load_mission(path)
 
 
+def _no_go_note(mission: Mission) -> str | None:
+    """A warning if the path heads inside a real boat's no-go zone."""
+    import math
+
+    from companion.feasibility import NO_GO_DEG, closest_to_wind
+    from companion.mission import SAILBOATS
+
+    if mission.wind is None or mission.boat.model not in SAILBOATS:
+        return None
+    angle, x1 = closest_to_wind(mission.field, mission.wind)
+    if math.degrees(angle) > NO_GO_DEG:
+        return None
+    return (f"warning: the path heads {math.degrees(angle):.0f} deg off the wind near "
+            f"x1 = {x1:.1f} m, at or inside a real boat's no-go zone (~{NO_GO_DEG:.0f} deg): "
+            f"the paper's model sails it, a real boat will stall there")
+
+
 def _cmd_check(args: argparse.Namespace) -> int:
     mission = _mission(args.mission)
     print(f"{args.mission}: ok: {mission.path_kind} path, {len(mission.gates)} gates, "
           f"{mission.boat.model} boat, control at {mission.rate_hz:g} Hz")
+    note = _no_go_note(mission)
+    if note:
+        print(note)
     return EXIT_OK
 
 
@@ -59,6 +79,9 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     summary = traj.summary(0)
     label = "classical (no anticipation)" if args.no_anticipation else "field-following law"
     print(f"{mission.name}: {label}, {mission.boat.model} boat")
+    note = _no_go_note(mission)
+    if note:
+        print(f"  {note}")
     for line in summary.lines():
         print(f"  {line}")
     if traj.boats > 1:

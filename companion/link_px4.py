@@ -201,7 +201,12 @@ class _RawTransport:
 
 
 class Px4Link:
-    """:class:`~companion.link.Link` to a PX4 autopilot through MAVSDK 4."""
+    """:class:`~companion.link.Link` to a PX4 autopilot through MAVSDK 4.
+
+    ``manual_mode`` is the flight mode the vehicle is in at :meth:`open`: the pilot switching
+    away from it stops the loop. ``position_ready`` needs a position and MAVSDK's health
+    ``is_global_position_ok`` (SYS_STATUS), as PX4 refuses to arm before that.
+    """
 
     autopilot = "px4"
 
@@ -240,7 +245,7 @@ class Px4Link:
                 raise LinkError(
                     f"no autopilot heartbeat on {self.url} within {timeout:g} s: is the "
                     "autopilot powered and sending MAVLink to this address and port "
-                    "(PX4: the onboard link, mavlink start -u ... -o PORT)?")
+                    "(PX4: a MAVLink instance in Onboard mode on it)?")
             self._system = system
             self._tel, self._action = Telemetry(system), Action(system)
             self._subscribe()
@@ -408,6 +413,8 @@ class Px4Link:
         ``Action.arm()``: that sends NaN in param2..7, which PX4 reads as "not forced" too
         but which the project's SITL cannot parse and never answers (a 2 s timeout at every
         start). An autopilot that ignores the explicit form still gets ``Action.arm()``."""
+        if self._system is None:
+            raise LinkError("cannot arm: the PX4 link is not open")
         command = {"target_system": self._system.get_system_id(), "target_component": 1,
                    "command": mavlink.MAV_CMD_COMPONENT_ARM_DISARM, "confirmation": 0,
                    "param1": 1.0, **{f"param{i}": 0.0 for i in range(2, 8)}}

@@ -26,11 +26,13 @@ from companion.law import ControlGains
 __all__ = ["BOAT_MODELS", "BoatSpec", "CompanionSpec", "EndSpec", "Mission", "MissionError",
            "Origin", "Start", "load_mission", "parse_mission"]
 
-# Each boat model's parameters and their defaults (see sitl/models.py, sitl/realistic.py).
-BOAT_MODELS: dict[str, dict[str, float]] = {
-    "paper": {"rho1": 0.003, "rho2": 0.2, "rho3": 3.0},
-    "dubins": {"speed": 1.0},
-    "realistic": {},
+# Each boat model's parameters (see sitl/models.py, sitl/realistic.py); those a file leaves
+# out keep the model's own defaults.
+BOAT_MODELS: dict[str, tuple[str, ...]] = {
+    "paper": ("rho1", "rho2", "rho3"),
+    "dubins": ("speed",),
+    "realistic": ("turn_rate_per_speed", "yaw_lag", "sail_gain", "keel_loss", "hull_drag",
+                  "rudder_drag"),
 }
 SAILBOATS = ("paper", "realistic")
 END_MODES = ("HOLD", "MANUAL", "ACRO", "LOITER", "RTL", "SMART_RTL", "AUTO", "GUIDED")
@@ -393,7 +395,9 @@ def _path(doc: _Located) -> tuple[str, VectorField]:
 
 def _boat(doc: _Located) -> BoatSpec:
     model = doc.choice("model", tuple(BOAT_MODELS))
-    params = {k: doc.number(k, default, positive=True) for k, default in BOAT_MODELS[model].items()}
+    params = {k: doc.number(k, positive=True) for k in BOAT_MODELS[model] if doc.has(k)}
+    for k in BOAT_MODELS[model]:
+        doc.raw(k, None)  # known, even when absent
     return BoatSpec(model, params)
 
 

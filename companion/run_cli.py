@@ -45,6 +45,17 @@ def _origin_arg(text: str) -> Origin:
     return Origin(*values)
 
 
+def _wind_arg(text: str) -> tuple[float, float]:
+    parts = text.split(",")
+    try:
+        speed, direction = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected SPEED,FROM_DEG, got {text!r}") from None
+    if not (math.isfinite(speed) and speed > 0 and math.isfinite(direction)):
+        raise argparse.ArgumentTypeError(f"expected a speed > 0 and a direction, got {text!r}")
+    return speed, direction
+
+
 def _positive(text: str) -> float:
     try:
         value = float(text)
@@ -294,6 +305,55 @@ def cmd_demo(args) -> int:
             sitl.kill()
 
 
+def cmd_calibrate(args) -> int:
+    from companion.calibrate import fit_rudder, manoeuvre
+    from companion.frames import Wind
+
+    origin = args.origin or DEFAULT_ORIGIN  # the fit needs no absolute position
+    frame = LocalFrame(origin)
+    wind = Wind.from_compass(args.wind[0], args.wind[1], origin.x1_bearing_deg) if args.wind \
+        else None
+    stop = threading.Event()
+    mission = _CalibrationMission()
+    with _Signals(stop):
+        try:
+            link = open_link(args, mission, args.tlog)
+        except LinkError as exc:
+            print(f"slalom calibrate: {exc}", file=sys.stderr)
+            return EXIT_LINK
+        try:
+            preflight(link, args.arm, args.timeout, args.lockstep)
+            link.request_rates(10.0)
+            clock = LockstepClock(link) if args.lockstep else WallClock(args.speedup)
+            samples = manoeuvre(link, frame, wind, clock, stop, on_event=say)
+            cal = fit_rudder(samples)
+        except LinkError as exc:
+            print(f"slalom calibrate: {exc}", file=sys.stderr)
+            return EXIT_LINK
+        finally:
+            with contextlib.suppress(LinkError, OSError):
+                link.release()
+                link.set_mode(args.end_mode or "HOLD", timeout=2.0)
+            link.close()
+    channel = getattr(getattr(link, "pwm", None), "rudder", Channel(1)).number
+    print(f"rudder effectiveness {cal.effectiveness:.3f} rad/m "
+          f"({cal.samples} samples, fit residual {cal.residual:.3f} rad/s)"
+          f"{'; the rudder is REVERSED' if cal.reversed else ''}")
+    print("paste into the mission:")
+    for line in cal.mission_lines(channel):
+        print(f"  {line}")
+    return EXIT_OK
+
+
+class _CalibrationMission:
+    """What open_link needs of a mission when there is none: the companion defaults."""
+
+    def __init__(self):
+        from companion.mission import CompanionSpec
+
+        self.companion = CompanionSpec()
+
+
 def _link_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
                    help="ArduPilot Rover (RC override in MANUAL, pymavlink) or PX4 (MAVSDK "
@@ -349,3 +409,20 @@ def register(sub) -> None:
                    help="seconds to wait for the SITL and its position (default 20)")
     p.add_argument("--no-anticipation", action="store_true", help="the classical baseline")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("calibrate", help="measure the boat's rudder effectiveness and sign",
+                       description="Sail a short manoeuvre in MANUAL (straight, a quarter "
+                                   "rudder each way) and print the mission lines to paste. "
+                                   "Start on a reach with room to turn.")
+    p.add_argument("--connect", required=True, metavar="URL", help="as for 'slalom run'")
+    _link_options(p)
+    p.add_argument("--arm", action="store_true", help="arm (sticks neutral first) if disarmed")
+    p.add_argument("--wind", type=_wind_arg, metavar="SPEED,FROM_DEG",
+                   help="the wind, if the autopilot sends no WIND message")
+    p.add_argument("--origin", type=_origin_arg, metavar="LAT,LON[,BEARING]",
+                   help="mission frame origin (default: any; only turn rates are measured)")
+    p.add_argument("--speedup", type=_positive, default=1.0, help="a SITL's --speedup")
+    p.add_argument("--lockstep", action="store_true", help="a SITL started with --lockstep")
+    p.add_argument("--tlog", metavar="FILE", help="record the link to this .tlog")
+    p.add_argument("--end-mode", metavar="MODE", help="mode at the end (default HOLD)")
+    p.set_defaults(func=cmd_calibrate)

@@ -65,7 +65,7 @@ def test_batch_reproduces_single_runs(paper):
 
 
 def test_other_wind_slalom_passes_every_gate(missions_dir):
-    s = simulate(load_mission(missions_dir / "slalom-westerly.yaml")).summary()
+    s = simulate(load_mission(missions_dir / "slalom-westward.yaml")).summary()
     assert s.all_gates and s.cross_track_rms < 0.3
 
 

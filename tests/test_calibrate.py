@@ -1,0 +1,77 @@
+"""slalom calibrate against the SITL, and what calibration buys on the realistic boat."""
+
+from __future__ import annotations
+
+import math
+import re
+import subprocess
+import sys
+
+import pytest
+
+from companion.calibrate import Sample, fit_rudder
+from companion.law import RUDDER_MAX
+from sitl.testing import ROOT, SitlProcess, free_udp_port
+from tests.e2e import fly
+
+
+def _calibrate(tmp_path, model: str, wind: str, extra=()) -> tuple[int, str]:
+    port = free_udp_port()
+    args = ["--home", "48.39,-4.48,0,90", "--wind", wind, "--model", model, "--lockstep",
+            *extra]
+    with SitlProcess(args, links=[f"udpout:127.0.0.1:{port}"]):
+        proc = subprocess.run(
+            [sys.executable, "-m", "companion.cli", "calibrate", "--connect",
+             f"udpin:127.0.0.1:{port}", "--arm", "--lockstep", "--tlog",
+             str(tmp_path / "cal.tlog")],
+            capture_output=True, text=True, timeout=120, cwd=ROOT)
+    return proc.returncode, proc.stdout + proc.stderr
+
+
+def _effectiveness(out: str) -> float:
+    return float(re.search(r"rudder effectiveness ([\d.]+) rad/m", out).group(1))
+
+
+@pytest.mark.parametrize(("model", "wind", "truth", "tol"),
+                         [("paper", "2,0", 0.2, 0.05), ("realistic", "3,0", 1.0, 0.15)])
+def test_calibrate_measures_the_boats_turn_rate(tmp_path, model, wind, truth, tol):
+    code, out = _calibrate(tmp_path, model, wind)
+    assert code == 0, out
+    assert _effectiveness(out) == pytest.approx(truth, rel=tol)
+    assert f"rudder_effectiveness: {_effectiveness(out):.3f}" in out
+    assert "REVERSED" not in out
+
+
+def test_calibrate_finds_a_reversed_rudder(tmp_path):
+    code, out = _calibrate(tmp_path, "paper", "2,0", ["--param", "SERVO1_REVERSED=1"])
+    assert code == 0, out
+    assert "the rudder is REVERSED" in out
+    assert "reversed: true" in out
+    assert _effectiveness(out) == pytest.approx(0.2, rel=0.05)
+
+
+def test_fit_recovers_a_known_effectiveness_and_sign():
+    step = 0.25 * RUDDER_MAX
+    samples = [Sample(i * 0.1, u, 2.0, 0.7 * 2.0 * math.sin(2 * u))
+               for i, u in enumerate([step] * 10 + [0.0] * 5 + [-step] * 10)]
+    cal = fit_rudder(samples)  # turn rate +k v sin 2u: the boat turns against the command
+    assert cal.reversed and cal.effectiveness == pytest.approx(0.7)
+    assert cal.residual == pytest.approx(0.0, abs=1e-12)
+
+
+def test_calibrated_companion_sails_the_realistic_slalom_uncalibrated_lags(tmp_path):
+    """After calibration (about 1.0 rad/m) every gate is passed closely; with the paper's
+    rho2 = 0.2 the law believes the rudder five times weaker than it is, saturates it, and
+    the boat lags the path by several times the calibrated error."""
+    code, out = _calibrate(tmp_path, "realistic", "3,0")
+    assert code == 0, out
+    k = _effectiveness(out)
+    good = fly("realistic-slalom.yaml", tmp_path / "calibrated",
+               companion_extra=["--rudder-effectiveness", f"{k}"])
+    bad = fly("realistic-slalom.yaml", tmp_path / "uncalibrated",
+              companion_extra=["--rudder-effectiveness", "0.2"])
+    assert good.returncode == 0, good.stdout
+    passed, total = good.gates()
+    assert passed == total == 6
+    assert good.rms() < 0.5
+    assert bad.rms() > 3.0 * good.rms()
