@@ -48,7 +48,7 @@ def test_paper_slalom_every_gate_and_a_tlog_pymavlink_reads(tmp_path):
 
 
 def test_other_wind_slalom_every_gate(tmp_path):
-    flight = fly("slalom-westerly.yaml", tmp_path)
+    flight = fly("slalom-westward.yaml", tmp_path)
     assert flight.returncode == 0, flight.stdout
     passed, total = flight.gates()
     assert passed == total
