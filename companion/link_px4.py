@@ -19,7 +19,6 @@ hand-back proper is the end-mode switch that follows it.
 
 from __future__ import annotations
 
-import json
 import math
 import socket
 import threading
@@ -29,7 +28,6 @@ from dataclasses import dataclass
 
 from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
 from mavsdk.plugins.action import Action, ActionError
-from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkDirectError, MavlinkMessage
 from mavsdk.plugins.telemetry import FlightMode, Telemetry, TelemetryError
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -408,34 +406,10 @@ class Px4Link:
             time.sleep(0.02)
 
     def arm(self, timeout: float = 5.0) -> None:
-        """MAV_CMD_COMPONENT_ARM_DISARM with param1 = 1 and param2..7 = 0 (MAVLink's "arm,
-        not forced"), through MAVSDK's command sender (retries, ACK matching). Not
-        ``Action.arm()``: that sends NaN in param2..7, which PX4 reads as "not forced" too
-        but which the project's SITL cannot parse and never answers (a 2 s timeout at every
-        start). An autopilot that ignores the explicit form still gets ``Action.arm()``."""
+        """``Action.arm()``, then wait until the heartbeat says armed."""
         if self._system is None:
             raise LinkError("cannot arm: the PX4 link is not open")
-        command = {"target_system": self._system.get_system_id(), "target_component": 1,
-                   "command": mavlink.MAV_CMD_COMPONENT_ARM_DISARM, "confirmation": 0,
-                   "param1": 1.0, **{f"param{i}": 0.0 for i in range(2, 8)}}
-        message = MavlinkMessage("COMMAND_LONG", 0, 0, command["target_system"], 1,
-                                 json.dumps(command))
-        with self._cmd_lock:
-            if self._closed:
-                raise LinkError("cannot arm: the PX4 link is not open")
-            try:
-                ack = MavlinkDirect(self._system).send_command(message)
-                result = json.loads(ack.fields_json).get("result")
-            except MavlinkDirectError as exc:
-                result = None
-                self._log(f"arm: no answer to COMPONENT_ARM_DISARM ({exc.result.name}); "
-                          "trying MAVSDK's Action.arm()")
-        if result is None:
-            self._call("arm", lambda: self._action.arm())
-        elif result != mavlink.MAV_RESULT_ACCEPTED:
-            why = mavlink.enums["MAV_RESULT"][result].name if result in mavlink.enums[
-                "MAV_RESULT"] else f"result {result}"
-            raise LinkError(f"the autopilot refused to arm: {why}")
+        self._call("arm", lambda: self._action.arm())
         deadline = self._clock() + timeout
         while not self._box.get().armed:
             if self._clock() > deadline:

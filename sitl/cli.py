@@ -140,7 +140,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     p.add_argument(
         "--lockstep-period", type=_number(positive=True), default=0.1, metavar="SECONDS",
-        help="sim time per RC_CHANNELS_OVERRIDE (or DO_SET_ACTUATOR) in lockstep (0.1)",
+        help="sim time per RC_CHANNELS_OVERRIDE (or DO_SET_ACTUATOR of actuator 1) in "
+        "lockstep (0.1)",
     )  # fmt: skip
     p.add_argument("--physics-hz", type=_number(positive=True), default=100.0, metavar="HZ")
     p.add_argument(

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import heapq
+import math
 import random
 import selectors
 import socket
@@ -498,6 +499,9 @@ class SitlServer:
         v = self.vehicle
         result = CommandResult(m.MAV_RESULT_UNSUPPORTED)
         after: list = []
+        actuator_set = command == m.MAV_CMD_DO_SET_ACTUATOR and not math.isnan(p[0])
+        if command != m.MAV_CMD_DO_SET_ACTUATOR:  # there NaN means "leave as it is"
+            p = [0.0 if math.isnan(x) else x for x in p]  # elsewhere an unset param (MAVSDK)
         if command == m.MAV_CMD_COMPONENT_ARM_DISARM:
             if p[0] == 1.0:
                 result = v.arm(t, force=round(p[1]) == ARM_FORCE_MAGIC)
@@ -537,7 +541,9 @@ class SitlServer:
         self._ack(peer, msg, command, result)
         for out in after:
             self.send(peer, out)
-        if command == m.MAV_CMD_DO_SET_ACTUATOR and result.ok and self.cfg.lockstep:
+        # one control cycle sets the rudder (actuator 1) and the sail (2) in two commands:
+        # time advances on the rudder's, once per cycle
+        if actuator_set and result.ok and self.cfg.lockstep:
             self.lockstep_advance()
 
     def _request_message(self, msg_id: int) -> tuple[CommandResult, list]:
