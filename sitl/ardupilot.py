@@ -622,6 +622,7 @@ class StreamScheduler:
     def __init__(self) -> None:
         self.interval_s: dict[int, float] = {m: 1.0 / DEFAULT_STREAM_HZ for m in STREAMED}
         self._next: dict[int, float] = {m: 0.0 for m in STREAMED}
+        self._last: dict[int, float] = {m: 0.0 for m in STREAMED}  # sim time last sent
 
     def request_data_stream(self, stream_id: int, rate_hz: float, start: bool) -> float:
         """REQUEST_DATA_STREAM: returns the rate applied (Hz, 0 = stopped)."""
@@ -657,6 +658,8 @@ class StreamScheduler:
 
     def _set(self, msg_id: int, interval_s: float) -> None:
         self.interval_s[msg_id] = interval_s
+        if interval_s > 0:  # a faster rate takes effect from the last send, not the old slot
+            self._next[msg_id] = min(self._next[msg_id], self._last[msg_id] + interval_s)
 
     def due(self, t: float) -> list[int]:
         """The messages due at sim time t; each is then scheduled one interval later."""
@@ -666,6 +669,7 @@ class StreamScheduler:
                 continue
             if t + 1e-9 >= self._next[m]:
                 out.append(m)
+                self._last[m] = t
                 nxt = self._next[m] + interval
                 self._next[m] = nxt if nxt > t else t + interval
         return out

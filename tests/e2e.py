@@ -29,10 +29,12 @@ def sitl_for(mission: Mission, port: int, *, lockstep: bool = True, speedup: flo
 
 
 def companion_cmd(mission_path: Path, port: int, out: Path, *, lockstep: bool = True,
-                  speedup: float = 4.0, extra=()) -> list[str]:
+                  speedup: float = 4.0, autopilot: str = "ardupilot", extra=()) -> list[str]:
     clock = ["--lockstep"] if lockstep else ["--speedup", f"{speedup:g}"]
-    return [sys.executable, "-m", "companion.cli", "run", str(mission_path), "--connect",
-            f"udpin:127.0.0.1:{port}", "--origin", f"{ORIGIN.latitude_deg},{ORIGIN.longitude_deg}",
+    url = f"udpin://127.0.0.1:{port}" if autopilot == "px4" else f"udpin:127.0.0.1:{port}"
+    return [sys.executable, "-m", "companion.cli", "run", str(mission_path), "--connect", url,
+            "--autopilot", autopilot,
+            "--origin", f"{ORIGIN.latitude_deg},{ORIGIN.longitude_deg}",
             "--arm", "--out", str(out), *clock, *extra]
 
 
@@ -61,13 +63,15 @@ class Flight:
 
 
 def fly(mission_name: str, tmp: Path, *, lockstep: bool = True, speedup: float = 4.0,
-        sitl_extra=(), companion_extra=(), timeout: float = 240.0) -> Flight:
+        autopilot: str = "ardupilot", sitl_extra=(), companion_extra=(),
+        timeout: float = 240.0) -> Flight:
     path = MISSIONS / mission_name
     mission = load_mission(path)
     port = free_udp_port()
-    with sitl_for(mission, port, lockstep=lockstep, speedup=speedup, extra=sitl_extra) as sitl:
+    with sitl_for(mission, port, lockstep=lockstep, speedup=speedup, autopilot=autopilot,
+                  extra=sitl_extra) as sitl:
         proc = subprocess.run(companion_cmd(path, port, tmp, lockstep=lockstep, speedup=speedup,
-                                            extra=companion_extra),
+                                            autopilot=autopilot, extra=companion_extra),
                               capture_output=True, text=True, timeout=timeout, cwd=ROOT)
     return Flight(proc.returncode, proc.stdout + proc.stderr, tmp, sitl.lines)
 

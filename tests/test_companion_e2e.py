@@ -47,12 +47,24 @@ def test_paper_slalom_every_gate_and_a_tlog_pymavlink_reads(tmp_path):
     assert record.columns["next_gate"][-1] == 8
 
 
-def test_other_wind_slalom_every_gate(tmp_path):
-    flight = fly("slalom-westward.yaml", tmp_path)
+@pytest.mark.parametrize(("mission", "autopilot"), [
+    ("slalom-westward.yaml", "ardupilot"),
+    ("paper-slalom.yaml", "px4"),
+    ("slalom-westward.yaml", "px4"),
+])
+def test_every_gate_in_both_profiles_and_another_wind(tmp_path, mission, autopilot):
+    flight = fly(mission, tmp_path, autopilot=autopilot)
     assert flight.returncode == 0, flight.stdout
     passed, total = flight.gates()
-    assert passed == total
+    assert passed == total == len(load_mission(MISSIONS / mission).gates)
     assert flight.rms() < 0.5
+    frames = read_tlog(tmp_path / "run.tlog")
+    if autopilot == "px4":  # actuator commands, and no RC override at all
+        assert [f for f in frames if f.msg.get_type() == "COMMAND_LONG"
+                and f.msg.command == mavlink.MAV_CMD_DO_SET_ACTUATOR]
+        assert not _overrides(frames)
+        assert any(f.msg.get_type() == "HEARTBEAT" and f.msg.autopilot ==
+                   mavlink.MAV_AUTOPILOT_PX4 for f in frames if not f.ours)
 
 
 def test_companion_raises_the_one_hertz_default_rates(tmp_path):
