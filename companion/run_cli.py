@@ -122,11 +122,15 @@ def open_link(args, mission: Mission, tlog: str | None) -> Link:
     return link
 
 
-def preflight(link: Link, arm: bool, timeout: float, lockstep: bool = False) -> None:
+def preflight(link: Link, arm: bool, timeout: float, lockstep: bool = False,
+              mode: str = "check") -> None:
     """Link alive, position estimate ready, steering mode, armed; raises LinkError.
 
-    A lockstep SITL's clock moves only when it is served, so there the wait sends
-    sticks-neutral commands (rudder centred, sheet tight) to let its estimate settle.
+    ``mode``: "check" refuses unless the board is already in the steering mode; "set" switches
+    to it; "wait" waits, without limit, for the pilot to switch into it from another mode (a
+    companion restarted mid-run never grabs a boat already in MANUAL). A lockstep SITL's clock
+    moves only when it is served, so there the waits send sticks-neutral commands (rudder
+    centred, sheet tight) to let its estimate settle.
     """
     deadline = time.monotonic() + timeout
     while True:
@@ -141,15 +145,37 @@ def preflight(link: Link, arm: bool, timeout: float, lockstep: bool = False) -> 
         time.sleep(0.02)
     say(f"position ready: {tel.latitude_deg:.7f}, {tel.longitude_deg:.7f}; mode {tel.mode}, "
         f"{'armed' if tel.armed else 'disarmed'}")
+    if mode == "wait":
+        _wait_for_pilot(link)
+        tel = link.telemetry()
+    elif tel.mode != link.manual_mode:
+        if mode != "set":
+            raise LinkError(f"the vehicle is in {tel.mode}, not {link.manual_mode}: the "
+                            f"companion steers only in {link.manual_mode}. Switch to it, or pass "
+                            "--set-mode (the companion switches) or --wait-manual (it waits for "
+                            "the pilot)")
+        link.set_mode(link.manual_mode)
+        say(f"mode {link.manual_mode}")
     if not tel.armed:
         if not arm:
             raise LinkError("the vehicle is disarmed: arm it from the radio or ground station, "
                             "or pass --arm")
         link.arm()
         say("armed (sticks neutral first)")
-    if tel.mode != link.manual_mode:
-        link.set_mode(link.manual_mode)
-        say(f"mode {link.manual_mode}")
+
+
+def _wait_for_pilot(link: Link) -> None:
+    manual = link.manual_mode
+    say(f"waiting for the pilot to switch into {manual} (now {link.telemetry().mode})")
+    seen_other = link.telemetry().mode != manual
+    while True:
+        current = link.telemetry().mode
+        if current != manual:
+            seen_other = True
+        elif seen_other:
+            say(f"the pilot switched to {manual}: the companion takes the boat")
+            return
+        time.sleep(0.05)
 
 
 def _out_dir(args, mission: Mission) -> Path:
@@ -218,7 +244,7 @@ def cmd_run(args) -> int:
             print(f"slalom run: {exc}", file=sys.stderr)
             return EXIT_LINK
         try:
-            preflight(link, args.arm, args.timeout, args.lockstep)
+            preflight(link, args.arm, args.timeout, args.lockstep, args.mode_policy)
             link.request_rates(min(25.0, mission.rate_hz))
             clock = (LockstepClock(link) if args.lockstep else WallClock(args.speedup))
             say(f"flying {mission.name}: {len(mission.gates)} gates, {mission.rate_hz:g} Hz, "
@@ -294,6 +320,7 @@ def cmd_demo(args) -> int:
         run_args = argparse.Namespace(
             mission=args.mission, connect=url, autopilot=args.autopilot, gcs_sysid=None,
             timeout=args.timeout, arm=True, origin=origin, out=str(out), plot=True,
+            mode_policy="set",
             speedup=args.speedup, lockstep=args.lockstep, wind="auto", end_mode=None,
             no_anticipation=args.no_anticipation, rudder_effectiveness=None)
         return cmd_run(run_args)
@@ -322,7 +349,7 @@ def cmd_calibrate(args) -> int:
             print(f"slalom calibrate: {exc}", file=sys.stderr)
             return EXIT_LINK
         try:
-            preflight(link, args.arm, args.timeout, args.lockstep)
+            preflight(link, args.arm, args.timeout, args.lockstep, args.mode_policy)
             link.request_rates(10.0)
             clock = LockstepClock(link) if args.lockstep else WallClock(args.speedup)
             samples = manoeuvre(link, frame, wind, clock, stop, on_event=say)
@@ -363,6 +390,13 @@ def _link_options(p: argparse.ArgumentParser) -> None:
                         "(default: the mission's, else 255)")
     p.add_argument("--timeout", type=_positive, default=15.0,
                    help="seconds to wait for the autopilot and its position (default 15)")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--set-mode", dest="mode_policy", action="store_const", const="set",
+                       help="switch the board to MANUAL (default: refuse unless it is)")
+    group.add_argument("--wait-manual", dest="mode_policy", action="store_const", const="wait",
+                       help="wait for the pilot to switch into MANUAL, then fly (for a service "
+                            "started at boot)")
+    p.set_defaults(mode_policy="check")
 
 
 def register(sub) -> None:

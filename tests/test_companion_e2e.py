@@ -191,3 +191,42 @@ def test_no_autopilot_is_a_clear_error(tmp_path):
     assert time.monotonic() - t0 >= 0  # (ran)
     assert proc.returncode == 3
     assert "no heartbeat from an autopilot" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_refuses_a_board_not_in_manual(tmp_path):
+    mission_path = MISSIONS / "paper-slalom.yaml"
+    port = free_udp_port()
+    with sitl_for(load_mission(mission_path), port, extra=["--param", "INITIAL_MODE=4"]):
+        proc = subprocess.run(companion_cmd(mission_path, port, tmp_path), capture_output=True,
+                              text=True, timeout=60, cwd=ROOT)
+    assert proc.returncode == 3
+    assert "the vehicle is in HOLD, not MANUAL" in proc.stderr and "Traceback" not in proc.stderr
+    frames = read_tlog(tmp_path / "run.tlog")
+    assert not [f for f in _overrides(frames) if f.msg.chan1_raw not in (0, 65535, 1500)]
+    assert not [f for f in frames if f.ours and f.msg.get_type() == "COMMAND_LONG"
+                and f.msg.command == mavlink.MAV_CMD_DO_SET_MODE and f.msg.param2 == 0]
+
+
+def test_wait_manual_flies_once_the_pilot_switches(tmp_path):
+    mission_path = MISSIONS / "paper-slalom.yaml"
+    port = free_udp_port()
+    with sitl_for(load_mission(mission_path), port, tcp=True,
+                  extra=["--param", "INITIAL_MODE=4"]) as sitl:
+        proc = subprocess.Popen(companion_cmd(mission_path, port, tmp_path,
+                                              extra=["--wait-manual"]),
+                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True)
+        lines = []
+        for line in proc.stdout:
+            lines.append(line)
+            if "waiting for the pilot to switch into MANUAL (now HOLD)" in line:
+                gcs = Client(sitl.tcp, sysid=250)
+                try:
+                    gcs.set_mode(0)  # the pilot hands the boat over
+                finally:
+                    gcs.close()
+                break
+        out = "".join(lines) + proc.communicate(timeout=120)[0]
+    assert proc.returncode == 0, out
+    assert "the pilot switched to MANUAL: the companion takes the boat" in out
+    assert "gates passed      8/8" in out
