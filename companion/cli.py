@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from companion import __version__
+from companion.argtypes import number, one_line_errors, whole
 from companion.mission import Mission, MissionError, load_mission
 
 __all__ = ["main"]
@@ -134,26 +135,6 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected at least 1, got {value}")
-    return value
-
-
-def _nonneg_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not value >= 0.0:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text}")
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="slalom",
@@ -173,9 +154,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--csv", metavar="FILE", help="write the trajectory and commands per step")
     p.add_argument("--no-anticipation", action="store_true",
                    help="drop the curvature term of eq. 13: the classical baseline")
-    p.add_argument("--boats", type=_positive_int, default=1,
+    p.add_argument("--boats", type=whole(low=1), default=1,
                    help="simulate a batch of N boats at once (starts jittered; summary of boat 0)")
-    p.add_argument("--spread", type=_nonneg_float, default=2.0,
+    p.add_argument("--spread", type=number(low=0), default=2.0,
                    help="start jitter of the batch [m] (default 2)")
     p.set_defaults(func=_cmd_sim)
 
@@ -187,6 +168,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     for register in _extensions():
         register(sub)
+    one_line_errors(parser)
+    for sub_parser in sub.choices.values():
+        one_line_errors(sub_parser)
     return parser
 
 

@@ -16,6 +16,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from companion.actuators import Channel, PwmMap
+from companion.argtypes import check_lat_lon, floats, number
 from companion.geo import LocalFrame
 from companion.link import Link, LinkError
 from companion.loop import FlightResult, LockstepClock, LoopSettings, WallClock, fly
@@ -33,37 +34,11 @@ def say(text: str) -> None:
 
 
 def _origin_arg(text: str) -> Origin:
-    parts = text.split(",")
-    try:
-        values = [float(p) for p in parts]
-    except ValueError:
-        values = []
-    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"expected LAT,LON[,X1_BEARING_DEG], got {text!r}")
-    if not (-90 <= values[0] <= 90 and -180 <= values[1] <= 180):
-        raise argparse.ArgumentTypeError(f"latitude/longitude out of range: {text!r}")
-    return Origin(*values)
+    return Origin(*floats((2, 3), "LAT,LON[,X1_BEARING_DEG]", check_lat_lon)(text))
 
 
-def _wind_arg(text: str) -> tuple[float, float]:
-    parts = text.split(",")
-    try:
-        speed, direction = (float(p) for p in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected SPEED,FROM_DEG, got {text!r}") from None
-    if not (math.isfinite(speed) and speed > 0 and math.isfinite(direction)):
-        raise argparse.ArgumentTypeError(f"expected a speed > 0 and a direction, got {text!r}")
-    return speed, direction
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
-    return value
+_wind_arg = floats(2, "SPEED,FROM_DEG", lambda v: None if v[0] > 0 else "the speed must be > 0")
+_positive = number(positive=True)
 
 
 def _frame(mission: Mission, origin: Origin | None) -> LocalFrame:
@@ -269,14 +244,6 @@ DEFAULT_ORIGIN = Origin(48.3904, -4.4861, 90.0)  # Brest harbour, where the pape
 DEMO_MISSION = Path(__file__).resolve().parents[1] / "missions" / "paper-slalom.yaml"
 
 
-def free_udp_port() -> int:
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
 def sitl_options(mission: Mission, origin: Origin, autopilot: str, speedup: float,
                  lockstep: bool) -> list[str]:
     """``slalom sitl`` options that put the boat at the mission's start, in its wind. It waits
@@ -302,6 +269,8 @@ def sitl_options(mission: Mission, origin: Origin, autopilot: str, speedup: floa
 def cmd_demo(args) -> int:
     """The SITL in its own process, the companion against it over UDP, summary and plot."""
     import subprocess
+
+    from sitl.testing import free_udp_port
 
     mission = load_mission(args.mission)
     origin = args.origin or mission.origin or DEFAULT_ORIGIN

@@ -12,8 +12,9 @@ import dataclasses
 import math
 import signal
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
+from companion.argtypes import check_lat_lon, floats, number, one_line_errors
 from sitl.ardupilot import ParamTable, Profile
 from sitl.models import make_model
 from sitl.server import LinkSpec, SitlConfig, SitlServer, parse_link
@@ -23,47 +24,6 @@ __all__ = ["build_config", "main", "register", "run"]
 
 DEFAULT_LINKS = ("udpout:127.0.0.1:14550", "tcpin:127.0.0.1:5760")
 MODELS = ("paper", "realistic")
-
-
-def _floats(count: int, names: str, check: Callable[[list[float]], str | None] | None = None):
-    """An argparse type: ``count`` comma-separated numbers named ``names``."""
-
-    def parse(text: str) -> tuple[float, ...]:
-        parts = text.split(",")
-        try:
-            values = [float(p) for p in parts]
-        except ValueError:
-            values = []
-        if len(values) != count or not all(math.isfinite(v) for v in values):
-            raise argparse.ArgumentTypeError(f"expected {names} (numbers), got {text!r}")
-        problem = check(values) if check else None
-        if problem:
-            raise argparse.ArgumentTypeError(f"{problem}, got {text!r}")
-        return tuple(values)
-
-    return parse
-
-
-def _number(low: float | None = None, high: float | None = None, positive: bool = False):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            value = math.nan
-        ok = math.isfinite(value)
-        ok = ok and (low is None or value >= low) and (high is None or value <= high)
-        ok = ok and (not positive or value > 0)
-        if not ok:
-            if positive:
-                want = "a number > 0"
-            elif high is not None:
-                want = f"a number in {low:g}..{high:g}"
-            else:
-                want = f"a number >= {low:g}"
-            raise argparse.ArgumentTypeError(f"expected {want}, got {text!r}")
-        return value
-
-    return parse
 
 
 def _assignment(text: str) -> tuple[str, float]:
@@ -84,25 +44,12 @@ def _link(text: str) -> LinkSpec:
         raise argparse.ArgumentTypeError(f"{exc}, got {text!r}") from None
 
 
-def _home_check(v: list[float]) -> str | None:
-    if not (-90 <= v[0] <= 90 and -180 <= v[1] <= 180):
-        return "latitude must be in -90..90 and longitude in -180..180"
-    return None
-
-
 def _positive_second(v: list[float]) -> str | None:
     return None if v[1] > 0 and v[0] >= 0 else "expected a time >= 0 and a duration > 0"
 
 
 def _wind_check(v: list[float]) -> str | None:
     return None if v[0] >= 0 else "wind speed must be >= 0"
-
-
-def _one_line_error(parser: argparse.ArgumentParser) -> None:
-    def error(message: str):
-        parser.exit(2, f"{parser.prog}: error: {message}\n")
-
-    parser.error = error  # type: ignore[method-assign]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -112,12 +59,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         f" default {' and '.join(DEFAULT_LINKS)}",
     )  # fmt: skip
     p.add_argument(
-        "--home", type=_floats(4, "LAT,LON,ALT,HEADING_DEG", _home_check),
+        "--home", type=floats(4, "LAT,LON,ALT,HEADING_DEG", check_lat_lon),
         default=(48.3904, -4.4861, 0.0, 0.0), metavar="LAT,LON,ALT,HEADING_DEG",
         help="home position and initial compass heading, as ArduPilot SITL's --home",
     )  # fmt: skip
     p.add_argument(
-        "--wind", type=_floats(2, "SPEED,FROM_DEG", _wind_check), default=(2.0, 0.0),
+        "--wind", type=floats(2, "SPEED,FROM_DEG", _wind_check), default=(2.0, 0.0),
         metavar="SPEED,FROM_DEG", help="true wind: m/s and the compass direction it comes FROM",
     )  # fmt: skip
     p.add_argument("--model", choices=MODELS, default="paper", help="boat model (default paper)")
@@ -129,9 +76,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--param", action="append", type=_assignment, default=[], metavar="NAME=VALUE",
         help="an ArduPilot parameter at boot (e.g. MAV_GCS_SYSID=250), repeatable",
     )  # fmt: skip
-    p.add_argument("--start-speed", type=_number(low=0), default=0.0, metavar="M_S")
+    p.add_argument("--start-speed", type=number(low=0), default=0.0, metavar="M_S")
     p.add_argument(
-        "--speedup", type=_number(positive=True), default=1.0, metavar="FACTOR",
+        "--speedup", type=number(positive=True), default=1.0, metavar="FACTOR",
         help="run simulated time this many times faster than real time",
     )  # fmt: skip
     p.add_argument(
@@ -139,38 +86,38 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="simulated time advances only as the controlling client is served",
     )  # fmt: skip
     p.add_argument(
-        "--lockstep-period", type=_number(positive=True), default=0.1, metavar="SECONDS",
+        "--lockstep-period", type=number(positive=True), default=0.1, metavar="SECONDS",
         help="sim time per RC_CHANNELS_OVERRIDE (or DO_SET_ACTUATOR of actuator 1) in "
         "lockstep (0.1)",
     )  # fmt: skip
-    p.add_argument("--physics-hz", type=_number(positive=True), default=100.0, metavar="HZ")
+    p.add_argument("--physics-hz", type=number(positive=True), default=100.0, metavar="HZ")
     p.add_argument(
-        "--ekf-settle", type=_number(low=0), default=3.0, metavar="SECONDS",
+        "--ekf-settle", type=number(low=0), default=3.0, metavar="SECONDS",
         help="sim time after boot before the position estimate is ready (3)",
     )  # fmt: skip
     p.add_argument("--profile", choices=[x.value for x in Profile], default="ardupilot")
-    p.add_argument("--loss", type=_number(0, 100), default=0.0, metavar="PCT",
+    p.add_argument("--loss", type=number(0, 100), default=0.0, metavar="PCT",
                    help="drop this percentage of packets, each way")  # fmt: skip
-    p.add_argument("--latency-ms", type=_number(low=0), default=0.0, metavar="MS")
+    p.add_argument("--latency-ms", type=number(low=0), default=0.0, metavar="MS")
     p.add_argument(
-        "--gps-dropout", type=_floats(2, "START,DURATION", _positive_second),
+        "--gps-dropout", type=floats(2, "START,DURATION", _positive_second),
         metavar="START,DURATION", help="no GPS fix for DURATION sim seconds from START",
     )  # fmt: skip
     p.add_argument(
-        "--wind-shift", type=_floats(2, "T,NEW_FROM_DEG"), metavar="T,NEW_FROM_DEG",
+        "--wind-shift", type=floats(2, "T,NEW_FROM_DEG"), metavar="T,NEW_FROM_DEG",
         help="at sim time T the wind comes from NEW_FROM_DEG",
     )  # fmt: skip
     p.add_argument(
-        "--gusts", type=_floats(2, "AMPLITUDE,PERIOD", _positive_second),
+        "--gusts", type=floats(2, "AMPLITUDE,PERIOD", _positive_second),
         metavar="AMPLITUDE,PERIOD", help="wind speed +- AMPLITUDE m/s over PERIOD s",
     )  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="seed of the loss and gust draws")
     p.add_argument(
-        "--silence-after", type=_number(low=0), metavar="SECONDS",
+        "--silence-after", type=number(low=0), metavar="SECONDS",
         help="stop sending anything after this much sim time",
     )  # fmt: skip
     p.add_argument(
-        "--duration", type=_number(positive=True), metavar="SECONDS",
+        "--duration", type=number(positive=True), metavar="SECONDS",
         help="exit after this much sim time",
     )  # fmt: skip
 
@@ -183,7 +130,7 @@ def register(subparsers) -> argparse.ArgumentParser:
         description="A simulated ArduPilot Rover sailboat speaking MAVLink 2.",
     )
     add_arguments(p)
-    _one_line_error(p)
+    one_line_errors(p)
     p.set_defaults(func=run)
     return p
 
