@@ -94,3 +94,19 @@ def read_tlog(path: Path) -> list[Frame]:
             continue
         frames.append(Frame(msg._timestamp, msg, msg.get_srcSystem() == COMPANION_SYSID))
     return frames
+
+
+def start(cmd: list[str]) -> subprocess.Popen:
+    """A companion process whose output is read line by line."""
+    return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+
+
+def read_until(proc: subprocess.Popen, text: str) -> list[str]:
+    """The process's lines up to and with the first containing ``text`` (all, if none)."""
+    lines = []
+    for line in proc.stdout:
+        lines.append(line)
+        if text in line:
+            break
+    return lines

@@ -12,7 +12,7 @@ import pytest
 from companion.mission import load_mission
 from companion.records import read_record
 from sitl.testing import ROOT, free_udp_port
-from tests.e2e import MISSIONS, companion_cmd, fly, read_tlog, sitl_for
+from tests.e2e import MISSIONS, companion_cmd, fly, read_tlog, read_until, sitl_for, start
 from tests.sitl_client import Client, mavlink
 
 RC_OVERRIDE = "RC_CHANNELS_OVERRIDE"
@@ -121,8 +121,7 @@ def test_pilot_mode_change_stops_every_override(tmp_path):
     mission = load_mission(mission_path)
     port = free_udp_port()
     with sitl_for(mission, port, tcp=True) as sitl:
-        proc = subprocess.Popen(companion_cmd(mission_path, port, tmp_path), cwd=ROOT,
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        proc = start(companion_cmd(mission_path, port, tmp_path))
         gcs = Client(sitl.tcp, sysid=250)  # a ground station beside the companion
         try:
             gcs.wait("GLOBAL_POSITION_INT", lambda m: m.time_boot_ms > 30_000, timeout=60)
@@ -146,16 +145,9 @@ def test_sigterm_releases_and_leaves_a_complete_log(tmp_path):
     mission = load_mission(mission_path)
     port = free_udp_port()
     with sitl_for(mission, port, lockstep=False, speedup=4.0):
-        proc = subprocess.Popen(companion_cmd(mission_path, port, tmp_path, lockstep=False,
-                                              speedup=4.0),
-                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                text=True)
-        lines = []
-        for line in proc.stdout:
-            lines.append(line)
-            if "gate 2/8 passed" in line:
-                proc.send_signal(signal.SIGTERM)
-                break
+        proc = start(companion_cmd(mission_path, port, tmp_path, lockstep=False, speedup=4.0))
+        lines = read_until(proc, "gate 2/8 passed")
+        proc.send_signal(signal.SIGTERM)
         out = "".join(lines) + proc.communicate(timeout=30)[0]
     assert proc.returncode == 0, out
     assert "SIGTERM: stopping" in out and "overrides released" in out
@@ -212,20 +204,13 @@ def test_wait_manual_flies_once_the_pilot_switches(tmp_path):
     port = free_udp_port()
     with sitl_for(load_mission(mission_path), port, tcp=True,
                   extra=["--param", "INITIAL_MODE=4"]) as sitl:
-        proc = subprocess.Popen(companion_cmd(mission_path, port, tmp_path,
-                                              extra=["--wait-manual"]),
-                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                text=True)
-        lines = []
-        for line in proc.stdout:
-            lines.append(line)
-            if "waiting for the pilot to switch into MANUAL (now HOLD)" in line:
-                gcs = Client(sitl.tcp, sysid=250)
-                try:
-                    gcs.set_mode(0)  # the pilot hands the boat over
-                finally:
-                    gcs.close()
-                break
+        proc = start(companion_cmd(mission_path, port, tmp_path, extra=["--wait-manual"]))
+        lines = read_until(proc, "waiting for the pilot to switch into MANUAL (now HOLD)")
+        gcs = Client(sitl.tcp, sysid=250)
+        try:
+            gcs.set_mode(0)  # the pilot hands the boat over
+        finally:
+            gcs.close()
         out = "".join(lines) + proc.communicate(timeout=120)[0]
     assert proc.returncode == 0, out
     assert "the pilot switched to MANUAL: the companion takes the boat" in out
