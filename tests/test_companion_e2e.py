@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import signal
 import subprocess
+import sys
 import time
 
 import pytest
@@ -45,6 +46,13 @@ def test_paper_slalom_every_gate_and_a_tlog_pymavlink_reads(tmp_path):
     record = read_record(tmp_path / "run.csv")
     assert len(record.columns["t_s"]) > 500
     assert record.columns["next_gate"][-1] == 8
+    assert set(record.columns["rudder_pwm"]) - {1500.0}  # PWM, per cycle
+    # 'slalom plot' draws the live record as it draws an offline one
+    drawn = subprocess.run([sys.executable, "-m", "companion.cli", "plot",
+                            str(tmp_path / "run.csv"), "-o", str(tmp_path / "run.png")],
+                           capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert drawn.returncode == 0, drawn.stderr
+    assert (tmp_path / "run.png").read_bytes()[:4] == b"\x89PNG"
 
 
 @pytest.mark.parametrize(("mission", "autopilot"), [
@@ -215,3 +223,29 @@ def test_wait_manual_flies_once_the_pilot_switches(tmp_path):
     assert proc.returncode == 0, out
     assert "the pilot switched to MANUAL: the companion takes the boat" in out
     assert "gates passed      8/8" in out
+
+
+def test_a_killed_companion_leaves_only_overrides_that_expire(tmp_path):
+    """SIGKILL: no hand-back runs, yet the board drops the last override after
+    RC_OVERRIDE_TIME (3 s) and the rudder returns to the radio's neutral."""
+    mission_path = MISSIONS / "paper-slalom.yaml"
+    port = free_udp_port()
+    with sitl_for(load_mission(mission_path), port, lockstep=False, speedup=2.0,
+                  tcp=True) as sitl:
+        proc = start(companion_cmd(mission_path, port, tmp_path, lockstep=False, speedup=2.0))
+        read_until(proc, "gate 1/8 passed")
+        gcs = Client(sitl.tcp, sysid=250)
+        try:
+            gcs.stream_all(10)
+            steered = gcs.wait("SERVO_OUTPUT_RAW", lambda m: abs(m.servo1_raw - 1500) > 40)
+            proc.kill()
+            proc.wait(timeout=10)
+            killed_at = gcs.wait("SERVO_OUTPUT_RAW").time_usec / 1e6
+            neutral = gcs.wait("SERVO_OUTPUT_RAW", lambda m: m.servo1_raw == 1500, timeout=30)
+            later = gcs.wait("SERVO_OUTPUT_RAW",
+                             lambda m: m.time_usec / 1e6 > neutral.time_usec / 1e6 + 2.0)
+        finally:
+            gcs.close()
+    assert steered.servo1_raw != 1500
+    assert neutral.time_usec / 1e6 - killed_at <= 3.0 + 0.5  # RC_OVERRIDE_TIME, sim seconds
+    assert later.servo1_raw == 1500  # and it stays with the radio
