@@ -143,6 +143,7 @@ def fly(
     end_at = mission.end.duration
     wall_prev: float | None = None
     wind_said = ""
+    stale = False
     times, x1s, x2s, speeds = [], [], [], []
 
     while True:
@@ -162,10 +163,19 @@ def fly(
             result.reason = f"telemetry lost ({age:.1f} s old)"
             break
         if age > settings.stale_after:
-            out = link.send_safe()
-            on_event(f"telemetry {age:.1f} s old: rudder centred, sail eased")
+            if not stale:
+                on_event(f"telemetry {age:.1f} s old: rudder centred, sail eased")
+            stale = True
+            try:
+                link.send_safe()
+            except LinkError as exc:
+                result.reason = f"link failed: {exc}"
+                break
             t_next = now + period
             continue
+        if stale:
+            on_event(f"telemetry back ({age:.2f} s old): steering again")
+        stale = False
 
         state = estimate(tel, frame, now - clock.sample_time(tel))
         wind = (telemetry_wind(tel, frame, tel.position_at, 5.0)
@@ -176,7 +186,11 @@ def fly(
             wind_said = source
         wind = wind or fixed_wind
         cmd = control_step(mission.field, mission.gains, state, wind.toward)
-        out = link.send(float(cmd.rudder), float(cmd.sail))
+        try:
+            out = link.send(float(cmd.rudder), float(cmd.sail))
+        except LinkError as exc:
+            result.reason = f"link failed: {exc}"
+            break
         result.compute.append(time.perf_counter() - wall)
         if wall_prev is not None:
             result.periods.append(wall - wall_prev)

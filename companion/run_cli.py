@@ -98,7 +98,7 @@ def open_link(args, mission: Mission, tlog: str | None) -> Link:
 
 
 def preflight(link: Link, arm: bool, timeout: float, lockstep: bool = False,
-              mode: str = "check") -> None:
+              mode: str = "check", stop: threading.Event | None = None) -> None:
     """Link alive, position estimate ready, steering mode, armed; raises LinkError.
 
     ``mode``: "check" refuses unless the board is already in the steering mode; "set" switches
@@ -107,11 +107,14 @@ def preflight(link: Link, arm: bool, timeout: float, lockstep: bool = False,
     moves only when it is served, so there the waits send sticks-neutral commands (rudder
     centred, sheet tight) to let its estimate settle.
     """
+    stop = stop or threading.Event()
     deadline = time.monotonic() + timeout
     while True:
         tel = link.telemetry()
         if tel.position_ready and tel.has_position:
             break
+        if stop.is_set():
+            raise Stopped()
         if time.monotonic() > deadline:
             raise LinkError("the autopilot's position estimate is not ready (no fix or EKF "
                             f"still settling after {timeout:g} s); wait and try again")
@@ -121,7 +124,7 @@ def preflight(link: Link, arm: bool, timeout: float, lockstep: bool = False,
     say(f"position ready: {tel.latitude_deg:.7f}, {tel.longitude_deg:.7f}; mode {tel.mode}, "
         f"{'armed' if tel.armed else 'disarmed'}")
     if mode == "wait":
-        _wait_for_pilot(link)
+        _wait_for_pilot(link, stop)
         tel = link.telemetry()
     elif tel.mode != link.manual_mode:
         if mode != "set":
@@ -139,11 +142,15 @@ def preflight(link: Link, arm: bool, timeout: float, lockstep: bool = False,
         say("armed (sticks neutral first)")
 
 
-def _wait_for_pilot(link: Link) -> None:
+class Stopped(Exception):
+    """Ctrl-C or SIGTERM before the flight began: nothing to hand back."""
+
+
+def _wait_for_pilot(link: Link, stop: threading.Event) -> None:
     manual = link.manual_mode
     say(f"waiting for the pilot to switch into {manual} (now {link.telemetry().mode})")
     seen_other = link.telemetry().mode != manual
-    while True:
+    while not stop.is_set():
         current = link.telemetry().mode
         if current != manual:
             seen_other = True
@@ -151,6 +158,7 @@ def _wait_for_pilot(link: Link) -> None:
             say(f"the pilot switched to {manual}: the companion takes the boat")
             return
         time.sleep(0.05)
+    raise Stopped()
 
 
 def _out_dir(args, mission: Mission) -> Path:
@@ -219,7 +227,7 @@ def cmd_run(args) -> int:
             print(f"slalom run: {exc}", file=sys.stderr)
             return EXIT_LINK
         try:
-            preflight(link, args.arm, args.timeout, args.lockstep, args.mode_policy)
+            preflight(link, args.arm, args.timeout, args.lockstep, args.mode_policy, stop)
             link.request_rates(min(25.0, mission.rate_hz))
             clock = (LockstepClock(link) if args.lockstep else WallClock(args.speedup))
             say(f"flying {mission.name}: {len(mission.gates)} gates, {mission.rate_hz:g} Hz, "
@@ -227,6 +235,10 @@ def cmd_run(args) -> int:
             with RecordWriter(out / "run.csv", mission.source) as record:
                 result = fly(mission, link, frame, clock, settings, stop, on_event=say,
                              on_row=record.write)
+        except Stopped:
+            say("stopped before the flight began")
+            link.close()
+            return EXIT_OK
         except LinkError as exc:
             print(f"slalom run: {exc}", file=sys.stderr)
             with contextlib.suppress(LinkError, OSError):
@@ -318,11 +330,14 @@ def cmd_calibrate(args) -> int:
             print(f"slalom calibrate: {exc}", file=sys.stderr)
             return EXIT_LINK
         try:
-            preflight(link, args.arm, args.timeout, args.lockstep, args.mode_policy)
+            preflight(link, args.arm, args.timeout, args.lockstep, args.mode_policy, stop)
             link.request_rates(10.0)
             clock = LockstepClock(link) if args.lockstep else WallClock(args.speedup)
             samples = manoeuvre(link, frame, wind, clock, stop, on_event=say)
             cal = fit_rudder(samples)
+        except Stopped:
+            say("stopped before the manoeuvre began")
+            return EXIT_OK
         except LinkError as exc:
             print(f"slalom calibrate: {exc}", file=sys.stderr)
             return EXIT_LINK

@@ -6,7 +6,6 @@ import itertools
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -184,11 +183,9 @@ def test_disarmed_without_arm_is_refused_clearly(tmp_path):
 
 def test_no_autopilot_is_a_clear_error(tmp_path):
     port = free_udp_port()
-    t0 = time.monotonic()
     proc = subprocess.run(companion_cmd(MISSIONS / "paper-slalom.yaml", port, tmp_path,
                                         extra=["--timeout", "2"]),
                           capture_output=True, text=True, timeout=60, cwd=ROOT)
-    assert time.monotonic() - t0 >= 0  # (ran)
     assert proc.returncode == 3
     assert "no heartbeat from an autopilot" in proc.stderr and "Traceback" not in proc.stderr
 
@@ -223,6 +220,20 @@ def test_wait_manual_flies_once_the_pilot_switches(tmp_path):
     assert proc.returncode == 0, out
     assert "the pilot switched to MANUAL: the companion takes the boat" in out
     assert "gates passed      8/8" in out
+
+
+def test_sigterm_while_waiting_for_the_pilot_exits_cleanly(tmp_path):
+    mission_path = MISSIONS / "paper-slalom.yaml"
+    port = free_udp_port()
+    with sitl_for(load_mission(mission_path), port, extra=["--param", "INITIAL_MODE=4"]):
+        proc = start(companion_cmd(mission_path, port, tmp_path, extra=["--wait-manual"]))
+        lines = read_until(proc, "waiting for the pilot")
+        proc.send_signal(signal.SIGTERM)
+        out = "".join(lines) + proc.communicate(timeout=30)[0]
+    assert proc.returncode == 0, out
+    assert "stopped before the flight began" in out
+    frames = read_tlog(tmp_path / "run.tlog")
+    assert not [f for f in _overrides(frames) if f.msg.chan1_raw not in (0, 65535, 1500)]
 
 
 def test_a_killed_companion_leaves_only_overrides_that_expire(tmp_path):
