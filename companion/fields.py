@@ -70,6 +70,8 @@ class SineSlalomField:
 
     def path_x2(self, x1: ArrayLike) -> np.ndarray:
         """The path's x2 at x1."""
+        if isinstance(x1, list | tuple):
+            x1 = np.asarray(x1, dtype=float)
         return self.amplitude * xp(x1).sin(x1 / self.wavelength)
 
     def value(self, p1: ArrayLike, p2: ArrayLike) -> Vector:
@@ -93,19 +95,21 @@ class SineSlalomField:
         The squared distance to a sine has several local minima, so Newton starts from the
         vertical foot (x1 = p1) and from one amplitude either side, and the nearest is kept.
         """
-        p1, p2 = np.asarray(p1, dtype=float), np.asarray(p2, dtype=float)
+        if not isinstance(p1, float | np.ndarray):
+            p1, p2 = np.asarray(p1, dtype=float), np.asarray(p2, dtype=float)
+        m = xp(p1, p2)
         big_a, big_l = self.amplitude, self.wavelength
         span = min(abs(big_a), math.pi * big_l)
-        best = np.abs(self.error(p1, p2))
+        best = m.abs(self.error(p1, p2))
         for offset in (-span, 0.0, span):
             s = p1 + offset
             for _ in range(12):
-                y, dy = big_a * np.sin(s / big_l), (big_a / big_l) * np.cos(s / big_l)
-                ddy = -(big_a / big_l**2) * np.sin(s / big_l)
+                y, dy = big_a * m.sin(s / big_l), (big_a / big_l) * m.cos(s / big_l)
+                ddy = -(big_a / big_l**2) * m.sin(s / big_l)
                 g = (s - p1) + (y - p2) * dy  # d/ds of |(s, y(s)) - p|^2 / 2
                 h = 1.0 + dy * dy + (y - p2) * ddy  # and its derivative
-                s = s - g / np.where(np.abs(h) > 1e-9, h, 1e-9)
-            best = np.minimum(best, np.hypot(s - p1, self.path_x2(s) - p2))
+                s = s - g / m.where(m.abs(h) > 1e-9, h, 1e-9)
+            best = m.minimum(best, m.hypot(s - p1, self.path_x2(s) - p2))
         return best
 
 

@@ -72,7 +72,7 @@ def _pct(values: list[float], q: float) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=20.0, help="run length at 50 Hz")
+    parser.add_argument("--seconds", type=float, default=24.0, help="run length at 50 Hz")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
@@ -81,13 +81,19 @@ def main(argv: list[str] | None = None) -> int:
               f"median {statistics.median(lat) * 1e3:.2f} ms, p95 {_pct(lat, 0.95) * 1e3:.2f} ms "
               f"({len(lat)} pairs)")
         # RUSAGE_CHILDREN is read once the companion has exited and before the SITL is
-        # reaped, so the CPU figure is the companion's alone
-        lat, cpu_both, cycles = _fly(_mission_at(50, args.seconds, folder), folder / "wall",
-                                     lockstep=False)
+        # reaped, so it is the companion's alone; two run lengths cancel its start-up
+        # (interpreter, imports, pre-flight)
+        short = max(4.0, args.seconds / 3)
+        _, cpu_short, cycles_short = _fly(_mission_at(50, short, folder), folder / "short",
+                                          lockstep=False)
+        lat, cpu_long, cycles_long = _fly(_mission_at(50, args.seconds, folder),
+                                          folder / "long", lockstep=False)
         print(f"companion latency telemetry -> override, 50 Hz wall clock: "
               f"median {statistics.median(lat) * 1e3:.2f} ms, p95 {_pct(lat, 0.95) * 1e3:.2f} ms")
-        print(f"companion CPU per control cycle at 50 Hz: {cpu_both / cycles * 1e6:.0f} us "
-              f"({cycles} cycles, {cpu_both:.2f} s CPU over {args.seconds:g} s)")
+        per_cycle = (cpu_long - cpu_short) / (cycles_long - cycles_short)
+        print(f"companion CPU per control cycle at 50 Hz: {per_cycle * 1e6:.0f} us "
+              f"(steady state: {cycles_long - cycles_short} cycles between a {short:g} s and "
+              f"a {args.seconds:g} s run; {per_cycle * 50 * 100:.1f}% of a core)")
     return 0
 
 
