@@ -90,7 +90,7 @@ def main() -> int:
     for name in ("bench_sitl", "bench_companion"):
         module = _optional(name)
         if module is not None:
-            module.main()
+            module.main(["--quick"] if args.quick else [])
     return 0
 
 

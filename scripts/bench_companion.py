@@ -73,7 +73,10 @@ def _pct(values: list[float], q: float) -> float:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=24.0, help="run length at 50 Hz")
+    parser.add_argument("--quick", action="store_true", help="shorter runs")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.seconds = min(args.seconds, 12.0)
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         lat, _, _ = _fly(_mission_at(10, 60, folder), folder / "lockstep", lockstep=True)

@@ -53,8 +53,13 @@ def sitl_realtime_factor(seconds: float = 4.0) -> dict:
     return out
 
 
-if __name__ == "__main__":
-    quick = "--quick" in sys.argv
+def main(argv: list[str] | None = None) -> int:
+    quick = "--quick" in (sys.argv[1:] if argv is None else argv)
     result = sitl_realtime_factor(2.0 if quick else 4.0)
     for name, value in result.items():
         print(f"SITL real-time factor {name}: {value}x")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
