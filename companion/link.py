@@ -30,7 +30,9 @@ class Actuation:
 
 class Link(Protocol):
     autopilot: str  # "ardupilot" | "px4"
-    manual_mode: str  # the mode the companion steers in
+    manual_mode: str  # the one mode the companion steers in
+    end_modes: tuple[str, ...]  # the modes set_mode can hand back in
+    released: str  # what release() leaves, for the log: "overrides released", ...
 
     def open(self, timeout: float) -> None:
         """Connect and wait for the autopilot's heartbeat."""
@@ -56,7 +58,8 @@ class Link(Protocol):
         """Rudder centred, sail fully eased."""
 
     def release(self) -> None:
-        """Hand every channel back to the pilot/autopilot."""
+        """Hand every channel back to the pilot/autopilot without commanding anything; also
+        what the loop sends, once, when the pilot takes over."""
 
     def close(self) -> None: ...
 

@@ -50,6 +50,8 @@ def _deg_e7(value: int) -> float:
 class ArduPilotLink:
     autopilot = "ardupilot"
     manual_mode = "MANUAL"
+    end_modes = tuple(ROVER_MODES)
+    released = "overrides released"
 
     def __init__(
         self,
@@ -159,7 +161,8 @@ class ArduPilotLink:
                          velocity_north=msg.vx / 100.0, velocity_east=msg.vy / 100.0, yaw_ned=yaw)
 
     def _on_attitude(self, msg, now: float) -> None:
-        self._box.update(yaw_ned=msg.yaw % (2 * math.pi), yaw_rate_ned=msg.yawspeed)
+        self._box.update(attitude_at=now, yaw_ned=msg.yaw % (2 * math.pi),
+                         yaw_rate_ned=msg.yawspeed)
 
     def _on_local_position_ned(self, msg, now: float) -> None:
         self._box.update(position_ready=True)  # ArduPilot sends it only once the EKF is ready

@@ -207,6 +207,8 @@ class Px4Link:
     """
 
     autopilot = "px4"
+    released = "actuators left safe (rudder centred, sail eased)"
+    end_modes = ("HOLD", "RTL", "RETURN_TO_LAUNCH")
 
     def __init__(
         self,
@@ -293,7 +295,8 @@ class Px4Link:
             if not math.isfinite(a.yaw_deg):
                 return
             self._have_attitude = True
-            changes = {"yaw_ned": math.radians(a.yaw_deg) % (2 * math.pi)}
+            changes = {"yaw_ned": math.radians(a.yaw_deg) % (2 * math.pi),
+                       "attitude_at": clock()}
             if a.timestamp_us > 0:  # ATTITUDE.time_boot_ms: the autopilot's clock
                 # same MAVLink cycle as the position just before it; position_at (unchanged)
                 # is passed so that wait_telemetry() wakes up on the new time
@@ -307,7 +310,8 @@ class Px4Link:
 
         def on_heading(h, _ud) -> None:
             if not self._have_attitude and math.isfinite(h.heading_deg):
-                box.update(yaw_ned=math.radians(h.heading_deg) % (2 * math.pi))
+                box.update(yaw_ned=math.radians(h.heading_deg) % (2 * math.pi),
+                           attitude_at=clock())
 
         def on_health(h, _ud) -> None:
             # SYS_STATUS: PX4 refuses to arm before its estimator has a global position

@@ -15,6 +15,7 @@ cycle:
 
 from __future__ import annotations
 
+import contextlib
 import math
 import statistics
 import threading
@@ -56,7 +57,7 @@ class WallClock:
         return (tel.position_at - self._t0) * self.scale
 
     def age(self, tel: Telemetry) -> float:
-        return self.now() - self.sample_time(tel)
+        return (self._monotonic() - tel.sampled_at) * self.scale
 
     def wait_until(self, t: float, link: Link, stop: threading.Event) -> None:
         delay = (t - self.now()) / self.scale
@@ -85,7 +86,7 @@ class LockstepClock:
 
     def age(self, tel: Telemetry) -> float:
         # staleness in wall seconds: a lockstep peer that stops answering is stale
-        return (self._monotonic() - tel.position_at) * self.scale
+        return (self._monotonic() - tel.sampled_at) * self.scale
 
     def wait_until(self, t: float, link: Link, stop: threading.Event) -> None:
         deadline = self._monotonic() + 0.15  # then re-send: a lost packet
@@ -155,8 +156,12 @@ def fly(
         tel = link.telemetry()
         now = clock.now()
         if tel.mode != link.manual_mode:
+            # one release gives the pilot the sticks now, not RC_OVERRIDE_TIME later; no
+            # command follows it, and no mode change: the pilot chose one
             result.reason = f"pilot took over (mode {tel.mode})"
-            on_event(f"{result.reason}: the companion stops commanding")
+            with contextlib.suppress(LinkError, OSError):
+                link.release()
+            on_event(f"{result.reason}: {link.released}; the companion stops commanding")
             return _finish(result, mission, tracker, times, x1s, x2s, speeds)
         age = clock.age(tel)
         if age > settings.stale_after + settings.release_after:
@@ -178,7 +183,7 @@ def fly(
         stale = False
 
         state = estimate(tel, frame, now - clock.sample_time(tel))
-        wind = (telemetry_wind(tel, frame, tel.position_at, 5.0)
+        wind = (telemetry_wind(tel, frame, tel.position_at, 5.0 / clock.scale)
                 if settings.wind_source != "mission" else None)
         source = "autopilot WIND" if wind is not None else "mission"
         if source != wind_said:
@@ -236,9 +241,10 @@ def _hand_back(link: Link, settings: LoopSettings, result: FlightResult,
     try:
         link.release()
         result.handed_back = True
-        on_event(f"{result.reason}: overrides released")
-        link.set_mode(settings.end_mode, timeout=2.0)
-        on_event(f"switched to {settings.end_mode}")
+        on_event(f"{result.reason}: {link.released}")
+        if link.telemetry().mode != settings.end_mode:
+            link.set_mode(settings.end_mode, timeout=2.0)
+            on_event(f"switched to {settings.end_mode}")
     except (LinkError, OSError) as exc:
         on_event(f"hand-back incomplete: {exc}")
 

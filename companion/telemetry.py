@@ -29,6 +29,7 @@ class Telemetry:
     longitude_deg: float = math.nan
     velocity_north: float = math.nan  # [m/s]
     velocity_east: float = math.nan  # [m/s]
+    attitude_at: float = -math.inf  # when the newest heading (yaw, yaw rate) arrived
     yaw_ned: float = math.nan  # [rad], clockwise from north
     yaw_rate_ned: float = 0.0  # [rad/s], clockwise positive
     position_ready: bool = False  # the autopilot's position estimate is usable
@@ -39,6 +40,11 @@ class Telemetry:
     @property
     def has_position(self) -> bool:
         return math.isfinite(self.position_at) and math.isfinite(self.latitude_deg)
+
+    @property
+    def sampled_at(self) -> float:
+        """When the older of position and heading arrived: the state is as old as that."""
+        return min(self.position_at, self.attitude_at)
 
     @property
     def ground_speed(self) -> float:

@@ -18,7 +18,7 @@ from sitl.testing import ROOT, SitlProcess, free_udp_port
 
 MISSIONS = ROOT / "missions"
 ORIGIN: Origin = DEFAULT_ORIGIN
-COMPANION_SYSID = 255
+COMPANIONS = (191, 195)  # component ids: ours over pymavlink, MAVSDK's companion computer
 
 
 def sitl_for(mission: Mission, port: int, *, lockstep: bool = True, speedup: float = 4.0,
@@ -92,7 +92,7 @@ def read_tlog(path: Path) -> list[Frame]:
             break
         if msg.get_type() == "BAD_DATA":
             continue
-        frames.append(Frame(msg._timestamp, msg, msg.get_srcSystem() == COMPANION_SYSID))
+        frames.append(Frame(msg._timestamp, msg, msg.get_srcComponent() in COMPANIONS))
     return frames
 
 
