@@ -124,27 +124,37 @@ def test_silent_autopilot_safe_then_released_within_the_limit(tmp_path):
 
 
 def test_pilot_mode_change_stops_every_override(tmp_path):
+    """The pilot flips to ACRO (sticks straight to the servos): the companion sends one
+    release and nothing more, so the rudder is the radio's again well before the
+    RC_OVERRIDE_TIME (3 s) a silent companion would cost."""
     mission_path = MISSIONS / "paper-slalom.yaml"
     mission = load_mission(mission_path)
     port = free_udp_port()
-    with sitl_for(mission, port, tcp=True) as sitl:
-        proc = start(companion_cmd(mission_path, port, tmp_path))
+    with sitl_for(mission, port, tcp=True, lockstep=False, speedup=2.0) as sitl:
+        proc = start(companion_cmd(mission_path, port, tmp_path, lockstep=False, speedup=2.0))
         gcs = Client(sitl.tcp, sysid=250)  # a ground station beside the companion
         try:
+            gcs.stream_all(10)
             gcs.wait("GLOBAL_POSITION_INT", lambda m: m.time_boot_ms > 30_000, timeout=60)
-            gcs.set_mode(4)  # HOLD, as a pilot flipping the mode switch
+            gcs.set_mode(1)  # ACRO, as a pilot flipping the mode switch
+            switched = gcs.wait("SERVO_OUTPUT_RAW").time_usec / 1e6
+            radio = gcs.wait("SERVO_OUTPUT_RAW", lambda m: m.servo1_raw == 1500, timeout=30)
             out, _ = proc.communicate(timeout=60)
         finally:
             gcs.close()
             if proc.poll() is None:
                 proc.kill()
     assert proc.returncode == 3, out
-    assert "pilot took over (mode HOLD)" in out
+    assert "pilot took over (mode ACRO): overrides released" in out
+    assert radio.time_usec / 1e6 - switched < 2.0  # heartbeat (1 Hz) + one cycle, not 3 s
     frames = read_tlog(tmp_path / "run.tlog")
-    hold_seen = min(f.t for f in frames if not f.ours and f.msg.get_type() == "HEARTBEAT"
-                    and f.msg.custom_mode == 4)
-    assert _overrides(frames)[0].t < hold_seen
-    assert not [f for f in _overrides(frames) if f.t > hold_seen]
+    acro_seen = min(f.t for f in frames if not f.ours and f.msg.get_type() == "HEARTBEAT"
+                    and f.msg.custom_mode == 1)
+    assert _overrides(frames)[0].t < acro_seen
+    after = [f.msg for f in _overrides(frames) if f.t > acro_seen]
+    assert len(after) == 1 and (after[0].chan1_raw, after[0].chan3_raw) == (0, 0)
+    assert not [f for f in frames if f.ours and f.t > acro_seen
+                and f.msg.get_type() == "COMMAND_LONG"]  # the pilot's mode stands
 
 
 def test_sigterm_releases_and_leaves_a_complete_log(tmp_path):
