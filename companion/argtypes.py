@@ -13,7 +13,7 @@ import argparse
 import math
 from collections.abc import Callable
 
-__all__ = ["check_lat_lon", "floats", "number", "one_line_errors", "whole"]
+__all__ = ["InputError", "check_lat_lon", "floats", "number", "one_line_errors", "whole"]
 
 
 def number(low: float | None = None, high: float | None = None, positive: bool = False):
@@ -40,16 +40,21 @@ def number(low: float | None = None, high: float | None = None, positive: bool =
     return parse
 
 
-def whole(low: int = 0):
-    """A whole number, at least ``low``."""
+class InputError(ValueError):
+    """Bad input found after parsing (an output path, a combination): one line, exit 2."""
+
+
+def whole(low: int = 0, high: int | None = None):
+    """A whole number, at least ``low``, at most ``high``."""
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"expected at least {low}, got {value}")
+        if value < low or (high is not None and value > high):
+            want = f"{low}..{high}" if high is not None else f"at least {low}"
+            raise argparse.ArgumentTypeError(f"expected {want}, got {value}")
         return value
 
     return parse

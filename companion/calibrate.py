@@ -23,7 +23,8 @@ from dataclasses import dataclass
 from companion.frames import Wind
 from companion.geo import LocalFrame
 from companion.law import RUDDER_MAX, sail_opening
-from companion.link import Link, LinkError
+from companion.link import Link, LinkError, Stopped, TakenOver
+from companion.loop import LoopSettings
 from companion.telemetry import estimate, telemetry_wind
 
 __all__ = ["Calibration", "Sample", "fit_rudder", "manoeuvre"]
@@ -32,6 +33,8 @@ STEP = 0.25 * RUDDER_MAX  # [rad]: a quarter rudder, so the turn stays short
 PHASES = (  # (seconds of mission time, rudder angle)
     (6.0, 0.0), (2.5, STEP), (2.0, 0.0), (2.5, -STEP), (2.0, 0.0))
 SETTLE = 0.8  # [s] after each step before samples count (yaw lag, rudder travel)
+STALE_AFTER = LoopSettings.stale_after  # the loop's safety limits, the same here
+RELEASE_AFTER = LoopSettings.release_after
 
 
 @dataclass(frozen=True)
@@ -86,14 +89,18 @@ def manoeuvre(link: Link, frame: LocalFrame, fallback_wind: Wind | None,
         while t_next < start + seconds:
             clock.wait_until(t_next, link, stop)
             if stop.is_set():
-                raise LinkError("calibration interrupted")
+                raise Stopped()
             tel = link.telemetry()
             if tel.mode != link.manual_mode:
-                raise LinkError(f"the pilot switched to {tel.mode}: calibration abandoned")
+                raise TakenOver(f"the pilot switched to {tel.mode}: calibration abandoned")
             age = clock.age(tel)
-            if age > 3.0:
+            if age > STALE_AFTER + RELEASE_AFTER:
                 raise LinkError(f"telemetry lost during calibration ({age:.1f} s old)")
             now = clock.now()
+            t_next += period
+            if age > STALE_AFTER:  # as the loop: rudder centred, sail eased, no sample
+                link.send_safe()
+                continue
             state = estimate(tel, frame, now - clock.sample_time(tel))
             wind = telemetry_wind(tel, frame, tel.position_at, 5.0) or fallback_wind
             if wind is None:
@@ -102,5 +109,4 @@ def manoeuvre(link: Link, frame: LocalFrame, fallback_wind: Wind | None,
             link.send(rudder, float(sail_opening(state.heading, wind.toward)))
             if now - start >= SETTLE and age <= 0.5:
                 samples.append(Sample(now - t0, rudder, state.speed, -tel.yaw_rate_ned))
-            t_next += period
     return samples

@@ -7,12 +7,13 @@ Exit status: 0 success, 1 the run did not achieve its mission (gates missed), 2 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from companion import __version__
-from companion.argtypes import number, one_line_errors, whole
+from companion.argtypes import InputError, number, one_line_errors, whole
 from companion.mission import Mission, MissionError, load_mission
 
 __all__ = ["main"]
@@ -123,7 +124,10 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
     try:
         record = read_record(args.record)
-    except (OSError, ValueError) as exc:
+    except OSError as exc:
+        print(f"slalom plot: {args.record}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except ValueError as exc:
         print(f"slalom plot: {exc}", file=sys.stderr)
         return EXIT_INPUT
     mission_path = args.mission or record.mission_path
@@ -190,9 +194,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     except MissionError as exc:
         print(exc, file=sys.stderr)
         return EXIT_INPUT
+    except InputError as exc:
+        print(f"slalom {args.command}: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except OSError as exc:  # an output file that cannot be written, a device that vanished
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"slalom {args.command}: {where}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_INPUT if exc.filename else EXIT_LINK
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        if os.environ.get("SLALOM_TRACEBACK"):
+            raise
+        print(f"slalom {args.command}: internal error: {type(exc).__name__}: {exc} "
+              "(run with SLALOM_TRACEBACK=1 for the traceback, and report it)", file=sys.stderr)
+        return EXIT_LINK
 
 
 if __name__ == "__main__":

@@ -31,10 +31,15 @@ from numpy.typing import ArrayLike
 __all__ = [
     "DEFAULT_X1_BEARING_DEG",
     "Wind",
+    "apparent_wind_angle_deg",
+    "compass_deg",
     "compass_to_heading",
+    "heading_rate_to_yaw_rate",
     "heading_to_compass",
     "mission_to_ned",
+    "ned_direction",
     "ned_to_mission",
+    "velocity_to_ned",
     "wind_from_to_toward",
     "wind_toward_to_from",
     "wrap_pi",
@@ -95,6 +100,74 @@ def mission_to_ned(v1: ArrayLike, v2: ArrayLike,
     b = math.radians(x1_bearing_deg)
     cb, sb = math.cos(b), math.sin(b)
     return v1 * cb + v2 * sb, v1 * sb - v2 * cb
+
+
+def velocity_to_ned(speed: ArrayLike, heading: ArrayLike,
+                    x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> tuple:
+    """Speed [m/s] along a mission heading (rad, CCW from +x1) -> velocity (north, east) [m/s].
+
+    >>> [round(float(c), 9) for c in velocity_to_ned(2.0, math.pi / 2)]  # along +x2: north
+    [2.0, 0.0]
+    """
+    if isinstance(speed, float) and isinstance(heading, float):  # one boat: stay in floats
+        return mission_to_ned(speed * math.cos(heading), speed * math.sin(heading), x1_bearing_deg)
+    speed, heading = np.asarray(speed, dtype=float), np.asarray(heading, dtype=float)
+    return mission_to_ned(speed * np.cos(heading), speed * np.sin(heading), x1_bearing_deg)
+
+
+def heading_rate_to_yaw_rate(heading_rate: ArrayLike) -> ArrayLike:
+    """Mission heading rate (rad/s, CCW positive) -> NED yaw rate (rad/s, clockwise positive).
+
+    The bearing of +x1 is a constant offset, so it does not enter.
+
+    >>> heading_rate_to_yaw_rate(0.25)
+    -0.25
+    """
+    if isinstance(heading_rate, float):
+        return -heading_rate
+    return -np.asarray(heading_rate, dtype=float)
+
+
+def ned_direction(north: ArrayLike, east: ArrayLike):
+    """The compass direction a vector (north, east) points to: NED radians clockwise from
+    north, in (-pi, pi] (e.g. a velocity's course over ground).
+
+    >>> round(math.degrees(ned_direction(-1.0, -1.0)), 6)  # toward the south-west
+    -135.0
+    """
+    if isinstance(north, float) and isinstance(east, float):
+        return math.atan2(east, north)
+    return np.arctan2(east, north)
+
+
+def compass_deg(yaw_ned: ArrayLike):
+    """Compass/NED radians (clockwise from north) -> compass degrees in [0, 360), as MAVLink's
+    headings and courses want them; a float stays a float.
+
+    >>> compass_deg(-math.pi / 2)  # west
+    270.0
+    """
+    if isinstance(yaw_ned, float):
+        return math.degrees(yaw_ned) % 360.0
+    return np.mod(np.degrees(np.asarray(yaw_ned, dtype=float)), 360.0)
+
+
+def apparent_wind_angle_deg(air1: float, air2: float, heading: float) -> float:
+    """The apparent wind as a wind vane gives it (ArduPilot's ``AppWndDir``).
+
+    Takes the air's velocity over the boat (air1, air2) [m/s] in the mission frame, blowing
+    TOWARD, and the boat's mission heading (rad, CCW from +x1); returns the direction the
+    apparent wind comes FROM, degrees clockwise from the bow in [-180, 180): 0 = head to wind,
+    + = over the starboard side. Floats only: it is on the SITL's per-message path.
+
+    >>> apparent_wind_angle_deg(-1.0, 0.0, 0.0)  # heading +x1, air blowing at -x1: on the nose
+    0.0
+    >>> apparent_wind_angle_deg(0.0, 1.0, 0.0)  # air blowing toward +x2 (port): from starboard
+    90.0
+    """
+    from_rad = math.atan2(-air2, -air1)  # where it comes FROM, mission frame, CCW
+    from_bow_deg = -math.degrees(float(wrap_pi(from_rad - heading)))  # clockwise from the bow
+    return ((from_bow_deg + 180.0) % 360.0) - 180.0
 
 
 def wind_from_to_toward(

@@ -13,11 +13,19 @@ from typing import Protocol
 
 from companion.telemetry import Telemetry
 
-__all__ = ["Actuation", "Link", "LinkError"]
+__all__ = ["Actuation", "Link", "LinkError", "Stopped", "TakenOver"]
 
 
 class LinkError(RuntimeError):
     """The link or the autopilot refused or failed; the message says what to do."""
+
+
+class TakenOver(LinkError):
+    """The pilot switched the board out of the steering mode: stop, release, nothing more."""
+
+
+class Stopped(Exception):
+    """Ctrl-C or SIGTERM asked the companion to stop."""
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import struct
 import threading
 import time
 from collections.abc import Callable
@@ -64,7 +65,8 @@ class ArduPilotLink:
     ):
         self.url, self.pwm, self.gcs_sysid = url, pwm or PwmMap(), gcs_sysid
         self._clock, self._log = clock, log
-        self._tlog = TlogWriter(tlog) if tlog else None
+        self._tlog_path = tlog
+        self._tlog: TlogWriter | None = None
         self._box = TelemetryBox()
         self._send_lock = threading.Lock()
         self._stop = threading.Event()
@@ -85,7 +87,8 @@ class ArduPilotLink:
                 dialect="ardupilotmega", autoreconnect=True)
         except Exception as exc:  # pymavlink raises bare OSErrors and others for bad URLs
             raise LinkError(f"cannot open {self.url}: {exc}") from None
-        if self._tlog is not None:
+        if self._tlog_path:
+            self._tlog = TlogWriter(self._tlog_path)
             self.conn.mav.set_send_callback(lambda msg: self._tlog.write(msg.get_msgbuf()))
         self._spawn(self._receive, "mavlink-rx")
         self._spawn(self._heartbeat, "mavlink-heartbeat")
@@ -112,12 +115,15 @@ class ArduPilotLink:
             self._tlog.close()
 
     def _send(self, method: str, *args) -> None:
-        with self._send_lock:
-            getattr(self.conn.mav, method)(*args)
+        try:
+            with self._send_lock:
+                getattr(self.conn.mav, method)(*args)
+        except (OSError, struct.error) as exc:  # a serial port gone, a value out of range
+            raise LinkError(f"cannot send on {self.url}: {exc}") from None
 
     def _heartbeat(self) -> None:
         while not self._stop.is_set():
-            with contextlib.suppress(OSError):  # the receiver notices a dead link
+            with contextlib.suppress(LinkError):  # the loop notices a dead link
                 self._send("heartbeat_send", mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
                            mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE)
             self._stop.wait(1.0)

@@ -89,4 +89,7 @@ def read_record(path: str | Path) -> Record:
                     data[c].append(float(v) if v not in ("", None) else math.nan)
                 except (ValueError, KeyError):
                     raise ValueError(f"{path}:{line}: column {c}: not a number: {v!r}") from None
+    if not data["t_s"]:
+        raise ValueError(f"{path}: no samples: the run ended before its first control cycle "
+                         "was written")
     return Record(first[len(_HEADER):].strip(), {c: np.array(v) for c, v in data.items()})

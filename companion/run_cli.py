@@ -16,11 +16,11 @@ from dataclasses import replace
 from pathlib import Path
 
 from companion.actuators import Channel, PwmMap
-from companion.argtypes import check_lat_lon, floats, number
+from companion.argtypes import InputError, check_lat_lon, floats, number, whole
 from companion.geo import LocalFrame
-from companion.link import Link, LinkError
+from companion.link import Link, LinkError, Stopped, TakenOver
 from companion.loop import FlightResult, LockstepClock, LoopSettings, WallClock, fly
-from companion.mission import Mission, MissionError, Origin, load_mission
+from companion.mission import SAILBOATS, Mission, MissionError, Origin, load_mission
 from companion.records import RecordWriter
 
 __all__ = ["open_link", "preflight", "register"]
@@ -54,26 +54,32 @@ def board_pwm_map(link, mission: Mission) -> PwmMap:
     """The steering and mainsail channels: the mission's, else read from the board.
 
     Channels: RCMAP_ROLL for steering; the one with RCn_OPTION 207 (MainSail), else
-    RCMAP_THROTTLE, for the sail. Ranges: RCn_MIN/TRIM/MAX/REVERSED/DZ, the input calibration
-    an override goes through (SERVOn_* shape the outputs to the servos, after it).
+    RCMAP_THROTTLE, for the sail. Ranges: RCn_MIN/TRIM/MAX/REVERSED and the steering
+    channel's RCn_DZ, the input calibration an override goes through (SERVOn_* shape the
+    outputs to the servos, after it). A value the board does not give is a refusal, never a
+    guess: a reversed rudder flown un-reversed steers the wrong way.
     """
     spec = mission.companion
 
-    def param(name: str, default: float) -> float:
+    def param(name: str, what: str) -> float:
         value = link.read_param(name)
-        return default if value is None else value
+        if value is None:
+            raise LinkError(f"could not read {name} from the board (the {what}); check the "
+                            f"link, or give companion.{what} in the mission")
+        return value
 
-    def channel(number: int) -> Channel:
-        return Channel(number, int(param(f"RC{number}_MIN", 1000)),
-                       int(param(f"RC{number}_TRIM", 1500)), int(param(f"RC{number}_MAX", 2000)),
-                       bool(param(f"RC{number}_REVERSED", 0)))
+    def channel(number: int, what: str) -> Channel:
+        return Channel(number, *(int(param(f"RC{number}_{k}", what)) for k in
+                                 ("MIN", "TRIM", "MAX")),
+                       reversed=bool(param(f"RC{number}_REVERSED", what)))
 
-    rudder = spec.rudder or channel(int(param("RCMAP_ROLL", 1)))
+    rudder = spec.rudder or channel(int(param("RCMAP_ROLL", "rudder")), "rudder")
     sail = spec.sail
     if sail is None:
-        options = [n for n in range(1, 9) if param(f"RC{n}_OPTION", 0) == MAINSAIL_OPTION]
-        sail = channel(options[0] if options else int(param("RCMAP_THROTTLE", 3)))
-    deadzone = int(param(f"RC{rudder.number}_DZ", spec.deadzone_us))
+        options = [n for n in range(1, 9)
+                   if link.read_param(f"RC{n}_OPTION") == MAINSAIL_OPTION]
+        sail = channel(options[0] if options else int(param("RCMAP_THROTTLE", "sail")), "sail")
+    deadzone = spec.deadzone_us if spec.rudder else int(param(f"RC{rudder.number}_DZ", "rudder"))
     return PwmMap(rudder=rudder, sail=sail, deadzone=deadzone)
 
 
@@ -86,7 +92,7 @@ def open_link(args, mission: Mission, tlog: str | None) -> Link:
         return link
     from companion.link_ardupilot import ArduPilotLink
 
-    sysid = args.gcs_sysid or mission.companion.gcs_sysid
+    sysid = mission.companion.gcs_sysid if args.gcs_sysid is None else args.gcs_sysid
     link = ArduPilotLink(args.connect, gcs_sysid=sysid, tlog=tlog, log=say)
     link.open(args.timeout)
     link.pwm = board_pwm_map(link, mission)
@@ -142,10 +148,6 @@ def preflight(link: Link, arm: bool, timeout: float, lockstep: bool = False,
         say("armed (sticks neutral first)")
 
 
-class Stopped(Exception):
-    """Ctrl-C or SIGTERM before the flight began: nothing to hand back."""
-
-
 def _wait_for_pilot(link: Link, stop: threading.Event) -> None:
     manual = link.manual_mode
     say(f"waiting for the pilot to switch into {manual} (now {link.telemetry().mode})")
@@ -164,7 +166,14 @@ def _wait_for_pilot(link: Link, stop: threading.Event) -> None:
 def _out_dir(args, mission: Mission) -> Path:
     out = Path(args.out) if args.out else Path("runs") / (
         f"{mission.name}-{time.strftime('%Y%m%d-%H%M%S')}")
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".writable"
+        probe.touch()
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot write the records there ({exc.strerror})") \
+            from None
     return out
 
 
@@ -208,6 +217,10 @@ class _Signals:
 
 def cmd_run(args) -> int:
     mission = load_mission(args.mission)
+    if mission.boat.model not in SAILBOATS:
+        raise MissionError(mission.source, "boat.model",
+                           f"'{mission.boat.model}' is a simulation model; a live run needs a "
+                           f"sailboat ({', '.join(SAILBOATS)})")
     if args.no_anticipation:
         mission = replace(mission, gains=replace(mission.gains, anticipation=False))
     if args.rudder_effectiveness:
@@ -227,9 +240,14 @@ def cmd_run(args) -> int:
             print(f"slalom run: {exc}", file=sys.stderr)
             return EXIT_LINK
         try:
+            if settings.end_mode not in link.end_modes:
+                raise LinkError(f"the end mode {settings.end_mode} is not one this autopilot "
+                                f"can be switched to here ({', '.join(link.end_modes)})")
             preflight(link, args.arm, args.timeout, args.lockstep, args.mode_policy, stop)
             link.request_rates(min(25.0, mission.rate_hz))
             clock = (LockstepClock(link) if args.lockstep else WallClock(args.speedup))
+            if args.lockstep:
+                _serve_lockstep(link)
             say(f"flying {mission.name}: {len(mission.gates)} gates, {mission.rate_hz:g} Hz, "
                 f"{'lockstep' if args.lockstep else f'x{args.speedup:g} clock'}")
             with RecordWriter(out / "run.csv", mission.source) as record:
@@ -237,19 +255,39 @@ def cmd_run(args) -> int:
                              on_row=record.write)
         except Stopped:
             say("stopped before the flight began")
-            link.close()
             return EXIT_OK
         except LinkError as exc:
             print(f"slalom run: {exc}", file=sys.stderr)
-            with contextlib.suppress(LinkError, OSError):
-                link.release()
-            link.close()
+            _release_quietly(link)
             return EXIT_LINK
-        link.close()
+        except BaseException:
+            _release_quietly(link)  # whatever went wrong, the board gets its channels back
+            raise
+        finally:
+            link.close()
     _write_outputs(out, mission, result, args.plot)
     if result.completed:
         return EXIT_OK if result.summary and result.summary.all_gates else EXIT_MISSED
     return EXIT_OK if result.reason == "stopped" else EXIT_LINK
+
+
+def _serve_lockstep(link: Link) -> None:
+    """Pre-flight took wall time with a lockstep SITL's clock standing still: one neutral
+    command advances it, so the first cycle starts on fresh telemetry."""
+    link.send(0.0, 0.0)
+    link.wait_telemetry(link.telemetry().boot_time, 0.5)
+
+
+def _release_quietly(link: Link) -> None:
+    with contextlib.suppress(Exception):
+        link.release()
+
+
+def _hand_back_quietly(link: Link, end_mode: str) -> None:
+    with contextlib.suppress(Exception):
+        link.release()
+        link.set_mode(end_mode, timeout=2.0)
+        say(f"{link.released}; mode {end_mode}")
 
 
 DEFAULT_ORIGIN = Origin(48.3904, -4.4861, 90.0)  # Brest harbour, where the paper's authors sail
@@ -331,21 +369,39 @@ def cmd_calibrate(args) -> int:
             return EXIT_LINK
         try:
             preflight(link, args.arm, args.timeout, args.lockstep, args.mode_policy, stop)
+        except (Stopped, LinkError) as exc:  # refused: the board is left exactly as it was
+            link.close()
+            if isinstance(exc, Stopped):
+                return EXIT_OK
+            print(f"slalom calibrate: {exc}", file=sys.stderr)
+            return EXIT_LINK
+        end_mode = args.end_mode or "HOLD"
+        try:
             link.request_rates(10.0)
+            if args.lockstep:
+                _serve_lockstep(link)
             clock = LockstepClock(link) if args.lockstep else WallClock(args.speedup)
             samples = manoeuvre(link, frame, wind, clock, stop, on_event=say)
             cal = fit_rudder(samples)
-        except Stopped:
-            say("stopped before the manoeuvre began")
-            return EXIT_OK
-        except LinkError as exc:
+        except TakenOver as exc:  # the pilot has it: give the sticks back, touch no mode
+            _release_quietly(link)
+            link.close()
             print(f"slalom calibrate: {exc}", file=sys.stderr)
             return EXIT_LINK
-        finally:
-            with contextlib.suppress(LinkError, OSError):
-                link.release()
-                link.set_mode(args.end_mode or "HOLD", timeout=2.0)
+        except (Stopped, LinkError) as exc:
+            _hand_back_quietly(link, end_mode)
             link.close()
+            if isinstance(exc, Stopped):
+                say("calibration interrupted: handed back")
+                return EXIT_OK
+            print(f"slalom calibrate: {exc}", file=sys.stderr)
+            return EXIT_LINK
+        except BaseException:
+            _release_quietly(link)
+            link.close()
+            raise
+        _hand_back_quietly(link, end_mode)
+        link.close()
     channel = getattr(getattr(link, "pwm", None), "rudder", Channel(1)).number
     print(f"rudder effectiveness {cal.effectiveness:.3f} rad/m "
           f"({cal.samples} samples, fit residual {cal.residual:.3f} rad/s)"
@@ -369,7 +425,7 @@ def _link_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
                    help="ArduPilot Rover (RC override in MANUAL, pymavlink) or PX4 (MAVSDK "
                         "actuator commands); default ardupilot")
-    p.add_argument("--gcs-sysid", type=int, metavar="ID",
+    p.add_argument("--gcs-sysid", type=whole(low=1, high=255), metavar="ID",
                    help="system id to send as; must equal the board's MAV_GCS_SYSID "
                         "(default: the mission's, else 255)")
     p.add_argument("--timeout", type=_positive, default=15.0,

@@ -34,6 +34,8 @@ from enum import Enum, IntEnum
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from companion.frames import compass_deg, ned_direction, wrap_pi
+
 __all__ = [
     "ARM_FORCE_MAGIC",
     "REQUEST_DATA_STREAM_MAX_HZ",
@@ -704,8 +706,9 @@ class BoatView:
         return math.hypot(self.vn, self.ve)
 
 
-def _cdeg(rad: float) -> int:
-    return round(math.degrees(rad) % 360.0 * 100) % 36000
+def _cdeg(yaw_ned: float) -> int:
+    """NED radians -> MAVLink's integer centidegrees, 0..35999."""
+    return round(compass_deg(yaw_ned) * 100) % 36000
 
 
 def _boot_ms(t: float) -> int:
@@ -767,7 +770,7 @@ def build_message(msg_id: int, vehicle: Vehicle, view: BoatView, comm_errors: in
                 121,
                 200,
                 round(view.ground_speed * 100),
-                _cdeg(math.atan2(view.ve, view.vn)),
+                _cdeg(ned_direction(view.vn, view.ve)),  # course over ground
                 10,
             )
         ]
@@ -796,10 +799,10 @@ def build_message(msg_id: int, vehicle: Vehicle, view: BoatView, comm_errors: in
             )
         ]
     if msg_id == m.MAVLINK_MSG_ID_ATTITUDE:
-        yaw = (view.yaw_ned + math.pi) % (2 * math.pi) - math.pi
+        yaw = float(wrap_pi(view.yaw_ned))  # ATTITUDE.yaw is in [-pi, pi)
         return [m.MAVLink_attitude_message(_boot_ms(t), 0.0, 0.0, yaw, 0.0, 0.0, view.yaw_rate_ned)]
     if msg_id == m.MAVLINK_MSG_ID_VFR_HUD:
-        heading = round(math.degrees(view.yaw_ned)) % 360
+        heading = round(compass_deg(view.yaw_ned)) % 360
         return [
             m.MAVLink_vfr_hud_message(
                 view.ground_speed, view.ground_speed, heading, 0, view.alt_m, 0.0

@@ -2,8 +2,9 @@
 scripted faults, and the geodetic view the vehicle's sensors report. No sockets, no clock.
 
 Frames (decided with the core, see ``companion/frames.py``): the world is the mission frame
-with its origin at home, x1 = east, x2 = north (x1 bearing 90 deg); latitude/longitude come
-from it by pymap3d's ENU conversion; yaw is reported NED (clockwise from north).
+with its origin at home, x1 = east, x2 = north (``X1_BEARING_DEG`` = 90); latitude/longitude
+come from its NED components by pymap3d's ENU conversion; yaw is reported NED (clockwise from
+north). Every change of convention goes through ``companion.frames``.
 
 >>> from sitl.models import PaperSailboat
 >>> w = World(PaperSailboat(), Home(48.0, -4.5, 0.0, heading_deg=90.0), WindModel(2.0, 0.0))
@@ -21,11 +22,22 @@ from dataclasses import dataclass
 
 import pymap3d
 
-from companion.frames import Wind, compass_to_heading, heading_to_compass, wrap_pi
+from companion.frames import (
+    DEFAULT_X1_BEARING_DEG,
+    Wind,
+    apparent_wind_angle_deg,
+    compass_to_heading,
+    heading_rate_to_yaw_rate,
+    heading_to_compass,
+    mission_to_ned,
+    velocity_to_ned,
+)
 from sitl.ardupilot import BoatView
 from sitl.models import BoatModel, rk4_step
 
-__all__ = ["Home", "WindModel", "World"]
+__all__ = ["X1_BEARING_DEG", "Home", "WindModel", "World"]
+
+X1_BEARING_DEG = DEFAULT_X1_BEARING_DEG  # the world's +x1 points east, +x2 north
 
 
 @dataclass(frozen=True)
@@ -86,7 +98,7 @@ class World:
         self.gps_dropout = gps_dropout
         self.t = 0.0
         self._steps = 0
-        theta = float(compass_to_heading(math.radians(home.heading_deg)))
+        theta = float(compass_to_heading(math.radians(home.heading_deg), X1_BEARING_DEG))
         # one boat: a tuple of floats, the models' fast scalar path
         self.state: tuple = tuple(
             float(c) for c in model.initial_state(0.0, 0.0, theta, start_speed)
@@ -96,7 +108,7 @@ class World:
 
     def wind_now(self) -> Wind:
         speed, from_deg = self.wind.at(self.t)
-        return Wind.from_compass(speed, from_deg)
+        return Wind.from_compass(speed, from_deg, X1_BEARING_DEG)
 
     def step(self, rudder: float, sail: float) -> None:
         """Advance one physics step with rudder u1 [rad] and sail u2 [rad]."""
@@ -114,40 +126,44 @@ class World:
         start, duration = self.gps_dropout
         return not start <= self.t < start + duration
 
+    def _ned(self) -> tuple[float, float]:
+        """(north, east) [m] of the boat from home."""
+        return mission_to_ned(float(self.state[0]), float(self.state[1]), X1_BEARING_DEG)
+
     def _geodetic(self) -> tuple[float, float, float]:
         if self._geo_cache is None or self._geo_cache[0] != self._steps:
+            north, east = self._ned()
             lat, lon, alt = pymap3d.enu2geodetic(
-                float(self.state[0]), float(self.state[1]), 0.0,
-                self.home.lat_deg, self.home.lon_deg, self.home.alt_m,
-            )  # fmt: skip
+                east, north, 0.0, self.home.lat_deg, self.home.lon_deg, self.home.alt_m
+            )
             self._geo_cache = (self._steps, (float(lat), float(lon), float(alt)))
         return self._geo_cache[1]
 
     def view(self, unix_time_s: float = 0.0) -> BoatView:
-        x1, x2, theta, v = (float(c) for c in self.state[:4])
+        theta, v = float(self.state[2]), float(self.state[3])
+        north, east = self._ned()
         lat, lon, alt = self._geodetic()
         speed, from_deg = self.wind.at(self.t)
-        wind = Wind.from_compass(speed, from_deg)
-        # air velocity relative to the boat (blowing toward), mission frame
+        wind = Wind.from_compass(speed, from_deg, X1_BEARING_DEG)
+        # air velocity over the boat (blowing toward), mission frame
         ax = wind.speed * math.cos(wind.toward) - v * math.cos(theta)
         ay = wind.speed * math.sin(wind.toward) - v * math.sin(theta)
-        from_dir = math.atan2(-ay, -ax)  # the direction the apparent wind comes from, CCW
-        app_dir_deg = -math.degrees(float(wrap_pi(from_dir - theta)))  # clockwise from the bow
+        vn, ve = velocity_to_ned(v, theta, X1_BEARING_DEG)
         return BoatView(
             t=self.t,
             lat_deg=lat,
             lon_deg=lon,
             alt_m=alt,
-            north_m=x2,
-            east_m=x1,
-            vn=v * math.sin(theta),
-            ve=v * math.cos(theta),
-            yaw_ned=float(heading_to_compass(theta)),
-            yaw_rate_ned=-self._thetadot,
+            north_m=north,
+            east_m=east,
+            vn=vn,
+            ve=ve,
+            yaw_ned=float(heading_to_compass(theta, X1_BEARING_DEG)),
+            yaw_rate_ned=float(heading_rate_to_yaw_rate(self._thetadot)),
             wind_from_deg=from_deg,
             wind_speed=speed,
             app_wind_speed=math.hypot(ax, ay),
-            app_wind_dir_deg=((app_dir_deg + 180.0) % 360.0) - 180.0,
+            app_wind_dir_deg=apparent_wind_angle_deg(ax, ay, theta),
             gps_ok=self.gps_ok(),
             home_lat_deg=self.home.lat_deg,
             home_lon_deg=self.home.lon_deg,
