@@ -20,7 +20,7 @@ from companion.argtypes import InputError, check_lat_lon, floats, number, whole
 from companion.geo import LocalFrame
 from companion.link import Link, LinkError, Stopped, TakenOver
 from companion.loop import FlightResult, LockstepClock, LoopSettings, WallClock, fly
-from companion.mission import SAILBOATS, Mission, MissionError, Origin, load_mission
+from companion.mission import END_MODES, SAILBOATS, Mission, MissionError, Origin, load_mission
 from companion.records import RecordWriter
 
 __all__ = ["open_link", "preflight", "register"]
@@ -83,6 +83,26 @@ def board_pwm_map(link, mission: Mission) -> PwmMap:
     return PwmMap(rudder=rudder, sail=sail, deadzone=deadzone)
 
 
+PYMAVLINK_SCHEMES = ("udp", "udpin", "udpout", "udpbcast", "tcp", "tcpin")
+
+
+def check_pymavlink_url(url: str) -> None:
+    """Refuse a connection string pymavlink would misread (it takes any unknown string for
+    a host name): ``SCHEME:HOST:PORT`` or a serial ``DEVICE[:BAUD]`` that exists."""
+    if url.startswith(("/dev/", "COM")):
+        device, _, baud = url.replace(",", ":").partition(":")
+        if not Path(device).exists() and not device.startswith("COM"):
+            raise InputError(f"--connect {url}: no serial device {device}")
+        if baud and not baud.isdigit():
+            raise InputError(f"--connect {url}: the baud rate must be a number, got {baud!r}")
+        return
+    parts = url.split(":")
+    if len(parts) != 3 or parts[0] not in PYMAVLINK_SCHEMES or not parts[2].isdigit():
+        raise InputError(f"--connect {url}: expected SCHEME:HOST:PORT with SCHEME one of "
+                         f"{', '.join(PYMAVLINK_SCHEMES)} (e.g. udpin:0.0.0.0:14550), or a "
+                         "serial device /dev/ttyX:BAUD")
+
+
 def open_link(args, mission: Mission, tlog: str | None) -> Link:
     if args.autopilot == "px4":
         from companion.link_px4 import Px4Link
@@ -92,6 +112,7 @@ def open_link(args, mission: Mission, tlog: str | None) -> Link:
         return link
     from companion.link_ardupilot import ArduPilotLink
 
+    check_pymavlink_url(args.connect)
     sysid = mission.companion.gcs_sysid if args.gcs_sysid is None else args.gcs_sysid
     link = ArduPilotLink(args.connect, gcs_sysid=sysid, tlog=tlog, log=say)
     link.open(args.timeout)
@@ -459,7 +480,8 @@ def register(sub) -> None:
                    help="follow the autopilot's clock (a SITL started with --lockstep)")
     p.add_argument("--wind", choices=("auto", "mission"), default="auto",
                    help="auto: the autopilot's WIND message when present, else the mission's")
-    p.add_argument("--end-mode", metavar="MODE", help="mode at the end (default HOLD)")
+    p.add_argument("--end-mode", choices=END_MODES, metavar="MODE",
+                   help=f"mode at the end: {', '.join(END_MODES)} (default HOLD)")
     p.add_argument("--no-anticipation", action="store_true", help="the classical baseline")
     p.add_argument("--rudder-effectiveness", type=_positive, metavar="RAD_PER_M",
                    help="override the mission's (what 'slalom calibrate' measures)")
@@ -498,5 +520,6 @@ def register(sub) -> None:
     p.add_argument("--speedup", type=_positive, default=1.0, help="a SITL's --speedup")
     p.add_argument("--lockstep", action="store_true", help="a SITL started with --lockstep")
     p.add_argument("--tlog", metavar="FILE", help="record the link to this .tlog")
-    p.add_argument("--end-mode", metavar="MODE", help="mode at the end (default HOLD)")
+    p.add_argument("--end-mode", choices=END_MODES, metavar="MODE",
+                   help=f"mode at the end: {', '.join(END_MODES)} (default HOLD)")
     p.set_defaults(func=cmd_calibrate)

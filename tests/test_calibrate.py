@@ -75,3 +75,18 @@ def test_calibrated_companion_sails_the_realistic_slalom_uncalibrated_lags(tmp_p
     assert passed == total == 6
     assert good.rms() < 0.5
     assert bad.rms() > 3.0 * good.rms()
+
+
+def test_calibrate_refused_leaves_the_board_as_it_was(tmp_path):
+    """A board in ACRO is refused, and the refusal switches no mode and sends no command."""
+    from tests.e2e import read_tlog
+    from tests.sitl_client import mavlink
+
+    code, out = _calibrate(tmp_path, "paper", "2,0", ["--param", "INITIAL_MODE=1"])
+    assert code == 3
+    assert "the vehicle is in ACRO, not MANUAL" in out
+    frames = read_tlog(tmp_path / "cal.tlog")
+    assert frames and not [f for f in frames if f.ours and f.msg.get_type() == "COMMAND_LONG"
+                           and f.msg.command == mavlink.MAV_CMD_DO_SET_MODE]
+    assert not [f for f in frames if f.ours and f.msg.get_type() == "RC_CHANNELS_OVERRIDE"
+                and f.msg.chan1_raw not in (0, 65535, 1500)]

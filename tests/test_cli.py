@@ -72,3 +72,43 @@ def test_bad_option_is_one_line(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0
     assert "--boats: expected a whole number, got 'many'" in proc.stderr
+
+
+def _one_line_refusal(proc, words: str, code: int = 2) -> None:
+    assert proc.returncode == code, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.strip().count("\n") == 0, proc.stderr
+    assert words in proc.stderr
+
+
+def test_run_refuses_bad_input_in_one_line(tmp_path):
+    paper = str(MISSIONS / "paper-slalom.yaml")
+    base = ["run", paper, "--origin", "48.39,-4.48", "--out", str(tmp_path / "out")]
+    _one_line_refusal(slalom(*base, "--connect", "foo:bar"),
+                      "--connect foo:bar: expected SCHEME:HOST:PORT")
+    _one_line_refusal(slalom(*base, "--connect", "/dev/nonexist:57600"),
+                      "no serial device /dev/nonexist")
+    _one_line_refusal(slalom(*base, "--connect", "udpin:127.0.0.1:9", "--gcs-sysid", "300"),
+                      "--gcs-sysid: expected 1..255, got 300")
+    _one_line_refusal(slalom(*base, "--connect", "udpin:127.0.0.1:9", "--end-mode", "FLY"),
+                      "--end-mode: invalid choice: 'FLY'")
+    afile = tmp_path / "a-file"
+    afile.write_text("x")
+    _one_line_refusal(slalom("run", paper, "--connect", "udpin:127.0.0.1:9", "--origin",
+                             "48.39,-4.48", "--out", str(afile)),
+                      f"--out {afile}: cannot write the records there")
+    _one_line_refusal(slalom("run", str(MISSIONS / "dubins-line.yaml"), "--connect",
+                             "udpin:127.0.0.1:9", "--origin", "48.39,-4.48"),
+                      "boat.model: 'dubins' is a simulation model")
+    _one_line_refusal(slalom("run", paper, "--connect", "udpin:127.0.0.1:9"),
+                      "origin: is required to fly on real water")
+
+
+def test_unwritable_outputs_and_empty_records_are_one_line(tmp_path):
+    paper = str(MISSIONS / "paper-slalom.yaml")
+    _one_line_refusal(slalom("sim", paper, "--csv", str(tmp_path / "no" / "such" / "x.csv")),
+                      "x.csv")
+    empty = tmp_path / "empty.csv"
+    empty.write_text("# slalom-companion record; mission: " + paper + "\nt_s,x1_m,x2_m\n")
+    _one_line_refusal(slalom("plot", str(empty)), "no samples")
+    _one_line_refusal(slalom("plot", str(tmp_path)), "Is a directory")
