@@ -135,7 +135,7 @@ def ned_direction(north: ArrayLike, east: ArrayLike):
     >>> round(math.degrees(ned_direction(-1.0, -1.0)), 6)  # toward the south-west
     -135.0
     """
-    if isinstance(north, float) and isinstance(east, float):
+    if isinstance(north, float | int) and isinstance(east, float | int):
         return math.atan2(east, north)
     return np.arctan2(east, north)
 
@@ -147,7 +147,7 @@ def compass_deg(yaw_ned: ArrayLike):
     >>> compass_deg(-math.pi / 2)  # west
     270.0
     """
-    if isinstance(yaw_ned, float):
+    if isinstance(yaw_ned, float | int):
         return math.degrees(yaw_ned) % 360.0
     return np.mod(np.degrees(np.asarray(yaw_ned, dtype=float)), 360.0)
 

@@ -14,20 +14,25 @@ parser and written to the .tlog. Without one, MAVSDK opens the URL itself.
 
 PX4 has no RC override: a DO_SET_ACTUATOR value stays until the next one, so
 :meth:`Px4Link.release` leaves the actuators safe (rudder centred, sail eased) and the
-hand-back proper is the end-mode switch that follows it.
+hand-back proper is the end-mode switch that follows it. The commands are asynchronous: a
+lost acknowledgement never stalls the loop (see :class:`Px4Link`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import itertools
+import json
 import math
 import socket
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
-from mavsdk.plugins.action import Action, ActionError
+from mavsdk.plugins.action import Action, ActionError, ActionResult
+from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkDirectError, MavlinkMessage
 from mavsdk.plugins.telemetry import FlightMode, Telemetry, TelemetryError
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -41,6 +46,11 @@ __all__ = ["RUDDER_ACTUATOR", "SAIL_ACTUATOR", "Endpoint", "Px4Link", "parse_url
 RUDDER_ACTUATOR, SAIL_ACTUATOR = 1, 2  # DO_SET_ACTUATOR index (MAVSDK counts from 1)
 MAX_STREAM_HZ = 25.0
 CLOSE_WAIT = 3.0  # [s] longer than MAVSDK's command timeout (4 tries x 0.5 s)
+FAIL_AFTER = 2.0  # [s] every actuator command failing this long (none acked) -> LinkError
+PX4_MAIN_MODE_MANUAL = 1  # DO_SET_MODE param2 (px4_custom_mode.h PX4_CUSTOM_MAIN_MODE_MANUAL)
+# results that say nothing about the autopilot's will: the command or its ack was lost
+_TRANSIENT = frozenset({ActionResult.TIMEOUT, ActionResult.NO_SYSTEM,
+                        ActionResult.CONNECTION_ERROR, ActionResult.BUSY})
 _RECV_POLL = 0.1  # [s] how often the receiving thread looks at the stop flag
 _SCHEMES = ("udpin", "udpout", "tcpin", "tcpout", "serial")
 _PYMAVLINK_SCHEMES = {"udpin": "udpin", "udp": "udpin", "udpout": "udpout", "tcp": "tcpout",
@@ -198,17 +208,38 @@ class _RawTransport:
         self._sock.close()
 
 
+@dataclass
+class _Actuator:
+    """One DO_SET_ACTUATOR output: at most one command in flight, the newest value waiting."""
+
+    name: str
+    pending: bool = False  # a command is in flight (MAVSDK has not called back yet)
+    queued: float | None = None  # the newest value asked for meanwhile: sent when it ends
+    last: float | None = None  # the last value sent, resent if it timed out
+    in_flight: dict = field(default_factory=dict)  # token -> MAVSDK's ctypes trampoline
+    finished: list = field(default_factory=list)  # trampolines of answered commands
+
+
 class Px4Link:
     """:class:`~companion.link.Link` to a PX4 autopilot through MAVSDK 4.
 
-    ``manual_mode`` is the flight mode the vehicle is in at :meth:`open`: the pilot switching
-    away from it stops the loop. ``position_ready`` needs a position and MAVSDK's health
+    The companion steers only in ``MANUAL`` (PX4's main mode 1): the pilot switching away
+    from it stops the loop. ``position_ready`` needs a position and MAVSDK's health
     ``is_global_position_ok`` (SYS_STATUS), as PX4 refuses to arm before that.
+
+    Actuator commands are asynchronous (``Action.set_actuator_async``): :meth:`send` never
+    waits for an acknowledgement. Each actuator has at most one command in flight; a value
+    asked for meanwhile waits, and only the newest, to be sent when that one is answered. A
+    lost command (MAVSDK's TIMEOUT after 4 tries) costs that one value; :meth:`send` raises
+    :class:`LinkError` when the autopilot refuses one (DENIED, UNSUPPORTED, FAILED) or when
+    every command has failed for ``FAIL_AFTER`` seconds; the loop's staleness rule acts on
+    a silent autopilot before that.
     """
 
     autopilot = "px4"
+    manual_mode = "MANUAL"
+    end_modes = ("MANUAL", "HOLD", "RTL", "RETURN_TO_LAUNCH")  # what set_mode can do
     released = "actuators left safe (rudder centred, sail eased)"
-    end_modes = ("HOLD", "RTL", "RETURN_TO_LAUNCH")
 
     def __init__(
         self,
@@ -222,6 +253,16 @@ class Px4Link:
         self._tlog_path, self._clock, self._log = tlog, clock, log
         self._box = TelemetryBox()
         self._cmd_lock = threading.Lock()  # one blocking MAVSDK call at a time, none at close
+        # the actuators' state, shared with MAVSDK's callback thread (reentrant: a result
+        # delivered inside set_actuator_async would find it held by the same thread)
+        self._act = threading.Condition(threading.RLock())
+        self._actuators = {RUDDER_ACTUATOR: _Actuator("rudder"), SAIL_ACTUATOR: _Actuator("sail")}
+        self._tokens = itertools.count()
+        self._failing_since: float | None = None  # first failure since the last success
+        self._failure = ""  # its result's name
+        self._refusal: str | None = None  # a refused command, raised by the next send()
+        self._commanded = False  # any actuator command sent: release() has something to do
+        self._closing = False  # no new command: close() is waiting for those in flight
         self._closed = False
         self._have_attitude = False
         self._global_position_ok = False
@@ -231,7 +272,7 @@ class Px4Link:
         self._system = None
         self._tel: Telemetry | None = None
         self._action: Action | None = None
-        self.manual_mode = "UNKNOWN"  # set by open(): the mode the vehicle is in then
+        self._direct: MavlinkDirect | None = None
 
     # --- connection -------------------------------------------------------------------
     def open(self, timeout: float = 10.0) -> None:
@@ -246,8 +287,11 @@ class Px4Link:
                     f"no autopilot heartbeat on {self.url} within {timeout:g} s: is the "
                     "autopilot powered and sending MAVLink to this address and port "
                     "(PX4: a MAVLink instance in Onboard mode on it)?")
+            # first_autopilot() returns on the autopilot's heartbeat: that one is now
+            self._box.update(heartbeat_at=self._clock())
             self._system = system
             self._tel, self._action = Telemetry(system), Action(system)
+            self._direct = MavlinkDirect(system)
             self._subscribe()
             while (mode := self._box.get().mode) == "UNKNOWN":
                 if self._clock() > deadline:
@@ -257,7 +301,6 @@ class Px4Link:
         except BaseException:
             self.close()
             raise
-        self.manual_mode = mode
         self._log(f"PX4 link on {self.url}: system {system.get_system_id()}, mode {mode}"
                   + (f", .tlog {self._tlog_path}" if self._tlog else ""))
 
@@ -285,8 +328,7 @@ class Px4Link:
             if math.isfinite(p.latitude_deg) and math.isfinite(p.longitude_deg):
                 now = clock()
                 box.update(position_at=now, latitude_deg=p.latitude_deg,
-                           longitude_deg=p.longitude_deg, heartbeat_at=now,
-                           position_ready=self._global_position_ok)
+                           longitude_deg=p.longitude_deg, position_ready=self._global_position_ok)
 
         def on_velocity(v, _ud) -> None:
             box.update(velocity_north=v.north_m_s, velocity_east=v.east_m_s)
@@ -319,10 +361,17 @@ class Px4Link:
             box.update(position_ready=self._global_position_ok and box.get().has_position)
 
         def on_armed(armed, _ud) -> None:
-            box.update(armed=bool(armed), heartbeat_at=clock())
+            box.update(armed=bool(armed))
 
         def on_mode(mode, _ud) -> None:
-            box.update(mode=FlightMode(mode).name, heartbeat_at=clock())
+            box.update(mode=FlightMode(mode).name)
+
+        sysid = self._system.get_system_id()
+
+        def on_heartbeat(msg, _ud) -> None:
+            # the autopilot's own HEARTBEAT (not a camera's, a GCS's, nor ours)
+            if msg.system_id == sysid and msg.component_id == mavlink.MAV_COMP_ID_AUTOPILOT1:
+                box.update(heartbeat_at=clock())
 
         def on_wind(w, _ud) -> None:
             if math.isfinite(w.wind_x_ned_m_s) and math.isfinite(w.wind_y_ned_m_s):
@@ -338,19 +387,29 @@ class Px4Link:
         tel.subscribe_armed(on_armed)
         tel.subscribe_flight_mode(on_mode)
         tel.subscribe_wind(on_wind)
+        self._direct.subscribe_message("HEARTBEAT", on_heartbeat)
         # the mode and arming state of the heartbeat that discovery already consumed
         box.update(mode=tel.flight_mode().name, armed=bool(tel.armed()))
 
     def close(self) -> None:
-        """Stop commanding, stop receiving, then destroy MAVSDK (never with a call in flight,
-        which would leave that call blocked for good)."""
+        """Let the actuator commands in flight end (the hand-back's safe values among them,
+        at most ``CLOSE_WAIT``), stop receiving, then destroy MAVSDK: never with a blocking
+        call in flight, which would stay blocked for good (the instance is then left to the
+        interpreter's exit, and the socket and .tlog are closed all the same)."""
+        with self._act:
+            self._closing = True
+            self._act.wait_for(self._idle, CLOSE_WAIT)
+            self._closed = True  # results still to come send nothing more
         got = self._cmd_lock.acquire(timeout=CLOSE_WAIT)
         self._closed = True
         try:
             if self._raw is not None:
                 self._raw.stop()
             if self._sdk is not None:
-                self._sdk.destroy()
+                if got:
+                    self._sdk.destroy()
+                else:
+                    self._log("a MAVSDK call is still in flight: MAVSDK is not destroyed")
             if self._raw is not None:
                 self._raw.close()
             if self._tlog is not None:
@@ -366,7 +425,7 @@ class Px4Link:
                 raise LinkError(f"cannot {what}: the PX4 link is not open")
             try:
                 return fn()
-            except ActionError as exc:
+            except (ActionError, MavlinkDirectError) as exc:
                 raise LinkError(f"the autopilot refused to {what}: {exc.result.name}") from None
 
     # --- the Link interface -----------------------------------------------------------
@@ -390,24 +449,44 @@ class Px4Link:
                     self._log(f"the autopilot kept its rate for {name} ({exc.result.name})")
 
     def set_mode(self, mode: str, timeout: float = 3.0) -> None:
-        """The modes MAVSDK's Action can set: HOLD, RETURN_TO_LAUNCH (or RTL)."""
-        if mode == self._box.get().mode:
+        """:attr:`end_modes`: MANUAL (DO_SET_MODE with PX4's custom main mode 1, through
+        MAVSDK's MavlinkDirect), HOLD and RETURN_TO_LAUNCH (or RTL) through its Action."""
+        target = "RETURN_TO_LAUNCH" if mode == "RTL" else mode
+        if target == self._box.get().mode:
             return
-        actions = {"HOLD": (FlightMode.HOLD, lambda: self._action.hold()),
-                   "RETURN_TO_LAUNCH": (FlightMode.RETURN_TO_LAUNCH,
-                                        lambda: self._action.return_to_launch())}
-        actions["RTL"] = actions["RETURN_TO_LAUNCH"]
-        if mode not in actions:
+        if mode not in self.end_modes:
             raise LinkError(f"MAVSDK cannot switch a PX4 autopilot to {mode!r} (it can: "
-                            f"{', '.join(actions)}); switch it from the radio")
-        target, method = actions[mode]
-        self._call(f"switch to {mode}", method)
+                            f"{', '.join(self.end_modes)}); switch it from the radio")
+        if target == "MANUAL":
+            self._call("switch to MANUAL", self._set_manual)
+        elif target == "HOLD":
+            self._call("switch to HOLD", lambda: self._action.hold())
+        else:
+            self._call(f"switch to {mode}", lambda: self._action.return_to_launch())
         deadline = self._clock() + timeout
-        while self._box.get().mode != target.name:
+        while self._box.get().mode != target:
             if self._clock() > deadline:
                 raise LinkError(f"the autopilot accepted {mode} but still reports "
                                 f"{self._box.get().mode}")
             time.sleep(0.02)
+
+    def _set_manual(self) -> None:
+        """MAV_CMD_DO_SET_MODE: param1 custom mode enabled, param2 PX4's main mode MANUAL,
+        param3 no sub mode (px4_custom_mode.h); acknowledged, or LinkError."""
+        fields = {"target_system": self._system.get_system_id(),
+                  "target_component": mavlink.MAV_COMP_ID_AUTOPILOT1,
+                  "command": mavlink.MAV_CMD_DO_SET_MODE, "confirmation": 0,
+                  "param1": float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+                  "param2": float(PX4_MAIN_MODE_MANUAL), "param3": 0.0, "param4": 0.0,
+                  "param5": 0.0, "param6": 0.0, "param7": 0.0}
+        ack = self._direct.send_command(MavlinkMessage(
+            "COMMAND_LONG", target_system_id=fields["target_system"],
+            target_component_id=fields["target_component"], fields_json=json.dumps(fields)))
+        result = json.loads(ack.fields_json).get("result")
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            name = mavlink.enums["MAV_RESULT"].get(result)
+            raise LinkError("the autopilot refused to switch to MANUAL: "
+                            f"{name.name if name else result}")
 
     def arm(self, timeout: float = 5.0) -> None:
         """``Action.arm()``, then wait until the heartbeat says armed."""
@@ -422,16 +501,108 @@ class Px4Link:
 
     def send(self, rudder: float, sail: float) -> Actuation:
         """Rudder -1..1 (-pi/4..pi/4, positive turns clockwise) and sail -1..1 (0..pi/2) as
-        DO_SET_ACTUATOR 1 and 2; each is acknowledged or raises :class:`LinkError`."""
+        DO_SET_ACTUATOR 1 and 2, without waiting for either acknowledgement (see the class).
+        Raises :class:`LinkError` for a refusal since the last call, or after ``FAIL_AFTER``
+        seconds with every command failing."""
         r = normalized_rudder(rudder)
         s = 2.0 * normalized_sail(sail) - 1.0
-        self._call("set the rudder", lambda: self._action.set_actuator(RUDDER_ACTUATOR, r))
-        self._call("set the sail", lambda: self._action.set_actuator(SAIL_ACTUATOR, s))
+        with self._act:
+            self._check()
+            self._set(RUDDER_ACTUATOR, r)
+            self._set(SAIL_ACTUATOR, s)
         return Actuation(r, s)
 
     def send_safe(self) -> Actuation:
         return self.send(0.0, math.pi / 2)
 
     def release(self) -> None:
-        """PX4 has no override to hand back: actuator values persist, so leave them safe."""
-        self.send_safe()
+        """PX4 has no override to hand back: a DO_SET_ACTUATOR value stays on the output
+        until the next one, so leave the actuators safe (rudder centred, sail eased).
+
+        The two commands are queued, never waited for (a lost one is resent until
+        :meth:`close`, which waits at most ``CLOSE_WAIT`` for them), and sent even after a
+        failure :meth:`send` reported; nothing is sent if the companion never commanded the
+        actuators. If the companion dies without this (SIGKILL, a crash, power), PX4 keeps
+        the last values it received: the rudder stays where the companion last put it until
+        the pilot or the autopilot's mode drives that output again.
+        """
+        with self._act:
+            if self._commanded and not self._closing and self._action is not None:
+                self._set(RUDDER_ACTUATOR, 0.0)
+                self._set(SAIL_ACTUATOR, 1.0)
+
+    # --- actuator commands: the caller's thread and MAVSDK's callback thread ------------
+    def _check(self) -> None:
+        """(With ``_act`` held.) Raise what the results since the last call call for."""
+        if self._closing or self._action is None:
+            raise LinkError("cannot set the actuators: the PX4 link is not open")
+        if self._refusal is not None:
+            refusal, self._refusal = self._refusal, None
+            raise LinkError(refusal)
+        if self._failing_since is not None:
+            failing = self._clock() - self._failing_since
+            if failing > FAIL_AFTER:
+                raise LinkError(f"no actuator command acknowledged for {failing:.1f} s "
+                                f"({self._failure}): is the autopilot still there?")
+
+    def _set(self, index: int, value: float) -> None:
+        """(With ``_act`` held.) Send now, or as the newest value once the one in flight
+        is answered."""
+        actuator = self._actuators[index]
+        self._commanded = True
+        if actuator.pending:
+            actuator.queued = value
+        else:
+            self._dispatch(index, value)
+
+    def _dispatch(self, index: int, value: float) -> None:
+        """(With ``_act`` held, either thread.) ``set_actuator_async`` only queues the
+        command in MAVSDK: it returns at once, and the result comes to :meth:`_result`."""
+        actuator = self._actuators[index]
+        actuator.pending, actuator.last = True, value
+        token = next(self._tokens)
+        self._action.set_actuator_async(index, value, self._result, (index, token))
+        # the wrapper keeps every ctypes trampoline for good (about 1 kB each, 20 a second):
+        # remember ours, to let it go once it has surely returned (see _result)
+        kept = getattr(self._action, "_callbacks", None)
+        if isinstance(kept, list) and kept:
+            actuator.in_flight[token] = kept[-1]
+
+    def _result(self, result: ActionResult, user_data: tuple[int, int]) -> None:
+        """MAVSDK's callback thread: record, send the newest value, never block."""
+        index, token = user_data
+        with self._act:
+            actuator = self._actuators[index]
+            self._forget(actuator, token)
+            if result == ActionResult.SUCCESS:
+                self._failing_since = None
+            elif result in _TRANSIENT:
+                if self._failing_since is None:
+                    self._failing_since, self._failure = self._clock(), result.name
+                if actuator.queued is None:
+                    actuator.queued = actuator.last  # nothing newer: that value again
+            elif self._refusal is None:
+                self._refusal = f"the autopilot refused to set the {actuator.name}: {result.name}"
+            if actuator.queued is not None and not self._closed:
+                value, actuator.queued = actuator.queued, None
+                self._dispatch(index, value)
+            else:
+                actuator.pending = False
+                self._act.notify_all()
+
+    def _forget(self, actuator: _Actuator, token: int) -> None:
+        """Drop the trampolines of commands answered two or more results ago: MAVSDK calls
+        each once, and its one callback thread has returned from those since."""
+        tramp = actuator.in_flight.pop(token, None)
+        if tramp is None:
+            return
+        actuator.finished.append(tramp)
+        kept = getattr(self._action, "_callbacks", None)
+        while len(actuator.finished) > 2:
+            old = actuator.finished.pop(0)
+            if isinstance(kept, list):
+                with contextlib.suppress(ValueError):
+                    kept.remove(old)
+
+    def _idle(self) -> bool:
+        return not any(a.pending for a in self._actuators.values())

@@ -11,7 +11,7 @@ from __future__ import annotations
 import difflib
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +24,7 @@ from companion.gates import GATE_PLACES, Gate, sine_gates
 from companion.law import ControlGains
 
 __all__ = ["BOAT_MODELS", "BoatSpec", "CompanionSpec", "EndSpec", "Mission", "MissionError",
-           "Origin", "Start", "load_mission", "parse_mission"]
+           "Origin", "Start", "load_mission", "parse_mission", "placed"]
 
 # Each boat model's parameters (see sitl/models.py, sitl/realistic.py); those a file leaves
 # out keep the model's own defaults.
@@ -247,6 +247,17 @@ def _key_lines(node: yaml.Node, path: str, lines: dict[str, int]) -> None:
             sub = f"{path}[{i}]"
             lines.setdefault(sub, item.start_mark.line + 1)
             _key_lines(item, sub, lines)
+
+
+def placed(mission: Mission, origin: Origin) -> Mission:
+    """The mission laid at ``origin``. The path lives in the mission frame, so it moves with
+    the frame; the file's wind is a compass direction (``from_compass_deg``), so it is
+    re-expressed in the new frame."""
+    old = mission.origin.x1_bearing_deg if mission.origin else DEFAULT_X1_BEARING_DEG
+    wind = mission.wind
+    if wind is not None:
+        wind = Wind.from_compass(wind.speed, wind.from_compass_deg(old), origin.x1_bearing_deg)
+    return replace(mission, origin=origin, wind=wind)
 
 
 def load_mission(path: str | Path) -> Mission:

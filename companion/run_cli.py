@@ -20,7 +20,15 @@ from companion.argtypes import InputError, check_lat_lon, floats, number, whole
 from companion.geo import LocalFrame
 from companion.link import Link, LinkError, Stopped, TakenOver
 from companion.loop import FlightResult, LockstepClock, LoopSettings, WallClock, fly
-from companion.mission import END_MODES, SAILBOATS, Mission, MissionError, Origin, load_mission
+from companion.mission import (
+    END_MODES,
+    SAILBOATS,
+    Mission,
+    MissionError,
+    Origin,
+    load_mission,
+    placed,
+)
 from companion.records import RecordWriter
 
 __all__ = ["open_link", "preflight", "register"]
@@ -41,8 +49,8 @@ _wind_arg = floats(2, "SPEED,FROM_DEG", lambda v: None if v[0] > 0 else "the spe
 _positive = number(positive=True)
 
 
-def _frame(mission: Mission, origin: Origin | None) -> LocalFrame:
-    origin = origin or mission.origin
+def _frame(mission: Mission) -> LocalFrame:
+    origin = mission.origin
     if origin is None:
         raise MissionError(mission.source, "origin",
                            "is required to fly on real water: add origin: {latitude_deg, "
@@ -247,7 +255,9 @@ def cmd_run(args) -> int:
     if args.rudder_effectiveness:
         mission = replace(mission, gains=replace(mission.gains,
                                                  rudder_effectiveness=args.rudder_effectiveness))
-    frame = _frame(mission, args.origin)
+    if args.origin:
+        mission = placed(mission, args.origin)
+    frame = _frame(mission)
     out = _out_dir(args, mission)
     stop = threading.Event()
     settings = LoopSettings(stale_after=mission.companion.stale_after,
@@ -345,6 +355,7 @@ def cmd_demo(args) -> int:
 
     mission = load_mission(args.mission)
     origin = args.origin or mission.origin or DEFAULT_ORIGIN
+    mission = placed(mission, origin)
     out = _out_dir(args, mission)
     port = free_udp_port()
     argv = [sys.executable, "-m", "sitl.cli", "--link", f"udpout:127.0.0.1:{port}",

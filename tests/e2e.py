@@ -22,19 +22,21 @@ COMPANIONS = (191, 195)  # component ids: ours over pymavlink, MAVSDK's companio
 
 
 def sitl_for(mission: Mission, port: int, *, lockstep: bool = True, speedup: float = 4.0,
-             autopilot: str = "ardupilot", extra=(), tcp: bool = False) -> SitlProcess:
+             autopilot: str = "ardupilot", extra=(), tcp: bool = False,
+             origin: Origin = ORIGIN) -> SitlProcess:
     links = [f"udpout:127.0.0.1:{port}"] + (["tcpin:127.0.0.1:0"] if tcp else [])
-    return SitlProcess([*sitl_options(mission, ORIGIN, autopilot, speedup, lockstep), *extra],
+    return SitlProcess([*sitl_options(mission, origin, autopilot, speedup, lockstep), *extra],
                        links=links)
 
 
 def companion_cmd(mission_path: Path, port: int, out: Path, *, lockstep: bool = True,
-                  speedup: float = 4.0, autopilot: str = "ardupilot", extra=()) -> list[str]:
+                  speedup: float = 4.0, autopilot: str = "ardupilot", extra=(),
+                  origin: Origin = ORIGIN) -> list[str]:
     clock = ["--lockstep"] if lockstep else ["--speedup", f"{speedup:g}"]
     url = f"udpin://127.0.0.1:{port}" if autopilot == "px4" else f"udpin:127.0.0.1:{port}"
     return [sys.executable, "-m", "companion.cli", "run", str(mission_path), "--connect", url,
             "--autopilot", autopilot,
-            "--origin", f"{ORIGIN.latitude_deg},{ORIGIN.longitude_deg}",
+            "--origin", f"{origin.latitude_deg},{origin.longitude_deg},{origin.x1_bearing_deg}",
             "--arm", "--out", str(out), *clock, *extra]
 
 
@@ -64,14 +66,15 @@ class Flight:
 
 def fly(mission_name: str, tmp: Path, *, lockstep: bool = True, speedup: float = 4.0,
         autopilot: str = "ardupilot", sitl_extra=(), companion_extra=(),
-        timeout: float = 240.0) -> Flight:
+        timeout: float = 240.0, origin: Origin = ORIGIN) -> Flight:
     path = MISSIONS / mission_name
     mission = load_mission(path)
     port = free_udp_port()
     with sitl_for(mission, port, lockstep=lockstep, speedup=speedup, autopilot=autopilot,
-                  extra=sitl_extra) as sitl:
+                  extra=sitl_extra, origin=origin) as sitl:
         proc = subprocess.run(companion_cmd(path, port, tmp, lockstep=lockstep, speedup=speedup,
-                                            autopilot=autopilot, extra=companion_extra),
+                                            autopilot=autopilot, extra=companion_extra,
+                                            origin=origin),
                               capture_output=True, text=True, timeout=timeout, cwd=ROOT)
     return Flight(proc.returncode, proc.stdout + proc.stderr, tmp, sitl.lines)
 

@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 import itertools
+import math
 import signal
 import subprocess
 import sys
 
 import pytest
 
-from companion.mission import load_mission
+from companion.mission import Origin, load_mission, placed
 from companion.records import read_record
+from companion.run_cli import sitl_options
 from sitl.testing import ROOT, free_udp_port
-from tests.e2e import MISSIONS, companion_cmd, fly, read_tlog, read_until, sitl_for, start
+from tests.e2e import MISSIONS, ORIGIN, companion_cmd, fly, read_tlog, read_until, sitl_for, start
 from tests.sitl_client import Client, mavlink
 
 RC_OVERRIDE = "RC_CHANNELS_OVERRIDE"
@@ -72,6 +74,26 @@ def test_every_gate_in_both_profiles_and_another_wind(tmp_path, mission, autopil
         assert not _overrides(frames)
         assert any(f.msg.get_type() == "HEARTBEAT" and f.msg.autopilot ==
                    mavlink.MAV_AUTOPILOT_PX4 for f in frames if not f.ours)
+
+
+def test_a_rotated_mission_frame_flies_the_same(tmp_path):
+    """The paper's slalom laid with +x1 at compass 37 deg instead of east, its wind turned
+    with it (from 307 deg): the same course relative to the wind, so every conversion (WGS84,
+    NED yaw, wind from) must agree for the gates to be passed."""
+    text = (MISSIONS / "paper-slalom.yaml").read_text()
+    rotated = tmp_path / "rotated.yaml"
+    rotated.write_text(text.replace("  from_compass_deg: 0 ", "  from_compass_deg: 307 ", 1))
+    origin = Origin(ORIGIN.latitude_deg, ORIGIN.longitude_deg, 37.0)
+    flight = fly(str(rotated), tmp_path / "run", origin=origin)
+    assert flight.returncode == 0, flight.stdout
+    passed, total = flight.gates()
+    assert passed == total == 8
+    assert flight.rms() < 0.5
+    home = load_mission(MISSIONS / "paper-slalom.yaml").start
+    # the SITL was told the compass wind of the file and a compass heading of 37 + 0
+    sitl = " ".join(sitl_options(placed(load_mission(rotated), origin), origin, "ardupilot",
+                                 1.0, True))
+    assert "--wind 2,307.000" in sitl and f",{37.0 - math.degrees(home.heading):.3f}" in sitl
 
 
 def test_companion_raises_the_one_hertz_default_rates(tmp_path):

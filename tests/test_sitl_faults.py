@@ -78,13 +78,17 @@ def test_packet_loss_drops_a_share_of_the_packets():
 
 
 def test_latency_delays_every_reply():
+    """Measured in SITL time: 300 ms of latency at speed-up 10 is 3 s of simulation between the
+    newest telemetry the client holds when it asks and the moment the SITL answers (the reply's
+    tc1 is its sim time); with no latency that gap is about one stream period (0.1 s)."""
     with SitlProcess([*FAST, "--latency-ms", "300"]) as sitl:
         c = _connect(sitl)
         try:
-            start = time.monotonic()
+            held = c.wait("ATTITUDE", lambda m: m.time_boot_ms >= 1000)
             c.mav.timesync_send(0, 42)
-            c.wait("TIMESYNC", lambda m: m.ts1 == 42)
-            assert time.monotonic() - start >= 0.3  # a lower bound: load cannot shorten it
+            reply = c.wait("TIMESYNC", lambda m: m.ts1 == 42)
+            gap_s = reply.tc1 / 1e9 - held.time_boot_ms / 1e3
+            assert gap_s >= 1.5  # half the nominal 3 s: a slow client only lengthens it
         finally:
             c.close()
 
