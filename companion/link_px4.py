@@ -28,7 +28,7 @@ import socket
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
 from mavsdk.plugins.action import Action, ActionError, ActionResult
@@ -44,6 +44,7 @@ from companion.tlog import TlogWriter
 __all__ = ["RUDDER_ACTUATOR", "SAIL_ACTUATOR", "Endpoint", "Px4Link", "parse_url"]
 
 RUDDER_ACTUATOR, SAIL_ACTUATOR = 1, 2  # DO_SET_ACTUATOR index (MAVSDK counts from 1)
+_NAMES = {RUDDER_ACTUATOR: "rudder", SAIL_ACTUATOR: "sail"}
 MAX_STREAM_HZ = 25.0
 CLOSE_WAIT = 3.0  # [s] longer than MAVSDK's command timeout (4 tries x 0.5 s)
 FAIL_AFTER = 2.0  # [s] every actuator command failing this long (none acked) -> LinkError
@@ -208,16 +209,118 @@ class _RawTransport:
         self._sock.close()
 
 
-@dataclass
-class _Actuator:
-    """One DO_SET_ACTUATOR output: at most one command in flight, the newest value waiting."""
+class _Actuators:
+    """DO_SET_ACTUATOR commands through ``Action.set_actuator_async``: at most one in flight
+    per actuator, and only the newest value waits for it.
 
-    name: str
-    pending: bool = False  # a command is in flight (MAVSDK has not called back yet)
-    queued: float | None = None  # the newest value asked for meanwhile: sent when it ends
-    last: float | None = None  # the last value sent, resent if it timed out
-    in_flight: dict = field(default_factory=dict)  # token -> MAVSDK's ctypes trampoline
-    finished: list = field(default_factory=list)  # trampolines of answered commands
+    A TIMEOUT (MAVSDK's 4 tries lost) sends that value again unless a newer one waits.
+    MAVSDK matches an acknowledgement to its command by the command id alone, so with the
+    rudder's and the sail's in flight together the ack of one can complete the other (a lost
+    rudder command reported as a success, the next cycle's value making up for it): once
+    :meth:`final` is called, commands go one at a time, so that the safe values' results are
+    their own. Results come on MAVSDK's callback thread, never blocked here: the lock is only
+    held to copy values, and ``set_actuator_async`` only queues.
+    """
+
+    def __init__(self, action: Action, clock: Callable[[], float]):
+        self._action, self._clock = action, clock
+        # reentrant: a result delivered inside set_actuator_async would find it held
+        self._cond = threading.Condition(threading.RLock())
+        self._waiting: dict[int, float] = {}  # actuator -> newest value to send, in turn order
+        self._in_flight: set[int] = set()  # actuators whose command MAVSDK holds
+        self._one_at_a_time = False
+        self._tokens = itertools.count()
+        self._trampolines: dict[int, object] = {}  # token -> its ctypes callback, in flight
+        self._answered: list = []  # ctypes callbacks of answered commands, oldest first
+        self._failing_since: float | None = None  # first failure since the last success
+        self._failure = ""
+        self._refusal: str | None = None  # for the next check()
+        self._stopped = False
+        self.commanded = False  # anything asked for since open
+
+    def set(self, index: int, value: float) -> None:
+        with self._cond:
+            self.commanded = True
+            self._waiting[index] = value  # a value already waiting keeps its turn
+            self._pump()
+
+    def final(self, values: dict[int, float]) -> None:
+        """The last values: sent one at a time from now on, each result its own."""
+        with self._cond:
+            self._one_at_a_time = True
+            for index, value in values.items():
+                self.set(index, value)
+
+    def check(self) -> None:
+        """Raise :class:`LinkError` for a refusal since the last call, or for every command
+        failing (none acknowledged) for more than ``FAIL_AFTER`` seconds."""
+        with self._cond:
+            if self._refusal is not None:
+                refusal, self._refusal = self._refusal, None
+                raise LinkError(refusal)
+            if self._failing_since is not None:
+                failing = self._clock() - self._failing_since
+                if failing > FAIL_AFTER:
+                    raise LinkError(f"no actuator command acknowledged for {failing:.1f} s "
+                                    f"({self._failure}): is the autopilot still there?")
+
+    def drain(self, timeout: float) -> None:
+        """Wait (at most ``timeout``) for what is waiting or in flight, then send nothing."""
+        with self._cond:
+            self._cond.wait_for(lambda: not self._in_flight and not self._waiting, timeout)
+            self._stopped = True
+
+    def _pump(self) -> None:
+        for index in list(self._waiting):
+            if self._stopped or (self._in_flight and self._one_at_a_time):
+                return
+            if index not in self._in_flight:
+                self._dispatch(index, self._waiting.pop(index))
+
+    def _dispatch(self, index: int, value: float) -> None:
+        self._in_flight.add(index)
+        token = next(self._tokens)
+        kept = getattr(self._action, "_callbacks", None)
+        before = {id(c) for c in kept} if isinstance(kept, list) else None
+        self._action.set_actuator_async(index, value, self._result, (index, value, token))
+        # the wrapper keeps every ctypes callback for good (about 1 kB each, 20 a second at
+        # 10 Hz): note ours, to let it go once it has surely returned (see _forget)
+        if before is not None:
+            new = [c for c in kept if id(c) not in before]
+            if len(new) == 1:
+                self._trampolines[token] = new[0]
+
+    def _result(self, result: ActionResult, user_data: tuple[int, float, int]) -> None:
+        index, value, token = user_data
+        with self._cond:
+            self._forget(token)
+            if result == ActionResult.SUCCESS:
+                self._failing_since = None
+            elif result in _TRANSIENT:
+                if self._failing_since is None:
+                    self._failing_since, self._failure = self._clock(), result.name
+                if result == ActionResult.TIMEOUT:
+                    self._waiting.setdefault(index, value)  # lost: again, unless newer waits
+            elif self._refusal is None:
+                self._refusal = (f"the autopilot refused to set the {_NAMES[index]}: "
+                                 f"{result.name}")
+            self._in_flight.discard(index)
+            self._pump()
+            self._cond.notify_all()
+
+    def _forget(self, token: int) -> None:
+        """Drop the ctypes callbacks of commands answered two or more results ago: MAVSDK
+        calls each once, and its one callback thread has returned from those since."""
+        trampoline = self._trampolines.pop(token, None)
+        if trampoline is None:
+            return
+        self._answered.append(trampoline)
+        kept = getattr(self._action, "_callbacks", None)
+        while len(self._answered) > 2:
+            old = self._answered.pop(0)
+            if isinstance(kept, list):
+                with contextlib.suppress(ValueError):
+                    kept.remove(old)
 
 
 class Px4Link:
@@ -227,13 +330,13 @@ class Px4Link:
     from it stops the loop. ``position_ready`` needs a position and MAVSDK's health
     ``is_global_position_ok`` (SYS_STATUS), as PX4 refuses to arm before that.
 
-    Actuator commands are asynchronous (``Action.set_actuator_async``): :meth:`send` never
-    waits for an acknowledgement. Each actuator has at most one command in flight; a value
-    asked for meanwhile waits, and only the newest, to be sent when that one is answered. A
-    lost command (MAVSDK's TIMEOUT after 4 tries) costs that one value; :meth:`send` raises
+    Actuator commands are asynchronous (``Action.set_actuator_async``, see
+    :class:`_Actuators`): :meth:`send` never waits for an acknowledgement, and a value asked
+    for while a command is in flight waits, only the newest of it. A lost command (MAVSDK's
+    TIMEOUT after 4 tries) costs no more than its turn; :meth:`send` raises
     :class:`LinkError` when the autopilot refuses one (DENIED, UNSUPPORTED, FAILED) or when
-    every command has failed for ``FAIL_AFTER`` seconds; the loop's staleness rule acts on
-    a silent autopilot before that.
+    every command has failed for ``FAIL_AFTER`` seconds. The loop's staleness rule acts on a
+    silent autopilot before that.
     """
 
     autopilot = "px4"
@@ -253,15 +356,7 @@ class Px4Link:
         self._tlog_path, self._clock, self._log = tlog, clock, log
         self._box = TelemetryBox()
         self._cmd_lock = threading.Lock()  # one blocking MAVSDK call at a time, none at close
-        # the actuators' state, shared with MAVSDK's callback thread (reentrant: a result
-        # delivered inside set_actuator_async would find it held by the same thread)
-        self._act = threading.Condition(threading.RLock())
-        self._actuators = {RUDDER_ACTUATOR: _Actuator("rudder"), SAIL_ACTUATOR: _Actuator("sail")}
-        self._tokens = itertools.count()
-        self._failing_since: float | None = None  # first failure since the last success
-        self._failure = ""  # its result's name
-        self._refusal: str | None = None  # a refused command, raised by the next send()
-        self._commanded = False  # any actuator command sent: release() has something to do
+        self._actuators: _Actuators | None = None
         self._closing = False  # no new command: close() is waiting for those in flight
         self._closed = False
         self._have_attitude = False
@@ -291,6 +386,7 @@ class Px4Link:
             self._box.update(heartbeat_at=self._clock())
             self._system = system
             self._tel, self._action = Telemetry(system), Action(system)
+            self._actuators = _Actuators(self._action, self._clock)
             self._direct = MavlinkDirect(system)
             self._subscribe()
             while (mode := self._box.get().mode) == "UNKNOWN":
@@ -396,10 +492,9 @@ class Px4Link:
         at most ``CLOSE_WAIT``), stop receiving, then destroy MAVSDK: never with a blocking
         call in flight, which would stay blocked for good (the instance is then left to the
         interpreter's exit, and the socket and .tlog are closed all the same)."""
-        with self._act:
-            self._closing = True
-            self._act.wait_for(self._idle, CLOSE_WAIT)
-            self._closed = True  # results still to come send nothing more
+        self._closing = True
+        if self._actuators is not None:
+            self._actuators.drain(CLOSE_WAIT)
         got = self._cmd_lock.acquire(timeout=CLOSE_WAIT)
         self._closed = True
         try:
@@ -506,10 +601,11 @@ class Px4Link:
         seconds with every command failing."""
         r = normalized_rudder(rudder)
         s = 2.0 * normalized_sail(sail) - 1.0
-        with self._act:
-            self._check()
-            self._set(RUDDER_ACTUATOR, r)
-            self._set(SAIL_ACTUATOR, s)
+        if self._closing or self._actuators is None:
+            raise LinkError("cannot set the actuators: the PX4 link is not open")
+        self._actuators.check()
+        self._actuators.set(RUDDER_ACTUATOR, r)
+        self._actuators.set(SAIL_ACTUATOR, s)
         return Actuation(r, s)
 
     def send_safe(self) -> Actuation:
@@ -526,83 +622,6 @@ class Px4Link:
         the last values it received: the rudder stays where the companion last put it until
         the pilot or the autopilot's mode drives that output again.
         """
-        with self._act:
-            if self._commanded and not self._closing and self._action is not None:
-                self._set(RUDDER_ACTUATOR, 0.0)
-                self._set(SAIL_ACTUATOR, 1.0)
-
-    # --- actuator commands: the caller's thread and MAVSDK's callback thread ------------
-    def _check(self) -> None:
-        """(With ``_act`` held.) Raise what the results since the last call call for."""
-        if self._closing or self._action is None:
-            raise LinkError("cannot set the actuators: the PX4 link is not open")
-        if self._refusal is not None:
-            refusal, self._refusal = self._refusal, None
-            raise LinkError(refusal)
-        if self._failing_since is not None:
-            failing = self._clock() - self._failing_since
-            if failing > FAIL_AFTER:
-                raise LinkError(f"no actuator command acknowledged for {failing:.1f} s "
-                                f"({self._failure}): is the autopilot still there?")
-
-    def _set(self, index: int, value: float) -> None:
-        """(With ``_act`` held.) Send now, or as the newest value once the one in flight
-        is answered."""
-        actuator = self._actuators[index]
-        self._commanded = True
-        if actuator.pending:
-            actuator.queued = value
-        else:
-            self._dispatch(index, value)
-
-    def _dispatch(self, index: int, value: float) -> None:
-        """(With ``_act`` held, either thread.) ``set_actuator_async`` only queues the
-        command in MAVSDK: it returns at once, and the result comes to :meth:`_result`."""
-        actuator = self._actuators[index]
-        actuator.pending, actuator.last = True, value
-        token = next(self._tokens)
-        self._action.set_actuator_async(index, value, self._result, (index, token))
-        # the wrapper keeps every ctypes trampoline for good (about 1 kB each, 20 a second):
-        # remember ours, to let it go once it has surely returned (see _result)
-        kept = getattr(self._action, "_callbacks", None)
-        if isinstance(kept, list) and kept:
-            actuator.in_flight[token] = kept[-1]
-
-    def _result(self, result: ActionResult, user_data: tuple[int, int]) -> None:
-        """MAVSDK's callback thread: record, send the newest value, never block."""
-        index, token = user_data
-        with self._act:
-            actuator = self._actuators[index]
-            self._forget(actuator, token)
-            if result == ActionResult.SUCCESS:
-                self._failing_since = None
-            elif result in _TRANSIENT:
-                if self._failing_since is None:
-                    self._failing_since, self._failure = self._clock(), result.name
-                if actuator.queued is None:
-                    actuator.queued = actuator.last  # nothing newer: that value again
-            elif self._refusal is None:
-                self._refusal = f"the autopilot refused to set the {actuator.name}: {result.name}"
-            if actuator.queued is not None and not self._closed:
-                value, actuator.queued = actuator.queued, None
-                self._dispatch(index, value)
-            else:
-                actuator.pending = False
-                self._act.notify_all()
-
-    def _forget(self, actuator: _Actuator, token: int) -> None:
-        """Drop the trampolines of commands answered two or more results ago: MAVSDK calls
-        each once, and its one callback thread has returned from those since."""
-        tramp = actuator.in_flight.pop(token, None)
-        if tramp is None:
-            return
-        actuator.finished.append(tramp)
-        kept = getattr(self._action, "_callbacks", None)
-        while len(actuator.finished) > 2:
-            old = actuator.finished.pop(0)
-            if isinstance(kept, list):
-                with contextlib.suppress(ValueError):
-                    kept.remove(old)
-
-    def _idle(self) -> bool:
-        return not any(a.pending for a in self._actuators.values())
+        a = self._actuators
+        if a is not None and a.commanded and not self._closing:
+            a.final({RUDDER_ACTUATOR: 0.0, SAIL_ACTUATOR: 1.0})
