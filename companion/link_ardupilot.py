@@ -203,7 +203,12 @@ class ArduPilotLink:
         REQUEST_DATA_STREAM as the fallback older firmware understands."""
         for msg_id, share in _STREAMS.items():
             rate = min(MAX_STREAM_HZ, max(1.0, hz * share))
-            self._command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate)
+            name = mavlink.mavlink_map[msg_id].msgname
+            try:  # acknowledged, re-sent until it is: a lost request would leave it at 1 Hz
+                self._command_wait(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 1e6 / rate),
+                                   3.0, f"stream {name} at {rate:g} Hz")
+            except LinkError as exc:
+                self._log(f"{exc}; the loop predicts further between its samples")
         for stream in (mavlink.MAV_DATA_STREAM_POSITION, mavlink.MAV_DATA_STREAM_EXTRA1):
             self._send("request_data_stream_send", self.target_system, self.target_component,
                        stream, int(min(MAX_STREAM_HZ, hz)), 1)
@@ -231,9 +236,10 @@ class ArduPilotLink:
                 raise LinkError(f"the autopilot did not answer the request to {what} within "
                                 f"{timeout:g} s")
 
-    def read_param(self, name: str, timeout: float = 0.4, tries: int = 3) -> float | None:
+    def read_param(self, name: str, timeout: float = 0.3, tries: int = 10) -> float | None:
         """The board's value of ``name``, or None if it does not answer (asked ``tries``
-        times: a lossy link drops requests)."""
+        times: on a link losing 20 % each way a round trip fails one time in three, and a
+        missing value is a refusal, so ask until that is vanishingly rare)."""
         with self._ack_cond:
             self._params.pop(name, None)
         for _ in range(tries):

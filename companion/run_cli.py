@@ -279,6 +279,7 @@ def cmd_run(args) -> int:
             clock = (LockstepClock(link) if args.lockstep else WallClock(args.speedup))
             if args.lockstep:
                 _serve_lockstep(link)
+            _wait_fresh(link, clock, settings.stale_after / 2)
             say(f"flying {mission.name}: {len(mission.gates)} gates, {mission.rate_hz:g} Hz, "
                 f"{'lockstep' if args.lockstep else f'x{args.speedup:g} clock'}")
             with RecordWriter(out / "run.csv", mission.source) as record:
@@ -300,6 +301,13 @@ def cmd_run(args) -> int:
     if result.completed:
         return EXIT_OK if result.summary and result.summary.all_gates else EXIT_MISSED
     return EXIT_OK if result.reason == "stopped" else EXIT_LINK
+
+
+def _wait_fresh(link: Link, clock, max_age: float, timeout: float = 3.0) -> None:
+    """Start on telemetry at the new rates, not on a 1 Hz sample from before the request."""
+    deadline = time.monotonic() + timeout
+    while clock.age(link.telemetry()) > max_age and time.monotonic() < deadline:
+        time.sleep(0.01)
 
 
 def _serve_lockstep(link: Link) -> None:

@@ -113,3 +113,25 @@ def read_until(proc: subprocess.Popen, text: str) -> list[str]:
         if text in line:
             break
     return lines
+
+
+def pilot_takes_over(sitl: SitlProcess, proc: subprocess.Popen, after_ms: int,
+                     switch) -> tuple[float, object, str]:
+    """A ground station on the SITL's TCP port waits for SITL time ``after_ms``, calls
+    ``switch(gcs)`` (the pilot's mode change), and returns the SITL time of the switch, the
+    first SERVO_OUTPUT_RAW with the rudder back at 1500, and the companion's output."""
+    from tests.sitl_client import Client
+
+    gcs = Client(sitl.tcp, sysid=250)
+    try:
+        gcs.stream_all(10)
+        gcs.wait("GLOBAL_POSITION_INT", lambda m: m.time_boot_ms > after_ms, timeout=60)
+        switch(gcs)
+        switched = gcs.wait("SERVO_OUTPUT_RAW").time_usec / 1e6
+        centred = gcs.wait("SERVO_OUTPUT_RAW", lambda m: m.servo1_raw == 1500, timeout=30)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        gcs.close()
+        if proc.poll() is None:
+            proc.kill()
+    return switched, centred, out

@@ -14,7 +14,17 @@ from companion.mission import Origin, load_mission, placed
 from companion.records import read_record
 from companion.run_cli import sitl_options
 from sitl.testing import ROOT, free_udp_port
-from tests.e2e import MISSIONS, ORIGIN, companion_cmd, fly, read_tlog, read_until, sitl_for, start
+from tests.e2e import (
+    MISSIONS,
+    ORIGIN,
+    companion_cmd,
+    fly,
+    pilot_takes_over,
+    read_tlog,
+    read_until,
+    sitl_for,
+    start,
+)
 from tests.sitl_client import Client, mavlink
 
 RC_OVERRIDE = "RC_CHANNELS_OVERRIDE"
@@ -154,18 +164,8 @@ def test_pilot_mode_change_stops_every_override(tmp_path):
     port = free_udp_port()
     with sitl_for(mission, port, tcp=True, lockstep=False, speedup=2.0) as sitl:
         proc = start(companion_cmd(mission_path, port, tmp_path, lockstep=False, speedup=2.0))
-        gcs = Client(sitl.tcp, sysid=250)  # a ground station beside the companion
-        try:
-            gcs.stream_all(10)
-            gcs.wait("GLOBAL_POSITION_INT", lambda m: m.time_boot_ms > 30_000, timeout=60)
-            gcs.set_mode(1)  # ACRO, as a pilot flipping the mode switch
-            switched = gcs.wait("SERVO_OUTPUT_RAW").time_usec / 1e6
-            radio = gcs.wait("SERVO_OUTPUT_RAW", lambda m: m.servo1_raw == 1500, timeout=30)
-            out, _ = proc.communicate(timeout=60)
-        finally:
-            gcs.close()
-            if proc.poll() is None:
-                proc.kill()
+        switched, radio, out = pilot_takes_over(sitl, proc, 30_000,
+                                                lambda gcs: gcs.set_mode(1))  # ACRO
     assert proc.returncode == 3, out
     assert "pilot took over (mode ACRO): overrides released" in out
     assert radio.time_usec / 1e6 - switched < 2.0  # heartbeat (1 Hz) + one cycle, not 3 s
@@ -174,7 +174,11 @@ def test_pilot_mode_change_stops_every_override(tmp_path):
                     and f.msg.custom_mode == 1)
     assert _overrides(frames)[0].t < acro_seen
     after = [f.msg for f in _overrides(frames) if f.t > acro_seen]
-    assert len(after) == 1 and (after[0].chan1_raw, after[0].chan3_raw) == (0, 0)
+    # the cycle that read its snapshot just before the heartbeat came in may still steer
+    # once; then exactly one release, and it is the last override
+    assert 1 <= len(after) <= 2
+    assert (after[-1].chan1_raw, after[-1].chan3_raw) == (0, 0)
+    assert all((m.chan1_raw, m.chan3_raw) != (0, 0) for m in after[:-1])
     assert not [f for f in frames if f.ours and f.t > acro_seen
                 and f.msg.get_type() == "COMMAND_LONG"]  # the pilot's mode stands
 

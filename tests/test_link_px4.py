@@ -23,8 +23,16 @@ from companion.link_px4 import Px4Link, parse_url
 from companion.mission import Origin, load_mission
 from companion.records import read_record
 from sitl.testing import ROOT, SitlProcess, free_udp_port
-from tests.e2e import MISSIONS, companion_cmd, fly, read_tlog, read_until, sitl_for, start
-from tests.sitl_client import Client
+from tests.e2e import (
+    MISSIONS,
+    companion_cmd,
+    fly,
+    pilot_takes_over,
+    read_tlog,
+    read_until,
+    sitl_for,
+    start,
+)
 
 mavlink = mavutil.mavlink
 DO_SET_ACTUATOR = mavlink.MAV_CMD_DO_SET_ACTUATOR
@@ -345,19 +353,10 @@ def test_px4_pilot_mode_change_one_release_and_nothing_after(tmp_path):
                   speedup=2.0) as sitl:
         proc = start(companion_cmd(path, port, tmp_path, autopilot="px4", lockstep=False,
                                    speedup=2.0))
-        gcs = Client(sitl.tcp, sysid=250)
-        try:
-            gcs.stream_all(10)
-            gcs.wait("GLOBAL_POSITION_INT", lambda m: m.time_boot_ms > 15_000, timeout=60)
-            gcs.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                        5, 0)  # PX4 main mode 5: ACRO
-            switched = gcs.wait("SERVO_OUTPUT_RAW").time_usec / 1e6
-            centred = gcs.wait("SERVO_OUTPUT_RAW", lambda m: m.servo1_raw == 1500, timeout=30)
-            out, _ = proc.communicate(timeout=60)
-        finally:
-            gcs.close()
-            if proc.poll() is None:
-                proc.kill()
+        switched, centred, out = pilot_takes_over(
+            sitl, proc, 15_000,
+            lambda gcs: gcs.command(mavlink.MAV_CMD_DO_SET_MODE,
+                                    mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 5, 0))  # ACRO
     assert proc.returncode == 3, out
     assert ("pilot took over (mode ACRO): actuators left safe (rudder centred, sail eased)"
             in out)
