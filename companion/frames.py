@@ -42,6 +42,7 @@ __all__ = [
     "velocity_to_ned",
     "wind_from_to_toward",
     "wind_toward_to_from",
+    "wind_vector_from",
     "wrap_pi",
     "wrap_two_pi",
 ]
@@ -168,6 +169,18 @@ def apparent_wind_angle_deg(air1: float, air2: float, heading: float) -> float:
     from_rad = math.atan2(-air2, -air1)  # where it comes FROM, mission frame, CCW
     from_bow_deg = -math.degrees(float(wrap_pi(from_rad - heading)))  # clockwise from the bow
     return ((from_bow_deg + 180.0) % 360.0) - 180.0
+
+
+def wind_vector_from(north: float, east: float) -> tuple[float, float]:
+    """A wind vector (m/s blowing toward north, east; MAVLink's WIND_COV) -> (speed, compass
+    degrees it comes FROM, in [0, 360)).
+
+    >>> wind_vector_from(-2.0, 0.0)  # blowing toward the south: a northerly
+    (2.0, 0.0)
+    >>> wind_vector_from(0.0, 3.0)[1]  # blowing toward the east comes from the west
+    270.0
+    """
+    return math.hypot(north, east), compass_deg(ned_direction(-north, -east))
 
 
 def wind_from_to_toward(

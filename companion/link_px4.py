@@ -37,6 +37,7 @@ from mavsdk.plugins.telemetry import FlightMode, Telemetry, TelemetryError
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.actuators import normalized_rudder, normalized_sail
+from companion.frames import wind_vector_from
 from companion.link import Actuation, LinkError, TelemetryBox
 from companion.telemetry import Telemetry as Snapshot
 from companion.tlog import TlogWriter
@@ -108,17 +109,6 @@ serial:///dev/ttyX:BAUD
         raise LinkError(f"bad PX4 connection URL {url!r}: udpout needs the autopilot's address, "
                         "not 0.0.0.0 (to listen, use udpin://0.0.0.0:PORT)")
     return Endpoint(scheme, host, port)
-
-
-def wind_from_ned(north: float, east: float) -> tuple[float, float]:
-    """WIND_COV's wind vector (m/s toward north, east) -> (speed, compass deg it comes FROM).
-
-    >>> wind_from_ned(-2.0, 0.0)  # blowing toward the south: a northerly
-    (2.0, 0.0)
-    >>> wind_from_ned(0.0, 3.0)[1]  # blowing toward the east comes from the west
-    270.0
-    """
-    return math.hypot(north, east), math.degrees(math.atan2(-east, -north)) % 360.0
 
 
 class _RawTransport:
@@ -471,7 +461,7 @@ class Px4Link:
 
         def on_wind(w, _ud) -> None:
             if math.isfinite(w.wind_x_ned_m_s) and math.isfinite(w.wind_y_ned_m_s):
-                speed, from_deg = wind_from_ned(w.wind_x_ned_m_s, w.wind_y_ned_m_s)
+                speed, from_deg = wind_vector_from(w.wind_x_ned_m_s, w.wind_y_ned_m_s)
                 box.update(wind_at=clock(), wind_speed=speed, wind_from_compass_deg=from_deg)
 
         tel.subscribe_position(on_position)
