@@ -166,6 +166,9 @@ def fly(
         age = clock.age(tel)
         if age > settings.stale_after + settings.release_after:
             result.reason = f"telemetry lost ({age:.1f} s old)"
+            if not stale:  # a stalled cycle jumped the safe stage: the board still gets it
+                with contextlib.suppress(LinkError, OSError):
+                    link.send_safe()
             break
         if age > settings.stale_after:
             if not stale:
