@@ -8,6 +8,7 @@ actuator commands) implement :class:`Link`. Every method either works or raises
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -88,10 +89,13 @@ class TelemetryBox:
 
         with self._cond:
             self._tel = replace(self._tel, **changes)
-            if "position_at" in changes:
-                self._cond.notify_all()
+            self._cond.notify_all()
+
+    def wait_for(self, ready: Callable[[Telemetry], bool], timeout: float) -> bool:
+        """Block until ``ready(snapshot)`` holds or ``timeout`` seconds pass; whether it holds."""
+        with self._cond:
+            return self._cond.wait_for(lambda: ready(self._tel), timeout)
 
     def wait_position(self, after_boot_time: float, timeout: float) -> Telemetry:
-        with self._cond:
-            self._cond.wait_for(lambda: self._tel.boot_time > after_boot_time, timeout)
-            return self._tel
+        self.wait_for(lambda tel: tel.boot_time > after_boot_time, timeout)
+        return self.get()

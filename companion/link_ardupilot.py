@@ -92,13 +92,10 @@ class ArduPilotLink:
             self.conn.mav.set_send_callback(lambda msg: self._tlog.write(msg.get_msgbuf()))
         self._spawn(self._receive, "mavlink-rx")
         self._spawn(self._heartbeat, "mavlink-heartbeat")
-        deadline = self._clock() + timeout
-        while not math.isfinite(self._box.get().heartbeat_at):
-            if self._clock() > deadline:
-                self.close()
-                raise LinkError(f"no heartbeat from an autopilot on {self.url} within "
-                                f"{timeout:g} s: is it connected and sending?")
-            time.sleep(0.02)
+        if not self._box.wait_for(lambda tel: math.isfinite(tel.heartbeat_at), timeout):
+            self.close()
+            raise LinkError(f"no heartbeat from an autopilot on {self.url} within "
+                            f"{timeout:g} s: is it connected and sending?")
 
     def _spawn(self, target: Callable[[], None], name: str) -> None:
         thread = threading.Thread(target=target, name=name, daemon=True)
@@ -256,12 +253,9 @@ class ArduPilotLink:
         self._command_wait(mavlink.MAV_CMD_DO_SET_MODE,
                            (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, ROVER_MODES[mode]),
                            timeout, f"switch to {mode}")
-        deadline = self._clock() + timeout
-        while self._box.get().mode != mode:
-            if self._clock() > deadline:
-                raise LinkError(f"the autopilot accepted {mode} but still reports "
-                                f"{self._box.get().mode}")
-            time.sleep(0.02)
+        if not self._box.wait_for(lambda tel: tel.mode == mode, timeout):
+            raise LinkError(f"the autopilot accepted {mode} but still reports "
+                            f"{self._box.get().mode}")
 
     def arm(self, timeout: float = 5.0) -> None:
         # ArduPilot refuses to arm unless the steering and throttle sticks are neutral

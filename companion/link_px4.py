@@ -379,11 +379,11 @@ class Px4Link:
             self._actuators = _Actuators(self._action, self._clock)
             self._direct = MavlinkDirect(system)
             self._subscribe()
-            while (mode := self._box.get().mode) == "UNKNOWN":
-                if self._clock() > deadline:
-                    raise LinkError(f"the autopilot on {self.url} reports no flight mode "
-                                    f"within {timeout:g} s")
-                time.sleep(0.02)
+            if not self._box.wait_for(lambda tel: tel.mode != "UNKNOWN",
+                                      max(0.0, deadline - self._clock())):
+                raise LinkError(f"the autopilot on {self.url} reports no flight mode "
+                                f"within {timeout:g} s")
+            mode = self._box.get().mode
         except BaseException:
             self.close()
             raise
@@ -425,11 +425,9 @@ class Px4Link:
             self._have_attitude = True
             changes = {"yaw_ned": math.radians(a.yaw_deg) % (2 * math.pi),
                        "attitude_at": clock()}
-            if a.timestamp_us > 0:  # ATTITUDE.time_boot_ms: the autopilot's clock
-                # same MAVLink cycle as the position just before it; position_at (unchanged)
-                # is passed so that wait_telemetry() wakes up on the new time
-                changes.update(boot_time=a.timestamp_us * 1e-6,
-                               position_at=box.get().position_at)
+            if a.timestamp_us > 0:  # ATTITUDE.time_boot_ms: the autopilot's clock, in the
+                # same MAVLink cycle as the position just before it
+                changes["boot_time"] = a.timestamp_us * 1e-6
             box.update(**changes)
 
         def on_rates(w, _ud) -> None:
@@ -548,12 +546,9 @@ class Px4Link:
             self._call("switch to HOLD", lambda: self._action.hold())
         else:
             self._call(f"switch to {mode}", lambda: self._action.return_to_launch())
-        deadline = self._clock() + timeout
-        while self._box.get().mode != target:
-            if self._clock() > deadline:
-                raise LinkError(f"the autopilot accepted {mode} but still reports "
-                                f"{self._box.get().mode}")
-            time.sleep(0.02)
+        if not self._box.wait_for(lambda tel: tel.mode == target, timeout):
+            raise LinkError(f"the autopilot accepted {mode} but still reports "
+                            f"{self._box.get().mode}")
 
     def _set_manual(self) -> None:
         """MAV_CMD_DO_SET_MODE: param1 custom mode enabled, param2 PX4's main mode MANUAL,
@@ -578,11 +573,8 @@ class Px4Link:
         if self._system is None:
             raise LinkError("cannot arm: the PX4 link is not open")
         self._call("arm", lambda: self._action.arm())
-        deadline = self._clock() + timeout
-        while not self._box.get().armed:
-            if self._clock() > deadline:
-                raise LinkError("the autopilot accepted arming but still reports disarmed")
-            time.sleep(0.02)
+        if not self._box.wait_for(lambda tel: tel.armed, timeout):
+            raise LinkError("the autopilot accepted arming but still reports disarmed")
 
     def send(self, rudder: float, sail: float) -> Actuation:
         """Rudder -1..1 (-pi/4..pi/4, positive turns clockwise) and sail -1..1 (0..pi/2) as
