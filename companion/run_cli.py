@@ -277,9 +277,7 @@ def cmd_run(args) -> int:
             preflight(link, args.arm, args.timeout, args.lockstep, args.mode_policy, stop)
             link.request_rates(min(25.0, mission.rate_hz))
             clock = (LockstepClock(link) if args.lockstep else WallClock(args.speedup))
-            if args.lockstep:
-                _serve_lockstep(link)
-            _wait_fresh(link, clock, settings.stale_after / 2)
+            _start_fresh(link, clock, settings.stale_after / 2, args.lockstep)
             say(f"flying {mission.name}: {len(mission.gates)} gates, {mission.rate_hz:g} Hz, "
                 f"{'lockstep' if args.lockstep else f'x{args.speedup:g} clock'}")
             with RecordWriter(out / "run.csv", mission.source) as record:
@@ -303,18 +301,20 @@ def cmd_run(args) -> int:
     return EXIT_OK if result.reason == "stopped" else EXIT_LINK
 
 
-def _wait_fresh(link: Link, clock, max_age: float, timeout: float = 3.0) -> None:
-    """Start on telemetry at the new rates, not on a 1 Hz sample from before the request."""
+def _start_fresh(link: Link, clock, max_age: float, lockstep: bool,
+                 timeout: float = 3.0) -> None:
+    """Start on telemetry at the new rates, not on a 1 Hz sample from before the request.
+
+    A lockstep SITL's clock stood still through pre-flight and moves only when served, so
+    there the wait sends sticks-neutral commands (rudder centred, sheet tight) meanwhile.
+    """
     deadline = time.monotonic() + timeout
     while clock.age(link.telemetry()) > max_age and time.monotonic() < deadline:
-        time.sleep(0.01)
-
-
-def _serve_lockstep(link: Link) -> None:
-    """Pre-flight took wall time with a lockstep SITL's clock standing still: one neutral
-    command advances it, so the first cycle starts on fresh telemetry."""
-    link.send(0.0, 0.0)
-    link.wait_telemetry(link.telemetry().boot_time, 0.5)
+        if lockstep:
+            link.send(0.0, 0.0)
+            link.wait_telemetry(link.telemetry().boot_time, 0.05)
+        else:
+            time.sleep(0.01)
 
 
 def _release_quietly(link: Link) -> None:
@@ -392,7 +392,7 @@ def cmd_demo(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    from companion.calibrate import fit_rudder, manoeuvre
+    from companion.calibrate import STALE_AFTER, fit_rudder, manoeuvre
     from companion.frames import Wind
 
     origin = args.origin or DEFAULT_ORIGIN  # the fit needs no absolute position
@@ -418,9 +418,8 @@ def cmd_calibrate(args) -> int:
         end_mode = args.end_mode or "HOLD"
         try:
             link.request_rates(10.0)
-            if args.lockstep:
-                _serve_lockstep(link)
             clock = LockstepClock(link) if args.lockstep else WallClock(args.speedup)
+            _start_fresh(link, clock, STALE_AFTER / 2, args.lockstep)
             samples = manoeuvre(link, frame, wind, clock, stop, on_event=say)
             cal = fit_rudder(samples)
         except TakenOver as exc:  # the pilot has it: give the sticks back, touch no mode
