@@ -19,9 +19,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from companion.law import BoatState, control_step  # noqa: E402
+from companion.core.law import BoatState, control_step  # noqa: E402
 from companion.mission import load_mission  # noqa: E402
-from sitl.simulate import simulate, start_states  # noqa: E402
+from companion.sim.simulate import simulate, start_states  # noqa: E402
 
 PAPER = ROOT / "missions" / "paper-slalom.yaml"
 

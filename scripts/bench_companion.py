@@ -25,10 +25,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from companion.app.records import read_record  # noqa: E402
 from companion.mission import load_mission  # noqa: E402
-from companion.records import read_record  # noqa: E402
-from sitl.testing import free_udp_port  # noqa: E402
 from tests.e2e import MISSIONS, companion_cmd, read_tlog, sitl_for  # noqa: E402
+from tests.sitl_process import free_udp_port  # noqa: E402
 
 
 def _mission_at(rate_hz: float, seconds: float, folder: Path) -> Path:

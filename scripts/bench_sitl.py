@@ -17,8 +17,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MAVLINK20", "1")
 
-from sitl.testing import SitlProcess  # noqa: E402
 from tests.sitl_client import Client  # noqa: E402
+from tests.sitl_process import SitlProcess  # noqa: E402
 
 __all__ = ["sitl_realtime_factor"]
 

@@ -1,7 +1,8 @@
 """``slalom sitl``: start the simulated ArduPilot Rover sailboat.
 
 ``register(subparsers)`` adds the subcommand to an argparse parser; ``main(argv)`` runs it
-stand-alone (``python -m sitl.cli``). Bad input gives one line naming the option, exit 2.
+stand-alone (``python -m sitl``, ``slalom-sitl``). Bad input gives one line naming the option,
+exit 2.
 """
 
 from __future__ import annotations
@@ -15,10 +16,11 @@ import sys
 from collections.abc import Sequence
 
 from companion.argtypes import check_lat_lon, floats, number, one_line_errors
-from sitl.ardupilot import ParamTable, Profile
-from sitl.models import make_model
-from sitl.server import LinkSpec, SitlConfig, SitlServer, parse_link
-from sitl.world import Home
+from companion.core.geo import DEFAULT_ORIGIN
+from companion.sim.models import make_model
+from sitl.net.server import LinkSpec, SitlConfig, SitlServer, parse_link
+from sitl.vehicle.ardupilot import ParamTable, Profile
+from sitl.vehicle.world import Home
 
 __all__ = ["build_config", "main", "register", "run"]
 
@@ -60,7 +62,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     p.add_argument(
         "--home", type=floats(4, "LAT,LON,ALT,HEADING_DEG", check_lat_lon),
-        default=(48.3904, -4.4861, 0.0, 0.0), metavar="LAT,LON,ALT,HEADING_DEG",
+        default=(DEFAULT_ORIGIN.latitude_deg, DEFAULT_ORIGIN.longitude_deg, 0.0, 0.0),
+        metavar="LAT,LON,ALT,HEADING_DEG",
         help="home position and initial compass heading, as ArduPilot SITL's --home",
     )  # fmt: skip
     p.add_argument(

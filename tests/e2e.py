@@ -12,9 +12,9 @@ from pathlib import Path
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
+from companion.app.run import DEFAULT_ORIGIN, sitl_options
 from companion.mission import Mission, Origin, load_mission
-from companion.run_cli import DEFAULT_ORIGIN, sitl_options
-from sitl.testing import ROOT, SitlProcess, free_udp_port
+from tests.sitl_process import ROOT, SitlProcess, free_udp_port
 
 MISSIONS = ROOT / "missions"
 ORIGIN: Origin = DEFAULT_ORIGIN
@@ -34,7 +34,7 @@ def companion_cmd(mission_path: Path, port: int, out: Path, *, lockstep: bool = 
                   origin: Origin = ORIGIN) -> list[str]:
     clock = ["--lockstep"] if lockstep else ["--speedup", f"{speedup:g}"]
     url = f"udpin://127.0.0.1:{port}" if autopilot == "px4" else f"udpin:127.0.0.1:{port}"
-    return [sys.executable, "-m", "companion.cli", "run", str(mission_path), "--connect", url,
+    return [sys.executable, "-m", "companion.app.cli", "run", str(mission_path), "--connect", url,
             "--autopilot", autopilot,
             "--origin", f"{origin.latitude_deg},{origin.longitude_deg},{origin.x1_bearing_deg}",
             "--arm", "--out", str(out), *clock, *extra]

@@ -9,10 +9,10 @@ import sys
 
 import pytest
 
-from companion.calibrate import Sample, fit_rudder
-from companion.law import RUDDER_MAX
-from sitl.testing import ROOT, SitlProcess, free_udp_port
+from companion.app.calibrate import Sample, fit_rudder
+from companion.core.law import RUDDER_MAX
 from tests.e2e import fly
+from tests.sitl_process import ROOT, SitlProcess, free_udp_port
 
 
 def _calibrate(tmp_path, model: str, wind: str, extra=()) -> tuple[int, str]:
@@ -21,7 +21,7 @@ def _calibrate(tmp_path, model: str, wind: str, extra=()) -> tuple[int, str]:
             *extra]
     with SitlProcess(args, links=[f"udpout:127.0.0.1:{port}"]):
         proc = subprocess.run(
-            [sys.executable, "-m", "companion.cli", "calibrate", "--connect",
+            [sys.executable, "-m", "companion.app.cli", "calibrate", "--connect",
              f"udpin:127.0.0.1:{port}", "--arm", "--lockstep", "--tlog",
              str(tmp_path / "cal.tlog")],
             capture_output=True, text=True, timeout=120, cwd=ROOT)

@@ -7,15 +7,15 @@ import sys
 
 import numpy as np
 
-from companion.records import read_record
-from sitl.testing import ROOT
+from companion.app.records import read_record
 from tests.conftest import MISSIONS
+from tests.sitl_process import ROOT
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
 def slalom(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "companion.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "companion.app.cli", *args], capture_output=True,
                           text=True, timeout=120, cwd=ROOT)
 
 

@@ -10,10 +10,9 @@ import sys
 
 import pytest
 
+from companion.app.records import read_record
+from companion.app.run import sitl_options
 from companion.mission import Origin, load_mission, placed
-from companion.records import read_record
-from companion.run_cli import sitl_options
-from sitl.testing import ROOT, free_udp_port
 from tests.e2e import (
     MISSIONS,
     ORIGIN,
@@ -26,6 +25,7 @@ from tests.e2e import (
     start,
 )
 from tests.sitl_client import Client, mavlink
+from tests.sitl_process import ROOT, free_udp_port
 
 RC_OVERRIDE = "RC_CHANNELS_OVERRIDE"
 
@@ -59,7 +59,7 @@ def test_paper_slalom_every_gate_and_a_tlog_pymavlink_reads(tmp_path):
     assert record.columns["next_gate"][-1] == 8
     assert set(record.columns["rudder_pwm"]) - {1500.0}  # PWM, per cycle
     # 'slalom plot' draws the live record as it draws an offline one
-    drawn = subprocess.run([sys.executable, "-m", "companion.cli", "plot",
+    drawn = subprocess.run([sys.executable, "-m", "companion.app.cli", "plot",
                             str(tmp_path / "run.csv"), "-o", str(tmp_path / "run.png")],
                            capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert drawn.returncode == 0, drawn.stderr

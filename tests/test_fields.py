@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companion.fields import LineField, SineSlalomField, VanDerPolField
+from companion.core.fields import LineField, SineSlalomField, VanDerPolField
 
 FIELDS = [
     SineSlalomField(amplitude=10.0, wavelength=10.0, gain=0.1),

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from companion.frames import (
+from companion.core.frames import (
     apparent_wind_angle_deg,
     compass_deg,
     compass_to_heading,

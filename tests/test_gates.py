@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from companion.fields import SineSlalomField
-from companion.gates import Gate, GateTracker, crosses, sine_gates
+from companion.core.fields import SineSlalomField
+from companion.core.gates import Gate, GateTracker, crosses, sine_gates
 
 GATE = Gate(center=(10.0, 0.0), width=4.0, direction=0.0)  # passed going +x1
 

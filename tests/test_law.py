@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from companion.fields import LineField, SineSlalomField
-from companion.frames import wrap_pi
-from companion.law import (
+from companion.core.fields import LineField, SineSlalomField
+from companion.core.frames import wrap_pi
+from companion.core.law import (
     BoatState,
     ControlGains,
     control_step,

@@ -16,13 +16,12 @@ pytest.importorskip("mavsdk")
 
 from pymavlink import mavutil
 
-from companion.frames import heading_to_compass
-from companion.geo import LocalFrame
-from companion.link import Actuation, LinkError
-from companion.link_px4 import Px4Link, parse_url
+from companion.app.records import read_record
+from companion.core.frames import heading_to_compass
+from companion.core.geo import LocalFrame
+from companion.link.base import Actuation, LinkError
+from companion.link.px4 import Px4Link, parse_url
 from companion.mission import Origin, load_mission
-from companion.records import read_record
-from sitl.testing import ROOT, SitlProcess, free_udp_port
 from tests.e2e import (
     MISSIONS,
     companion_cmd,
@@ -33,6 +32,7 @@ from tests.e2e import (
     sitl_for,
     start,
 )
+from tests.sitl_process import ROOT, SitlProcess, free_udp_port
 
 mavlink = mavutil.mavlink
 DO_SET_ACTUATOR = mavlink.MAV_CMD_DO_SET_ACTUATOR
@@ -221,7 +221,7 @@ def test_slalom_run_flies_every_gate_through_the_px4_link(tmp_path):
     out = tmp_path / "run"
     with SitlProcess(sitl_args, (f"udpout:127.0.0.1:{port}",)):
         done = subprocess.run(
-            [sys.executable, "-m", "companion.cli", "run", str(MISSION), "--autopilot", "px4",
+            [sys.executable, "-m", "companion.app.cli", "run", str(MISSION), "--autopilot", "px4",
              "--connect", f"udpin://127.0.0.1:{port}",
              "--origin", f"{ORIGIN.latitude_deg},{ORIGIN.longitude_deg}", "--arm",
              "--speedup", "4", "--out", str(out)],

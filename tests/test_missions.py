@@ -97,13 +97,13 @@ def test_cli_reports_one_line_and_exit_2(tmp_path, missions_dir):
     bad = tmp_path / "bad.yaml"
     bad.write_text(_edit(_paper_text(missions_dir), "  width_m: 3\n", "  width_m: -3\n"))
     for cmd in ("check", "sim"):
-        proc = subprocess.run([sys.executable, "-m", "companion.cli", cmd, str(bad)],
+        proc = subprocess.run([sys.executable, "-m", "companion.app.cli", cmd, str(bad)],
                               capture_output=True, text=True)
         assert proc.returncode == 2
         assert "Traceback" not in proc.stderr
         lines = proc.stderr.strip().splitlines()
         assert len(lines) == 1 and "gates.width_m: must be greater than 0, got -3" in lines[0]
-    missing = subprocess.run([sys.executable, "-m", "companion.cli", "check",
+    missing = subprocess.run([sys.executable, "-m", "companion.app.cli", "check",
                               str(tmp_path / "nope.yaml")], capture_output=True, text=True)
     assert missing.returncode == 2 and "cannot read the file" in missing.stderr
 

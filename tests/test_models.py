@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from companion.frames import Wind
-from sitl.models import DubinsCar, PaperSailboat, rk4_step
+from companion.core.frames import Wind
+from companion.sim.models import DubinsCar, PaperSailboat, rk4_step
 
 WIND = Wind(2.0, -math.pi / 2)  # 2 m/s toward -x2, the paper's case
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from companion.mission import load_mission
-from sitl.simulate import simulate, start_states
+from companion.sim.simulate import simulate, start_states
 
 
 @pytest.fixture(scope="module")
@@ -31,8 +31,8 @@ def test_anticipation_buys_at_least_five_times(paper):
 def test_literal_eq_27_is_worse_than_the_erratum(paper):
     """The printed eq. 27 takes pdot = (cos theta, sin theta): the anticipation term is
     computed at 1 m/s while the boat sails at ~3. The error grows, as control.md reports."""
-    from companion.law import BoatState, rudder_angle, sail_opening, turn_rate_request
-    from sitl.models import PaperSailboat, rk4_step
+    from companion.core.law import BoatState, rudder_angle, sail_opening, turn_rate_request
+    from companion.sim.models import PaperSailboat, rk4_step
 
     model, f, g = PaperSailboat(), paper.field, paper.gains
     x = model.initial_state(paper.start.x1, paper.start.x2, paper.start.heading, 1.0)

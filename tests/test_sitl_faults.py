@@ -9,8 +9,8 @@ import time
 
 import pytest
 
-from sitl.testing import ROOT, SitlProcess
 from tests.sitl_client import Client, mavlink
+from tests.sitl_process import ROOT, SitlProcess
 
 FAST = ["--speedup", "10", "--ekf-settle", "1"]
 

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from sitl.ardupilot import ParamTable
-from sitl.testing import SitlProcess
+from sitl.vehicle.ardupilot import ParamTable
 from tests.sitl_client import Client, mavlink
+from tests.sitl_process import SitlProcess
 
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).with_name("mavproxy.py"))
 pytestmark = pytest.mark.skipif(not Path(MAVPROXY).exists(), reason="MAVProxy is not installed")

@@ -7,8 +7,8 @@ import time
 
 import pytest
 
-from sitl.testing import SitlProcess
 from tests.sitl_client import Client, mavlink
+from tests.sitl_process import SitlProcess
 
 mavsdk = pytest.importorskip("mavsdk")
 from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk  # noqa: E402

@@ -7,8 +7,8 @@ import socket
 
 import pytest
 
-from sitl.testing import SitlProcess, free_udp_port
 from tests.sitl_client import Client, mavlink
+from tests.sitl_process import SitlProcess, free_udp_port
 
 FAST = ["--speedup", "10", "--ekf-settle", "1", "--home", "48.39,-4.49,0,90", "--wind", "3,0"]
 

@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from companion.fields import SineSlalomField
-from companion.frames import Wind
-from companion.law import BoatState, ControlGains, control_step
-from sitl.models import BoatModel, PaperSailboat, make_model, rk4_step
-from sitl.realistic import RealisticSailboat
-from sitl.testing import SitlProcess
+from companion.core.fields import SineSlalomField
+from companion.core.frames import Wind
+from companion.core.law import BoatState, ControlGains, control_step
+from companion.sim.models import BoatModel, PaperSailboat, make_model, rk4_step
+from companion.sim.realistic import RealisticSailboat
 from tests.sitl_client import Client
+from tests.sitl_process import SitlProcess
 
 NORTHERLY = Wind(2.0, -math.pi / 2)  # 2 m/s from the north: blowing toward -x2
 DT = 0.01

@@ -1,4 +1,4 @@
-"""The pure vehicle behaviour (sitl.ardupilot), without sockets."""
+"""The pure vehicle behaviour (sitl.vehicle.ardupilot), without sockets."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sitl.ardupilot import (
+from sitl.vehicle.ardupilot import (
     ParamTable,
     Profile,
     RoverMode,

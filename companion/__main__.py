@@ -1,0 +1,7 @@
+"""``python -m companion``: the ``slalom`` command."""
+
+import sys
+
+from companion.app.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""The application: the control loop, calibration, records, plots and the ``slalom`` command."""

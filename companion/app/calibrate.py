@@ -1,0 +1,112 @@
+"""``slalom calibrate``: measure the boat's rudder effectiveness and sign on the water.
+
+Boats differ: ArduPilot's own sailboat SITL turns about five times faster per metre sailed
+than the paper's rho2 = 0.2 rad/m, and eq. 29 divides by that number, so a boat flown with the
+wrong one oscillates (effectiveness over-estimated: too little rudder) or lags and cuts
+corners (under-estimated: the rudder saturates). The manoeuvre, in the steering mode: sail
+straight to build speed, a rudder step to starboard, straight, a step to port, straight. The
+fit is least squares through the origin of the model of eq. 20,
+
+    thetadot = -k v sin(2 u1)        k [rad/m], the rudder effectiveness,
+
+on the samples taken once the yaw rate has settled after each step. A negative k means the
+rudder channel is reversed.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from companion.app.loop import LoopSettings
+from companion.core.frames import Wind
+from companion.core.geo import LocalFrame
+from companion.core.law import RUDDER_MAX, sail_opening
+from companion.link.base import Link, LinkError, Stopped, TakenOver
+from companion.link.telemetry import estimate, telemetry_wind
+
+__all__ = ["Calibration", "Sample", "fit_rudder", "manoeuvre"]
+
+STEP = 0.25 * RUDDER_MAX  # [rad]: a quarter rudder, so the turn stays short
+PHASES = (  # (seconds of mission time, rudder angle)
+    (6.0, 0.0), (2.5, STEP), (2.0, 0.0), (2.5, -STEP), (2.0, 0.0))
+SETTLE = 0.8  # [s] after each step before samples count (yaw lag, rudder travel)
+STALE_AFTER = LoopSettings.stale_after  # the loop's safety limits, the same here
+RELEASE_AFTER = LoopSettings.release_after
+
+
+@dataclass(frozen=True)
+class Sample:
+    t: float  # [s]
+    rudder: float  # u1 [rad] commanded
+    speed: float  # [m/s]
+    turn_rate: float  # thetadot [rad/s], counter-clockwise
+
+
+@dataclass(frozen=True)
+class Calibration:
+    effectiveness: float  # |k| [rad/m]
+    reversed: bool  # the boat turned the other way than commanded
+    residual: float  # RMS of the fit [rad/s]
+    samples: int
+
+    def mission_lines(self, channel: int) -> list[str]:
+        lines = ["controller:",
+                 f"  rudder_effectiveness: {self.effectiveness:.3f}   # measured by slalom "
+                 "calibrate [rad/m]"]
+        if self.reversed:
+            lines += ["companion:", "  rudder:", f"    channel: {channel}",
+                      "    reversed: true   # the boat turned against the command"]
+        return lines
+
+
+def fit_rudder(samples: list[Sample]) -> Calibration:
+    """Least squares of thetadot = -k v sin(2 u1) over the turning samples."""
+    xs = [-s.speed * math.sin(2.0 * s.rudder) for s in samples if s.rudder != 0.0]
+    ys = [s.turn_rate for s in samples if s.rudder != 0.0]
+    sxx = sum(x * x for x in xs)
+    if len(xs) < 4 or sxx < 1e-6:
+        raise LinkError("the boat did not move enough to calibrate: sail it on a reach with "
+                        "some wind and try again")
+    k = sum(x * y for x, y in zip(xs, ys, strict=True)) / sxx
+    residual = math.sqrt(sum((y - k * x) ** 2 for x, y in zip(xs, ys, strict=True)) / len(xs))
+    return Calibration(abs(k), k < 0.0, residual, len(xs))
+
+
+def manoeuvre(link: Link, frame: LocalFrame, fallback_wind: Wind | None,
+              clock, stop: threading.Event, rate_hz: float = 10.0,
+              on_event: Callable[[str], None] = print) -> list[Sample]:
+    """Fly :data:`PHASES`, the sail trimmed by the sail law, and return the settled samples."""
+    samples: list[Sample] = []
+    period = 1.0 / rate_hz
+    t0 = clock.now()
+    t_next = t0
+    for seconds, rudder in PHASES:
+        on_event(f"calibrate: rudder {math.degrees(rudder):+.1f} deg for {seconds:g} s")
+        start = t_next
+        while t_next < start + seconds:
+            clock.wait_until(t_next, link, stop)
+            if stop.is_set():
+                raise Stopped()
+            tel = link.telemetry()
+            if tel.mode != link.manual_mode:
+                raise TakenOver(f"the pilot switched to {tel.mode}: calibration abandoned")
+            age = clock.age(tel)
+            if age > STALE_AFTER + RELEASE_AFTER:
+                raise LinkError(f"telemetry lost during calibration ({age:.1f} s old)")
+            now = clock.now()
+            t_next += period
+            if age > STALE_AFTER:  # as the loop: rudder centred, sail eased, no sample
+                link.send_safe()
+                continue
+            state = estimate(tel, frame, now - clock.sample_time(tel))
+            wind = telemetry_wind(tel, frame, tel.position_at, 5.0) or fallback_wind
+            if wind is None:
+                raise LinkError("no wind: the autopilot sends no WIND message; pass "
+                                "--wind SPEED,FROM_DEG")
+            link.send(rudder, float(sail_opening(state.heading, wind.toward)))
+            if now - start >= SETTLE and age <= 0.5:
+                samples.append(Sample(now - t0, rudder, state.speed, -tel.yaw_rate_ned))
+    return samples

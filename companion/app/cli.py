@@ -1,0 +1,240 @@
+"""``slalom``: the command line. Thin: it parses, calls the core, prints and sets the exit code.
+
+Exit status: see :mod:`companion.app.exits` (0 done, 1 gates missed, 2 bad input, 3 link or
+autopilot, 4 internal error).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from companion import __version__
+from companion.app.exits import EXIT_INPUT, EXIT_INTERNAL, EXIT_LINK, EXIT_MISSED, EXIT_OK
+from companion.argtypes import InputError, number, one_line_errors, whole
+from companion.mission import Mission, MissionError, load_mission
+
+__all__ = ["main"]
+
+
+
+class Progress:
+    """A one-line progress bar on stderr, shown only when stderr is a terminal."""
+
+    def __init__(self, label: str, stream=None):
+        self.label, self.stream = label, stream or sys.stderr
+        self.enabled = self.stream.isatty()
+
+    def __call__(self, fraction: float) -> None:
+        if not self.enabled:
+            return
+        filled = int(30 * fraction)
+        end = "\n" if fraction >= 1.0 else ""
+        self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (30 - filled)}] "
+                          f"{100 * fraction:5.1f}%{end}")
+        self.stream.flush()
+
+
+def _mission(path: str) -> Mission:
+    return load_mission(path)
+
+
+def _no_go_note(mission: Mission) -> str | None:
+    """A warning if the path heads inside a real boat's no-go zone."""
+    import math
+
+    from companion.core.feasibility import NO_GO_DEG, closest_to_wind
+    from companion.mission import SAILBOATS
+
+    if mission.wind is None or mission.boat.model not in SAILBOATS:
+        return None
+    angle, x1 = closest_to_wind(mission.field, mission.wind)
+    if math.degrees(angle) > NO_GO_DEG:
+        return None
+    return (f"warning: the path heads {math.degrees(angle):.0f} deg off the wind near "
+            f"x1 = {x1:.1f} m, at or inside a real boat's no-go zone (~{NO_GO_DEG:.0f} deg): "
+            f"the paper's model sails it, a real boat will stall there")
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    mission = _mission(args.mission)
+    print(f"{args.mission}: ok: {mission.path_kind} path, {len(mission.gates)} gates, "
+          f"{mission.boat.model} boat, control at {mission.rate_hz:g} Hz")
+    note = _no_go_note(mission)
+    if note:
+        print(note)
+    return EXIT_OK
+
+
+def _cmd_sim(args: argparse.Namespace) -> int:
+    from companion.app.records import write_record
+    from companion.sim.simulate import simulate, start_states
+
+    mission = _mission(args.mission)
+    anticipation = False if args.no_anticipation else None
+    starts = start_states(mission, args.boats, args.spread)
+    traj = simulate(mission, starts, anticipation=anticipation,
+                    progress=Progress(f"simulating {mission.name}"))
+    summary = traj.summary(0)
+    label = "classical (no anticipation)" if args.no_anticipation else "field-following law"
+    print(f"{mission.name}: {label}, {mission.boat.model} boat")
+    note = _no_go_note(mission)
+    if note:
+        print(f"  {note}")
+    for line in summary.lines():
+        print(f"  {line}")
+    if traj.boats > 1:
+        ok = sum(traj.summary(i).all_gates for i in range(traj.boats))
+        print(f"  batch: {ok}/{traj.boats} boats passed every gate")
+    if args.csv:
+        n = write_record(args.csv, args.mission, _sim_rows(traj))
+        print(f"  wrote {n} rows to {args.csv}")
+    if args.plot:
+        from companion.app.plot import plot_run
+
+        x = traj.state[:, :, 0]
+        plot_run(mission, traj.t, x[:, 0], x[:, 1], args.plot,
+                 title=f"{mission.name}: {label}")
+        print(f"  wrote {args.plot}")
+    return EXIT_OK if summary.all_gates else EXIT_MISSED
+
+
+def _sim_rows(traj):
+    mission = traj.mission
+    x = traj.state[:, :, 0]
+    xte = mission.field.cross_track(x[:, 0], x[:, 1])
+    wind = mission.wind
+    for k in range(len(traj.t)):
+        yield {
+            "t_s": traj.t[k], "x1_m": x[k, 0], "x2_m": x[k, 1], "heading_rad": x[k, 2],
+            "speed_mps": x[k, 3], "wind_speed_mps": wind.speed if wind else None,
+            "wind_toward_rad": wind.toward if wind else None,
+            "omega_hat_radps": traj.omega_hat[k, 0], "rudder_rad": traj.rudder[k, 0],
+            "sail_rad": traj.sail[k, 0], "next_gate": int(traj.next_gate[k, 0]),
+            "cross_track_m": xte[k],
+        }
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from companion.app.plot import plot_run
+    from companion.app.records import read_record
+
+    try:
+        record = read_record(args.record)
+    except OSError as exc:
+        print(f"slalom plot: {args.record}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except ValueError as exc:
+        print(f"slalom plot: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    mission_path = args.mission or record.mission_path
+    mission = _mission(mission_path)
+    out = args.output or str(Path(args.record).with_suffix(".png"))
+    c = record.columns
+    plot_run(mission, c["t_s"], c["x1_m"], c["x2_m"], out, title=f"{mission.name}: {args.record}")
+    print(f"wrote {out}")
+    return EXIT_OK
+
+
+def _cmd_missions(args: argparse.Namespace) -> int:
+    from companion.mission.shipped import shipped_missions
+
+    shipped = shipped_missions()
+    width = max(map(len, shipped))
+    for name, file in shipped.items():
+        mission = load_mission(file)  # a shipped mission that does not load is a bug
+        print(f"{name:<{width}}  {mission.path_kind:<11} {len(mission.gates):2d} gates  "
+              f"{mission.boat.model:<9}  {mission.description}")
+    if args.paths:
+        print()
+        for name, file in shipped.items():
+            print(f"{name}: {file}")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="slalom",
+        description="Tight slalom control for sailboat robots (Le Gallic et al., IRSC 2018): "
+                    "offline simulation, a MAVLink SITL boat and the companion process.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("missions", help="list the missions shipped with slalom-companion")
+    p.add_argument("--paths", action="store_true", help="also print where each file is")
+    p.set_defaults(func=_cmd_missions)
+
+    mission_help = "mission YAML file, or the name of a shipped one ('slalom missions')"
+    p = sub.add_parser("check", help="validate a mission file without running it")
+    p.add_argument("mission", help=mission_help)
+    p.set_defaults(func=_cmd_check)
+
+    p = sub.add_parser("sim", help="fly a mission offline, as fast as the machine allows")
+    p.add_argument("mission", help=mission_help)
+    p.add_argument("--plot", metavar="FILE.png", help="draw path, gates, trajectory and error")
+    p.add_argument("--csv", metavar="FILE", help="write the trajectory and commands per step")
+    p.add_argument("--no-anticipation", action="store_true",
+                   help="drop the curvature term of eq. 13: the classical baseline")
+    p.add_argument("--boats", type=whole(low=1), default=1,
+                   help="simulate a batch of N boats at once (starts jittered; summary of boat 0)")
+    p.add_argument("--spread", type=number(low=0), default=2.0,
+                   help="start jitter of the batch [m] (default 2)")
+    p.set_defaults(func=_cmd_sim)
+
+    p = sub.add_parser("plot", help="draw a run's CSV record (from 'sim --csv' or 'run')")
+    p.add_argument("record", help="CSV record")
+    p.add_argument("mission", nargs="?", help="mission YAML (default: the one the record names)")
+    p.add_argument("-o", "--output", metavar="FILE.png", help="default: RECORD with .png")
+    p.set_defaults(func=_cmd_plot)
+
+    for register in _extensions():
+        register(sub)
+    one_line_errors(parser)
+    for sub_parser in sub.choices.values():
+        one_line_errors(sub_parser)
+    return parser
+
+
+def _extensions():
+    """Subcommands that live beside their subsystem: the companion run here, and every
+    ``slalom.commands`` entry point, which is how the SITL (package ``sitl``) adds
+    ``slalom sitl`` without this package importing it."""
+    from importlib.metadata import entry_points
+
+    from companion.app import run as run_cli
+
+    return (run_cli.register, *(ep.load() for ep in entry_points(group="slalom.commands")))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except MissionError as exc:
+        print(exc, file=sys.stderr)
+        return EXIT_INPUT
+    except InputError as exc:
+        print(f"slalom {args.command}: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except OSError as exc:  # an output file that cannot be written, a device that vanished
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"slalom {args.command}: {where}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_INPUT if exc.filename else EXIT_LINK
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if os.environ.get("SLALOM_TRACEBACK"):
+            raise
+        print(f"slalom {args.command}: internal error: {type(exc).__name__}: {exc} "
+              "(run with SLALOM_TRACEBACK=1 for the traceback, and report it)", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""The pure core: math and conventions, no I/O, no MAVLink, no RC channel."""

@@ -1,0 +1,133 @@
+"""The field-following control law: pure functions, one boat or a batch.
+
+Source: Le Gallic, Tillet, Le Bars, Jaulin, "Tight Slalom Control for Sailboat Robots", IRSC
+2018, §2.2 eq. 13 and §3 eq. 28-29; the sail law is the one the same authors use for line
+following (see ``shared/spec/control.md`` §5). Erratum applied: the field's derivative uses the
+boat's real velocity pdot = v (cos theta, sin theta), not the unit vector of eq. 27.
+
+All angles are radians in the mission frame (counter-clockwise from +x1); the rudder angle u1
+is positive when it turns the boat clockwise (to starboard), as in eq. 20
+(thetadot = -rho2 v sin 2 u1).
+
+>>> from companion.core.fields import SineSlalomField
+>>> f = SineSlalomField(amplitude=10.0, wavelength=10.0, gain=0.1)
+>>> state = BoatState(x1=0.0, x2=0.0, heading=math.pi / 4, speed=3.0)
+>>> cmd = control_step(f, ControlGains(), state, wind_toward=-math.pi / 2)
+>>> abs(float(cmd.rudder)) <= math.pi / 4
+True
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from companion.core.fields import VectorField
+from companion.core.frames import wrap_pi
+from companion.core.numeric import xp
+
+__all__ = [
+    "BoatState",
+    "Command",
+    "ControlGains",
+    "control_step",
+    "heading_error",
+    "rudder_angle",
+    "sail_opening",
+    "turn_rate_request",
+]
+
+RUDDER_MAX = math.pi / 4  # [rad]: |u1| <= pi/4 follows from eq. 29
+SAIL_MAX = math.pi / 2  # [rad]: sheet fully eased
+
+
+@dataclass(frozen=True)
+class ControlGains:
+    """Tuning of the law. The defaults are the paper's."""
+
+    anticipation: bool = True  # the curvature term of eq. 13; off = the classical baseline
+    rudder_effectiveness: float = 0.2  # rho2 [rad/m]: turn rate per unit speed at sin(2 u1) = 1
+    speed_floor: float = 0.5  # [m/s]: eq. 29 divides by v; below this the law assumes this speed
+    sail_exponent: float = 1.0  # q of the sail law
+
+
+@dataclass(frozen=True)
+class BoatState:
+    """What the law needs to know of the boat; fields are floats or same-shape numpy arrays
+    (one boat or a batch, see :mod:`companion.core.numeric`)."""
+
+    x1: ArrayLike  # [m], mission frame
+    x2: ArrayLike  # [m]
+    heading: ArrayLike  # theta [rad], CCW from +x1: the direction of the velocity
+    speed: ArrayLike  # v [m/s], >= 0
+
+
+@dataclass(frozen=True)
+class Command:
+    """The law's output for one cycle."""
+
+    omega_hat: np.ndarray  # required turn rate [rad/s], CCW positive
+    rudder: np.ndarray  # u1 [rad], positive turns clockwise
+    sail: np.ndarray  # u2 [rad], max sheet angle, 0 = sheet tight, pi/2 = fully eased
+
+
+def heading_error(heading: ArrayLike, a: ArrayLike, b: ArrayLike) -> np.ndarray:
+    """y = sawtooth(theta - atan2(b, a)) (paper §2.2, Figure 2)."""
+    return wrap_pi(heading - xp(a, b).arctan2(b, a))
+
+
+def turn_rate_request(
+    field: VectorField, state: BoatState, anticipation: bool = True
+) -> np.ndarray:
+    """omega_hat = -y + (a bdot - b adot) / (a^2 + b^2) (eq. 13, eq. 28), with (adot, bdot) =
+    J(p) pdot and pdot the real velocity v (cos theta, sin theta) (erratum to eq. 27).
+
+    Without anticipation the second term is dropped: omega_hat = -y.
+    """
+    a, b = field.value(state.x1, state.x2)
+    omega = -heading_error(state.heading, a, b)
+    if not anticipation:
+        return omega
+    (a1, a2), (b1, b2) = field.jacobian(state.x1, state.x2)
+    m = xp(state.heading, state.speed)
+    x1dot = state.speed * m.cos(state.heading)  # the real velocity (erratum to eq. 27)
+    x2dot = state.speed * m.sin(state.heading)
+    adot = a1 * x1dot + a2 * x2dot
+    bdot = b1 * x1dot + b2 * x2dot
+    return omega + (a * bdot - b * adot) / (a * a + b * b)
+
+
+def rudder_angle(
+    omega_hat: ArrayLike, speed: ArrayLike, effectiveness: float, speed_floor: float
+) -> np.ndarray:
+    """u1 = -1/2 asin(tanh(omega_hat / (rho2 v))) (eq. 29).
+
+    tanh saturates a request the boat cannot meet: the rudder then does its best, and
+    |u1| <= pi/4. v is floored so that a boat at rest gets a bounded, sensible command.
+    """
+    m = xp(omega_hat, speed)
+    v = m.maximum(speed, speed_floor)
+    return -0.5 * m.arcsin(m.tanh(omega_hat / (effectiveness * v)))
+
+
+def sail_opening(heading: ArrayLike, wind_toward: ArrayLike, exponent: float = 1.0) -> np.ndarray:
+    """u2 = (pi/2) ((cos(psi_w - theta) + 1) / 2)^q (control.md §5).
+
+    The sheet is eased fully with the wind astern (psi_w = theta) and pulled tight when
+    heading into it: the sail then sits near the apparent wind, the usual trim.
+    """
+    c = xp(heading, wind_toward).cos(wind_toward - heading)
+    return SAIL_MAX * ((c + 1.0) / 2.0) ** exponent
+
+
+def control_step(
+    field: VectorField, gains: ControlGains, state: BoatState, wind_toward: ArrayLike
+) -> Command:
+    """One cycle of the law: turn-rate request, rudder (eq. 29) and sail."""
+    omega_hat = turn_rate_request(field, state, gains.anticipation)
+    rudder = rudder_angle(omega_hat, state.speed, gains.rudder_effectiveness, gains.speed_floor)
+    sail = sail_opening(state.heading, wind_toward, gains.sail_exponent)
+    return Command(omega_hat=omega_hat, rudder=rudder, sail=sail)

@@ -1,0 +1,1 @@
+"""The edge to an autopilot: telemetry in, actuator commands out, over MAVLink."""

@@ -1,0 +1,71 @@
+"""Rudder and sail angles -> what the autopilot takes: RC PWM for ArduPilot, -1..1 for PX4.
+
+ArduPilot Rover sailboat (4.6), as its own SITL measures:
+
+* steering channel (RCMAP_ROLL, default 1): a dead zone of +-30 us around trim, then linear to
+  min/max; above trim turns right (clockwise), which is the law's positive rudder u1;
+* mainsail channel (throttle, RCMAP_THROTTLE, or the one with RCn_OPTION 207): sail % =
+  100 (pwm - (trim + dead zone)) / (max - trim - dead zone), boom angle = sail % * 90 deg,
+  so trim + dead zone and below is the sheet tight, max fully eased.
+
+The full rudder angle is the law's bound pi/4 (eq. 29); the boat's own rudder effectiveness
+lives in the controller gains, not here. PX4 (DO_SET_ACTUATOR): rudder -1..1 = -pi/4..pi/4,
+sail -1..1 = 0..pi/2.
+
+>>> import math
+>>> m = PwmMap()
+>>> rudder_pwm(0.0, m), rudder_pwm(math.pi / 4, m), rudder_pwm(-math.pi / 8, m)
+(1500, 2000, 1235)
+>>> sail_pwm(0.0, m), sail_pwm(1e-9, m), sail_pwm(math.pi / 2, m)
+(1500, 1530, 2000)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from companion.core.law import RUDDER_MAX, SAIL_MAX
+from companion.mission.model import Channel
+
+__all__ = ["Channel", "PwmMap", "normalized_rudder", "normalized_sail", "rudder_pwm", "sail_pwm"]
+
+
+@dataclass(frozen=True)
+class PwmMap:
+    rudder: Channel = field(default_factory=lambda: Channel(1))
+    sail: Channel = field(default_factory=lambda: Channel(3))
+    deadzone: int = 30  # [us] around trim, stepped over so small commands still act
+
+
+def _clamp(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else hi if v > hi else v
+
+
+def normalized_rudder(rudder: float) -> float:
+    """u1 [rad, positive turns clockwise] -> -1..1, positive = right."""
+    return _clamp(float(rudder) / RUDDER_MAX, -1.0, 1.0)
+
+
+def normalized_sail(sail: float) -> float:
+    """u2 [rad, 0 tight .. pi/2 eased] -> 0..1."""
+    return _clamp(float(sail) / SAIL_MAX, 0.0, 1.0)
+
+
+def _past_deadzone(fraction: float, ch: Channel, deadzone: int) -> int:
+    """-1..1 -> PWM with the dead zone stepped over: 0 is trim, +-epsilon just outside it."""
+    if ch.reversed:
+        fraction = -fraction
+    if fraction > 0.0:
+        return round(ch.trim + deadzone + fraction * (ch.max - ch.trim - deadzone))
+    if fraction < 0.0:
+        return round(ch.trim - deadzone + fraction * (ch.trim - deadzone - ch.min))
+    return ch.trim
+
+
+def rudder_pwm(rudder: float, pwm: PwmMap) -> int:
+    return _past_deadzone(normalized_rudder(rudder), pwm.rudder, pwm.deadzone)
+
+
+def sail_pwm(sail: float, pwm: PwmMap) -> int:
+    """Sheet tight (u2 = 0) is trim, inside the dead zone; fully eased (pi/2) is max."""
+    return _past_deadzone(normalized_sail(sail), pwm.sail, pwm.deadzone)

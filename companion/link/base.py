@@ -1,0 +1,101 @@
+"""The link to the autopilot: one small interface, so the loop does not know which it drives.
+
+:class:`ArduPilotLink` (pymavlink, RC override in MANUAL) and :class:`Px4Link` (MAVSDK,
+actuator commands) implement :class:`Link`. Every method either works or raises
+:class:`LinkError` with a sentence a person can act on.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+from companion.link.telemetry import Telemetry
+
+__all__ = ["Actuation", "Link", "LinkError", "Stopped", "TakenOver"]
+
+
+class LinkError(RuntimeError):
+    """The link or the autopilot refused or failed; the message says what to do."""
+
+
+class TakenOver(LinkError):
+    """The pilot switched the board out of the steering mode: stop, release, nothing more."""
+
+
+class Stopped(Exception):
+    """Ctrl-C or SIGTERM asked the companion to stop."""
+
+
+@dataclass(frozen=True)
+class Actuation:
+    """What went on the wire for one command: PWM (ArduPilot) or -1..1 (PX4)."""
+
+    rudder: float
+    sail: float
+
+
+class Link(Protocol):
+    autopilot: str  # "ardupilot" | "px4"
+    manual_mode: str  # the one mode the companion steers in
+    end_modes: tuple[str, ...]  # the modes set_mode can hand back in
+    released: str  # what release() leaves, for the log: "overrides released", ...
+
+    def open(self, timeout: float) -> None:
+        """Connect and wait for the autopilot's heartbeat."""
+
+    def telemetry(self) -> Telemetry:
+        """The newest snapshot; never blocks."""
+
+    def wait_telemetry(self, after_boot_time: float, timeout: float) -> Telemetry:
+        """Block until a position newer than ``after_boot_time`` (autopilot time) arrives."""
+
+    def request_rates(self, hz: float) -> None:
+        """Ask the autopilot to stream what the loop needs at ``hz``."""
+
+    def set_mode(self, mode: str, timeout: float = 3.0) -> None: ...
+
+    def arm(self, timeout: float = 5.0) -> None:
+        """Arm with neutral sticks first."""
+
+    def send(self, rudder: float, sail: float) -> Actuation:
+        """Command the rudder angle and sail opening (radians, law's conventions)."""
+
+    def send_safe(self) -> Actuation:
+        """Rudder centred, sail fully eased."""
+
+    def release(self) -> None:
+        """Hand every channel back to the pilot/autopilot without commanding anything; also
+        what the loop sends, once, when the pilot takes over."""
+
+    def close(self) -> None: ...
+
+
+class TelemetryBox:
+    """The newest :class:`Telemetry`, shared between a receiving thread and the loop."""
+
+    def __init__(self) -> None:
+        self._tel = Telemetry()
+        self._cond = threading.Condition()
+
+    def get(self) -> Telemetry:
+        with self._cond:
+            return self._tel
+
+    def update(self, **changes) -> None:
+        from dataclasses import replace
+
+        with self._cond:
+            self._tel = replace(self._tel, **changes)
+            self._cond.notify_all()
+
+    def wait_for(self, ready: Callable[[Telemetry], bool], timeout: float) -> bool:
+        """Block until ``ready(snapshot)`` holds or ``timeout`` seconds pass; whether it holds."""
+        with self._cond:
+            return self._cond.wait_for(lambda: ready(self._tel), timeout)
+
+    def wait_position(self, after_boot_time: float, timeout: float) -> Telemetry:
+        self.wait_for(lambda tel: tel.boot_time > after_boot_time, timeout)
+        return self.get()

@@ -1,0 +1,415 @@
+"""Mission files: YAML in, a validated frozen :class:`Mission` out.
+
+Every problem is reported as one :class:`MissionError` line naming the file, the YAML line
+where it is known, the key path (``gates[3].width_m``) and what is expected. Degrees appear
+only here, at the edge: the Mission holds SI units and radians. The file format is described
+in ``docs/missions.md``; the shipped missions under ``missions/`` are examples of it.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Mapping
+from dataclasses import replace
+from importlib.resources.abc import Traversable
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from companion.core.fields import LineField, SineSlalomField, VanDerPolField, VectorField
+from companion.core.frames import DEFAULT_X1_BEARING_DEG, Wind
+from companion.core.gates import GATE_PLACES, Gate, sine_gates
+from companion.core.law import ControlGains
+from companion.mission.model import (
+    BoatSpec,
+    Channel,
+    CompanionSpec,
+    EndSpec,
+    Mission,
+    Origin,
+    Start,
+)
+from companion.mission.shipped import find_shipped
+
+__all__ = ["BOAT_MODELS", "END_MODES", "SAILBOATS", "MissionError", "load_mission",
+           "parse_mission", "placed"]
+
+# Each boat model's parameters (see sitl/models.py, sitl/realistic.py); those a file leaves
+# out keep the model's own defaults.
+BOAT_MODELS: dict[str, tuple[str, ...]] = {
+    "paper": ("rho1", "rho2", "rho3"),
+    "dubins": ("speed",),
+    "realistic": ("turn_rate_per_speed", "yaw_lag", "sail_gain", "keel_loss", "hull_drag",
+                  "rudder_drag"),
+}
+SAILBOATS = ("paper", "realistic")
+END_MODES = ("HOLD", "MANUAL", "ACRO", "LOITER", "RTL", "SMART_RTL", "AUTO", "GUIDED")
+RATE_RANGE_HZ = (10.0, 50.0)
+
+
+class MissionError(ValueError):
+    """One problem in a mission file, printable as one line."""
+
+    def __init__(self, source: str, key: str, message: str, line: int | None = None):
+        message = " ".join(message.split())  # one line, whatever the parser said
+        self.source, self.key, self.message, self.line = source, key, message, line
+        where = f"{source}:{line}" if line else source
+        super().__init__(f"{where}: {key}: {message}" if key else f"{where}: {message}")
+
+
+_REQUIRED = object()
+
+
+class _Located:
+    """A mapping of the document with its key path and the YAML line of each key."""
+
+    def __init__(self, source: str, data: Any, path: str, lines: Mapping[str, int]):
+        self.source, self.path, self.lines = source, path, lines
+        if not isinstance(data, dict):
+            raise self.error("", f"must be a mapping of keys, got {_kind(data)}")
+        self.data: dict[str, Any] = data
+        self.used: set[str] = set()
+
+    def key_path(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def error(self, key: str, message: str) -> MissionError:
+        path = self.key_path(key) if key else self.path
+        line = self.lines.get(path, self.lines.get(self.path))  # a missing key: its section
+        return MissionError(self.source, path, message, line)
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def _absent(self, key: str) -> bool:
+        return key not in self.data or self.data[key] is None
+
+    def raw(self, key: str, default: Any = _REQUIRED) -> Any:
+        self.used.add(key)
+        if self._absent(key):
+            if default is _REQUIRED:
+                typo = difflib.get_close_matches(key, [str(k) for k in self.data], n=1)
+                if not typo:
+                    raise self.error(key, "is required")
+                err = self.error(key, f"is required (is '{typo[0]}' a typo for it?)")
+                err.line = self.lines.get(self.key_path(typo[0]), err.line)
+                raise MissionError(err.source, err.key, err.message, err.line)
+            return default
+        return self.data[key]
+
+    def number(self, key: str, default: Any = _REQUIRED, *, low: float | None = None,
+               high: float | None = None, positive: bool = False) -> float:
+        if self._absent(key) and default is not _REQUIRED:
+            self.used.add(key)
+            return default
+        value = self.raw(key)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.error(key, f"must be a number, got {_kind(value)}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.error(key, f"must be a finite number, got {value}")
+        if positive and value <= 0.0:
+            raise self.error(key, f"must be greater than 0, got {value:g}")
+        if (low is not None and value < low) or (high is not None and value > high):
+            raise self.error(key, f"must be between {low:g} and {high:g}, got {value:g}")
+        return value
+
+    def integer(self, key: str, default: Any = _REQUIRED, *, low: int = 0) -> int:
+        value = self.raw(key, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(key, f"must be a whole number, got {_kind(value)}")
+        if value < low:
+            raise self.error(key, f"must be at least {low}, got {value}")
+        return value
+
+    def boolean(self, key: str, default: Any = _REQUIRED) -> bool:
+        value = self.raw(key, default)
+        if not isinstance(value, bool):
+            raise self.error(key, f"must be true or false, got {_kind(value)}")
+        return value
+
+    def choice(self, key: str, options: tuple[str, ...], default: Any = _REQUIRED) -> str:
+        value = self.raw(key, default)
+        if value not in options:
+            raise self.error(key, f"must be one of {', '.join(options)}, got {value!r}")
+        return value
+
+    def text(self, key: str, default: Any = _REQUIRED) -> str:
+        value = self.raw(key, default)
+        if not isinstance(value, str):
+            raise self.error(key, f"must be text, got {_kind(value)}")
+        return value
+
+    def point(self, key: str) -> tuple[float, float]:
+        value = self.raw(key)
+        ok = isinstance(value, list) and len(value) == 2
+        if ok and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
+            x1, x2 = float(value[0]), float(value[1])
+            if math.isfinite(x1) and math.isfinite(x2):
+                return x1, x2
+        raise self.error(key, f"must be a point [x1_m, x2_m] of two finite numbers, got {value!r}")
+
+    def section(self, key: str, required: bool = True) -> _Located | None:
+        value = self.raw(key, _REQUIRED if required else None)
+        return None if value is None else _Located(self.source, value, self.key_path(key),
+                                                   self.lines)
+
+    def items(self, key: str) -> list[_Located]:
+        value = self.raw(key)
+        return [_Located(self.source, v, f"{self.key_path(key)}[{i}]", self.lines)
+                for i, v in enumerate(value)]
+
+    def finish(self) -> None:
+        """Reject keys nobody read: a typo must not be silently ignored."""
+        for key in self.data:
+            if key not in self.used:
+                known = ", ".join(sorted(self.used)) or "none"
+                raise self.error(str(key), f"unknown key (known here: {known})")
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "nothing"
+    if isinstance(value, bool):
+        return f"a boolean ({str(value).lower()})"
+    if isinstance(value, str):
+        return f"text {value!r}"
+    if isinstance(value, list):
+        return "a list"
+    if isinstance(value, dict):
+        return "a mapping"
+    return f"{type(value).__name__} {value!r}"
+
+
+def _key_lines(node: yaml.Node, path: str, lines: dict[str, int]) -> None:
+    """Map every key path of a composed YAML document to its 1-based line."""
+    if isinstance(node, yaml.MappingNode):
+        for key_node, value_node in node.value:
+            sub = f"{path}.{key_node.value}" if path else str(key_node.value)
+            lines.setdefault(sub, key_node.start_mark.line + 1)
+            _key_lines(value_node, sub, lines)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            sub = f"{path}[{i}]"
+            lines.setdefault(sub, item.start_mark.line + 1)
+            _key_lines(item, sub, lines)
+
+
+def placed(mission: Mission, origin: Origin) -> Mission:
+    """The mission laid at ``origin``. The path lives in the mission frame, so it moves with
+    the frame; the file's wind is a compass direction (``from_compass_deg``), so it is
+    re-expressed in the new frame."""
+    old = mission.origin.x1_bearing_deg if mission.origin else DEFAULT_X1_BEARING_DEG
+    wind = mission.wind
+    if wind is not None:
+        wind = Wind.from_compass(wind.speed, wind.from_compass_deg(old), origin.x1_bearing_deg)
+    return replace(mission, origin=origin, wind=wind)
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Read and validate a mission file, or the shipped mission of that name when no such
+    file exists (``slalom missions`` lists them); raises :class:`MissionError`."""
+    source = str(path)
+    file: Path | Traversable = Path(path)
+    if not file.exists() and (shipped := find_shipped(source)) is not None:
+        file, source = shipped, str(shipped)
+    try:
+        text = file.read_text(encoding="utf-8")
+    except FileNotFoundError as exc:
+        if Path(source).name == source:  # a bare name: it may have meant a shipped mission
+            raise MissionError(source, "", "no such file, and no shipped mission of that name "
+                                           "('slalom missions' lists them)") from None
+        raise MissionError(source, "", f"cannot read the file ({exc.strerror})") from None
+    except OSError as exc:
+        raise MissionError(source, "", f"cannot read the file ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise MissionError(source, "", "is not UTF-8 text") from None
+    return parse_mission(text, source)
+
+
+def parse_mission(text: str, source: str = "<mission>") -> Mission:
+    """Validate a mission given as YAML text; raises :class:`MissionError`."""
+    try:
+        data = yaml.safe_load(text)
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark else None
+        raise MissionError(source, "", f"not valid YAML: {exc.problem}", line) from None
+    except yaml.YAMLError as exc:
+        raise MissionError(source, "", f"not valid YAML: {exc}") from None
+    lines: dict[str, int] = {}
+    if node is not None:
+        _key_lines(node, "", lines)
+    return _build(_Located(source, data, "", lines))
+
+
+def _build(doc: _Located) -> Mission:
+    name = doc.text("name", Path(doc.source).stem)
+    description = doc.text("description", "")
+    path = doc.section("path")
+    kind, field_ = _path(path)
+    path.finish()
+
+    boat_doc = doc.section("boat")
+    boat = _boat(boat_doc)
+    boat_doc.finish()
+
+    wind = None
+    origin = _origin(doc.section("origin", required=False))
+    bearing = origin.x1_bearing_deg if origin else DEFAULT_X1_BEARING_DEG
+    wind_doc = doc.section("wind", required=boat.model in SAILBOATS)
+    if wind_doc is not None:
+        speed = wind_doc.number("speed_mps", positive=True)
+        wind = Wind.from_compass(speed, wind_doc.number("from_compass_deg", low=-360, high=360),
+                                 bearing)
+        wind_doc.finish()
+
+    gates = _gates(doc, field_, kind)
+
+    ctl = doc.section("controller", required=False) or _Located(doc.source, {}, "controller",
+                                                                 doc.lines)
+    rate = ctl.number("rate_hz", 10.0, low=RATE_RANGE_HZ[0], high=RATE_RANGE_HZ[1])
+    gains = ControlGains(
+        anticipation=ctl.boolean("anticipation", True),
+        rudder_effectiveness=ctl.number("rudder_effectiveness", boat.params.get("rho2", 0.2),
+                                        positive=True),
+        speed_floor=ctl.number("speed_floor_mps", 0.5, positive=True),
+        sail_exponent=ctl.number("sail_exponent", 1.0, positive=True),
+    )
+    ctl.finish()
+
+    st = doc.section("start")
+    start = Start(st.number("x1_m"), st.number("x2_m"), math.radians(st.number("heading_deg")),
+                  st.number("speed_mps", 0.0, low=0.0, high=50.0))
+    st.finish()
+
+    end_doc = doc.section("end")
+    after = end_doc.boolean("after_last_gate", bool(gates))
+    if after and not gates:
+        raise end_doc.error("after_last_gate", "needs gates, and this mission has none")
+    duration = end_doc.number("duration_s", _REQUIRED if not after else 3600.0, positive=True)
+    end = EndSpec(duration, after, end_doc.number("linger_s", 0.0, low=0.0, high=600.0))
+    end_doc.finish()
+
+    sim = doc.section("simulation", required=False) or _Located(doc.source, {}, "simulation",
+                                                                doc.lines)
+    step = sim.number("step_s", min(0.05, 1.0 / rate), positive=True)
+    if step > 1.0 / rate + 1e-12:
+        raise sim.error("step_s", f"must not exceed the control period 1/rate_hz = {1 / rate:g} s")
+    seed = sim.integer("seed", 0)
+    sim.finish()
+    companion = _companion(doc.section("companion", required=False))
+    doc.finish()
+    return Mission(name=name, source=doc.source, path_kind=kind, field=field_, gates=gates,
+                   wind=wind, boat=boat, gains=gains, rate_hz=rate, start=start, end=end,
+                   step=step, seed=seed, origin=origin, companion=companion,
+                   description=description)
+
+
+def _companion(doc: _Located | None) -> CompanionSpec:
+    if doc is None:
+        return CompanionSpec()
+    spec = CompanionSpec(
+        gcs_sysid=doc.integer("gcs_sysid", 255, low=1),
+        end_mode=doc.choice("end_mode", END_MODES, "HOLD"),
+        stale_after=doc.number("stale_after_s", 1.0, positive=True),
+        release_after=doc.number("release_after_s", 2.0, positive=True),
+        rudder=_channel(doc.section("rudder", required=False)),
+        sail=_channel(doc.section("sail", required=False)),
+        deadzone_us=doc.integer("deadzone_us", 30, low=0),
+    )
+    if spec.gcs_sysid > 255:
+        raise doc.error("gcs_sysid", f"must be a system id 1..255, got {spec.gcs_sysid}")
+    doc.finish()
+    return spec
+
+
+def _channel(doc: _Located | None) -> Channel | None:
+    if doc is None:
+        return None
+    ch = Channel(number=doc.integer("channel", low=1),
+                 min=doc.integer("min_us", 1000, low=800),
+                 trim=doc.integer("trim_us", 1500, low=800),
+                 max=doc.integer("max_us", 2000, low=800),
+                 reversed=doc.boolean("reversed", False))
+    if ch.number > 8:
+        raise doc.error("channel", f"must be 1..8 (RC override channels), got {ch.number}")
+    if not ch.min < ch.trim < ch.max or ch.max > 2200:
+        raise doc.error("trim_us", f"needs min_us < trim_us < max_us <= 2200, got "
+                                   f"{ch.min} < {ch.trim} < {ch.max}")
+    doc.finish()
+    return ch
+
+
+def _path(doc: _Located) -> tuple[str, VectorField]:
+    kind = doc.choice("kind", ("sine", "line", "van_der_pol"))
+    if kind == "sine":
+        direction = doc.choice("direction", ("+x1", "-x1"), "+x1")
+        return kind, SineSlalomField(
+            amplitude=doc.number("amplitude_m", positive=True),
+            wavelength=doc.number("wavelength_m", positive=True),
+            gain=doc.number("gain", positive=True),
+            direction=1 if direction == "+x1" else -1,
+        )
+    if kind == "line":
+        start, end = doc.point("from"), doc.point("to")
+        if math.dist(start, end) < 1e-6:
+            raise doc.error("to", "must differ from 'from': a line needs two distinct points")
+        return kind, LineField(start, end, doc.number("sliding_m", 0.0, low=0.0, high=100.0))
+    return kind, VanDerPolField(mu=doc.number("mu", 0.01, positive=True))
+
+
+def _boat(doc: _Located) -> BoatSpec:
+    model = doc.choice("model", tuple(BOAT_MODELS))
+    params = {k: doc.number(k, positive=True) for k in BOAT_MODELS[model] if doc.has(k)}
+    for k in BOAT_MODELS[model]:
+        doc.raw(k, None)  # known, even when absent
+    return BoatSpec(model, params)
+
+
+def _origin(doc: _Located | None) -> Origin | None:
+    if doc is None:
+        return None
+    origin = Origin(doc.number("latitude_deg", low=-90.0, high=90.0),
+                    doc.number("longitude_deg", low=-180.0, high=180.0),
+                    doc.number("x1_bearing_deg", DEFAULT_X1_BEARING_DEG, low=-360.0, high=360.0))
+    doc.finish()
+    return origin
+
+
+def _gates(doc: _Located, field_: VectorField, kind: str) -> tuple[Gate, ...]:
+    if not doc.has("gates"):
+        doc.raw("gates", None)
+        return ()
+    raw = doc.data["gates"]
+    if isinstance(raw, dict):
+        spec = doc.section("gates")
+        if kind != "sine":
+            raise spec.error("place", "placing gates on the path needs a sine path; "
+                                      "list them instead")
+        gates = sine_gates(field_, spec.choice("place", GATE_PLACES),
+                           spec.number("width_m", positive=True),
+                           spec.integer("count", low=1),
+                           spec.number("first_x1_m", 0.0))
+        spec.finish()
+        return gates
+    if not isinstance(raw, list):
+        raise doc.error("gates", f"must be a list of gates or a placement mapping, "
+                                 f"got {_kind(raw)}")
+    gates = []
+    for item in doc.items("gates"):
+        center = item.point("center")
+        width = item.number("width_m", positive=True)
+        a, b = (float(c) for c in field_.value(*center))
+        direction = (math.radians(item.number("direction_deg")) if item.has("direction_deg")
+                     else math.atan2(b, a))
+        gap = float(field_.cross_track(*center))
+        if gap > 0.5 * width:
+            raise item.error("center", f"the gate does not cross the path: its centre is "
+                                       f"{gap:.2f} m from it and its half-width {0.5 * width:g} m")
+        item.finish()
+        gates.append(Gate(center, width, direction))
+    return tuple(gates)

@@ -1,0 +1,83 @@
+"""What a mission is, once read: frozen dataclasses in SI units and radians.
+
+The file format and its validation live in :mod:`companion.mission.loader`; this module holds
+only the result, so the simulator, the links and the loop can share it without YAML.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+from companion.core.fields import VectorField
+from companion.core.frames import Wind
+from companion.core.gates import Gate
+from companion.core.geo import Origin
+from companion.core.law import ControlGains
+
+__all__ = ["BoatSpec", "Channel", "CompanionSpec", "EndSpec", "Mission", "Origin", "Start"]
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One RC input channel as the autopilot reads it (RCn_MIN/TRIM/MAX, reversed)."""
+
+    number: int  # 1..18 on the board; an override reaches 1..8
+    min: int = 1000  # [us]
+    trim: int = 1500
+    max: int = 2000
+    reversed: bool = False
+
+
+@dataclass(frozen=True)
+class BoatSpec:
+    model: str  # a key of BOAT_MODELS
+    params: Mapping[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Start:
+    x1: float  # [m]
+    x2: float  # [m]
+    heading: float  # [rad], CCW from +x1
+    speed: float  # [m/s]
+
+
+@dataclass(frozen=True)
+class EndSpec:
+    duration: float  # [s]: the run stops at this time at the latest
+    after_last_gate: bool  # stop once the last gate is passed (plus ``linger``)
+    linger: float = 0.0  # [s]
+
+
+@dataclass(frozen=True)
+class CompanionSpec:
+    """How the companion drives a real (or SITL) autopilot; all optional in the file."""
+
+    gcs_sysid: int = 255  # the system id the board obeys overrides from (MAV_GCS_SYSID)
+    end_mode: str = "HOLD"  # the mode to hand back in at the end
+    stale_after: float = 1.0  # [s] telemetry older than this: rudder centred, sail eased
+    release_after: float = 2.0  # [s] more: release the overrides and hand back
+    rudder: Channel | None = None  # None: read RCMAP_ROLL and its SERVOn_* from the board
+    sail: Channel | None = None  # None: the throttle channel or the RCn_OPTION 207 one
+    deadzone_us: int = 30
+
+
+@dataclass(frozen=True)
+class Mission:
+    name: str
+    source: str
+    path_kind: str
+    field: VectorField
+    gates: tuple[Gate, ...]
+    wind: Wind | None  # None only for the Dubins car
+    boat: BoatSpec
+    gains: ControlGains
+    rate_hz: float
+    start: Start
+    end: EndSpec
+    step: float  # physics step of the offline simulator [s]
+    seed: int
+    origin: Origin | None
+    companion: CompanionSpec = field(default_factory=CompanionSpec)
+    description: str = ""

@@ -1,0 +1,120 @@
+"""The offline simulator: a mission flown by the control law against a plant model, as fast
+as the machine allows, for one boat or a batch of boats at once.
+
+The law runs at the mission's rate with a zero-order hold on its commands; the plant is
+integrated by fixed-step RK4 (``mission.step``) in between. No I/O, no clock: deterministic
+for a given mission, start states and seed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from companion.core.frames import Wind
+from companion.core.gates import GateTracker
+from companion.core.law import BoatState, ControlGains, control_step
+from companion.core.metrics import RunSummary, summarize
+from companion.mission import Mission
+from companion.sim.models import BoatModel, make_model, rk4_step
+
+__all__ = ["Trajectory", "simulate", "start_states"]
+
+_CALM = Wind(0.0, 0.0)  # for the Dubins car, which has no sail
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Samples at every physics step; arrays are (steps,) or (steps, boats)."""
+
+    mission: Mission
+    t: np.ndarray  # [s]
+    state: np.ndarray  # (steps, n_states, boats): rows x1, x2, theta, v, ...
+    omega_hat: np.ndarray  # [rad/s], command held over each step
+    rudder: np.ndarray  # [rad]
+    sail: np.ndarray  # [rad]
+    next_gate: np.ndarray  # (steps, boats): index of the gate expected next
+    pass_time: np.ndarray  # (boats, gates): time each gate was passed, NaN if not
+
+    @property
+    def boats(self) -> int:
+        return self.state.shape[2]
+
+    def summary(self, boat: int = 0) -> RunSummary:
+        x = self.state[:, :, boat]
+        return summarize(self.mission.field, self.t, x[:, 0], x[:, 1], x[:, 3],
+                         self.pass_time[boat])
+
+
+def start_states(mission: Mission, boats: int = 1, spread: float = 0.0) -> np.ndarray:
+    """(boats, 4) start states: the mission's, the others jittered by ``spread`` metres and
+    ``spread`` / 10 radians with the mission's seed (boat 0 is always the mission's own)."""
+    s = mission.start
+    base = np.tile([s.x1, s.x2, s.heading, s.speed], (boats, 1)).astype(float)
+    if boats > 1 and spread > 0.0:
+        rng = np.random.default_rng(mission.seed)
+        jitter = rng.normal(size=(boats - 1, 3)) * [spread, spread, spread / 10.0]
+        base[1:, :3] += jitter
+    return base
+
+
+def simulate(
+    mission: Mission,
+    starts: np.ndarray | None = None,
+    *,
+    anticipation: bool | None = None,
+    model: BoatModel | None = None,
+    gains: ControlGains | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> Trajectory:
+    """Fly ``mission`` from ``starts`` ((boats, 4): x1, x2, theta, v; default the mission's
+    start). ``anticipation`` overrides the mission's switch of the curvature term; ``model``
+    and ``gains`` override the mission's boat and controller."""
+    model = model or make_model(mission.boat.model, dict(mission.boat.params))
+    gains = gains or mission.gains
+    if anticipation is not None:
+        gains = replace(gains, anticipation=anticipation)
+    starts = start_states(mission) if starts is None else np.atleast_2d(starts)
+    boats = starts.shape[0]
+    rows0 = [model.initial_state(*row) for row in starts]
+    # one boat: a tuple of floats (the fast scalar path); a batch: a tuple of arrays
+    x: tuple = rows0[0] if boats == 1 else tuple(np.array(col) for col in zip(*rows0, strict=False))
+    wind = mission.wind or _CALM
+
+    period = 1.0 / mission.rate_hz
+    substeps = max(1, round(period / mission.step))
+    dt = period / substeps
+    cycles = int(np.ceil(mission.end.duration / period - 1e-9))
+    tracker = GateTracker(mission.gates, boats)
+    stop_at = math.inf
+
+    states, cmds, next_gate = [x], [], [tracker.next_gate.copy()]
+    for cycle in range(cycles):
+        if cycle * period >= stop_at:
+            break
+        cmd = control_step(mission.field, gains, BoatState(x[0], x[1], x[2], x[3]), wind.toward)
+        u = model.inputs(cmd)
+        start = x
+        for _ in range(substeps):
+            x = rk4_step(model, x, u, wind, dt)
+            states.append(x)
+        # gates are checked on the move between control cycles, as the live loop samples
+        tracker.update(start[0], start[1], x[0], x[1], (cycle + 1) * period)
+        cmds.extend([(cmd.omega_hat, cmd.rudder, cmd.sail)] * substeps)
+        next_gate.extend([tracker.next_gate.copy()] * substeps)
+        if mission.end.after_last_gate and stop_at == math.inf and tracker.done.all():
+            stop_at = (cycle + 1) * period + mission.end.linger
+        if progress is not None and cycle % 500 == 0:
+            progress(cycle / cycles)
+    if progress is not None:
+        progress(1.0)
+    cmds.insert(0, cmds[0] if cmds else (0.0, 0.0, 0.0))  # the first sample has no history
+    steps = len(states)
+    state_arr = np.array(states, dtype=float).reshape(steps, len(x), boats)
+    cmd_arr = np.array(cmds, dtype=float).reshape(steps, 3, boats)
+    return Trajectory(mission=mission, t=np.arange(steps) * dt, state=state_arr,
+                      omega_hat=cmd_arr[:, 0], rudder=cmd_arr[:, 1], sail=cmd_arr[:, 2],
+                      next_gate=np.array(next_gate), pass_time=tracker.pass_time.copy())

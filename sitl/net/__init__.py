@@ -1,0 +1,1 @@
+"""The SITL's MAVLink transport: UDP/TCP endpoints, several clients, faults, lockstep."""
