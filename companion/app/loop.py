@@ -22,13 +22,14 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Literal
 
 from companion.core.frames import Wind
 from companion.core.gates import GateTracker
 from companion.core.geo import LocalFrame
-from companion.core.law import control_step
+from companion.core.law import BoatState, Command, control_step
 from companion.core.metrics import RunSummary, summarize
-from companion.link.base import Link, LinkError
+from companion.link.base import Actuation, Link, LinkError
 from companion.link.telemetry import Telemetry, estimate, telemetry_wind
 from companion.mission import Mission
 
@@ -123,6 +124,27 @@ class FlightResult:
         ]
 
 
+Outcome = Literal["steered", "safe", "over", "pilot"]  # of one cycle; "over": hand back
+
+
+@dataclass
+class _Flight:
+    """What one flight carries from cycle to cycle."""
+
+    mission: Mission
+    result: FlightResult
+    tracker: GateTracker
+    end_at: float  # [s] mission time: the duration, brought forward after the last gate
+    stale: bool = False  # inside a stale episode: its message is said once
+    wind_said: str = ""
+    last_pos: tuple[float, float] | None = None
+    wall_prev: float | None = None
+    times: list[float] = field(default_factory=list)
+    x1s: list[float] = field(default_factory=list)
+    x2s: list[float] = field(default_factory=list)
+    speeds: list[float] = field(default_factory=list)
+
+
 def fly(
     mission: Mission,
     link: Link,
@@ -136,106 +158,157 @@ def fly(
     """Fly ``mission`` through ``link`` until it ends, the pilot takes over, the telemetry is
     lost or ``stop`` is set. The link must be open, in the steering mode."""
     period = 1.0 / mission.rate_hz
-    tracker = GateTracker(mission.gates)
-    result = FlightResult(reason="", handed_back=False, summary=None)
-    fixed_wind = mission.wind or Wind(0.0, 0.0)
+    flight = _Flight(mission, FlightResult(reason="", handed_back=False, summary=None),
+                     GateTracker(mission.gates), end_at=mission.end.duration)
     t_next = clock.now()
-    last_pos: tuple[float, float] | None = None
-    end_at = mission.end.duration
-    wall_prev: float | None = None
-    wind_said = ""
-    stale = False
-    times, x1s, x2s, speeds = [], [], [], []
-
     while True:
         clock.wait_until(t_next, link, stop)
         if stop.is_set():
-            result.reason = "stopped"
+            flight.result.reason = "stopped"
             break
-        wall = time.perf_counter()
-        tel = link.telemetry()
-        now = clock.now()
-        if tel.mode != link.manual_mode:
-            # one release gives the pilot the sticks now, not RC_OVERRIDE_TIME later; no
-            # command follows it, and no mode change: the pilot chose one
-            result.reason = f"pilot took over (mode {tel.mode})"
+        outcome, now = _cycle(flight, link, frame, clock, settings, on_event, on_row)
+        if outcome == "pilot":
+            return _finish(flight)
+        if outcome == "over":
+            break
+        if outcome == "safe":  # nothing to catch up on while stale: the beat restarts
+            t_next = now + period
+        else:
+            t_next += period
+            if t_next < now:  # late: skip the missed cycles rather than burst
+                t_next = now + period
+    flight.result.wind_source = flight.wind_said
+    _hand_back(link, settings, flight.result, on_event)
+    return _finish(flight)
+
+
+def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: WallClock | LockstepClock,
+           settings: LoopSettings, on_event: Callable[[str], None],
+           on_row: Callable[[dict], None] | None) -> tuple[Outcome, float]:
+    """One cycle through the rules in their order; the outcome and the cycle's mission time."""
+    wall = time.perf_counter()
+    tel = link.telemetry()
+    now = clock.now()
+    if tel.mode != link.manual_mode:
+        _yield_to_pilot(link, tel, flight.result, on_event)
+        return "pilot", now
+    freshness = _staleness_stage(link, clock.age(tel), settings, flight, on_event)
+    if freshness != "fresh":
+        return freshness, now
+    state = estimate(tel, frame, now - clock.sample_time(tel))
+    wind = _choose_wind(tel, frame, clock, settings, flight, on_event)
+    try:
+        cmd, out = _steer(link, flight.mission, state, wind)
+    except LinkError as exc:
+        flight.result.reason = f"link failed: {exc}"
+        return "over", now
+    _time_cycle(flight, wall)
+    row = _gates_and_row(flight, now, state, wind, cmd, out, on_event)
+    if on_row is not None:
+        on_row(row)
+    if _mission_over(flight, now):
+        flight.result.reason = "mission complete"
+        return "over", now
+    return "steered", now
+
+
+def _yield_to_pilot(link: Link, tel: Telemetry, result: FlightResult,
+                    on_event: Callable[[str], None]) -> None:
+    """The pilot switched away from the steering mode: one release, nothing after it."""
+    # one release gives the pilot the sticks now, not RC_OVERRIDE_TIME later; no command
+    # follows it, and no mode change: the pilot chose one
+    result.reason = f"pilot took over (mode {tel.mode})"
+    with contextlib.suppress(LinkError, OSError):
+        link.release()
+    on_event(f"{result.reason}: {link.released}; the companion stops commanding")
+
+
+def _staleness_stage(link: Link, age: float, settings: LoopSettings, flight: _Flight,
+                     on_event: Callable[[str], None]) -> Literal["fresh", "safe", "over"]:
+    """"fresh": steer; "safe": the safe command went out; "over": hand back (reason set)."""
+    if age > settings.stale_after + settings.release_after:
+        flight.result.reason = f"telemetry lost ({age:.1f} s old)"
+        if not flight.stale:  # a stalled cycle jumped the safe stage: the board still gets it
             with contextlib.suppress(LinkError, OSError):
-                link.release()
-            on_event(f"{result.reason}: {link.released}; the companion stops commanding")
-            return _finish(result, mission, tracker, times, x1s, x2s, speeds)
-        age = clock.age(tel)
-        if age > settings.stale_after + settings.release_after:
-            result.reason = f"telemetry lost ({age:.1f} s old)"
-            if not stale:  # a stalled cycle jumped the safe stage: the board still gets it
-                with contextlib.suppress(LinkError, OSError):
-                    link.send_safe()
-            break
-        if age > settings.stale_after:
-            if not stale:
-                on_event(f"telemetry {age:.1f} s old: rudder centred, sail eased")
-            stale = True
-            try:
                 link.send_safe()
-            except LinkError as exc:
-                result.reason = f"link failed: {exc}"
-                break
-            t_next = now + period
-            continue
-        if stale:
-            on_event(f"telemetry back ({age:.2f} s old): steering again")
-        stale = False
-
-        state = estimate(tel, frame, now - clock.sample_time(tel))
-        wind = (telemetry_wind(tel, frame, tel.position_at, 5.0 / clock.scale)
-                if settings.wind_source != "mission" else None)
-        source = "autopilot WIND" if wind is not None else "mission"
-        if source != wind_said:
-            on_event(f"wind: from the {source} message" if wind else "wind: the mission's")
-            wind_said = source
-        wind = wind or fixed_wind
-        cmd = control_step(mission.field, mission.gains, state, wind.toward)
+        return "over"
+    if age > settings.stale_after:
+        if not flight.stale:
+            on_event(f"telemetry {age:.1f} s old: rudder centred, sail eased")
+        flight.stale = True
         try:
-            out = link.send(float(cmd.rudder), float(cmd.sail))
+            link.send_safe()
         except LinkError as exc:
-            result.reason = f"link failed: {exc}"
-            break
-        result.compute.append(time.perf_counter() - wall)
-        if wall_prev is not None:
-            result.periods.append(wall - wall_prev)
-        wall_prev = wall
+            flight.result.reason = f"link failed: {exc}"
+            return "over"
+        return "safe"
+    if flight.stale:
+        on_event(f"telemetry back ({age:.2f} s old): steering again")
+    flight.stale = False
+    return "fresh"
 
-        if last_pos is not None:
-            for _, g in tracker.update(last_pos[0], last_pos[1], state.x1, state.x2, now):
-                on_event(f"gate {g + 1}/{len(mission.gates)} passed at t = {now:.1f} s")
-        last_pos = (state.x1, state.x2)
-        times.append(now)
-        x1s.append(state.x1)
-        x2s.append(state.x2)
-        speeds.append(state.speed)
-        row = {
-            "t_s": now, "x1_m": state.x1, "x2_m": state.x2, "heading_rad": state.heading,
-            "speed_mps": state.speed, "wind_speed_mps": wind.speed,
-            "wind_toward_rad": wind.toward, "omega_hat_radps": float(cmd.omega_hat),
-            "rudder_rad": float(cmd.rudder), "sail_rad": float(cmd.sail),
-            "rudder_pwm": out.rudder, "sail_pwm": out.sail,
-            "next_gate": int(tracker.next_gate[0]),
-            "cross_track_m": float(mission.field.cross_track(state.x1, state.x2)),
-        }
-        result.cycles += 1
-        if on_row is not None:
-            on_row(row)
-        if mission.end.after_last_gate and tracker.done[0] and end_at > now + mission.end.linger:
-            end_at = now + mission.end.linger
-        if now >= end_at:
-            result.reason = "mission complete"
-            break
-        t_next += period
-        if t_next < now:  # late: skip the missed cycles rather than burst
-            t_next = now + period
 
-    result.wind_source = wind_said
-    _hand_back(link, settings, result, on_event)
-    return _finish(result, mission, tracker, times, x1s, x2s, speeds)
+def _choose_wind(tel: Telemetry, frame: LocalFrame, clock: WallClock | LockstepClock,
+                 settings: LoopSettings, flight: _Flight,
+                 on_event: Callable[[str], None]) -> Wind:
+    """The autopilot's wind while it reports one (unless told to use the mission's), else the
+    mission's; each change of source is said once."""
+    # five seconds of mission time: a WIND stream at a fifth of the rate may drop a message
+    wind = (telemetry_wind(tel, frame, tel.position_at, 5.0 / clock.scale)
+            if settings.wind_source != "mission" else None)
+    source = "autopilot WIND" if wind is not None else "mission"
+    if source != flight.wind_said:
+        on_event(f"wind: from the {source} message" if wind else "wind: the mission's")
+        flight.wind_said = source
+    return wind or flight.mission.wind or Wind(0.0, 0.0)
+
+
+def _steer(link: Link, mission: Mission, state: BoatState, wind: Wind) -> tuple[Command,
+                                                                                 Actuation]:
+    """The law's rudder and sail, sent; raises LinkError."""
+    cmd = control_step(mission.field, mission.gains, state, wind.toward)
+    return cmd, link.send(float(cmd.rudder), float(cmd.sail))
+
+
+def _time_cycle(flight: _Flight, wall: float) -> None:
+    result = flight.result
+    result.compute.append(time.perf_counter() - wall)
+    if flight.wall_prev is not None:
+        result.periods.append(wall - flight.wall_prev)
+    flight.wall_prev = wall
+
+
+def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cmd: Command,
+                   out: Actuation, on_event: Callable[[str], None]) -> dict:
+    """Advance the gates along the move since the last cycle; the cycle's record row."""
+    mission, tracker = flight.mission, flight.tracker
+    if flight.last_pos is not None:
+        x1, x2 = flight.last_pos
+        for _, g in tracker.update(x1, x2, state.x1, state.x2, now):
+            on_event(f"gate {g + 1}/{len(mission.gates)} passed at t = {now:.1f} s")
+    flight.last_pos = (state.x1, state.x2)
+    flight.times.append(now)
+    flight.x1s.append(state.x1)
+    flight.x2s.append(state.x2)
+    flight.speeds.append(state.speed)
+    flight.result.cycles += 1
+    return {
+        "t_s": now, "x1_m": state.x1, "x2_m": state.x2, "heading_rad": state.heading,
+        "speed_mps": state.speed, "wind_speed_mps": wind.speed,
+        "wind_toward_rad": wind.toward, "omega_hat_radps": float(cmd.omega_hat),
+        "rudder_rad": float(cmd.rudder), "sail_rad": float(cmd.sail),
+        "rudder_pwm": out.rudder, "sail_pwm": out.sail,
+        "next_gate": int(tracker.next_gate[0]),
+        "cross_track_m": float(mission.field.cross_track(state.x1, state.x2)),
+    }
+
+
+def _mission_over(flight: _Flight, now: float) -> bool:
+    """The duration is up, or the last gate is ``linger`` seconds behind."""
+    end = flight.mission.end
+    if end.after_last_gate and flight.tracker.done[0] and flight.end_at > now + end.linger:
+        flight.end_at = now + end.linger
+    return now >= flight.end_at
 
 
 def _hand_back(link: Link, settings: LoopSettings, result: FlightResult,
@@ -252,10 +325,12 @@ def _hand_back(link: Link, settings: LoopSettings, result: FlightResult,
         on_event(f"hand-back incomplete: {exc}")
 
 
-def _finish(result, mission, tracker, times, x1s, x2s, speeds) -> FlightResult:
+def _finish(flight: _Flight) -> FlightResult:
     import numpy as np
 
-    if times:
-        result.summary = summarize(mission.field, np.array(times), np.array(x1s),
-                                   np.array(x2s), np.array(speeds), tracker.pass_time[0])
+    result = flight.result
+    if flight.times:
+        result.summary = summarize(flight.mission.field, np.array(flight.times),
+                                   np.array(flight.x1s), np.array(flight.x2s),
+                                   np.array(flight.speeds), flight.tracker.pass_time[0])
     return result
