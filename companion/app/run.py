@@ -22,7 +22,7 @@ from companion.argtypes import InputError, check_lat_lon, floats, number, whole
 from companion.core.geo import DEFAULT_ORIGIN, LocalFrame
 from companion.link.actuators import Channel, PwmMap
 from companion.link.base import Link, LinkError, Stopped, TakenOver
-from companion.link.urls import free_udp_port
+from companion.link.urls import EndpointError, free_udp_port, parse_endpoint
 from companion.mission import (
     END_MODES,
     SAILBOATS,
@@ -96,21 +96,18 @@ def board_pwm_map(link, mission: Mission) -> PwmMap:
 PYMAVLINK_SCHEMES = ("udp", "udpin", "udpout", "udpbcast", "tcp", "tcpin")
 
 
-def check_pymavlink_url(url: str) -> None:
-    """Refuse a connection string pymavlink would misread (it takes any unknown string for
-    a host name): ``SCHEME:HOST:PORT`` or a serial ``DEVICE[:BAUD]`` that exists."""
-    if url.startswith(("/dev/", "COM")):
-        device, _, baud = url.replace(",", ":").partition(":")
-        if not Path(device).exists() and not device.startswith("COM"):
-            raise InputError(f"--connect {url}: no serial device {device}")
-        if baud and not baud.isdigit():
-            raise InputError(f"--connect {url}: the baud rate must be a number, got {baud!r}")
-        return
-    parts = url.split(":")
-    if len(parts) != 3 or parts[0] not in PYMAVLINK_SCHEMES or not parts[2].isdigit():
-        raise InputError(f"--connect {url}: expected SCHEME:HOST:PORT with SCHEME one of "
-                         f"{', '.join(PYMAVLINK_SCHEMES)} (e.g. udpin:0.0.0.0:14550), or a "
-                         "serial device /dev/ttyX:BAUD")
+def check_pymavlink_url(url: str) -> str:
+    """The pymavlink connection string for ``--connect``, refusing one pymavlink would misread
+    (it takes any unknown string for a host name): ``SCHEME:HOST:PORT`` (or MAVSDK's
+    ``SCHEME://HOST:PORT``), or a serial ``DEVICE[:BAUD]`` that exists."""
+    try:
+        endpoint = parse_endpoint(url)
+    except EndpointError as exc:
+        raise InputError(f"--connect {url}: {exc}") from None
+    device = endpoint.device
+    if endpoint.scheme == "serial" and not device.startswith("COM") and not Path(device).exists():
+        raise InputError(f"--connect {url}: no serial device {device}")
+    return endpoint.pymavlink_url
 
 
 def open_link(args, mission: Mission, tlog: str | None) -> Link:
@@ -122,9 +119,9 @@ def open_link(args, mission: Mission, tlog: str | None) -> Link:
         return link
     from companion.link.ardupilot import ArduPilotLink
 
-    check_pymavlink_url(args.connect)
+    url = check_pymavlink_url(args.connect)
     sysid = mission.companion.gcs_sysid if args.gcs_sysid is None else args.gcs_sysid
-    link = ArduPilotLink(args.connect, gcs_sysid=sysid, tlog=tlog, log=say)
+    link = ArduPilotLink(url, gcs_sysid=sysid, tlog=tlog, log=say)
     link.open(args.timeout)
     link.pwm = board_pwm_map(link, mission)
     r, s = link.pwm.rudder, link.pwm.sail

@@ -28,7 +28,6 @@ import socket
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
 from mavsdk.plugins.action import Action, ActionError, ActionResult
@@ -37,6 +36,7 @@ from mavsdk.plugins.telemetry import FlightMode, Telemetry, TelemetryError
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.core.frames import wind_vector_from
+from companion.link import urls
 from companion.link.actuators import normalized_rudder, normalized_sail
 from companion.link.base import Actuation, LinkError, TelemetryBox
 from companion.link.telemetry import Telemetry as Snapshot
@@ -54,27 +54,20 @@ PX4_MAIN_MODE_MANUAL = 1  # DO_SET_MODE param2 (px4_custom_mode.h PX4_CUSTOM_MAI
 _TRANSIENT = frozenset({ActionResult.TIMEOUT, ActionResult.NO_SYSTEM,
                         ActionResult.CONNECTION_ERROR, ActionResult.BUSY})
 _RECV_POLL = 0.1  # [s] how often the receiving thread looks at the stop flag
-_SCHEMES = ("udpin", "udpout", "tcpin", "tcpout", "serial")
-_PYMAVLINK_SCHEMES = {"udpin": "udpin", "udp": "udpin", "udpout": "udpout", "tcp": "tcpout",
-                      "tcpin": "tcpin"}
 _RAW_SCHEMES = ("udpin", "udpout", "tcpout")  # what this module can own the socket of
 
 
-@dataclass(frozen=True)
-class Endpoint:
+class Endpoint(urls.Endpoint):
     """A checked MAVSDK connection URL, ``scheme://host:port`` (serial: ``serial://dev:baud``)."""
-
-    scheme: str
-    host: str
-    port: int
 
     @property
     def url(self) -> str:
-        return f"{self.scheme}://{self.host}:{self.port}"
+        return self.mavsdk_url
 
 
 def parse_url(url: str) -> Endpoint:
-    """A MAVSDK URL, or pymavlink's ``udpin:HOST:PORT`` / ``udpout:`` / ``tcp:`` spelling of one.
+    """A MAVSDK URL, or pymavlink's ``udpin:HOST:PORT`` / ``udpout:`` / ``tcp:`` spelling of one
+    (see :func:`companion.link.urls.parse_endpoint`).
 
     >>> parse_url("udpin://0.0.0.0:14540").url
     'udpin://0.0.0.0:14540'
@@ -82,33 +75,25 @@ def parse_url(url: str) -> Endpoint:
     'udpin://127.0.0.1:14550'
     >>> parse_url("tcp:127.0.0.1:5760").url
     'tcpout://127.0.0.1:5760'
-    >>> parse_url("udp://:14540")
+    >>> parse_url("bogus")
     Traceback (most recent call last):
     ...
-    companion.link.LinkError: bad PX4 connection URL 'udp://:14540': expected \
-udpin://HOST:PORT, udpout://HOST:PORT, tcpout://HOST:PORT, tcpin://HOST:PORT or \
-serial:///dev/ttyX:BAUD
+    companion.link.base.LinkError: bad PX4 connection URL 'bogus': expected SCHEME:HOST:PORT or \
+SCHEME://HOST:PORT with SCHEME one of udp, udpin, udpout, tcp, tcpout, tcpin (e.g. \
+udpin:0.0.0.0:14550), or a serial device /dev/ttyX:BAUD or serial:///dev/ttyX:BAUD
     """
-    why = ("expected udpin://HOST:PORT, udpout://HOST:PORT, tcpout://HOST:PORT, "
-           "tcpin://HOST:PORT or serial:///dev/ttyX:BAUD")
-    text = url.strip()
-    if "://" in text:
-        scheme, _, rest = text.partition("://")
-    else:
-        scheme, _, rest = text.partition(":")
-        scheme = _PYMAVLINK_SCHEMES.get(scheme, "")
-    host, _, port_text = rest.rpartition(":")
     try:
-        port = int(port_text)
-    except ValueError:
-        port = -1
-    if scheme not in _SCHEMES or not host or not 0 < port <= (10_000_000 if scheme == "serial"
-                                                               else 65535):
-        raise LinkError(f"bad PX4 connection URL {url!r}: {why}")
-    if scheme == "udpout" and host == "0.0.0.0":
+        e = urls.parse_endpoint(url, urls.MAVSDK_SCHEMES)
+    except urls.EndpointError as exc:
+        raise LinkError(f"bad PX4 connection URL {url!r}: {exc}") from None
+    endpoint = Endpoint(e.scheme, e.host, e.port)
+    if endpoint.scheme == "serial" and endpoint.baud is None:
+        raise LinkError(f"bad PX4 connection URL {url!r}: MAVSDK needs the baud rate, "
+                        "serial:///dev/ttyX:BAUD")
+    if endpoint.scheme == "udpout" and endpoint.host == "0.0.0.0":
         raise LinkError(f"bad PX4 connection URL {url!r}: udpout needs the autopilot's address, "
                         "not 0.0.0.0 (to listen, use udpin://0.0.0.0:PORT)")
-    return Endpoint(scheme, host, port)
+    return endpoint
 
 
 class _RawTransport:

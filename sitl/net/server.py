@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.core.geo import DEFAULT_ORIGIN
+from companion.link.urls import Endpoint, parse_endpoint
 from companion.sim.models import BoatModel, PaperSailboat
 from sitl.vehicle.ardupilot import (
     ARM_FORCE_MAGIC,
@@ -49,39 +50,32 @@ from sitl.vehicle.world import Home, WindModel, World
 
 __all__ = ["LinkSpec", "SitlConfig", "SitlServer", "parse_link"]
 
-LINK_KINDS = ("udpout", "udpin", "udp", "tcpin", "tcp")
+LINK_SCHEMES = ("udpout", "udpin", "tcpin", "tcpout")  # tcpout: pymavlink's tcp
 PARAMS_PER_POLL = 40  # PARAM_VALUEs sent per loop turn while a list is being downloaded
 MAX_LAG_S = 0.25  # [s wall] behind this, the real-time loop drops time instead of catching up
 UNIX_EPOCH_OFFSET = time.time()
 
 
-@dataclass(frozen=True)
-class LinkSpec:
-    kind: str
-    host: str
-    port: int
+class LinkSpec(Endpoint):
+    """A SITL link: an :class:`~companion.link.urls.Endpoint` with ``kind`` its pymavlink word
+    (``tcp`` connects out); ``str()`` gives ``kind:host:port``."""
 
-    def __str__(self) -> str:
-        return f"{self.kind}:{self.host}:{self.port}"
+    @property
+    def kind(self) -> str:
+        return "tcp" if self.scheme == "tcpout" else self.scheme
 
 
 def parse_link(text: str) -> LinkSpec:
-    """``kind:host:port`` in pymavlink's syntax.
+    """``kind:host:port`` in pymavlink's syntax (or MAVSDK's ``kind://host:port``); port 0
+    picks a free port.
 
     >>> parse_link("tcpin:127.0.0.1:5760")
-    LinkSpec(kind='tcpin', host='127.0.0.1', port=5760)
+    LinkSpec(scheme='tcpin', host='127.0.0.1', port=5760)
+    >>> str(parse_link("tcp:127.0.0.1:0")), str(parse_link("udp:0.0.0.0:14550"))
+    ('tcp:127.0.0.1:0', 'udpin:0.0.0.0:14550')
     """
-    parts = text.split(":")
-    if len(parts) != 3 or parts[0] not in LINK_KINDS:
-        raise ValueError(f"expected KIND:HOST:PORT with KIND one of {', '.join(LINK_KINDS)}")
-    kind, host, port_text = parts
-    try:
-        port = int(port_text)
-    except ValueError:
-        raise ValueError(f"port must be an integer, got {port_text!r}") from None
-    if not 0 <= port <= 65535 or not host:
-        raise ValueError("expected a host and a port in 0..65535")
-    return LinkSpec("udpin" if kind == "udp" else kind, host, port)
+    e = parse_endpoint(text, LINK_SCHEMES, port_zero=True)
+    return LinkSpec(e.scheme, e.host, e.port)
 
 
 @dataclass
