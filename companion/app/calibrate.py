@@ -20,12 +20,13 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from companion.app.loop import LoopSettings
+from companion.app.loop import Staleness
 from companion.core.frames import Wind
 from companion.core.geo import LocalFrame
 from companion.core.law import RUDDER_MAX, sail_opening
 from companion.link.base import Link, LinkError, Stopped, TakenOver
 from companion.link.telemetry import estimate, telemetry_wind
+from companion.mission import CompanionSpec
 
 __all__ = ["Calibration", "Sample", "fit_rudder", "manoeuvre"]
 
@@ -33,8 +34,6 @@ STEP = 0.25 * RUDDER_MAX  # [rad]: a quarter rudder, so the turn stays short
 PHASES = (  # (seconds of mission time, rudder angle)
     (6.0, 0.0), (2.5, STEP), (2.0, 0.0), (2.5, -STEP), (2.0, 0.0))
 SETTLE = 0.8  # [s] after each step before samples count (yaw lag, rudder travel)
-STALE_AFTER = LoopSettings.stale_after  # the loop's safety limits, the same here
-RELEASE_AFTER = LoopSettings.release_after
 
 
 @dataclass(frozen=True)
@@ -77,8 +76,15 @@ def fit_rudder(samples: list[Sample]) -> Calibration:
 
 def manoeuvre(link: Link, frame: LocalFrame, fallback_wind: Wind | None,
               clock, stop: threading.Event, rate_hz: float = 10.0,
-              on_event: Callable[[str], None] = print) -> list[Sample]:
-    """Fly :data:`PHASES`, the sail trimmed by the sail law, and return the settled samples."""
+              on_event: Callable[[str], None] = print,
+              staleness: Staleness | None = None) -> list[Sample]:
+    """Fly :data:`PHASES`, the sail trimmed by the sail law, and return the settled samples.
+
+    ``staleness``: the loop's rule, with the limits the command was given (default: the
+    mission defaults); lost telemetry raises :class:`LinkError` after the safe command.
+    """
+    staleness = staleness or Staleness(CompanionSpec.stale_after, CompanionSpec.release_after,
+                                       on_event)
     samples: list[Sample] = []
     period = 1.0 / rate_hz
     t0 = clock.now()
@@ -94,12 +100,12 @@ def manoeuvre(link: Link, frame: LocalFrame, fallback_wind: Wind | None,
             if tel.mode != link.manual_mode:
                 raise TakenOver(f"the pilot switched to {tel.mode}: calibration abandoned")
             age = clock.age(tel)
-            if age > STALE_AFTER + RELEASE_AFTER:
+            verdict = staleness.check(age, link)
+            if verdict == "lost":
                 raise LinkError(f"telemetry lost during calibration ({age:.1f} s old)")
             now = clock.now()
             t_next += period
-            if age > STALE_AFTER:  # as the loop: rudder centred, sail eased, no sample
-                link.send_safe()
+            if verdict == "safe":  # no sample from a stale state
                 continue
             state = estimate(tel, frame, now - clock.sample_time(tel))
             wind = telemetry_wind(tel, frame, tel.position_at, 5.0) or fallback_wind

@@ -31,17 +31,67 @@ from companion.core.law import BoatState, Command, control_step
 from companion.core.metrics import RunSummary, summarize
 from companion.link.base import Actuation, Link, LinkError
 from companion.link.telemetry import Telemetry, estimate, telemetry_wind
-from companion.mission import Mission
+from companion.mission import CompanionSpec, Mission
 
-__all__ = ["FlightResult", "LockstepClock", "LoopSettings", "WallClock", "fly"]
+__all__ = ["FlightResult", "LockstepClock", "LoopSettings", "Staleness", "WallClock", "fly"]
 
 
 @dataclass(frozen=True)
 class LoopSettings:
-    stale_after: float = 1.0  # [s] of mission time: telemetry older -> safe commands
-    release_after: float = 2.0  # [s] more -> release the overrides and hand back
+    stale_after: float = CompanionSpec.stale_after  # [s]: telemetry older -> safe commands
+    release_after: float = CompanionSpec.release_after  # [s] more -> release and hand back
     end_mode: str = "HOLD"
     wind_source: str = "auto"  # auto: the autopilot's WIND when present, else the mission's
+
+    def staleness(self, on_event: Callable[[str], None] = print) -> Staleness:
+        return Staleness(self.stale_after, self.release_after, on_event)
+
+
+class Staleness:
+    """Rule 2, for the loop and for ``slalom calibrate`` alike: telemetry older than
+    ``stale_after`` -> rudder centred, sail eased; older than ``stale_after + release_after``
+    -> lost, and the caller releases and hands back. Ages are the clock's (wall seconds,
+    scaled like mission time).
+
+    >>> class Board:
+    ...     def send_safe(self): print("safe")
+    >>> rule = Staleness(1.0, 2.0, on_event=print)
+    >>> rule.check(0.5, Board())
+    'fresh'
+    >>> rule.check(1.5, Board())
+    telemetry 1.5 s old: rudder centred, sail eased
+    safe
+    'safe'
+    >>> rule.check(3.5, Board())  # the safe command already went out this episode
+    'lost'
+    >>> Staleness(1.0, 2.0).check(3.5, Board())  # a stalled cycle jumped the safe stage
+    safe
+    'lost'
+    """
+
+    def __init__(self, stale_after: float, release_after: float,
+                 on_event: Callable[[str], None] = print):
+        self.stale_after, self.release_after, self._on_event = stale_after, release_after, on_event
+        self.stale = False  # inside a stale episode: said once, the safe command sent
+
+    def check(self, age: float, link: Link) -> Literal["fresh", "safe", "lost"]:
+        """Apply the rule to telemetry ``age`` seconds old. "safe": the safe command went out
+        (its failure raises LinkError); "lost": the caller must release and hand back."""
+        if age > self.stale_after + self.release_after:
+            if not self.stale:  # a stalled cycle jumped the safe stage: the board still gets it
+                with contextlib.suppress(LinkError, OSError):
+                    link.send_safe()
+            return "lost"
+        if age > self.stale_after:
+            if not self.stale:
+                self._on_event(f"telemetry {age:.1f} s old: rudder centred, sail eased")
+            self.stale = True
+            link.send_safe()
+            return "safe"
+        if self.stale:
+            self._on_event(f"telemetry back ({age:.2f} s old): steering again")
+        self.stale = False
+        return "fresh"
 
 
 class WallClock:
@@ -135,7 +185,7 @@ class _Flight:
     result: FlightResult
     tracker: GateTracker
     end_at: float  # [s] mission time: the duration, brought forward after the last gate
-    stale: bool = False  # inside a stale episode: its message is said once
+    staleness: Staleness
     wind_said: str = ""
     last_pos: tuple[float, float] | None = None
     wall_prev: float | None = None
@@ -159,7 +209,8 @@ def fly(
     lost or ``stop`` is set. The link must be open, in the steering mode."""
     period = 1.0 / mission.rate_hz
     flight = _Flight(mission, FlightResult(reason="", handed_back=False, summary=None),
-                     GateTracker(mission.gates), end_at=mission.end.duration)
+                     GateTracker(mission.gates), end_at=mission.end.duration,
+                     staleness=settings.staleness(on_event))
     t_next = clock.now()
     while True:
         clock.wait_until(t_next, link, stop)
@@ -192,7 +243,7 @@ def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: WallClock | Lo
     if tel.mode != link.manual_mode:
         _yield_to_pilot(link, tel, flight.result, on_event)
         return "pilot", now
-    freshness = _staleness_stage(link, clock.age(tel), settings, flight, on_event)
+    freshness = _staleness_stage(link, clock.age(tel), flight)
     if freshness != "fresh":
         return freshness, now
     state = estimate(tel, frame, now - clock.sample_time(tel))
@@ -223,29 +274,17 @@ def _yield_to_pilot(link: Link, tel: Telemetry, result: FlightResult,
     on_event(f"{result.reason}: {link.released}; the companion stops commanding")
 
 
-def _staleness_stage(link: Link, age: float, settings: LoopSettings, flight: _Flight,
-                     on_event: Callable[[str], None]) -> Literal["fresh", "safe", "over"]:
+def _staleness_stage(link: Link, age: float, flight: _Flight) -> Literal["fresh", "safe", "over"]:
     """"fresh": steer; "safe": the safe command went out; "over": hand back (reason set)."""
-    if age > settings.stale_after + settings.release_after:
-        flight.result.reason = f"telemetry lost ({age:.1f} s old)"
-        if not flight.stale:  # a stalled cycle jumped the safe stage: the board still gets it
-            with contextlib.suppress(LinkError, OSError):
-                link.send_safe()
+    try:
+        verdict = flight.staleness.check(age, link)
+    except LinkError as exc:
+        flight.result.reason = f"link failed: {exc}"
         return "over"
-    if age > settings.stale_after:
-        if not flight.stale:
-            on_event(f"telemetry {age:.1f} s old: rudder centred, sail eased")
-        flight.stale = True
-        try:
-            link.send_safe()
-        except LinkError as exc:
-            flight.result.reason = f"link failed: {exc}"
-            return "over"
-        return "safe"
-    if flight.stale:
-        on_event(f"telemetry back ({age:.2f} s old): steering again")
-    flight.stale = False
-    return "fresh"
+    if verdict == "lost":
+        flight.result.reason = f"telemetry lost ({age:.1f} s old)"
+        return "over"
+    return verdict
 
 
 def _choose_wind(tel: Telemetry, frame: LocalFrame, clock: WallClock | LockstepClock,

@@ -387,7 +387,7 @@ def cmd_demo(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    from companion.app.calibrate import STALE_AFTER, fit_rudder, manoeuvre
+    from companion.app.calibrate import fit_rudder, manoeuvre
     from companion.core.frames import Wind
 
     origin = args.origin or DEFAULT_ORIGIN  # the fit needs no absolute position
@@ -396,6 +396,10 @@ def cmd_calibrate(args) -> int:
         else None
     stop = threading.Event()
     mission = _CalibrationMission()
+    spec = mission.companion  # the limits and end mode a mission would give, by default
+    settings = LoopSettings(stale_after=args.stale_after or spec.stale_after,
+                            release_after=args.release_after or spec.release_after,
+                            end_mode=args.end_mode or spec.end_mode)
     with _Signals(stop):
         try:
             link = open_link(args, mission, args.tlog)
@@ -410,12 +414,13 @@ def cmd_calibrate(args) -> int:
                 return EXIT_OK
             print(f"slalom calibrate: {exc}", file=sys.stderr)
             return EXIT_LINK
-        end_mode = args.end_mode or "HOLD"
+        end_mode = settings.end_mode
         try:
             link.request_rates(10.0)
             clock = LockstepClock(link) if args.lockstep else WallClock(args.speedup)
-            _start_fresh(link, clock, STALE_AFTER / 2, args.lockstep)
-            samples = manoeuvre(link, frame, wind, clock, stop, on_event=say)
+            _start_fresh(link, clock, settings.stale_after / 2, args.lockstep)
+            samples = manoeuvre(link, frame, wind, clock, stop, on_event=say,
+                                staleness=settings.staleness(say))
             cal = fit_rudder(samples)
         except TakenOver as exc:  # the pilot has it: give the sticks back, touch no mode
             _release_quietly(link)
@@ -535,4 +540,10 @@ def register(sub) -> None:
     p.add_argument("--tlog", metavar="FILE", help="record the link to this .tlog")
     p.add_argument("--end-mode", choices=END_MODES, metavar="MODE",
                    help=f"mode at the end: {', '.join(END_MODES)} (default HOLD)")
+    p.add_argument("--stale-after", type=_positive, metavar="S",
+                   help="telemetry older than this: rudder centred, sail eased (default 1, as "
+                        "a mission's companion.stale_after_s)")
+    p.add_argument("--release-after", type=_positive, metavar="S",
+                   help="this much older still: release and hand back (default 2, as a "
+                        "mission's companion.release_after_s)")
     p.set_defaults(func=cmd_calibrate)
