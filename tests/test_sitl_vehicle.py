@@ -8,11 +8,15 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl.vehicle.ardupilot import (
+    BUILDERS,
+    STREAMED,
+    BoatView,
     ParamTable,
     Profile,
     RoverMode,
     StreamScheduler,
     Vehicle,
+    build_message,
     mainsail_percent_from_pwm,
     mode_from_px4,
     px4_custom_mode,
@@ -89,3 +93,34 @@ def test_scheduler_defaults_and_stop():
     assert s.due(5.0) == []
     assert s.set_message_interval(mavlink.MAVLINK_MSG_ID_ATTITUDE, 20_000).ok  # 50 Hz refused,
     assert not s.set_message_interval(mavlink.MAVLINK_MSG_ID_ATTITUDE, 19_999).ok  # not at 50
+
+
+def _view(t: float, gps_ok: bool = True) -> BoatView:
+    return BoatView(t, 48.39, -4.48, 0.0, 1.0, 2.0, 0.5, 1.5, 1.0, 0.1, 270.0, 3.0, 4.0, -40.0,
+                    gps_ok=gps_ok)
+
+
+def test_every_streamed_message_has_a_builder_and_an_unknown_id_none():
+    v = Vehicle(ParamTable())
+    assert set(STREAMED) | {mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION} == set(BUILDERS)
+    for msg_id in BUILDERS:
+        msgs = build_message(msg_id, v, _view(10.0), comm_errors=70_000)
+        assert msgs and all(m.id == msg_id for m in msgs)
+    assert build_message(mavlink.MAVLINK_MSG_ID_HEARTBEAT, v, _view(10.0)) == []
+    status = build_message(mavlink.MAVLINK_MSG_ID_SYS_STATUS, v, _view(10.0), 70_000)[0]
+    assert status.errors_comm == 65535
+
+
+def test_positions_wait_for_the_estimate_and_stop_in_a_gps_dropout():
+    v = Vehicle(ParamTable())
+    m = mavlink
+    early, dropout = _view(v.ekf_settle_s - 0.1), _view(10.0, gps_ok=False)
+    assert build_message(m.MAVLINK_MSG_ID_LOCAL_POSITION_NED, v, early) == []
+    assert build_message(m.MAVLINK_MSG_ID_HOME_POSITION, v, early) == []
+    assert build_message(m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, v, early)  # raw GPS: no EKF
+    for msg_id in (m.MAVLINK_MSG_ID_LOCAL_POSITION_NED, m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT):
+        assert build_message(msg_id, v, dropout) == []
+    gps = build_message(m.MAVLINK_MSG_ID_GPS_RAW_INT, v, dropout)[0]
+    assert gps.fix_type == m.GPS_FIX_TYPE_NO_FIX
+    status = build_message(m.MAVLINK_MSG_ID_SYS_STATUS, v, early)[0]
+    assert not status.onboard_control_sensors_health & m.MAV_SYS_STATUS_SENSOR_GPS

@@ -29,6 +29,7 @@ Sources: ArduPilot ``Rover/`` (modes, ``GCS_Mavlink.cpp``), ``libraries/AR_Motor
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum, IntEnum
 
@@ -725,109 +726,116 @@ _SENSORS = (
 )
 
 
-def build_message(msg_id: int, vehicle: Vehicle, view: BoatView, comm_errors: int = 0) -> list:
-    """The telemetry message(s) for one scheduled id; empty when there is nothing to say
-    (LOCAL_POSITION_NED before the estimate is ready, positions during a GPS dropout).
-    ``comm_errors`` (corrupt frames received) goes in SYS_STATUS.errors_comm."""
-    t = view.t
-    ready = vehicle.position_ready(t)
-    lat, lon = deg_to_e7(view.lat_deg), deg_to_e7(view.lon_deg)
-    alt_mm = round(view.alt_m * 1000)
+# One builder per telemetry message id: (vehicle, view, comm_errors) -> the message(s) to send.
+_Builder = Callable[[Vehicle, BoatView, int], list]
+
+
+def _sys_status(vehicle: Vehicle, view: BoatView, comm_errors: int) -> list:
     m = mavlink
-    if msg_id == m.MAVLINK_MSG_ID_SYS_STATUS:
-        health = _SENSORS if (view.gps_ok and ready) else _SENSORS & ~m.MAV_SYS_STATUS_SENSOR_GPS
-        return [
-            m.MAVLink_sys_status_message(
-                _SENSORS,
-                _SENSORS,
-                health,
-                200,
-                12600,
-                -1,
-                -1,
-                0,
-                min(comm_errors, 65535),
-                0,
-                0,
-                0,
-                0,
-            )
-        ]
-    if msg_id == m.MAVLINK_MSG_ID_GPS_RAW_INT:
-        if not view.gps_ok:
-            return [
-                m.MAVLink_gps_raw_int_message(
-                    int(t * 1e6), m.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, 65535, 65535, 65535, 65535, 0
-                )
-            ]
-        return [
-            m.MAVLink_gps_raw_int_message(
-                int(t * 1e6),
-                m.GPS_FIX_TYPE_3D_FIX,
-                lat,
-                lon,
-                alt_mm,
-                121,
-                200,
-                round(view.ground_speed * 100),
-                _cdeg(ned_direction(view.vn, view.ve)),  # course over ground
-                10,
-            )
-        ]
-    if msg_id == m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
-        if not view.gps_ok:
-            return []
-        return [
-            m.MAVLink_global_position_int_message(
-                _boot_ms(t),
-                lat,
-                lon,
-                alt_mm,
-                round((view.alt_m - view.home_alt_m) * 1000),
-                round(view.vn * 100),
-                round(view.ve * 100),
-                0,
-                _cdeg(view.yaw_ned),
-            )
-        ]
-    if msg_id == m.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-        if not (ready and view.gps_ok):
-            return []
-        return [
-            m.MAVLink_local_position_ned_message(
-                _boot_ms(t), view.north_m, view.east_m, 0.0, view.vn, view.ve, 0.0
-            )
-        ]
-    if msg_id == m.MAVLINK_MSG_ID_ATTITUDE:
-        yaw = float(wrap_pi(view.yaw_ned))  # ATTITUDE.yaw is in [-pi, pi)
-        return [m.MAVLink_attitude_message(_boot_ms(t), 0.0, 0.0, yaw, 0.0, 0.0, view.yaw_rate_ned)]
-    if msg_id == m.MAVLINK_MSG_ID_VFR_HUD:
-        heading = round(compass_deg(view.yaw_ned)) % 360
-        return [
-            m.MAVLink_vfr_hud_message(
-                view.ground_speed, view.ground_speed, heading, 0, view.alt_m, 0.0
-            )
-        ]
-    if msg_id == m.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
-        s = vehicle.servo_outputs(t)
-        return [m.MAVLink_servo_output_raw_message(int(t * 1e6) & 0xFFFFFFFF, 0, *s)]
-    if msg_id == m.MAVLINK_MSG_ID_RC_CHANNELS:
-        ch = vehicle.rc_channels(t)
-        return [m.MAVLink_rc_channels_message(_boot_ms(t), RC_CHANNELS, *ch, 65535, 65535, 255)]
-    if msg_id == m.MAVLINK_MSG_ID_WIND:
-        return [m.MAVLink_wind_message(view.wind_from_deg % 360.0, view.wind_speed, 0.0)]
-    if msg_id == m.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
-        return [
-            m.MAVLink_named_value_float_message(_boot_ms(t), b"AppWndSpd", view.app_wind_speed),
-            m.MAVLink_named_value_float_message(_boot_ms(t), b"AppWndDir", view.app_wind_dir_deg),
-        ]
-    if msg_id == m.MAVLINK_MSG_ID_HOME_POSITION:
-        return [home_position(view)] if ready else []
-    if msg_id == m.MAVLINK_MSG_ID_SYSTEM_TIME:
-        return [m.MAVLink_system_time_message(int(view.unix_time_s * 1e6), _boot_ms(t))]
-    if msg_id == m.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-        return [autopilot_version()]
-    return []
+    gps_healthy = view.gps_ok and vehicle.position_ready(view.t)
+    health = _SENSORS if gps_healthy else _SENSORS & ~m.MAV_SYS_STATUS_SENSOR_GPS
+    errors_comm = min(comm_errors, 65535)
+    return [m.MAVLink_sys_status_message(
+        _SENSORS, _SENSORS, health, 200, 12600, -1, -1, 0, errors_comm, 0, 0, 0, 0)]
+
+
+def _gps_raw_int(_vehicle: Vehicle, view: BoatView, _comm_errors: int) -> list:
+    m, t = mavlink, view.t
+    if not view.gps_ok:
+        return [m.MAVLink_gps_raw_int_message(
+            int(t * 1e6), m.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, 65535, 65535, 65535, 65535, 0)]
+    return [m.MAVLink_gps_raw_int_message(
+        int(t * 1e6), m.GPS_FIX_TYPE_3D_FIX, deg_to_e7(view.lat_deg), deg_to_e7(view.lon_deg),
+        round(view.alt_m * 1000), 121, 200, round(view.ground_speed * 100),
+        _cdeg(ned_direction(view.vn, view.ve)),  # course over ground
+        10)]
+
+
+def _global_position_int(_vehicle: Vehicle, view: BoatView, _comm_errors: int) -> list:
+    if not view.gps_ok:
+        return []
+    return [mavlink.MAVLink_global_position_int_message(
+        _boot_ms(view.t), deg_to_e7(view.lat_deg), deg_to_e7(view.lon_deg),
+        round(view.alt_m * 1000), round((view.alt_m - view.home_alt_m) * 1000),
+        round(view.vn * 100), round(view.ve * 100), 0, _cdeg(view.yaw_ned))]
+
+
+def _local_position_ned(vehicle: Vehicle, view: BoatView, _comm_errors: int) -> list:
+    if not (vehicle.position_ready(view.t) and view.gps_ok):
+        return []
+    return [mavlink.MAVLink_local_position_ned_message(
+        _boot_ms(view.t), view.north_m, view.east_m, 0.0, view.vn, view.ve, 0.0)]
+
+
+def _attitude(_vehicle: Vehicle, view: BoatView, _comm_errors: int) -> list:
+    yaw = float(wrap_pi(view.yaw_ned))  # ATTITUDE.yaw is in [-pi, pi)
+    return [mavlink.MAVLink_attitude_message(
+        _boot_ms(view.t), 0.0, 0.0, yaw, 0.0, 0.0, view.yaw_rate_ned)]
+
+
+def _vfr_hud(_vehicle: Vehicle, view: BoatView, _comm_errors: int) -> list:
+    heading = round(compass_deg(view.yaw_ned)) % 360
+    return [mavlink.MAVLink_vfr_hud_message(
+        view.ground_speed, view.ground_speed, heading, 0, view.alt_m, 0.0)]
+
+
+def _servo_output_raw(vehicle: Vehicle, view: BoatView, _comm_errors: int) -> list:
+    servos = vehicle.servo_outputs(view.t)
+    return [mavlink.MAVLink_servo_output_raw_message(int(view.t * 1e6) & 0xFFFFFFFF, 0, *servos)]
+
+
+def _rc_channels(vehicle: Vehicle, view: BoatView, _comm_errors: int) -> list:
+    chans = vehicle.rc_channels(view.t)
+    return [mavlink.MAVLink_rc_channels_message(
+        _boot_ms(view.t), RC_CHANNELS, *chans, 65535, 65535, 255)]
+
+
+def _wind(_vehicle: Vehicle, view: BoatView, _comm_errors: int) -> list:
+    return [mavlink.MAVLink_wind_message(view.wind_from_deg % 360.0, view.wind_speed, 0.0)]
+
+
+def _named_value_float(_vehicle: Vehicle, view: BoatView, _comm_errors: int) -> list:
+    ms, named = _boot_ms(view.t), mavlink.MAVLink_named_value_float_message
+    return [named(ms, b"AppWndSpd", view.app_wind_speed),
+            named(ms, b"AppWndDir", view.app_wind_dir_deg)]
+
+
+def _home_position(vehicle: Vehicle, view: BoatView, _comm_errors: int) -> list:
+    return [home_position(view)] if vehicle.position_ready(view.t) else []
+
+
+def _system_time(_vehicle: Vehicle, view: BoatView, _comm_errors: int) -> list:
+    return [mavlink.MAVLink_system_time_message(int(view.unix_time_s * 1e6), _boot_ms(view.t))]
+
+
+def _autopilot_version(_vehicle: Vehicle, _view: BoatView, _comm_errors: int) -> list:
+    return [autopilot_version()]
+
+
+BUILDERS: dict[int, _Builder] = {
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: _sys_status,
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: _gps_raw_int,
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: _global_position_int,
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: _local_position_ned,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: _attitude,
+    mavlink.MAVLINK_MSG_ID_VFR_HUD: _vfr_hud,
+    mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: _servo_output_raw,
+    mavlink.MAVLINK_MSG_ID_RC_CHANNELS: _rc_channels,
+    mavlink.MAVLINK_MSG_ID_WIND: _wind,
+    mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: _named_value_float,
+    mavlink.MAVLINK_MSG_ID_HOME_POSITION: _home_position,
+    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: _system_time,
+    mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: _autopilot_version,
+}
+
+
+def build_message(msg_id: int, vehicle: Vehicle, view: BoatView, comm_errors: int = 0) -> list:
+    """The telemetry message(s) for one scheduled id (see :data:`BUILDERS`); empty when there
+    is nothing to say (an id without a builder, LOCAL_POSITION_NED before the estimate is
+    ready, positions during a GPS dropout). ``comm_errors`` (corrupt frames received) goes in
+    SYS_STATUS.errors_comm."""
+    builder = BUILDERS.get(msg_id)
+    return builder(vehicle, view, comm_errors) if builder is not None else []
 
 
 def home_position(view: BoatView) -> mavlink.MAVLink_home_position_message:
