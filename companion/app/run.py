@@ -37,6 +37,7 @@ from companion.mission.shipped import DEMO_MISSION
 __all__ = ["open_link", "preflight", "register"]
 
 MAINSAIL_OPTION = 207  # RCn_OPTION of a dedicated mainsail channel
+OVERRIDE_CHANNELS = 8  # the RC override the ArduPilot link sends carries channels 1..8
 
 
 def say(text: str) -> None:
@@ -78,17 +79,25 @@ def board_pwm_map(link, mission: Mission) -> PwmMap:
                             f"link, or give companion.{what} in the mission")
         return value
 
+    def mapped(name: str, what: str, role: str) -> int:
+        number = int(param(name, what))
+        if not 1 <= number <= OVERRIDE_CHANNELS:  # the override would miss it, or worse
+            raise LinkError(f"{name} = {number}: an RC override reaches channels "
+                            f"1..{OVERRIDE_CHANNELS} only; map {role} to 1..{OVERRIDE_CHANNELS}")
+        return number
+
     def channel(number: int, what: str) -> Channel:
         return Channel(number, *(int(param(f"RC{number}_{k}", what)) for k in
                                  ("MIN", "TRIM", "MAX")),
                        reversed=bool(param(f"RC{number}_REVERSED", what)))
 
-    rudder = spec.rudder or channel(int(param("RCMAP_ROLL", "rudder")), "rudder")
+    rudder = spec.rudder or channel(mapped("RCMAP_ROLL", "rudder", "steering"), "rudder")
     sail = spec.sail
     if sail is None:
-        options = [n for n in range(1, 9)
+        options = [n for n in range(1, OVERRIDE_CHANNELS + 1)
                    if link.read_param(f"RC{n}_OPTION") == MAINSAIL_OPTION]
-        sail = channel(options[0] if options else int(param("RCMAP_THROTTLE", "sail")), "sail")
+        sail = channel(options[0] if options else
+                       mapped("RCMAP_THROTTLE", "sail", "the mainsail"), "sail")
     deadzone = spec.deadzone_us if spec.rudder else int(param(f"RC{rudder.number}_DZ", "rudder"))
     return PwmMap(rudder=rudder, sail=sail, deadzone=deadzone)
 

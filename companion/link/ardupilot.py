@@ -267,6 +267,9 @@ class ArduPilotLink:
     def _override(self, channels: dict[int, int]) -> None:
         values = [_IGNORE] * 8
         for number, pwm in channels.items():
+            if not 1 <= number <= len(values):  # 0 would index channel 8, silently
+                raise LinkError(f"RC{number}: an RC override reaches channels 1..8 only; map "
+                                "steering and the mainsail to 1..8")
             values[number - 1] = pwm
         self._send("rc_channels_override_send", self.target_system, self.target_component,
                    *values)

@@ -55,6 +55,11 @@ class Link(Protocol):
     def request_rates(self, hz: float) -> None:
         """Ask the autopilot to stream what the loop needs at ``hz``."""
 
+    def read_param(self, name: str, timeout: float = 0.3, tries: int = 10) -> float | None:
+        """The board's value of parameter ``name``, or None if it gave none after ``tries``
+        requests of ``timeout`` seconds each (a missing value is then the caller's refusal,
+        never a guess); LinkError if the link cannot ask."""
+
     def set_mode(self, mode: str, timeout: float = 3.0) -> None: ...
 
     def arm(self, timeout: float = 5.0) -> None:

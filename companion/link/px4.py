@@ -516,6 +516,41 @@ class Px4Link:
                 except TelemetryError as exc:
                     self._log(f"the autopilot kept its rate for {name} ({exc.result.name})")
 
+    def read_param(self, name: str, timeout: float = 0.3, tries: int = 10) -> float | None:
+        """The board's value of ``name`` (PX4's parameters are typed: the float one, else the
+        int one), or None if the board has no such parameter or gave no answer. MAVSDK sends
+        each request several times itself, for about 3 s, so requests are made again only
+        while the ArduPilot link's budget (``tries * timeout``) is not spent."""
+        from mavsdk.plugins.param import Param, ParamError, ParamResult
+
+        lost = {ParamResult.TIMEOUT, ParamResult.CONNECTION_ERROR, ParamResult.NO_SYSTEM}
+
+        def ask() -> float | ParamResult | None:
+            for getter in (params.get_param_float, params.get_param_int):
+                try:
+                    return float(getter(name))
+                except ParamError as exc:
+                    if exc.result == ParamResult.DOES_NOT_EXIST:
+                        return None
+                    if exc.result in lost:
+                        return exc.result
+                    if exc.result != ParamResult.WRONG_TYPE:
+                        raise LinkError(f"the autopilot refused to read {name}: "
+                                        f"{exc.result.name}") from None
+            return None
+
+        if self._system is None:
+            raise LinkError(f"cannot read {name}: the PX4 link is not open")
+        # made on first use: nothing but a board map reads parameters
+        params = self._param = getattr(self, "_param", None) or Param(self._system)
+        deadline = self._clock() + tries * timeout
+        while True:
+            value = self._call(f"read {name}", ask)
+            if not isinstance(value, ParamResult):
+                return value
+            if self._clock() >= deadline:
+                return None
+
     def set_mode(self, mode: str, timeout: float = 3.0) -> None:
         """:attr:`end_modes`: MANUAL (DO_SET_MODE with PX4's custom main mode 1, through
         MAVSDK's MavlinkDirect), HOLD and RETURN_TO_LAUNCH (or RTL) through its Action."""
