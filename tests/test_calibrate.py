@@ -32,6 +32,7 @@ def _effectiveness(out: str) -> float:
     return float(re.search(r"rudder effectiveness ([\d.]+) rad/m", out).group(1))
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize(("model", "wind", "truth", "tol"),
                          [("paper", "2,0", 0.2, 0.05), ("realistic", "3,0", 1.0, 0.15)])
 def test_calibrate_measures_the_boats_turn_rate(tmp_path, model, wind, truth, tol):
@@ -42,6 +43,7 @@ def test_calibrate_measures_the_boats_turn_rate(tmp_path, model, wind, truth, to
     assert "REVERSED" not in out
 
 
+@pytest.mark.e2e
 def test_calibrate_finds_a_reversed_rudder(tmp_path):
     code, out = _calibrate(tmp_path, "paper", "2,0", ["--param", "SERVO1_REVERSED=1"])
     assert code == 0, out
@@ -59,6 +61,7 @@ def test_fit_recovers_a_known_effectiveness_and_sign():
     assert cal.residual == pytest.approx(0.0, abs=1e-12)
 
 
+@pytest.mark.e2e
 def test_calibrated_companion_sails_the_realistic_slalom_uncalibrated_lags(tmp_path):
     """After calibration (about 1.0 rad/m) every gate is passed closely; with the paper's
     rho2 = 0.2 the law believes the rudder five times weaker than it is, saturates it, and
@@ -77,6 +80,7 @@ def test_calibrated_companion_sails_the_realistic_slalom_uncalibrated_lags(tmp_p
     assert bad.rms() > 3.0 * good.rms()
 
 
+@pytest.mark.e2e
 def test_calibrate_refused_leaves_the_board_as_it_was(tmp_path):
     """A board in ACRO is refused, and the refusal switches no mode and sends no command."""
     from tests.e2e import read_tlog

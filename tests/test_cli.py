@@ -6,12 +6,15 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from companion.app.records import read_record
 from tests.conftest import MISSIONS
 from tests.sitl_process import ROOT
 
 PNG = b"\x89PNG\r\n\x1a\n"
+
+pytestmark = pytest.mark.e2e  # every test here starts a subprocess
 
 
 def slalom(*args: str) -> subprocess.CompletedProcess:

@@ -29,6 +29,8 @@ from tests.sitl_process import ROOT, free_udp_port
 
 RC_OVERRIDE = "RC_CHANNELS_OVERRIDE"
 
+pytestmark = pytest.mark.e2e  # every test here starts a subprocess
+
 
 def _overrides(frames):
     return [f for f in frames if f.ours and f.msg.get_type() == RC_OVERRIDE]

@@ -65,6 +65,7 @@ def _turn(a: float, b: float) -> float:
     return (b - a + math.pi) % (2 * math.pi) - math.pi
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize("url, record", [
     ("udpin:127.0.0.1:{port}", False),  # pymavlink spelling; MAVSDK opens the socket
     ("tcpout://127.0.0.1:{port}", True),  # raw:// connection, the socket is ours
@@ -116,6 +117,7 @@ def _tlog_counts(path) -> tuple[Counter, list]:
     return counts, rudder_cmds
 
 
+@pytest.mark.e2e
 def test_send_is_acked_turns_the_boat_and_both_directions_are_in_the_tlog(tmp_path):
     port = free_udp_port()
     home = (*HOME[:3], 90.0)
@@ -208,6 +210,7 @@ def test_pymavlink_urls_are_converted():
     assert parse_url("serial:///dev/ttyAMA0:921600").url == "serial:///dev/ttyAMA0:921600"
 
 
+@pytest.mark.e2e
 def test_slalom_run_flies_every_gate_through_the_px4_link(tmp_path):
     """The companion CLI against the SITL's PX4 profile at the mission's start."""
     mission = load_mission(MISSION)
@@ -267,6 +270,7 @@ def _last(actuations, actuator: int) -> float:
     return [v for _, i, v in actuations if i == actuator][-1]
 
 
+@pytest.mark.e2e
 def test_px4_refuses_a_board_not_in_manual_and_commands_nothing(tmp_path):
     path, mission = _px4()
     port = free_udp_port()
@@ -284,6 +288,7 @@ def test_px4_refuses_a_board_not_in_manual_and_commands_nothing(tmp_path):
                 and f.msg.command == mavlink.MAV_CMD_DO_SET_MODE]
 
 
+@pytest.mark.e2e
 def test_px4_set_mode_switches_the_board_to_manual_then_steers(tmp_path):
     path, mission = _px4()
     port = free_udp_port()
@@ -308,6 +313,7 @@ def test_px4_set_mode_switches_the_board_to_manual_then_steers(tmp_path):
     assert min(t for t, _, _ in _actuations(frames)) > manual_at  # and steered only then
 
 
+@pytest.mark.e2e
 def test_px4_twenty_percent_packet_loss_still_every_gate(tmp_path):
     """Lost commands and acks (MAVSDK retries each after 0.5 s of wall time) neither stall
     the loop nor end the run."""
@@ -328,6 +334,7 @@ def test_px4_twenty_percent_packet_loss_still_every_gate(tmp_path):
     assert len(acked) < 0.8 * len(sent)  # the loss did hit the commands
 
 
+@pytest.mark.e2e
 def test_px4_silent_autopilot_safe_values_then_released(tmp_path):
     flight = fly("paper-slalom.yaml", tmp_path, autopilot="px4",
                  sitl_extra=["--silence-after", "30"])
@@ -344,6 +351,7 @@ def test_px4_silent_autopilot_safe_values_then_released(tmp_path):
     assert _last(after, 1) == 0.0 and _last(after, 2) == 1.0  # and the safe values last
 
 
+@pytest.mark.e2e
 def test_px4_pilot_mode_change_one_release_and_nothing_after(tmp_path):
     """The pilot flips to ACRO from a ground station: the companion leaves the actuators
     safe once (PX4 keeps DO_SET_ACTUATOR values) and commands nothing more."""
@@ -376,6 +384,7 @@ def test_px4_pilot_mode_change_one_release_and_nothing_after(tmp_path):
                 and f.msg.command not in (DO_SET_ACTUATOR, mavlink.MAV_CMD_REQUEST_MESSAGE)]
 
 
+@pytest.mark.e2e
 def test_px4_sigterm_leaves_the_actuators_safe_and_a_complete_log(tmp_path):
     path, mission = _px4()
     port = free_udp_port()
@@ -402,6 +411,7 @@ def test_px4_sigterm_leaves_the_actuators_safe_and_a_complete_log(tmp_path):
     assert (tmp_path / "summary.txt").read_text().startswith("paper-slalom: stopped")
 
 
+@pytest.mark.e2e
 def test_px4_a_refusal_is_a_link_error_at_the_next_send():
     """An ArduPilot board answers MAVSDK's actuator command (DO_SET_SERVO there) with FAILED
     on a channel that has a function: refused, not lost, so the next send raises."""
@@ -420,6 +430,7 @@ def test_px4_a_refusal_is_a_link_error_at_the_next_send():
             link.close()
 
 
+@pytest.mark.e2e
 def test_px4_a_silent_autopilot_is_a_link_error_only_after_a_run_of_failures():
     port = free_udp_port()
     with SitlProcess([*PX4, "--silence-after", "4"], (f"udpout:127.0.0.1:{port}",)):

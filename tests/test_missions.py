@@ -93,6 +93,7 @@ def test_broken_yaml_gives_the_line(missions_dir):
         parse_mission(text, "bad.yaml")
 
 
+@pytest.mark.e2e
 def test_cli_reports_one_line_and_exit_2(tmp_path, missions_dir):
     bad = tmp_path / "bad.yaml"
     bad.write_text(_edit(_paper_text(missions_dir), "  width_m: 3\n", "  width_m: -3\n"))

@@ -14,6 +14,8 @@ from tests.sitl_process import ROOT, SitlProcess
 
 FAST = ["--speedup", "10", "--ekf-settle", "1"]
 
+pytestmark = pytest.mark.e2e  # every test here starts a subprocess
+
 
 def _connect(sitl: SitlProcess, hz: int = 10) -> Client:
     c = Client(sitl.tcp)

@@ -15,7 +15,10 @@ from tests.sitl_client import Client, mavlink
 from tests.sitl_process import SitlProcess
 
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).with_name("mavproxy.py"))
-pytestmark = pytest.mark.skipif(not Path(MAVPROXY).exists(), reason="MAVProxy is not installed")
+pytestmark = [
+    pytest.mark.e2e,
+    pytest.mark.skipif(not Path(MAVPROXY).exists(), reason="MAVProxy is not installed"),
+]
 
 
 def _parm_file(path: Path) -> dict[str, float]:

@@ -18,6 +18,8 @@ from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
 HOME = (48.39, -4.49, 0.0, 90.0)
 ARGS = ["--speedup", "5", "--ekf-settle", "1", "--home", ",".join(map(str, HOME))]
 
+pytestmark = pytest.mark.e2e  # every test here starts a subprocess
+
 
 def _until(getter, ok, timeout: float = 15.0):
     """Poll a MAVSDK getter (cached values, NaN before the first message) until ``ok``."""

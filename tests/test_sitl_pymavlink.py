@@ -12,6 +12,8 @@ from tests.sitl_process import SitlProcess, free_udp_port
 
 FAST = ["--speedup", "10", "--ekf-settle", "1", "--home", "48.39,-4.49,0,90", "--wind", "3,0"]
 
+pytestmark = pytest.mark.e2e  # every test here starts a subprocess
+
 
 @pytest.fixture(scope="module")
 def sitl():

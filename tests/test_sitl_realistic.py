@@ -94,6 +94,7 @@ def test_the_law_sails_a_slalom_that_stays_out_of_the_no_go_zone(effectiveness):
     assert math.sqrt(np.mean(np.square(errors))) < 0.5
 
 
+@pytest.mark.e2e
 def test_sitl_runs_the_realistic_model():
     args = ["--speedup", "10", "--model", "realistic", "--model-param", "yaw_lag=0.5",
             "--start-speed", "1.5", "--home", "48,-4,0,90"]  # fmt: skip
