@@ -7,13 +7,22 @@ import math
 import threading
 from dataclasses import dataclass, field, replace
 
+import numpy as np
 import pytest
 
 from companion.app.loop import FlightResult, LoopSettings, fly
+from companion.app.records import COLUMNS, read_record, write_record
 from companion.app.run import board_pwm_map
 from companion.core.frames import heading_to_compass
 from companion.core.geo import LocalFrame, Origin
-from companion.link.actuators import Channel, PwmMap, normalized_rudder, normalized_sail
+from companion.link.actuators import (
+    Channel,
+    PwmMap,
+    normalized_rudder,
+    normalized_sail,
+    rudder_pwm,
+    sail_pwm,
+)
 from companion.link.base import Actuation, LinkError, TelemetryBox
 from companion.mission import EndSpec, Mission, load_mission
 
@@ -125,7 +134,9 @@ class FakeLink:
         if self.clock is not None and self.clock.t >= self.fail_send_after:
             raise LinkError("cannot send on fake: the port is gone")
         self.sent.append((kind, rudder, sail))
-        return Actuation(normalized_rudder(rudder), 2.0 * normalized_sail(sail) - 1.0)
+        pwm = ((rudder_pwm(rudder, PwmMap()), sail_pwm(sail, PwmMap()))
+               if self.autopilot == "ardupilot" else ())  # PX4 takes no PWM
+        return Actuation(normalized_rudder(rudder), 2.0 * normalized_sail(sail) - 1.0, *pwm)
 
     def send(self, rudder: float, sail: float) -> Actuation:
         return self._send("send", rudder, sail)
@@ -205,3 +216,47 @@ def test_the_ardupilot_link_never_overrides_a_channel_it_cannot_reach(number):
     link = ArduPilotLink("udpin:127.0.0.1:9", pwm=PwmMap(rudder=Channel(number)))
     with pytest.raises(LinkError, match=r"channels 1\.\.8 only"):
         link.send(0.1, 0.2)  # refused before anything reaches the (unopened) connection
+
+
+# --- what the record says was sent -------------------------------------------------------------
+
+def test_the_record_holds_pwm_only_where_pwm_was_sent(tmp_path):
+    ardupilot = run(mission=short(duration=0.5)).rows
+    px4 = run(mission=short(duration=0.5), autopilot="px4").rows
+    for rows in (ardupilot, px4):
+        assert all(-1.0 <= r["rudder_out"] <= 1.0 and -1.0 <= r["sail_out"] <= 1.0 for r in rows)
+        assert {r["rudder_out"] for r in rows} - {0.0}, "the rudder never moved"
+    assert all(1000 <= r["rudder_pwm"] <= 2000 and 1500 <= r["sail_pwm"] <= 2000
+               for r in ardupilot)
+    assert all(r["rudder_pwm"] is None and r["sail_pwm"] is None for r in px4)
+    write_record(tmp_path / "px4.csv", "paper-slalom", px4)
+    c = read_record(tmp_path / "px4.csv").columns
+    assert np.isnan(c["rudder_pwm"]).all() and np.isnan(c["sail_pwm"]).all()
+    assert c["rudder_out"] == pytest.approx([r["rudder_out"] for r in px4], abs=1e-6)
+
+
+OLD_HEADER = ("t_s,x1_m,x2_m,heading_rad,speed_mps,wind_speed_mps,wind_toward_rad,"
+              "omega_hat_radps,rudder_rad,sail_rad,rudder_pwm,sail_pwm,next_gate,cross_track_m")
+
+
+@pytest.mark.parametrize(("pwm", "out"), [
+    ("-0.5,0.2", (-0.5, 0.2, math.nan, math.nan)),  # PX4 wrote its -1..1 values there
+    ("1235,1660", (-0.5, 0.2, 1235.0, 1660.0)),  # ArduPilot: PWM, *_out from the angles
+])
+def test_a_record_from_before_the_out_columns_reads_into_them(tmp_path, pwm, out):
+    sail = 0.6 * math.pi / 2  # 2 * 0.6 - 1 = 0.2
+    path = tmp_path / "old.csv"
+    path.write_text("# slalom-companion record; mission: paper-slalom\n" + OLD_HEADER + "\n"
+                    f"0.1,1,2,0,1,2,-1.57,0,{-math.pi / 8},{sail},{pwm},0,0.5\n")
+    c = read_record(path).columns
+    got = (c["rudder_out"][0], c["sail_out"][0], c["rudder_pwm"][0], c["sail_pwm"][0])
+    assert got == pytest.approx(out, nan_ok=True)
+
+
+def test_an_old_offline_record_gains_only_blank_columns(tmp_path):
+    path = tmp_path / "sim.csv"
+    path.write_text("# slalom-companion record; mission: paper-slalom\n" + OLD_HEADER + "\n"
+                    "0.1,1,2,0,1,2,-1.57,0,0.1,0.2,,,0,0.5\n")
+    c = read_record(path).columns
+    assert set(COLUMNS) <= set(c)
+    assert all(np.isnan(c[k][0]) for k in ("rudder_out", "sail_out", "rudder_pwm", "sail_pwm"))

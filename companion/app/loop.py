@@ -336,7 +336,8 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
         "speed_mps": state.speed, "wind_speed_mps": wind.speed,
         "wind_toward_rad": wind.toward, "omega_hat_radps": float(cmd.omega_hat),
         "rudder_rad": float(cmd.rudder), "sail_rad": float(cmd.sail),
-        "rudder_pwm": out.rudder, "sail_pwm": out.sail,
+        "rudder_out": out.rudder, "sail_out": out.sail,
+        "rudder_pwm": out.rudder_pwm, "sail_pwm": out.sail_pwm,
         "next_gate": int(tracker.next_gate[0]),
         "cross_track_m": float(mission.field.cross_track(state.x1, state.x2)),
     }

@@ -1,5 +1,11 @@
 """The per-cycle CSV record shared by offline simulations and live runs, so that ``slalom plot``
 draws either one. One row per sample; SI units and mission-frame radians throughout.
+
+What a live run sent: ``rudder_out`` -1..1 of full rudder (positive turns clockwise) and
+``sail_out`` -1 sheet tight .. 1 fully eased, for every autopilot; ``rudder_pwm`` and
+``sail_pwm`` the RC override's values [us], blank where the autopilot takes none (PX4).
+Records written before ``rudder_out`` existed are read into these same columns (see
+:func:`read_record`).
 """
 
 from __future__ import annotations
@@ -16,8 +22,8 @@ __all__ = ["COLUMNS", "Record", "RecordWriter", "read_record", "write_record"]
 
 COLUMNS = (
     "t_s", "x1_m", "x2_m", "heading_rad", "speed_mps", "wind_speed_mps", "wind_toward_rad",
-    "omega_hat_radps", "rudder_rad", "sail_rad", "rudder_pwm", "sail_pwm", "next_gate",
-    "cross_track_m",
+    "omega_hat_radps", "rudder_rad", "sail_rad", "rudder_out", "sail_out", "rudder_pwm",
+    "sail_pwm", "next_gate", "cross_track_m",
 )
 _HEADER = "# slalom-companion record; mission: "
 
@@ -92,4 +98,32 @@ def read_record(path: str | Path) -> Record:
     if not data["t_s"]:
         raise ValueError(f"{path}: no samples: the run ended before its first control cycle "
                          "was written")
-    return Record(first[len(_HEADER):].strip(), {c: np.array(v) for c, v in data.items()})
+    columns = {c: np.array(v) for c, v in data.items()}
+    if "rudder_out" not in columns:
+        _from_before_out(columns)
+    n = len(columns["t_s"])
+    for c in COLUMNS:  # a column a record lacks reads as blank
+        columns.setdefault(c, np.full(n, np.nan))
+    return Record(first[len(_HEADER):].strip(), columns)
+
+
+def _from_before_out(columns: dict[str, np.ndarray]) -> None:
+    """A record from before ``rudder_out``: its ``rudder_pwm``/``sail_pwm`` held PWM on
+    ArduPilot but PX4's -1..1 actuator values, told apart by their range (PWM is 800 us and
+    up). The -1..1 values move to ``*_out``; for PWM, ``*_out`` is what the link computes
+    from the commanded angles."""
+    from companion.link.actuators import normalized_rudder, normalized_sail
+
+    pwm = columns.get("rudder_pwm")
+    if pwm is None or not np.isfinite(pwm).any():
+        return  # an offline simulation: nothing was sent
+    sent = pwm[np.isfinite(pwm)]
+    if np.all(np.abs(sent) <= 1.0):
+        columns["rudder_out"] = pwm
+        columns["sail_out"] = columns.get("sail_pwm", np.full(len(pwm), np.nan))
+        columns["rudder_pwm"], columns["sail_pwm"] = np.full((2, len(pwm)), np.nan)
+    elif "rudder_rad" in columns and "sail_rad" in columns:
+        columns["rudder_out"] = np.array([normalized_rudder(u) if np.isfinite(u) else np.nan
+                                          for u in columns["rudder_rad"]])
+        columns["sail_out"] = np.array([2.0 * normalized_sail(u) - 1.0 if np.isfinite(u)
+                                        else np.nan for u in columns["sail_rad"]])

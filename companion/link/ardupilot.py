@@ -21,7 +21,13 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil
 
-from companion.link.actuators import PwmMap, rudder_pwm, sail_pwm
+from companion.link.actuators import (
+    PwmMap,
+    normalized_rudder,
+    normalized_sail,
+    rudder_pwm,
+    sail_pwm,
+)
 from companion.link.base import Actuation, LinkError, TelemetryBox
 from companion.link.telemetry import Telemetry
 from companion.link.tlog import TlogWriter
@@ -277,7 +283,7 @@ class ArduPilotLink:
     def send(self, rudder: float, sail: float) -> Actuation:
         r, s = rudder_pwm(rudder, self.pwm), sail_pwm(sail, self.pwm)
         self._override({self.pwm.rudder.number: r, self.pwm.sail.number: s})
-        return Actuation(r, s)
+        return Actuation(normalized_rudder(rudder), 2.0 * normalized_sail(sail) - 1.0, r, s)
 
     def send_safe(self) -> Actuation:
         return self.send(0.0, math.pi / 2)

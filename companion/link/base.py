@@ -31,10 +31,17 @@ class Stopped(Exception):
 
 @dataclass(frozen=True)
 class Actuation:
-    """What went on the wire for one command: PWM (ArduPilot) or -1..1 (PX4)."""
+    """What one command asked of the actuators, in the same terms for every autopilot.
+
+    ``rudder`` -1..1 of full rudder, positive turns clockwise; ``sail`` -1 sheet tight .. 1
+    fully eased (what PX4's DO_SET_ACTUATOR carries). The PWM values are what an RC override
+    carried [us], None where the autopilot takes no PWM (PX4).
+    """
 
     rudder: float
     sail: float
+    rudder_pwm: int | None = None
+    sail_pwm: int | None = None
 
 
 class Link(Protocol):
