@@ -1,0 +1,142 @@
+"""Plausibility of telemetry samples, before any of them is used.
+
+A sample is judged against the last one that was accepted: a position may not move further
+than the boat could have sailed since (its speed bound, plus the GPS's own noise), a heading
+may not turn faster than the boat can turn, and the autopilot's time may not run backwards.
+NaN or infinite fields, and latitude = longitude = 0 (what ArduPilot sends while it has no
+position, "null island"), are refused outright. A refused sample is not the new reference: the
+next one is judged against the last good one, so one bad sample cannot let others through.
+
+Pure functions; the link's receive thread calls :class:`SampleGuard` and drops what it refuses.
+
+>>> b = Bounds(max_speed=5.0)
+>>> good = PositionFix(boot_time=10.0, latitude_deg=48.39, longitude_deg=-4.486)
+>>> position_fault(good, PositionFix(10.1, 48.39, -4.486), b) is None
+True
+>>> position_fault(good, PositionFix(10.1, 48.399, -4.486), b)  # 1 km north in 0.1 s
+'position jumped 1001 m in 0.10 s (at most 5.5 m)'
+>>> position_fault(good, PositionFix(9.9, 48.39, -4.486), b)
+'time went backwards (9.900 s after 10.000 s)'
+>>> position_fault(None, PositionFix(0.5, 0.0, 0.0), b)
+'latitude and longitude both 0 (no position)'
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from companion.core.frames import wrap_pi
+
+__all__ = ["AttitudeFix", "Bounds", "PositionFix", "SampleGuard", "attitude_fault",
+           "position_fault"]
+
+EARTH_RADIUS = 6_371_008.8  # [m] mean; the bounds are metres of slack, not survey accuracy
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """What the boat can do, with slack for sensor noise; SI units."""
+
+    max_speed: float = 5.0  # [m/s] over ground, the fastest the boat can sail
+    max_turn_rate: float = math.radians(180.0)  # [rad/s] the fastest it can turn
+    position_slack: float = 5.0  # [m] GPS noise: a jump this small is always plausible
+    heading_slack: float = math.radians(20.0)  # [rad] compass noise
+
+
+@dataclass(frozen=True)
+class PositionFix:
+    boot_time: float  # [s] the autopilot's time of the sample
+    latitude_deg: float
+    longitude_deg: float
+    velocity_north: float = 0.0  # [m/s]
+    velocity_east: float = 0.0  # [m/s]
+
+
+@dataclass(frozen=True)
+class AttitudeFix:
+    boot_time: float  # [s] the autopilot's time of the sample
+    yaw_ned: float  # [rad] clockwise from north
+    yaw_rate_ned: float = 0.0  # [rad/s]
+
+
+def _distance(a: PositionFix, b: PositionFix) -> float:
+    """Great-circle distance [m] (haversine): exact enough at a few metres to many km."""
+    p1, p2 = math.radians(a.latitude_deg), math.radians(b.latitude_deg)
+    dp, dl = p2 - p1, math.radians(b.longitude_deg - a.longitude_deg)
+    h = math.sin(dp / 2) ** 2 + math.cos(p1) * math.cos(p2) * math.sin(dl / 2) ** 2
+    return 2 * EARTH_RADIUS * math.asin(min(1.0, math.sqrt(h)))
+
+
+def _backwards(last_time: float, new_time: float) -> str | None:
+    if new_time < last_time:
+        return f"time went backwards ({new_time:.3f} s after {last_time:.3f} s)"
+    return None
+
+
+def position_fault(last: PositionFix | None, new: PositionFix, bounds: Bounds) -> str | None:
+    """Why ``new`` cannot be believed after the accepted ``last``, or None if it can."""
+    values = (new.boot_time, new.latitude_deg, new.longitude_deg, new.velocity_north,
+              new.velocity_east)
+    if not all(math.isfinite(v) for v in values):
+        return "a field is NaN or infinite"
+    if new.latitude_deg == 0.0 and new.longitude_deg == 0.0:
+        return "latitude and longitude both 0 (no position)"
+    if not (-90.0 <= new.latitude_deg <= 90.0 and -180.0 <= new.longitude_deg <= 180.0):
+        return "latitude or longitude out of range"
+    if math.hypot(new.velocity_north, new.velocity_east) > 2 * bounds.max_speed:
+        return f"speed {math.hypot(new.velocity_north, new.velocity_east):.1f} m/s"
+    if last is None:
+        return None
+    if why := _backwards(last.boot_time, new.boot_time):
+        return why
+    dt = new.boot_time - last.boot_time
+    moved, reach = _distance(last, new), bounds.max_speed * dt + bounds.position_slack
+    if moved > reach:
+        return f"position jumped {moved:.0f} m in {dt:.2f} s (at most {reach:.1f} m)"
+    return None
+
+
+def attitude_fault(last: AttitudeFix | None, new: AttitudeFix, bounds: Bounds) -> str | None:
+    """Why the heading ``new`` cannot be believed after the accepted ``last``, or None."""
+    if not all(math.isfinite(v) for v in (new.boot_time, new.yaw_ned, new.yaw_rate_ned)):
+        return "a field is NaN or infinite"
+    if last is None:
+        return None
+    if why := _backwards(last.boot_time, new.boot_time):
+        return why
+    dt = new.boot_time - last.boot_time
+    turned = abs(float(wrap_pi(new.yaw_ned - last.yaw_ned)))
+    reach = bounds.max_turn_rate * dt + bounds.heading_slack
+    if turned > reach:
+        return (f"heading jumped {math.degrees(turned):.0f} deg in {dt:.2f} s "
+                f"(at most {math.degrees(reach):.0f} deg)")
+    return None
+
+
+class SampleGuard:
+    """The last accepted position and heading, and the count of refused samples. Not
+    thread-safe by itself: one receiving thread owns it."""
+
+    def __init__(self, bounds: Bounds = Bounds()):
+        self.bounds = bounds
+        self.position: PositionFix | None = None
+        self.attitude: AttitudeFix | None = None
+        self.rejected = 0
+
+    def accept_position(self, fix: PositionFix) -> str | None:
+        """None and ``fix`` becomes the reference, or why it is refused."""
+        why = position_fault(self.position, fix, self.bounds)
+        if why is None:
+            self.position = fix
+        else:
+            self.rejected += 1
+        return why
+
+    def accept_attitude(self, fix: AttitudeFix) -> str | None:
+        why = attitude_fault(self.attitude, fix, self.bounds)
+        if why is None:
+            self.attitude = fix
+        else:
+            self.rejected += 1
+        return why
