@@ -237,8 +237,9 @@ def test_slalom_run_flies_every_gate_through_the_px4_link(tmp_path):
     assert rms < 0.5, summary
     columns = read_record(out / "run.csv").columns
     assert max(columns["next_gate"]) == len(mission.gates)
-    assert set(columns["rudder_pwm"]) - {0.0}, "the rudder never moved"
-    assert all(-1.0 <= v <= 1.0 for v in columns["rudder_pwm"])  # PX4: -1..1, not PWM
+    assert set(columns["rudder_out"]) - {0.0}, "the rudder never moved"
+    assert all(-1.0 <= v <= 1.0 for v in columns["rudder_out"])  # PX4: -1..1
+    assert all(math.isnan(v) for v in columns["rudder_pwm"])  # no PWM went on PX4's wire
     counts, _ = _tlog_counts(out / "run.tlog")
     assert counts[("COMMAND_LONG", 1, 195, 187)] > 100
     assert counts[("COMMAND_LONG", 1, 195, 176)] >= 1  # the hand-back to HOLD
