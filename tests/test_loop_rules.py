@@ -42,7 +42,7 @@ class Boat:
     every: float = PERIOD
     silent: object = staticmethod(lambda t: False)
     takeover_at: float = math.inf
-    reported_at: float = -math.inf
+    reports: list[float] = field(default_factory=lambda: [-math.inf])
 
     def position(self, t: float) -> tuple[float, float, float]:
         x1 = self.x1 + self.speed * t
@@ -52,9 +52,9 @@ class Boat:
     def report(self, t: float, box: TelemetryBox) -> None:
         if t >= self.takeover_at and box.get().mode == "MANUAL":
             box.update(mode="ACRO")
-        if self.silent(t) or t - self.reported_at < self.every - 1e-9:
+        if self.silent(t) or t - self.reports[-1] < self.every - 1e-9:
             return
-        self.reported_at = t
+        self.reports.append(t)
         x1, x2, heading = self.position(t)
         lat, lon = FRAME.to_geodetic(x1, x2)
         yaw = float(heading_to_compass(heading, FRAME.x1_bearing_deg))
@@ -101,8 +101,10 @@ class FakeLink:
     released: str = "overrides released"
     box: TelemetryBox = field(default_factory=TelemetryBox)
     sent: list[tuple] = field(default_factory=list)
-    fail_send_after: float = math.inf  # [s] of sends: LinkError from then on
+    at: list[float] = field(default_factory=list)  # [s] mission time of each of ``sent``
+    fail_send_after: float = math.inf  # [s]: every command fails from then on
     fail_set_mode: bool = False
+    fail_release: bool = False
     params: dict[str, float] = field(default_factory=dict)
     clock: FakeClock | None = None
 
@@ -122,8 +124,12 @@ class FakeLink:
     def read_param(self, name: str, timeout: float = 0.3, tries: int = 10) -> float | None:
         return self.params.get(name)
 
+    def _log(self, *entry) -> None:
+        self.sent.append(entry)
+        self.at.append(self.clock.t if self.clock else math.nan)
+
     def set_mode(self, mode: str, timeout: float = 3.0) -> None:
-        self.sent.append(("mode", mode))
+        self._log("mode", mode)
         if self.fail_set_mode:
             raise LinkError(f"the autopilot did not answer the request to switch to {mode}")
         self.box.update(mode=mode)
@@ -133,7 +139,7 @@ class FakeLink:
     def _send(self, kind: str, rudder: float, sail: float) -> Actuation:
         if self.clock is not None and self.clock.t >= self.fail_send_after:
             raise LinkError("cannot send on fake: the port is gone")
-        self.sent.append((kind, rudder, sail))
+        self._log(kind, rudder, sail)
         pwm = ((rudder_pwm(rudder, PwmMap()), sail_pwm(sail, PwmMap()))
                if self.autopilot == "ardupilot" else ())  # PX4 takes no PWM
         return Actuation(normalized_rudder(rudder), 2.0 * normalized_sail(sail) - 1.0, *pwm)
@@ -145,12 +151,17 @@ class FakeLink:
         return self._send("safe", 0.0, math.pi / 2)
 
     def release(self) -> None:
-        self.sent.append(("release",))
+        if self.fail_release:
+            raise LinkError("cannot send on fake: the port is gone")
+        self._log("release")
 
     def close(self) -> None: ...
 
     def kinds(self) -> list[str]:
         return [s[0] for s in self.sent]
+
+    def when(self, kind: str) -> list[float]:
+        return [t for s, t in zip(self.sent, self.at, strict=True) if s[0] == kind]
 
 
 @dataclass
@@ -160,6 +171,9 @@ class Run:
     clock: FakeClock
     events: list[str]
     rows: list[dict]
+
+    def last_report_before(self, t: float) -> float:
+        return max(r for r in self.clock.boat.reports if r < t)
 
 
 def run(boat: Boat | None = None, mission: Mission = MISSION, stalls=None, stop_at=math.inf,
@@ -175,7 +189,7 @@ def run(boat: Boat | None = None, mission: Mission = MISSION, stalls=None, stop_
 
     def on_row(row: dict) -> None:
         rows.append(row)
-        if row["t_s"] >= stop_at:
+        if row["t_s"] >= stop_at - EPS:
             stop.set()
 
     result = fly(mission, link, FRAME, clock, settings or LoopSettings(), stop,
@@ -185,6 +199,158 @@ def run(boat: Boat | None = None, mission: Mission = MISSION, stalls=None, stop_
 
 def short(mission: Mission = MISSION, duration: float = 3.0, **end) -> Mission:
     return replace(mission, end=replace(EndSpec(duration, False), **end))
+
+
+def first_cycle_after(t: float) -> pytest.approx:
+    """The mission time of the first cycle past ``t``: at most one period later."""
+    return pytest.approx(t + 0.5 * PERIOD, abs=0.5 * PERIOD + EPS)
+
+
+def blocks(kinds: list[str]) -> list[str]:
+    """Runs of the same kind, once each: ["send", "safe", "send", "release", "mode"]."""
+    return [k for i, k in enumerate(kinds) if i == 0 or kinds[i - 1] != k]
+
+
+HAND_BACK = [("release",), ("mode", "HOLD")]
+EPS = 1e-6
+
+
+# --- rule 1: the pilot takes over ---------------------------------------------------------------
+
+def test_pilot_takeover_one_release_nothing_after_no_mode_change():
+    r = run(Boat(takeover_at=2.0), mission=short(duration=10))
+    assert r.result.reason == "pilot took over (mode ACRO)"
+    assert blocks(r.link.kinds()) == ["send", "release"]
+    assert r.link.kinds().count("release") == 1
+    assert r.link.when("release") == [pytest.approx(2.0)]  # the first cycle that saw it
+    assert max(r.link.when("send")) < 2.0
+    assert not r.result.handed_back  # the pilot's mode stands: no hand-back to an end mode
+    assert r.events[-1] == ("pilot took over (mode ACRO): overrides released; the companion "
+                            "stops commanding")
+
+
+def test_pilot_takeover_comes_before_the_stale_rules():
+    r = run(Boat(silent=lambda t: t > 1.0, takeover_at=2.5), mission=short(duration=10))
+    assert r.result.reason == "pilot took over (mode ACRO)"
+    assert blocks(r.link.kinds()) == ["send", "safe", "release"]  # no end mode, no more safe
+
+
+# --- rule 2: stale and lost telemetry ---------------------------------------------------------
+
+def test_stale_telemetry_safe_commands_said_once_per_episode_then_steering_again():
+    silent = [(1.05, 2.55), (3.05, 4.55)]
+    r = run(Boat(silent=lambda t: any(a < t < b for a, b in silent)), mission=short(duration=6))
+    assert r.result.reason == "mission complete"
+    assert blocks(r.link.kinds()) == ["send", "safe", "send", "safe", "send", "release", "mode"]
+    assert all(s == SAFE for s in r.link.sent if s[0] == "safe")  # rudder centred, sail eased
+    for quiet, back in silent:
+        last = r.last_report_before(quiet)
+        safe = [t for t in r.link.when("safe") if quiet < t < back + PERIOD]
+        # safe from the first cycle the last sample is over stale_after old, until a fresh one
+        assert safe[0] == first_cycle_after(last + 1.0)
+        assert safe[-1] == first_cycle_after(back - PERIOD)
+        steered = [t for t in r.link.when("send") if t > safe[-1]]
+        assert steered[0] == first_cycle_after(back)  # dead reckoning before, steering again
+        assert not [row for row in r.rows if safe[0] <= row["t_s"] <= safe[-1]]  # no row either
+    said = [e for e in r.events if "rudder centred, sail eased" in e]
+    assert len(said) == 2 and all(e.startswith("telemetry 1.") for e in said)
+    assert len([e for e in r.events if "steering again" in e]) == 2
+
+
+def test_lost_telemetry_safe_then_release_and_the_end_mode():
+    r = run(Boat(silent=lambda t: t > 1.05), mission=short(duration=10))
+    assert r.result.reason.startswith("telemetry lost (3.")
+    assert blocks(r.link.kinds()) == ["send", "safe", "release", "mode"]
+    assert r.link.sent[-2:] == HAND_BACK and r.result.handed_back
+    (release,) = r.link.when("release")
+    assert release == first_cycle_after(r.last_report_before(1.05) + 3.0)  # 1 s + 2 s
+    assert max(r.link.when("safe")) < release
+
+
+def test_a_stalled_cycle_past_the_release_limit_still_sends_the_safe_command_first():
+    """The process stood still 4 s (a swap storm, a stopped debugger): the first cycle after it
+    finds the telemetry already lost, never having been stale."""
+    r = run(Boat(silent=lambda t: t > 0.95), mission=short(duration=10), stalls={11: 4.0})
+    assert r.result.reason.startswith("telemetry lost (4.")
+    assert r.link.kinds()[:-3] == ["send"] * (len(r.link.sent) - 3)
+    assert r.link.sent[-3:] == [SAFE, *HAND_BACK]
+    assert not [e for e in r.events if "rudder centred" in e]  # no stale episode was seen
+
+
+def test_staleness_limits_come_from_the_settings():
+    r = run(Boat(silent=lambda t: t > 1.05), mission=short(duration=10),
+            settings=LoopSettings(stale_after=0.5, release_after=0.5))
+    last = r.last_report_before(1.05)
+    assert r.link.when("safe")[0] == first_cycle_after(last + 0.5)
+    assert r.link.when("release")[0] == first_cycle_after(last + 1.0)
+
+
+# --- rule 3: a stop request, the mission's end ------------------------------------------------
+
+def test_stop_request_releases_then_the_end_mode():
+    r = run(mission=short(duration=10), stop_at=1.0)
+    assert r.result.reason == "stopped" and r.result.handed_back
+    assert blocks(r.link.kinds()) == ["send", "release", "mode"]
+    assert r.link.sent[-2:] == HAND_BACK
+    assert max(r.link.when("send")) == pytest.approx(1.0)  # nothing after the request
+    assert r.link.when("release")[0] == first_cycle_after(1.0)
+
+
+def test_the_end_mode_is_the_settings_one_and_not_asked_for_when_already_in_it():
+    r = run(mission=short(duration=1), settings=LoopSettings(end_mode="MANUAL"))
+    assert r.link.sent[-1] == ("release",) and "mode" not in r.link.kinds()
+    r = run(mission=short(duration=1), settings=LoopSettings(end_mode="ACRO"))
+    assert r.link.sent[-1] == ("mode", "ACRO")
+
+
+def _last_gate_at(r: Run) -> float:
+    return next(row["t_s"] for row in r.rows if row["next_gate"] == len(MISSION.gates))
+
+
+def test_mission_ends_linger_seconds_after_the_last_gate():
+    r = run(Boat(x1=220.0))  # the shipped mission: 400 s at most, 5 s after the last gate
+    passed = _last_gate_at(r)
+    assert 5.0 < passed < 10.0
+    assert r.result.reason == "mission complete" and r.result.completed
+    assert r.rows[-1]["t_s"] == first_cycle_after(passed + 5.0 - EPS)
+    assert f"gate 8/8 passed at t = {passed:.1f} s" in r.events
+    assert r.link.sent[-2:] == HAND_BACK and r.link.when("release")[0] == r.rows[-1]["t_s"]
+
+
+def test_mission_ends_at_its_duration_gates_or_not():
+    r = run(mission=short(duration=3.0, after_last_gate=True, linger=5.0))
+    assert r.result.reason == "mission complete"
+    assert r.rows[-1]["t_s"] == first_cycle_after(3.0 - EPS) and r.rows[-1]["next_gate"] == 0
+    r = run(Boat(x1=220.0), mission=short(duration=9.0, after_last_gate=True, linger=5.0))
+    assert r.rows[-1]["t_s"] == first_cycle_after(9.0 - EPS)  # the linger never outlasts it
+    r = run(Boat(x1=220.0), mission=short(duration=14.0, after_last_gate=False))
+    assert _last_gate_at(r) < 10.0 and r.rows[-1]["t_s"] == first_cycle_after(14.0 - EPS)
+
+
+# --- failures on the way out -------------------------------------------------------------------
+
+@pytest.mark.parametrize(("silent", "stage"), [(lambda t: False, "send"),
+                                               (lambda t: t > 0.5, "safe")])
+def test_a_link_failing_mid_flight_hands_back_and_raises_nothing(silent, stage):
+    r = run(Boat(silent=silent), mission=short(duration=10), fail_send_after=2.0)
+    assert r.result.reason == "link failed: cannot send on fake: the port is gone"
+    assert r.link.kinds()[-3] == stage and r.link.sent[-2:] == HAND_BACK
+    assert r.result.handed_back and r.result.summary is not None
+    assert "link failed: cannot send on fake: the port is gone: overrides released" in r.events
+
+
+def test_an_end_mode_switch_failing_is_reported_as_an_incomplete_hand_back():
+    r = run(mission=short(duration=1), fail_set_mode=True)
+    assert r.result.reason == "mission complete"
+    assert r.link.sent[-2:] == HAND_BACK  # released first, whatever the mode switch does
+    assert r.events[-1] == ("hand-back incomplete: the autopilot did not answer the request "
+                            "to switch to HOLD")
+
+
+def test_a_release_failing_is_reported_and_not_counted_as_handed_back():
+    r = run(mission=short(duration=1), fail_release=True)
+    assert not r.result.handed_back and "mode" not in r.link.kinds()
+    assert r.events[-1] == "hand-back incomplete: cannot send on fake: the port is gone"
 
 
 # --- the board's channel map -----------------------------------------------------------------
