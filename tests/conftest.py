@@ -1,3 +1,4 @@
+import sys
 from pathlib import Path
 
 import pytest
@@ -9,3 +10,13 @@ MISSIONS = ROOT / "missions"
 @pytest.fixture
 def missions_dir() -> Path:
     return MISSIONS
+
+
+@pytest.fixture(autouse=True)
+def _no_companion_outlives_its_test():
+    """A companion started with tests.e2e.start and left running by a failed test is killed
+    here, so it cannot steer a later test's SITL or hold the CPU."""
+    yield
+    e2e = sys.modules.get("tests.e2e")
+    if e2e is not None:
+        e2e.kill_leftovers()

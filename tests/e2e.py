@@ -99,10 +99,29 @@ def read_tlog(path: Path) -> list[Frame]:
     return frames
 
 
+STARTED: list[subprocess.Popen] = []  # killed after each test if still running (conftest)
+
+
 def start(cmd: list[str]) -> subprocess.Popen:
     """A companion process whose output is read line by line."""
-    return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
+    STARTED.append(proc)
+    return proc
+
+
+def kill_leftovers() -> list[subprocess.Popen]:
+    """Kill the processes :func:`start` began that are still running (a test that failed
+    before its companion ended); returns them."""
+    left = [p for p in STARTED if p.poll() is None]
+    for proc in left:
+        proc.kill()
+        proc.wait(10)
+    for proc in STARTED:
+        if proc.stdout is not None:
+            proc.stdout.close()
+    STARTED.clear()
+    return left
 
 
 def read_until(proc: subprocess.Popen, text: str) -> list[str]:

@@ -90,7 +90,9 @@ def test_calibrate_refused_leaves_the_board_as_it_was(tmp_path):
     assert code == 3
     assert "the vehicle is in ACRO, not MANUAL" in out
     frames = read_tlog(tmp_path / "cal.tlog")
-    assert frames and not [f for f in frames if f.ours and f.msg.get_type() == "COMMAND_LONG"
-                           and f.msg.command == mavlink.MAV_CMD_DO_SET_MODE]
+    assert [f for f in frames if not f.ours and f.msg.get_type() == "HEARTBEAT"
+            and f.msg.custom_mode == 1]  # the board's ACRO is in the tlog
+    assert not [f for f in frames if f.ours and f.msg.get_type() == "COMMAND_LONG"
+                and f.msg.command == mavlink.MAV_CMD_DO_SET_MODE]
     assert not [f for f in frames if f.ours and f.msg.get_type() == "RC_CHANNELS_OVERRIDE"
                 and f.msg.chan1_raw not in (0, 65535, 1500)]

@@ -36,6 +36,12 @@ def _overrides(frames):
     return [f for f in frames if f.ours and f.msg.get_type() == RC_OVERRIDE]
 
 
+def _board_heartbeats(frames):
+    """The autopilot's HEARTBEATs in the companion's tlog: a tlog with none could not show
+    that the companion commanded nothing."""
+    return [f.msg for f in frames if not f.ours and f.msg.get_type() == "HEARTBEAT"]
+
+
 def test_paper_slalom_every_gate_and_a_tlog_pymavlink_reads(tmp_path):
     flight = fly("paper-slalom.yaml", tmp_path)
     assert flight.returncode == 0, flight.stdout
@@ -216,6 +222,8 @@ def test_disarmed_without_arm_is_refused_clearly(tmp_path):
     assert "disarmed: arm it from the radio or ground station, or pass --arm" in proc.stderr
     assert "Traceback" not in proc.stderr
     frames = read_tlog(tmp_path / "run.tlog")
+    beats = _board_heartbeats(frames)
+    assert beats and not any(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED for m in beats)
     assert not [f for f in _overrides(frames) if f.msg.chan1_raw not in (0, 65535, 1500)]
 
 
@@ -237,6 +245,7 @@ def test_refuses_a_board_not_in_manual(tmp_path):
     assert proc.returncode == 3
     assert "the vehicle is in HOLD, not MANUAL" in proc.stderr and "Traceback" not in proc.stderr
     frames = read_tlog(tmp_path / "run.tlog")
+    assert [m for m in _board_heartbeats(frames) if m.custom_mode == 4]  # HOLD, on the wire
     assert not [f for f in _overrides(frames) if f.msg.chan1_raw not in (0, 65535, 1500)]
     assert not [f for f in frames if f.ours and f.msg.get_type() == "COMMAND_LONG"
                 and f.msg.command == mavlink.MAV_CMD_DO_SET_MODE and f.msg.param2 == 0]
@@ -271,6 +280,7 @@ def test_sigterm_while_waiting_for_the_pilot_exits_cleanly(tmp_path):
     assert proc.returncode == 0, out
     assert "stopped before the flight began" in out
     frames = read_tlog(tmp_path / "run.tlog")
+    assert [m for m in _board_heartbeats(frames) if m.custom_mode == 4]  # HOLD, on the wire
     assert not [f for f in _overrides(frames) if f.msg.chan1_raw not in (0, 65535, 1500)]
 
 

@@ -96,21 +96,29 @@ def test_latency_delays_every_reply():
 
 
 def test_silence_after_stops_everything():
-    with SitlProcess([*FAST, "--silence-after", "2"]) as sitl:
+    """The stream runs at 10 Hz up to the cut (5 s of sim time), then nothing comes, not even
+    a heartbeat, while the SITL's simulation goes on: a silent autopilot, not a dead one."""
+    with SitlProcess([*FAST, "--silence-after", "5"]) as sitl:
         c = _connect(sitl)
         try:
-            last = c.wait("ATTITUDE", lambda m: m.time_boot_ms >= 1500)
-            assert last.time_boot_ms < 2000
+            last = c.wait("ATTITUDE", lambda m: m.time_boot_ms >= 4800)  # 10 Hz: one per 0.1 s
+            assert last.time_boot_ms < 5000
             late = []
             end = time.monotonic() + 1.5  # 15 s of sim time at speed-up 10
             while time.monotonic() < end:
                 msg = c.recv(timeout=0.2)
                 if msg is not None:
                     late.append(msg)
-            assert all(getattr(m, "time_boot_ms", 0) <= 2000 for m in late)
-            assert not any(m.get_type() == "HEARTBEAT" for m in late[3:])
+            assert all(getattr(m, "time_boot_ms", 0) < 5000 for m in late), late
+            assert not [m for m in late if m.get_type() == "HEARTBEAT"]  # the 5 s one is cut
+            assert sitl.proc.poll() is None  # silent, still running
         finally:
             c.close()
+        sitl.stop()
+    stopped = [line for line in sitl.lines if "SITL: stopped at t=" in line]
+    assert stopped, sitl.lines
+    sim_end = float(stopped[-1].split("t=")[1].split()[0])
+    assert sim_end > 10.0  # its clock ran on well past the cut while nothing was sent
 
 
 def _lockstep_run(overrides: int) -> tuple[list[int], tuple[float, float]]:

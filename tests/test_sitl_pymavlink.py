@@ -32,6 +32,30 @@ def client(sitl):
     c.close()
 
 
+def _set_param(c: Client, name: str, value: float, kind: int) -> None:
+    c.mav.param_set_send(1, 1, name.encode(), value, kind)
+    echo = c.wait("PARAM_VALUE", lambda m: m.param_id == name)
+    assert echo.param_value == pytest.approx(value), (name, echo.param_value)
+
+
+@pytest.fixture
+def params(client):
+    """``params(NAME, value, MAV_PARAM_TYPE_*)`` sets a parameter of the shared SITL for one
+    test; the old values are put back after it, pass or fail."""
+    saved: dict[str, tuple[float, int]] = {}
+
+    def set_(name: str, value: float, kind: int) -> None:
+        if name not in saved:
+            client.mav.param_request_read_send(1, 1, name.encode(), -1)
+            old = client.wait("PARAM_VALUE", lambda m: m.param_id == name)
+            saved[name] = (old.param_value, kind)
+        _set_param(client, name, value, kind)
+
+    yield set_
+    for name, (value, kind) in saved.items():
+        _set_param(client, name, value, kind)
+
+
 def test_identifies_as_an_ardupilot_rover_boat(client):
     hb = client.wait("HEARTBEAT")
     assert hb.type == mavlink.MAV_TYPE_SURFACE_BOAT
@@ -103,6 +127,16 @@ def test_override_from_another_system_id_is_ignored(sitl):
             msg = stranger.wait("SERVO_OUTPUT_RAW")
             assert msg.servo1_raw == 1500 and msg.servo4_raw == 1000
         assert stranger.wait("RC_CHANNELS").chan1_raw == 1500
+        # the same override from the GCS id (255) is obeyed: the stranger's was refused for
+        # its system id, not for its content
+        gcs = Client(sitl.tcp)
+        try:
+            gcs.override(ch1=2000, ch3=2000)
+            moved = stranger.wait("SERVO_OUTPUT_RAW", lambda m: m.servo1_raw != 1500)
+            assert moved.servo1_raw == 2000 and moved.servo4_raw == 2000
+        finally:
+            gcs.override(ch1=0, ch3=0)
+            gcs.close()
     finally:
         stranger.close()
 
@@ -178,23 +212,24 @@ def test_hold_centres_rudder_and_eases_sail(client):
     client.wait("SERVO_OUTPUT_RAW", lambda m: m.servo1_raw == 1500 and m.servo4_raw == 2000)
 
 
-def test_mode_switch_on_channel_8(client):
-    client.mav.param_set_send(1, 1, b"MODE6", 4, mavlink.MAV_PARAM_TYPE_INT8)
-    client.wait("PARAM_VALUE", lambda m: m.param_id == "MODE6" and m.param_value == 4)
+def test_mode_switch_on_channel_8(client, params):
+    """MODE_CH (8) at 1900 us is switch position 6, so MODE6 (HOLD here); released, the
+    radio's 1500 us is position 4, MODE4 (MANUAL)."""
+    params("MODE6", 4, mavlink.MAV_PARAM_TYPE_INT8)
+    assert client.wait("HEARTBEAT").custom_mode == 0  # MANUAL before the switch moves
     client.override(ch8=1900)
-    client.wait("HEARTBEAT", lambda m: m.custom_mode == 4)
+    assert client.wait("HEARTBEAT", lambda m: m.custom_mode != 0).custom_mode == 4
     client.override(ch8=0)
-    client.mav.param_set_send(1, 1, b"MODE6", 0, mavlink.MAV_PARAM_TYPE_INT8)
+    assert client.wait("HEARTBEAT", lambda m: m.custom_mode != 4).custom_mode == 0
 
 
-def test_wind_reports_the_direction_it_comes_from(client):
+def test_wind_reports_the_direction_it_comes_from(client, params):
     client.mav.request_data_stream_send(1, 1, mavlink.MAV_DATA_STREAM_EXTRA3, 10, 1)
     wind = client.wait("WIND")
     assert wind.direction == pytest.approx(0.0, abs=0.01) and wind.speed == pytest.approx(3.0)
-    client.mav.param_set_send(1, 1, b"SIM_WIND_DIR", 270.0, mavlink.MAV_PARAM_TYPE_REAL32)
+    params("SIM_WIND_DIR", 270.0, mavlink.MAV_PARAM_TYPE_REAL32)
     client.wait("WIND", lambda m: abs(m.direction - 270.0) < 0.01)
     client.wait("NAMED_VALUE_FLOAT", lambda m: m.name == "AppWndDir")
-    client.mav.param_set_send(1, 1, b"SIM_WIND_DIR", 0.0, mavlink.MAV_PARAM_TYPE_REAL32)
 
 
 def test_timesync_and_home(client):
