@@ -67,6 +67,9 @@ def _draw_path(ax, mission: Mission, lo: float, hi: float, x2: np.ndarray) -> No
     elif mission.path_kind == "line":
         (a1, a2), (b1, b2) = field.start, field.end
         ax.plot([a1, b1], [a2, b2], color="magenta", lw=1.5, label="path")
+    elif mission.path_kind == "through_gates":
+        pts = field.points(lead_m=max(0.0, field.gates[0].center[0] - lo))
+        ax.plot(pts[:, 0], pts[:, 1], color="magenta", lw=1.5, label="path")
     else:
         cycle = field.limit_cycle()
         closed = np.vstack([cycle, cycle[:1]])

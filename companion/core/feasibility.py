@@ -18,6 +18,7 @@ import numpy as np
 
 from companion.core.fields import LineField, SineSlalomField, VectorField
 from companion.core.frames import Wind, wrap_pi
+from companion.core.gate_path import GatePathField
 
 __all__ = ["NO_GO_DEG", "closest_to_wind", "path_headings"]
 
@@ -25,7 +26,8 @@ NO_GO_DEG = 45.0  # a fair figure for a small keelboat; the SITL's realistic boa
 
 
 def path_headings(field: VectorField) -> tuple[np.ndarray, np.ndarray]:
-    """(x1 along the path, heading [rad] of the path's tangent there) over one period."""
+    """(x1 along the path, heading [rad] of the path's tangent there) over one period (a
+    path through gates: from the first gate to the last, the rays' headings included)."""
     if isinstance(field, SineSlalomField):
         x1 = np.linspace(0.0, 2.0 * math.pi * field.wavelength, 721)
         slope = (field.amplitude / field.wavelength) * np.cos(x1 / field.wavelength)
@@ -33,6 +35,9 @@ def path_headings(field: VectorField) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(field, LineField):
         (a1, a2), (b1, b2) = field.start, field.end
         return np.array([a1]), np.array([math.atan2(b2 - a2, b1 - a1)])
+    if isinstance(field, GatePathField):
+        points, heading = field.headings()
+        return points[:, 0], heading
     cycle = field.limit_cycle()  # any closed path turns through every heading
     tangent = np.roll(cycle, -1, axis=0) - cycle
     return cycle[:, 0], np.arctan2(tangent[:, 1], tangent[:, 0])

@@ -20,12 +20,24 @@ import yaml
 
 from companion.core.fields import LineField, SineSlalomField, VanDerPolField, VectorField
 from companion.core.frames import DEFAULT_X1_BEARING_DEG, Wind
+from companion.core.gate_path import DEFAULT_GAIN
 from companion.core.gates import GATE_PLACES, Gate, sine_gates
 from companion.core.law import ControlGains
+from companion.mission.course import (
+    Buoy,
+    CourseError,
+    default_turn_radius,
+    lay_course,
+    origin_from_buoys,
+    place_buoys,
+    read_plan,
+    start_behind,
+)
 from companion.mission.model import (
     BoatSpec,
     Channel,
     CompanionSpec,
+    CourseSpec,
     EndSpec,
     Mission,
     Origin,
@@ -251,6 +263,7 @@ def _build(doc: _Located) -> Mission:
     description = doc.text("description", "")
     path = doc.section("path")
     kind, field_ = _path(path)
+    through = _through_options(path) if kind == "through_gates" else None
     path.finish()
 
     boat_doc = doc.section("boat")
@@ -267,8 +280,6 @@ def _build(doc: _Located) -> Mission:
                                  bearing)
         wind_doc.finish()
 
-    gates = _gates(doc, field_, kind)
-
     ctl = doc.section("controller", required=False) or _Located(doc.source, {}, "controller",
                                                                  doc.lines)
     rate = ctl.number("rate_hz", 10.0, low=RATE_RANGE_HZ[0], high=RATE_RANGE_HZ[1])
@@ -281,10 +292,24 @@ def _build(doc: _Located) -> Mission:
     )
     ctl.finish()
 
-    st = doc.section("start")
-    start = Start(st.number("x1_m"), st.number("x2_m"), math.radians(st.number("heading_deg")),
-                  st.number("speed_mps", 0.0, low=0.0, high=50.0))
-    st.finish()
+    course = None
+    if through is None:
+        gates = _gates(doc, field_, kind)
+    else:  # the path is laid through the gates: they come first, and may place the frame
+        gates, field_, laid_origin, width = _course(doc, through, origin, gains)
+        course = CourseSpec(min_turn_radius=field_.min_turn_radius, gain=field_.gain,
+                            width=width, origin_from_gates=origin is None,
+                            start_from_gates=not doc.has("start"))
+        origin = laid_origin
+
+    st = doc.section("start", required=course is None)
+    if st is None:
+        start = start_behind(field_)  # type: ignore[arg-type]
+    else:
+        start = Start(st.number("x1_m"), st.number("x2_m"),
+                      math.radians(st.number("heading_deg")),
+                      st.number("speed_mps", 0.0, low=0.0, high=50.0))
+        st.finish()
 
     end_doc = doc.section("end")
     after = end_doc.boolean("after_last_gate", bool(gates))
@@ -306,7 +331,7 @@ def _build(doc: _Located) -> Mission:
     return Mission(name=name, source=doc.source, path_kind=kind, field=field_, gates=gates,
                    wind=wind, boat=boat, gains=gains, rate_hz=rate, start=start, end=end,
                    step=step, seed=seed, origin=origin, companion=companion,
-                   description=description)
+                   description=description, course=course)
 
 
 def _companion(doc: _Located | None) -> CompanionSpec:
@@ -344,8 +369,11 @@ def _channel(doc: _Located | None) -> Channel | None:
     return ch
 
 
-def _path(doc: _Located) -> tuple[str, VectorField]:
-    kind = doc.choice("kind", ("sine", "line", "van_der_pol"))
+def _path(doc: _Located) -> tuple[str, VectorField | None]:
+    """The path's kind and field; a ``through_gates`` field is laid later, by :func:`_course`."""
+    kind = doc.choice("kind", ("sine", "line", "van_der_pol", "through_gates"))
+    if kind == "through_gates":
+        return kind, None
     if kind == "sine":
         direction = doc.choice("direction", ("+x1", "-x1"), "+x1")
         return kind, SineSlalomField(
@@ -360,6 +388,111 @@ def _path(doc: _Located) -> tuple[str, VectorField]:
             raise doc.error("to", "must differ from 'from': a line needs two distinct points")
         return kind, LineField(start, end, doc.number("sliding_m", 0.0, low=0.0, high=100.0))
     return kind, VanDerPolField(mu=doc.number("mu", 0.01, positive=True))
+
+
+def _through_options(doc: _Located) -> tuple[float, float | None]:
+    """(gain, min_turn_radius_m or None for the default) of a through_gates path."""
+    return (doc.number("gain", DEFAULT_GAIN, positive=True),
+            doc.number("min_turn_radius_m", None, positive=True))
+
+
+def _course(doc: _Located, options: tuple[float, float | None],
+            origin: Origin | None, gains: ControlGains
+            ) -> tuple[tuple[Gate, ...], VectorField, Origin | None, float | None]:
+    """The gates of a through_gates path and the path through them: listed in the mission
+    frame (``center``) or by position (``latitude_deg``, ``longitude_deg``), or the waypoints
+    of a ground station's plan file. Returns (gates, field, origin, the common width or None);
+    the origin, when the mission gives none, is the first gate's position."""
+    gain, radius = options
+    if radius is None:
+        radius = default_turn_radius(gains.rudder_effectiveness)
+        radius_key = ("path.min_turn_radius_m, by default 2 / controller.rudder_effectiveness "
+                      f"= {radius:g} m")
+    else:
+        radius_key = "path.min_turn_radius_m"
+    if not doc.has("gates"):
+        raise doc.error("gates", "is required: a through_gates path is laid through them")
+    raw, width = doc.data["gates"], None
+    keys: list[tuple[_Located, str]] = []  # where each gate's problems are reported
+    if isinstance(raw, dict):
+        spec = doc.section("gates")
+        assert spec is not None
+        if spec.has("place"):
+            raise spec.error("place", "placing gates on the path needs a sine path; a "
+                                      "through_gates path is laid through listed gates")
+        spec.choice("source", ("plan",))
+        name = spec.text("file")
+        width = spec.number("width_m", positive=True)
+        spec.finish()
+        try:
+            waypoints = read_plan(Path(doc.source).parent / name)
+        except CourseError as exc:
+            raise spec.error("file", exc.message) from None
+        buoys = [Buoy(w.latitude_deg, w.longitude_deg, width) for w in waypoints]
+        keys = [(spec, "file")] * len(buoys)
+
+        def label(i: int) -> str:
+            return f"{name} item {waypoints[i].item}"
+    elif isinstance(raw, list):
+        buoys, local = [], []
+        items = doc.items("gates")
+        first = None
+        for item in items:
+            geo = item.has("latitude_deg") or item.has("longitude_deg")
+            if geo and item.has("center"):
+                raise item.error("center", "a gate is given either in the mission frame "
+                                           "(center) or by position (latitude_deg, "
+                                           "longitude_deg), not both")
+            kind = "geographic" if geo else "local"
+            first = first or kind
+            if kind != first:
+                key = "latitude_deg" if geo else "center"
+                raise item.error(key, f"a {kind} gate among {first} ones (gates[0] is "
+                                      f"{first}): give every gate by latitude_deg/longitude_deg "
+                                      f"or every one by center, not a mix")
+            if geo:
+                buoys.append(Buoy(item.number("latitude_deg", low=-90.0, high=90.0),
+                                  item.number("longitude_deg", low=-180.0, high=180.0),
+                                  item.number("width_m", positive=True),
+                                  item.number("bearing_deg", None, low=-360.0, high=360.0)))
+            else:
+                center = item.point("center")
+                local_width = item.number("width_m", positive=True)
+                direction = (math.radians(item.number("direction_deg"))
+                             if item.has("direction_deg") else None)
+                local.append((center, local_width, direction))
+            item.finish()
+            keys.append((item, ""))
+
+        def label(i: int) -> str:
+            return f"gates[{i}]"
+
+        if local:
+            try:
+                gates, field_ = lay_course(local, radius, gain, label, radius_key)
+            except CourseError as exc:
+                raise _course_error(doc, keys, exc) from None
+            return gates, field_, origin, None
+    else:
+        raise doc.error("gates", f"must be a list of gates or a mapping with source: plan, "
+                                 f"got {_kind(raw)}")
+    if not buoys:
+        raise doc.error("gates", "a through_gates path needs at least 2 gates, got none")
+    if origin is None:
+        origin = origin_from_buoys([(b.latitude_deg, b.longitude_deg) for b in buoys])
+    try:
+        gates, field_ = lay_course(place_buoys(buoys, origin), radius, gain, label, radius_key)
+    except CourseError as exc:
+        raise _course_error(doc, keys, exc) from None
+    return gates, field_, origin, width
+
+
+def _course_error(doc: _Located, keys: list[tuple[_Located, str]],
+                  exc: CourseError) -> MissionError:
+    if exc.index is None or not keys:
+        return doc.error("gates", exc.message)
+    where, key = keys[exc.index]
+    return where.error(key, exc.message)
 
 
 def _boat(doc: _Located) -> BoatSpec:
@@ -385,6 +518,11 @@ def _gates(doc: _Located, field_: VectorField, kind: str) -> tuple[Gate, ...]:
         doc.raw("gates", None)
         return ()
     raw = doc.data["gates"]
+    geographic = (isinstance(raw, dict) and "source" in raw) or (isinstance(raw, list) and any(
+        isinstance(g, dict) and ("latitude_deg" in g or "longitude_deg" in g) for g in raw))
+    if geographic:
+        raise doc.error("gates", "gates by latitude/longitude or from a plan file need "
+                                 "path.kind: through_gates")
     if isinstance(raw, dict):
         spec = doc.section("gates")
         if kind != "sine":

@@ -15,7 +15,8 @@ from companion.core.gates import Gate
 from companion.core.geo import Origin
 from companion.core.law import ControlGains
 
-__all__ = ["BoatSpec", "Channel", "CompanionSpec", "EndSpec", "Mission", "Origin", "Start"]
+__all__ = ["BoatSpec", "Channel", "CompanionSpec", "CourseSpec", "EndSpec", "Mission", "Origin",
+           "Start"]
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,19 @@ class CompanionSpec:
 
 
 @dataclass(frozen=True)
+class CourseSpec:
+    """How a ``through_gates`` path is laid, kept so that a gate list from another source (a
+    ``.plan`` file, the autopilot's stored mission) is laid the same way: see
+    :func:`companion.mission.course.with_buoys`."""
+
+    min_turn_radius: float  # [m]: the tightest turn the curve may ask for
+    gain: float  # g [1/m] of the field psi = T - g e N
+    width: float | None = None  # [m]: every gate's width, for buoys given by position only
+    origin_from_gates: bool = False  # the mission frame's origin is the first gate
+    start_from_gates: bool = False  # the start is on the lead-in, behind the first gate
+
+
+@dataclass(frozen=True)
 class Mission:
     name: str
     source: str
@@ -81,3 +95,4 @@ class Mission:
     origin: Origin | None
     companion: CompanionSpec = field(default_factory=CompanionSpec)
     description: str = ""
+    course: CourseSpec | None = None  # set for a ``through_gates`` path

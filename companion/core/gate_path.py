@@ -1,0 +1,346 @@
+"""A path through an ordered list of gates, and the field that follows it (issue 8).
+
+The paper's method carried to any course: a smooth curve through the gate centres, crossing
+each gate along the gate's direction (square to the gate's line), with its curvature bounded by
+what the boat can turn, and a vector field around it behind the same
+:class:`~companion.core.fields.VectorField` interface, so the anticipation term of eq. 13 works
+unchanged.
+
+**The curve.** Between two successive gates it is a quintic Hermite segment: it leaves gate i
+at its centre along its direction with curvature k_i and reaches gate i+1 the same way, so the
+whole curve has continuous tangent and curvature (G2). The curvature at an inner gate is the
+mean of the two circles through the gate, tangent to its direction, and through each
+neighbour's centre; at the first and last gate it is 0, where the curve joins two straight
+rays: the lead-in behind the first gate and the lead-out past the last. The tangent lengths
+of each segment are chosen to make its largest curvature smallest. A gate without a direction
+of its own is crossed along the chord from its previous to its next neighbour (the first and
+last along their only chord).
+
+**The field.** With s the foot point of p on the curve (the nearest point), T and N the unit
+tangent and left normal there, kappa the curvature and e = (p - c(s)) . N the signed distance,
+
+    psi(p) = T(s) - g e N(s)
+
+so on the curve the boat is sent along it, and off it toward it as on the paper's line
+(``LineField`` is the case kappa = 0, g = 1). Its Jacobian is exact: grad e = N and
+grad s = T / (1 - kappa e), hence
+
+    J = kappa / (1 - kappa e) N T^T  -  g N N^T  +  g e kappa / (1 - kappa e) T T^T.
+
+The foot point is found by a search over a fine polyline of the curve and Newton on the
+segment's polynomial. The field is smooth within a distance 1 / kappa of the curve (inside a
+turn: up to its centre) and wherever the nearest point is unique; the true cross-track error is
+|e|.
+
+Floats or same-shape numpy arrays, one boat or a batch (see :mod:`companion.core.numeric`).
+
+>>> f = GatePathField.through([Gate((0.0, 0.0), 3.0, 0.0), Gate((10.0, 0.0), 3.0, 0.0)], 2.0)
+>>> [round(float(c), 9) for c in f.value(5.0, 1.0)]  # 1 m left of a straight leg: back right
+[1.0, -0.3]
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from companion.core.fields import Jacobian, Vector
+from companion.core.gates import Gate
+from companion.core.numeric import xp
+
+__all__ = ["DEFAULT_GAIN", "SAME_PLACE_M", "CoincidentGates", "GatePathField", "TurnTooTight",
+           "default_directions"]
+
+DEFAULT_GAIN = 0.3  # g [1/m]: the heading correction is atan(g e) off the curve's tangent
+SAME_PLACE_M = 0.5  # [m]: two gate centres closer than this are one place (GPS scale)
+_SAMPLES = 48  # polyline points per segment for the foot-point search
+_NEWTON = 5  # Newton steps, twice (the second pass after handing over to a neighbour)
+_CHUNK = 2048  # boats (or samples) per block of the batch search: memory stays small
+_LAMBDAS = np.linspace(0.3, 1.6, 27)  # tangent length / chord tried per segment
+_CHECK_U = np.linspace(0.0, 1.0, 201)
+
+
+class CoincidentGates(ValueError):
+    """Two successive gates at the same place: no direction joins them."""
+
+    def __init__(self, first: int, second: int, distance: float):
+        self.first, self.second, self.distance = first, second, distance
+        super().__init__(f"gates {first} and {second} are at the same place "
+                         f"({distance:.3f} m apart)")
+
+
+class TurnTooTight(ValueError):
+    """The curve between two gates turns tighter than the boat can."""
+
+    def __init__(self, first: int, second: int, needed: float, allowed: float):
+        self.first, self.second, self.needed, self.allowed = first, second, needed, allowed
+        super().__init__(f"the turn from gate {first} to gate {second} needs a radius of "
+                         f"{needed:.2f} m; the boat turns no tighter than {allowed:g} m")
+
+
+def default_directions(centres: Sequence[tuple[float, float]]) -> list[float]:
+    """The direction [rad, CCW from +x1] each gate is crossed in when it has none of its own:
+    along the chord from its previous to its next neighbour (the ends: their only chord).
+
+    >>> [round(math.degrees(d)) for d in default_directions([(0, 0), (10, -5), (20, 0)])]
+    [-27, 0, 27]
+    """
+    n = len(centres)
+    out = []
+    for i in range(n):
+        a, b = centres[max(i - 1, 0)], centres[min(i + 1, n - 1)]
+        out.append(math.atan2(b[1] - a[1], b[0] - a[0]))
+    return out
+
+
+def _hermite(u: np.ndarray) -> np.ndarray:
+    """Quintic Hermite basis, rows (p0, v0, a0, a1, v1, p1), and its two derivatives:
+    shape (3, 6, len(u))."""
+    u2, u3, u4, u5 = u**2, u**3, u**4, u**5
+    h = [1 - 10 * u3 + 15 * u4 - 6 * u5, u - 6 * u3 + 8 * u4 - 3 * u5,
+         0.5 * u2 - 1.5 * u3 + 1.5 * u4 - 0.5 * u5, 0.5 * u3 - u4 + 0.5 * u5,
+         -4 * u3 + 7 * u4 - 3 * u5, 10 * u3 - 15 * u4 + 6 * u5]
+    dh = [-30 * u2 + 60 * u3 - 30 * u4, 1 - 18 * u2 + 32 * u3 - 15 * u4,
+          u - 4.5 * u2 + 6 * u3 - 2.5 * u4, 1.5 * u2 - 4 * u3 + 2.5 * u4,
+          -12 * u2 + 28 * u3 - 15 * u4, 30 * u2 - 60 * u3 + 30 * u4]
+    ddh = [-60 * u + 180 * u2 - 120 * u3, -36 * u + 96 * u2 - 60 * u3,
+           1 - 9 * u + 18 * u2 - 10 * u3, 3 * u - 12 * u2 + 10 * u3,
+           -24 * u + 84 * u2 - 60 * u3, 60 * u - 180 * u2 + 120 * u3]
+    return np.array([h, dh, ddh], dtype=float).reshape(3, 6, -1)
+
+
+# power-basis coefficients (u^0..u^5) of each Hermite basis function
+_POWER = np.linalg.solve(np.vander(np.linspace(0.0, 1.0, 6), 6, increasing=True),
+                         _hermite(np.linspace(0.0, 1.0, 6))[0].T).T  # (6 basis, 6 powers)
+
+
+def _segment_controls(p0, t0, k0, p1, t1, k1, length: float) -> np.ndarray:
+    """(6, 2) Hermite controls (p0, v0, a0, a1, v1, p1) of a segment with end tangents of
+    ``length`` and end curvatures k0, k1 (no tangential acceleration)."""
+    n0, n1 = (-t0[1], t0[0]), (-t1[1], t1[0])
+    return np.array([p0, (length * t0[0], length * t0[1]),
+                     (k0 * length**2 * n0[0], k0 * length**2 * n0[1]),
+                     (k1 * length**2 * n1[0], k1 * length**2 * n1[1]),
+                     (length * t1[0], length * t1[1]), p1], dtype=float)
+
+
+def _curvatures(controls: np.ndarray, basis: np.ndarray) -> np.ndarray:
+    """Signed curvature of a segment at the basis' u (controls (..., 6, 2))."""
+    d = np.einsum("kn,...kc->...nc", basis[1], controls)
+    dd = np.einsum("kn,...kc->...nc", basis[2], controls)
+    cross = d[..., 0] * dd[..., 1] - d[..., 1] * dd[..., 0]
+    speed = np.hypot(d[..., 0], d[..., 1])
+    return cross / np.maximum(speed, 1e-12) ** 3
+
+
+def _circle_curvature(p: tuple[float, float], t: tuple[float, float], q: tuple[float, float],
+                      forward: bool) -> float:
+    """Curvature of the circle through p, tangent to t there, and through q (ahead of p when
+    ``forward``, behind it otherwise); positive turning left."""
+    dx, dy = q[0] - p[0], q[1] - p[1]
+    d = math.hypot(dx, dy)
+    if not forward:
+        dx, dy = -dx, -dy
+    cross = t[0] * dy - t[1] * dx  # |d| sin(angle from t to the chord)
+    return 2.0 * (cross if forward else -cross) / (d * d)
+
+
+@dataclass(frozen=True, eq=False)
+class GatePathField:
+    """The field around a smooth curve through ``gates`` (see the module docstring).
+
+    Build it with :meth:`through`, which also checks the curve against the boat's turn.
+    """
+
+    gates: tuple[Gate, ...]
+    min_turn_radius: float  # [m]: the tightest the curve may turn
+    gain: float = DEFAULT_GAIN  # g [1/m]
+    controls: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 6, 2)))
+
+    @classmethod
+    def through(cls, gates: Sequence[Gate], min_turn_radius: float,
+                gain: float = DEFAULT_GAIN) -> GatePathField:
+        """The curve through ``gates`` (each crossed along its ``direction``).
+
+        Raises :class:`CoincidentGates` for two successive gates at one place and
+        :class:`TurnTooTight` for a segment that turns tighter than ``min_turn_radius``.
+        """
+        gates = tuple(gates)
+        if len(gates) < 2:
+            raise ValueError("a path through gates needs at least 2 gates")
+        if not min_turn_radius > 0.0 or not gain > 0.0:
+            raise ValueError("min_turn_radius and gain must be positive")
+        for i in range(len(gates) - 1):
+            d = math.dist(gates[i].center, gates[i + 1].center)
+            if d < SAME_PLACE_M:
+                raise CoincidentGates(i, i + 1, d)
+        tangents = [g.unit for g in gates]
+        kappa = [0.0] * len(gates)
+        for i in range(1, len(gates) - 1):
+            p, t = gates[i].center, tangents[i]
+            kappa[i] = 0.5 * (_circle_curvature(p, t, gates[i - 1].center, forward=False)
+                              + _circle_curvature(p, t, gates[i + 1].center, forward=True))
+        basis = _hermite(_CHECK_U)
+        segments = []
+        for i in range(len(gates) - 1):
+            p0, p1 = gates[i].center, gates[i + 1].center
+            chord = math.dist(p0, p1)
+            tries = np.array([_segment_controls(p0, tangents[i], kappa[i], p1, tangents[i + 1],
+                                                kappa[i + 1], lam * chord) for lam in _LAMBDAS])
+            worst = np.abs(_curvatures(tries, basis)).max(axis=1)
+            best = int(np.argmin(worst + 1e-9 * np.abs(_LAMBDAS - 1.0)))  # ties: lambda ~ 1
+            if worst[best] * min_turn_radius > 1.0 + 1e-9:
+                raise TurnTooTight(i, i + 1, 1.0 / worst[best], min_turn_radius)
+            segments.append(tries[best])
+        return cls(gates, float(min_turn_radius), float(gain), np.array(segments))
+
+    def __post_init__(self) -> None:
+        c = self.controls
+        if len(c) != len(self.gates) - 1:
+            raise ValueError("build a GatePathField with GatePathField.through(gates, radius)")
+        power = np.einsum("kp,skc->scp", _POWER, c)  # (segments, 2 coords, 6 powers)
+        u = (np.arange(_SAMPLES) + 0.5) / _SAMPLES
+        pts = np.einsum("kn,skc->snc", _hermite(u)[0], c).reshape(-1, 2)
+        seg, us = np.repeat(np.arange(len(c)), _SAMPLES), np.tile(u, len(c))
+        derived = {
+            "_power": power, "_power_rows": power.tolist(),  # arrays for a batch, floats for one
+            "_s1": pts[:, 0].copy(), "_s2": pts[:, 1].copy(),  # the search polyline
+            "_s_seg": seg, "_s_u": us, "_s_seg_rows": seg.tolist(), "_s_u_rows": us.tolist(),
+            "_lead_in": (self.gates[0].center, self.gates[0].unit),
+            "_lead_out": (self.gates[-1].center, self.gates[-1].unit),
+            "_last": None,  # one boat: the last foot point (value and jacobian share it)
+        }
+        for name, v in derived.items():
+            object.__setattr__(self, name, v)
+
+    # -- the curve -----------------------------------------------------------------------
+
+    def points(self, per_segment: int = 100, lead_m: float = 0.0) -> np.ndarray:
+        """(n, 2) points along the curve from gate 0 to the last gate, with ``lead_m`` of the
+        lead-in and lead-out rays added at the ends (for plots)."""
+        u = np.linspace(0.0, 1.0, per_segment, endpoint=False)
+        pts = np.einsum("kn,skc->snc", _hermite(u)[0], self.controls).reshape(-1, 2)
+        (a, ta), (b, tb) = self._lead_in, self._lead_out
+        head = [(a[0] - lead_m * ta[0], a[1] - lead_m * ta[1])] if lead_m > 0 else []
+        tail = [(b[0] + lead_m * tb[0], b[1] + lead_m * tb[1])] if lead_m > 0 else []
+        return np.array([*head, *pts, b, *tail], dtype=float)
+
+    def headings(self, per_segment: int = 100) -> tuple[np.ndarray, np.ndarray]:
+        """(points (n, 2), tangent heading [rad] there) along the curve, gate 0 to the last."""
+        u = np.linspace(0.0, 1.0, per_segment)
+        basis = _hermite(u)
+        pts = np.einsum("kn,skc->snc", basis[0], self.controls).reshape(-1, 2)
+        d = np.einsum("kn,skc->snc", basis[1], self.controls).reshape(-1, 2)
+        return pts, np.arctan2(d[:, 1], d[:, 0])
+
+    def max_curvature(self) -> float:
+        """The largest |curvature| [1/m] of the curve (0 on the rays)."""
+        return float(np.abs(_curvatures(self.controls, _hermite(_CHECK_U))).max())
+
+    # -- the field -----------------------------------------------------------------------
+
+    def value(self, p1: ArrayLike, p2: ArrayLike) -> Vector:
+        _, _, t1, t2, _, e = self.foot(p1, p2)
+        g = self.gain
+        return t1 + g * e * t2, t2 - g * e * t1  # T - g e N with N = (-t2, t1)
+
+    def jacobian(self, p1: ArrayLike, p2: ArrayLike) -> Jacobian:
+        _, _, t1, t2, k, e = self.foot(p1, p2)
+        m, g = xp(p1, p2, t1), self.gain
+        n1, n2 = -t2, t1
+        alpha = k / m.maximum(1.0 - k * e, 1e-9)
+        gamma = g * e * alpha
+        return ((alpha * n1 * t1 - g * n1 * n1 + gamma * t1 * t1,
+                 alpha * n1 * t2 - g * n1 * n2 + gamma * t1 * t2),
+                (alpha * n2 * t1 - g * n2 * n1 + gamma * t2 * t1,
+                 alpha * n2 * t2 - g * n2 * n2 + gamma * t2 * t2))
+
+    def cross_track(self, p1: ArrayLike, p2: ArrayLike) -> np.ndarray:
+        """True distance (m) to the curve (rays included)."""
+        return abs(self.foot(p1, p2)[5])
+
+    def foot(self, p1: ArrayLike, p2: ArrayLike) -> tuple:
+        """(c1, c2, t1, t2, kappa, e): the nearest point of the curve to p, the unit tangent
+        and the curvature there, and p's signed distance (positive left of the curve)."""
+        if isinstance(p1, float | int) and isinstance(p2, float | int):
+            last = self._last
+            if last is not None and last[0] == p1 and last[1] == p2:
+                return last[2]
+            out = self._foot(float(p1), float(p2), self._scalar_start(float(p1), float(p2)))
+            object.__setattr__(self, "_last", (p1, p2, out))
+            return out
+        q1, q2 = np.broadcast_arrays(np.asarray(p1, dtype=float), np.asarray(p2, dtype=float))
+        shape, q1, q2 = q1.shape, q1.ravel(), q2.ravel()
+        parts = [self._foot(q1[i:i + _CHUNK], q2[i:i + _CHUNK],
+                            self._batch_start(q1[i:i + _CHUNK], q2[i:i + _CHUNK]))
+                 for i in range(0, len(q1), _CHUNK)]
+        if not parts:
+            return tuple(q1.reshape(shape) for _ in range(6))
+        return tuple(np.concatenate([np.atleast_1d(p[k]) for p in parts]).reshape(shape)
+                     for k in range(6))
+
+    def _scalar_start(self, p1: float, p2: float) -> tuple[int, float]:
+        j = int(np.argmin((self._s1 - p1) ** 2 + (self._s2 - p2) ** 2))
+        return self._s_seg_rows[j], self._s_u_rows[j]
+
+    def _batch_start(self, p1: np.ndarray, p2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        j = np.argmin((p1[:, None] - self._s1) ** 2 + (p2[:, None] - self._s2) ** 2, axis=1)
+        return self._s_seg[j], self._s_u[j]
+
+    def _coefficients(self, seg: Any) -> tuple[list, list]:
+        if isinstance(seg, np.ndarray):
+            power = self._power[seg]  # (n, 2, 6)
+            return [power[:, 0, k] for k in range(6)], [power[:, 1, k] for k in range(6)]
+        row = self._power_rows[seg]
+        return row[0], row[1]
+
+    def _foot(self, p1: Any, p2: Any, start: tuple[Any, Any]) -> tuple:
+        """The foot point from a first guess (segment, u): Newton on the segment, once more on
+        a neighbour when it ends at a joint, then the two rays."""
+        m = xp(p1, p2, start[1])
+        seg, u = start
+        last = len(self.controls) - 1
+        for rnd in range(2):
+            a, b = self._coefficients(seg)
+            for _ in range(_NEWTON):
+                x, dx, ddx = _horner(a, u)
+                y, dy, ddy = _horner(b, u)
+                g = (x - p1) * dx + (y - p2) * dy
+                speed2 = dx * dx + dy * dy
+                h = m.maximum(speed2 + (x - p1) * ddx + (y - p2) * ddy, 0.2 * speed2)
+                u = m.minimum(m.maximum(u - g / h, 0.0), 1.0)
+            if rnd == 0:  # a foot at a joint may belong to the next segment
+                up = (u >= 1.0) & (seg < last)
+                down = (u <= 0.0) & (seg > 0)
+                seg = m.where(up, seg + 1, m.where(down, seg - 1, seg))
+                u = m.where(up, 0.0, m.where(down, 1.0, u))
+        x, dx, ddx = _horner(a, u)
+        y, dy, ddy = _horner(b, u)
+        speed = m.hypot(dx, dy)
+        t1, t2 = dx / speed, dy / speed
+        k = (dx * ddy - dy * ddx) / (speed * speed * speed)
+        d2 = (p1 - x) ** 2 + (p2 - y) ** 2
+        for (c, t), sign in ((self._lead_in, -1.0), (self._lead_out, 1.0)):
+            along = (p1 - c[0]) * t[0] + (p2 - c[1]) * t[1]
+            along = m.minimum(along, 0.0) if sign < 0 else m.maximum(along, 0.0)
+            rx, ry = c[0] + along * t[0], c[1] + along * t[1]
+            rd2 = (p1 - rx) ** 2 + (p2 - ry) ** 2
+            ray = rd2 < d2
+            x, y, d2 = m.where(ray, rx, x), m.where(ray, ry, y), m.where(ray, rd2, d2)
+            t1, t2 = m.where(ray, t[0], t1), m.where(ray, t[1], t2)
+            k = m.where(ray, 0.0, k)
+        e = -(p1 - x) * t2 + (p2 - y) * t1
+        return x, y, t1, t2, k, e
+
+
+def _horner(c: Sequence[Any], u: Any) -> tuple[Any, Any, Any]:
+    """A quintic sum c_k u^k, its first and its second derivative."""
+    v = ((((c[5] * u + c[4]) * u + c[3]) * u + c[2]) * u + c[1]) * u + c[0]
+    dv = (((5.0 * c[5] * u + 4.0 * c[4]) * u + 3.0 * c[3]) * u + 2.0 * c[2]) * u + c[1]
+    ddv = ((20.0 * c[5] * u + 12.0 * c[4]) * u + 6.0 * c[3]) * u + 2.0 * c[2]
+    return v, dv, ddv
