@@ -22,7 +22,7 @@ from typing import Protocol, TypeAlias, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike
 
-from companion.core.numeric import xp
+from companion.core.numeric import rk4, xp
 
 __all__ = ["Jacobian", "LineField", "SineSlalomField", "VanDerPolField", "Vector", "VectorField"]
 
@@ -200,22 +200,15 @@ def _van_der_pol_cycle(mu: float, points: int) -> np.ndarray:
     field = VanDerPolField(mu=mu, cycle_points=points)
     dt = 0.005
 
-    def f(p: np.ndarray) -> np.ndarray:
-        return np.array(field.value(p[0], p[1]))
+    def f(p: tuple[float, float]) -> Vector:
+        return field.value(p[0], p[1])
 
-    def step(p: np.ndarray) -> np.ndarray:
-        k1 = f(p)
-        k2 = f(p + 0.5 * dt * k1)
-        k3 = f(p + 0.5 * dt * k2)
-        k4 = f(p + dt * k3)
-        return p + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-    p = np.array([1.0, 0.0])
+    p = (1.0, 0.0)  # rows of floats: rk4's fast path
     for _ in range(int(200.0 / dt)):  # the cycle attracts with a time constant ~ 1/(mu ...)
-        p = step(p)
-    lap: list[np.ndarray] = []
+        p = rk4(f, p, dt)
+    lap: list[tuple[float, float]] = []
     while len(lap) < 2 or not (lap[-2][1] < 0.0 <= lap[-1][1] and lap[-1][0] < 0.0):
-        q = step(p)
+        q = rk4(f, p, dt)
         if lap or (p[1] < 0.0 <= q[1] and q[0] < 0.0):
             lap.append(q)
         p = q

@@ -6,6 +6,9 @@ which numpy's per-call overhead on 0-d values would multiply several times); as 
 argument is an array it is :mod:`numpy` itself, vectorised over the batch. Tests check the two
 agree.
 
+:func:`rk4` is the one Runge-Kutta step of the project (the simulator's plant, the Van der Pol
+limit cycle), written the same way: row by row, so floats and arrays alike.
+
 >>> xp(1.0).sin(0.0), xp(np.zeros(2)).__name__
 (0.0, 'numpy')
 """
@@ -13,12 +16,13 @@ agree.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
-__all__ = ["ARRAY", "SCALAR", "xp"]
+__all__ = ["ARRAY", "SCALAR", "rk4", "xp"]
 
 
 def _where(cond: Any, a: Any, b: Any) -> Any:
@@ -77,3 +81,38 @@ def xp(*values: Any) -> SimpleNamespace:
         if isinstance(v, np.ndarray):
             return ARRAY
     return SCALAR
+
+
+def rk4(f: Callable[..., Any], x: Any, dt: float, *args: Any) -> Any:
+    """One classical Runge-Kutta step of ``dt`` for xdot = f(x, *args), ``args`` held constant.
+
+    ``x`` is a number, or rows: any sequence, e.g. a tuple (of floats: one boat, the fast
+    path; or of arrays: a batch) or an ndarray, taken row by row along its first axis, with
+    ``f`` returning rows alike. Rows come back as a tuple, an ndarray state as an ndarray.
+
+    >>> round(rk4(lambda x: -x, 1.0, 0.1), 9)  # exp(-0.1) = 0.904837418...
+    0.9048375
+    >>> [round(v, 9) for v in rk4(lambda p: (p[1], -p[0]), (1.0, 0.0), 0.1)]  # turn -0.1 rad
+    [0.995004167, -0.099833333]
+    >>> rk4(lambda p, w: (w * p[1], -w * p[0]), np.array([[1.0, 2.0], [0.0, 0.0]]), 0.1, 1.0)
+    array([[ 0.99500417,  1.99000833],
+           [-0.09983333, -0.19966667]])
+    """
+    if type(x) is tuple or not (
+        isinstance(x, float | int | np.generic) or (isinstance(x, np.ndarray) and not x.ndim)
+    ):
+        # rows; list comprehensions, not generators: this is the simulator's inner loop
+        half = 0.5 * dt
+        k1 = f(x, *args)
+        k2 = f(tuple([xi + half * ki for xi, ki in zip(x, k1, strict=True)]), *args)
+        k3 = f(tuple([xi + half * ki for xi, ki in zip(x, k2, strict=True)]), *args)
+        k4 = f(tuple([xi + dt * ki for xi, ki in zip(x, k3, strict=True)]), *args)
+        h = dt / 6.0
+        out = tuple([xi + h * (a + 2.0 * b + 2.0 * c + d)
+                     for xi, a, b, c, d in zip(x, k1, k2, k3, k4, strict=True)])
+        return np.array(out) if isinstance(x, np.ndarray) else out
+    k1 = f(x, *args)
+    k2 = f(x + 0.5 * dt * k1, *args)
+    k3 = f(x + 0.5 * dt * k2, *args)
+    k4 = f(x + dt * k3, *args)
+    return x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)

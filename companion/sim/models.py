@@ -23,11 +23,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
-import numpy as np
-
 from companion.core.frames import Wind
 from companion.core.law import Command
-from companion.core.numeric import xp
+from companion.core.numeric import rk4, xp
 
 Rows = Sequence[Any]  # state or input rows: floats (one boat) or arrays (a batch)
 
@@ -116,26 +114,14 @@ class PaperSailboat:
         return float(x1), float(x2), float(theta), float(v)
 
 
-def _axpy(x: Rows, h: float, k: Rows) -> tuple:
-    return tuple(xi + h * ki for xi, ki in zip(x, k, strict=True))
-
-
 def rk4_step(model: BoatModel, x: Rows, u: Rows, wind: Wind, dt: float) -> Any:
-    """One classical Runge-Kutta step of ``dt`` seconds with u and the wind held constant.
+    """One classical Runge-Kutta step of ``dt`` seconds with u and the wind held constant
+    (:func:`companion.core.numeric.rk4`).
 
     Row by row, so it serves a tuple of floats (one boat, fast) and arrays (a batch) alike;
     an ndarray state comes back as an ndarray, any other as a tuple.
     """
-    k1 = model.derivative(x, u, wind)
-    k2 = model.derivative(_axpy(x, 0.5 * dt, k1), u, wind)
-    k3 = model.derivative(_axpy(x, 0.5 * dt, k2), u, wind)
-    k4 = model.derivative(_axpy(x, dt, k3), u, wind)
-    h = dt / 6.0
-    out = tuple(
-        xi + h * (a + 2.0 * b + 2.0 * c + d)
-        for xi, a, b, c, d in zip(x, k1, k2, k3, k4, strict=True)
-    )
-    return np.array(out) if isinstance(x, np.ndarray) else out
+    return rk4(model.derivative, x, dt, u, wind)
 
 
 def make_model(model: str, params: dict[str, float] | None = None) -> BoatModel:
@@ -149,4 +135,8 @@ def make_model(model: str, params: dict[str, float] | None = None) -> BoatModel:
         from companion.sim.realistic import RealisticSailboat  # the SITL's own, heavier module
 
         return RealisticSailboat(**params)
+    if model == "ardupilot":
+        from companion.sim.ardupilot_sailboat import ArduPilotSailboat
+
+        return ArduPilotSailboat(**params)
     raise ValueError(f"unknown boat model {model!r}")
