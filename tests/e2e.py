@@ -79,6 +79,16 @@ def fly(mission_name: str, tmp: Path, *, lockstep: bool = True, speedup: float =
     return Flight(proc.returncode, proc.stdout + proc.stderr, tmp, sitl.lines)
 
 
+def short_mission(tmp: Path, name: str = "paper-slalom.yaml", gates: int = 4) -> str:
+    """A copy of a shipped mission with its first ``gates`` gates only, written under ``tmp``:
+    for the real-time runs, whose wall time is the mission's length over the speed-up."""
+    text = (MISSIONS / name).read_text()
+    count = next(line for line in text.splitlines() if line.startswith("  count: "))
+    path = tmp / f"{Path(name).stem}-{gates}-gates.yaml"
+    path.write_text(text.replace(count, f"  count: {gates}", 1))
+    return str(path)
+
+
 @dataclass(frozen=True)
 class Frame:
     t: float  # [s] UNIX time the companion logged it

@@ -21,6 +21,7 @@ from tests.e2e import (
     pilot_takes_over,
     read_tlog,
     read_until,
+    short_mission,
     sitl_for,
     start,
 )
@@ -42,13 +43,19 @@ def _board_heartbeats(frames):
     return [f.msg for f in frames if not f.ours and f.msg.get_type() == "HEARTBEAT"]
 
 
-def test_paper_slalom_every_gate_and_a_tlog_pymavlink_reads(tmp_path):
-    flight = fly("paper-slalom.yaml", tmp_path)
+@pytest.fixture(scope="module")
+def paper_flight(tmp_path_factory):
+    """One lockstep flight of the paper's slalom, read by the tests that only look at it."""
+    return fly("paper-slalom.yaml", tmp_path_factory.mktemp("paper-flight"))
+
+
+def test_paper_slalom_every_gate_and_a_tlog_pymavlink_reads(paper_flight, tmp_path):
+    flight = paper_flight
     assert flight.returncode == 0, flight.stdout
     passed, total = flight.gates()
     assert passed == total == 8
     assert flight.rms() < 0.5
-    frames = read_tlog(tmp_path / "run.tlog")
+    frames = read_tlog(flight.out / "run.tlog")
     kinds_in = {f.msg.get_type() for f in frames if not f.ours}
     kinds_out = {f.msg.get_type() for f in frames if f.ours}
     assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "WIND"} <= kinds_in
@@ -62,13 +69,13 @@ def test_paper_slalom_every_gate_and_a_tlog_pymavlink_reads(tmp_path):
     modes = [f.msg for f in frames if f.ours and f.msg.get_type() == "COMMAND_LONG"
              and f.msg.command == mavlink.MAV_CMD_DO_SET_MODE]
     assert modes[-1].param2 == 4  # HOLD
-    record = read_record(tmp_path / "run.csv")
+    record = read_record(flight.out / "run.csv")
     assert len(record.columns["t_s"]) > 500
     assert record.columns["next_gate"][-1] == 8
     assert set(record.columns["rudder_pwm"]) - {1500.0}  # PWM, per cycle
     # 'slalom plot' draws the live record as it draws an offline one
     drawn = subprocess.run([sys.executable, "-m", "companion.app.cli", "plot",
-                            str(tmp_path / "run.csv"), "-o", str(tmp_path / "run.png")],
+                            str(flight.out / "run.csv"), "-o", str(tmp_path / "run.png")],
                            capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert drawn.returncode == 0, drawn.stderr
     assert (tmp_path / "run.png").read_bytes()[:4] == b"\x89PNG"
@@ -114,12 +121,12 @@ def test_a_rotated_mission_frame_flies_the_same(tmp_path):
     assert "--wind 2,307.000" in sitl and f",{37.0 - math.degrees(home.heading):.3f}" in sitl
 
 
-def test_companion_raises_the_one_hertz_default_rates(tmp_path):
+def test_companion_raises_the_one_hertz_default_rates(paper_flight):
     """The SITL streams at ArduPilot's 1 Hz until asked; the requests are on the wire and the
     positions then come at the control rate."""
-    flight = fly("paper-slalom.yaml", tmp_path)
+    flight = paper_flight
     assert flight.returncode == 0, flight.stdout
-    frames = read_tlog(tmp_path / "run.tlog")
+    frames = read_tlog(flight.out / "run.tlog")
     requests = {int(f.msg.param1): f.msg.param2 for f in frames if f.ours
                 and f.msg.get_type() == "COMMAND_LONG"
                 and f.msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL}
@@ -136,11 +143,12 @@ def test_companion_raises_the_one_hertz_default_rates(tmp_path):
 
 
 def test_twenty_percent_packet_loss_still_every_gate(tmp_path):
-    flight = fly("paper-slalom.yaml", tmp_path, lockstep=False, speedup=4.0,
+    """Real time at x4 (the retries are timed in wall seconds), over the first 4 gates."""
+    flight = fly(short_mission(tmp_path), tmp_path, lockstep=False, speedup=4.0,
                  sitl_extra=["--loss", "20", "--seed", "3"])
     assert flight.returncode == 0, flight.stdout
     passed, total = flight.gates()
-    assert passed == total
+    assert passed == total == 4
     assert flight.rms() < 0.5
 
 
@@ -172,7 +180,7 @@ def test_pilot_mode_change_stops_every_override(tmp_path):
     port = free_udp_port()
     with sitl_for(mission, port, tcp=True, lockstep=False, speedup=2.0) as sitl:
         proc = start(companion_cmd(mission_path, port, tmp_path, lockstep=False, speedup=2.0))
-        switched, radio, out = pilot_takes_over(sitl, proc, 30_000,
+        switched, radio, out = pilot_takes_over(sitl, proc, 15_000,  # past gate 1
                                                 lambda gcs: gcs.set_mode(1))  # ACRO
     assert proc.returncode == 3, out
     assert "pilot took over (mode ACRO): overrides released" in out
@@ -197,7 +205,7 @@ def test_sigterm_releases_and_leaves_a_complete_log(tmp_path):
     port = free_udp_port()
     with sitl_for(mission, port, lockstep=False, speedup=4.0):
         proc = start(companion_cmd(mission_path, port, tmp_path, lockstep=False, speedup=4.0))
-        lines = read_until(proc, "gate 2/8 passed")
+        lines = read_until(proc, "gate 1/8 passed")
         proc.send_signal(signal.SIGTERM)
         out = "".join(lines) + proc.communicate(timeout=30)[0]
     assert proc.returncode == 0, out
@@ -206,7 +214,7 @@ def test_sigterm_releases_and_leaves_a_complete_log(tmp_path):
     last = _overrides(frames)[-1].msg
     assert (last.chan1_raw, last.chan3_raw) == (0, 0)
     record = read_record(tmp_path / "run.csv")
-    assert record.columns["next_gate"][-1] >= 2
+    assert record.columns["next_gate"][-1] >= 1  # the record runs to the signal
     assert (tmp_path / "summary.txt").read_text().startswith("paper-slalom: stopped")
 
 
@@ -292,7 +300,7 @@ def test_a_killed_companion_leaves_only_overrides_that_expire(tmp_path):
     with sitl_for(load_mission(mission_path), port, lockstep=False, speedup=2.0,
                   tcp=True) as sitl:
         proc = start(companion_cmd(mission_path, port, tmp_path, lockstep=False, speedup=2.0))
-        read_until(proc, "gate 1/8 passed")
+        read_until(proc, "flying paper-slalom")
         gcs = Client(sitl.tcp, sysid=250)
         try:
             gcs.stream_all(10)

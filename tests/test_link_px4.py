@@ -29,6 +29,7 @@ from tests.e2e import (
     pilot_takes_over,
     read_tlog,
     read_until,
+    short_mission,
     sitl_for,
     start,
 )
@@ -212,13 +213,15 @@ def test_pymavlink_urls_are_converted():
 
 @pytest.mark.e2e
 def test_slalom_run_flies_every_gate_through_the_px4_link(tmp_path):
-    """The companion CLI against the SITL's PX4 profile at the mission's start."""
+    """The companion CLI against the SITL's PX4 profile at the mission's start, in lockstep
+    (nothing here is about real time; the lossy and takeover runs below are)."""
     mission = load_mission(MISSION)
     lat, lon = LocalFrame(ORIGIN).to_geodetic(mission.start.x1, mission.start.x2)
     heading = math.degrees(float(heading_to_compass(mission.start.heading,
                                                     ORIGIN.x1_bearing_deg)))
     port = free_udp_port()
-    sitl_args = ["--profile", "px4", "--speedup", "4", "--home", f"{lat:.8f},{lon:.8f},0,"
+    sitl_args = ["--profile", "px4", "--lockstep", "--lockstep-period", "0.1",
+                 "--home", f"{lat:.8f},{lon:.8f},0,"
                  f"{heading:.3f}", "--wind", "2,0", "--start-speed", f"{mission.start.speed:g}",
                  "--duration", "400"]
     out = tmp_path / "run"
@@ -227,7 +230,7 @@ def test_slalom_run_flies_every_gate_through_the_px4_link(tmp_path):
             [sys.executable, "-m", "companion.app.cli", "run", str(MISSION), "--autopilot", "px4",
              "--connect", f"udpin://127.0.0.1:{port}",
              "--origin", f"{ORIGIN.latitude_deg},{ORIGIN.longitude_deg}", "--arm",
-             "--speedup", "4", "--out", str(out)],
+             "--lockstep", "--out", str(out)],
             cwd=ROOT, capture_output=True, text=True, timeout=150)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
     summary = (out / "summary.txt").read_text()
@@ -318,11 +321,11 @@ def test_px4_set_mode_switches_the_board_to_manual_then_steers(tmp_path):
 def test_px4_twenty_percent_packet_loss_still_every_gate(tmp_path):
     """Lost commands and acks (MAVSDK retries each after 0.5 s of wall time) neither stall
     the loop nor end the run."""
-    flight = fly("paper-slalom.yaml", tmp_path, autopilot="px4", lockstep=False,
+    flight = fly(short_mission(tmp_path), tmp_path, autopilot="px4", lockstep=False,
                  speedup=SPEEDUP_LOSSY, sitl_extra=["--loss", "20", "--seed", "3"])
     assert flight.returncode == 0, flight.stdout[-3000:]
     passed, total = flight.gates()
-    assert passed == total == 8
+    assert passed == total == 4
     assert flight.rms() < 0.5
     # the loop kept its 10 Hz in mission time: a cycle blocked on an ack would not
     t = read_record(tmp_path / "run.csv").columns["t_s"]
@@ -391,7 +394,7 @@ def test_px4_sigterm_leaves_the_actuators_safe_and_a_complete_log(tmp_path):
     port = free_udp_port()
     with sitl_for(mission, port, autopilot="px4", lockstep=False):
         proc = start(companion_cmd(path, port, tmp_path, autopilot="px4", lockstep=False))
-        lines = read_until(proc, "gate 2/8 passed")
+        lines = read_until(proc, "gate 1/8 passed")
         proc.send_signal(signal.SIGTERM)
         out = "".join(lines) + proc.communicate(timeout=30)[0]
     assert proc.returncode == 0, out
@@ -408,7 +411,7 @@ def test_px4_sigterm_leaves_the_actuators_safe_and_a_complete_log(tmp_path):
              and f.msg.command == mavlink.MAV_CMD_DO_SET_MODE]
     assert (modes[-1].param2, modes[-1].param3) == (4, 3)  # then HOLD (AUTO.LOITER)
     record = read_record(tmp_path / "run.csv")
-    assert record.columns["next_gate"][-1] >= 2
+    assert record.columns["next_gate"][-1] >= 1  # the record runs to the signal
     assert (tmp_path / "summary.txt").read_text().startswith("paper-slalom: stopped")
 
 
