@@ -102,9 +102,6 @@ def board_pwm_map(link, mission: Mission) -> PwmMap:
     return PwmMap(rudder=rudder, sail=sail, deadzone=deadzone)
 
 
-PYMAVLINK_SCHEMES = ("udp", "udpin", "udpout", "udpbcast", "tcp", "tcpin")
-
-
 def check_pymavlink_url(url: str) -> str:
     """The pymavlink connection string for ``--connect``, refusing one pymavlink would misread
     (it takes any unknown string for a host name): ``SCHEME:HOST:PORT`` (or MAVSDK's
