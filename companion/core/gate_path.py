@@ -51,7 +51,7 @@ from numpy.typing import ArrayLike
 
 from companion.core.fields import Jacobian, Vector
 from companion.core.gates import Gate
-from companion.core.numeric import xp
+from companion.core.numeric import SCALAR, xp
 
 __all__ = ["DEFAULT_GAIN", "SAME_PLACE_M", "CoincidentGates", "GatePathField", "TurnTooTight",
            "default_directions"]
@@ -59,7 +59,7 @@ __all__ = ["DEFAULT_GAIN", "SAME_PLACE_M", "CoincidentGates", "GatePathField", "
 DEFAULT_GAIN = 0.3  # g [1/m]: the heading correction is atan(g e) off the curve's tangent
 SAME_PLACE_M = 0.5  # [m]: two gate centres closer than this are one place (GPS scale)
 _SAMPLES = 48  # polyline points per segment for the foot-point search
-_NEWTON = 5  # Newton steps, twice (the second pass after handing over to a neighbour)
+_NEWTON = 8  # Newton steps at most, per pass (a second pass after handing over to a neighbour)
 _CHUNK = 2048  # boats (or samples) per block of the batch search: memory stays small
 _LAMBDAS = np.linspace(0.3, 1.6, 27)  # tangent length / chord tried per segment
 _CHECK_U = np.linspace(0.0, 1.0, 201)
@@ -214,6 +214,7 @@ class GatePathField:
             "_lead_in": (self.gates[0].center, self.gates[0].unit),
             "_lead_out": (self.gates[-1].center, self.gates[-1].unit),
             "_last": None,  # one boat: the last foot point (value and jacobian share it)
+            "_last_batch": None,  # a batch: the same
         }
         for name, v in derived.items():
             object.__setattr__(self, name, v)
@@ -274,6 +275,16 @@ class GatePathField:
             out = self._foot(float(p1), float(p2), self._scalar_start(float(p1), float(p2)))
             object.__setattr__(self, "_last", (p1, p2, out))
             return out
+        last = self._last_batch  # a batch: value and jacobian of one control step share it
+        if (last is not None and isinstance(p1, np.ndarray) and isinstance(p2, np.ndarray)
+                and np.array_equal(last[0], p1) and np.array_equal(last[1], p2)):
+            return last[2]
+        out = self._foot_batch(p1, p2)
+        if isinstance(p1, np.ndarray) and isinstance(p2, np.ndarray):
+            object.__setattr__(self, "_last_batch", (p1.copy(), p2.copy(), out))
+        return out
+
+    def _foot_batch(self, p1: ArrayLike, p2: ArrayLike) -> tuple:
         q1, q2 = np.broadcast_arrays(np.asarray(p1, dtype=float), np.asarray(p2, dtype=float))
         shape, q1, q2 = q1.shape, q1.ravel(), q2.ravel()
         parts = [self._foot(q1[i:i + _CHUNK], q2[i:i + _CHUNK],
@@ -313,12 +324,17 @@ class GatePathField:
                 g = (x - p1) * dx + (y - p2) * dy
                 speed2 = dx * dx + dy * dy
                 h = m.maximum(speed2 + (x - p1) * ddx + (y - p2) * ddy, 0.2 * speed2)
-                u = m.minimum(m.maximum(u - g / h, 0.0), 1.0)
-            if rnd == 0:  # a foot at a joint may belong to the next segment
-                up = (u >= 1.0) & (seg < last)
-                down = (u <= 0.0) & (seg > 0)
-                seg = m.where(up, seg + 1, m.where(down, seg - 1, seg))
-                u = m.where(up, 0.0, m.where(down, 1.0, u))
+                new = m.minimum(m.maximum(u - g / h, 0.0), 1.0)
+                moved = m.abs(new - u)
+                u = new
+                if float(m.maximum(moved, 0.0) if m is SCALAR else moved.max()) < 1e-13:
+                    break  # converged (quadratically, from the polyline's guess)
+            up = (u >= 1.0) & (seg < last)  # a foot at a joint may belong to the neighbour
+            down = (u <= 0.0) & (seg > 0)
+            if rnd == 1 or not bool(up | down if m is SCALAR else (up | down).any()):
+                break
+            seg = m.where(up, seg + 1, m.where(down, seg - 1, seg))
+            u = m.where(up, 0.0, m.where(down, 1.0, u))
         x, dx, ddx = _horner(a, u)
         y, dy, ddy = _horner(b, u)
         speed = m.hypot(dx, dy)

@@ -178,6 +178,8 @@ def read_plan(path: Path | str) -> list[PlanWaypoint]:
         raise CourseError(None, f"{path}: cannot read the file ({exc.strerror})") from None
     except UnicodeDecodeError:
         raise CourseError(None, f"{path}: is not UTF-8 text") from None
+    except ValueError as exc:  # a name no file can have (a NUL byte)
+        raise CourseError(None, f"{path!r}: not a file name ({exc})") from None
     if text.lstrip().startswith("QGC WPL"):
         found, count = _wpl_waypoints(text, name)
     else:

@@ -298,13 +298,13 @@ def _build(doc: _Located) -> Mission:
     else:  # the path is laid through the gates: they come first, and may place the frame
         gates, field_, laid_origin, width = _course(doc, through, origin, gains)
         course = CourseSpec(min_turn_radius=field_.min_turn_radius, gain=field_.gain,
-                            width=width, origin_from_gates=origin is None,
-                            start_from_gates=not doc.has("start"))
+                            width=width, origin_from_gates=origin is None
+                            and laid_origin is not None)  # geographic gates placed the frame
         origin = laid_origin
 
     st = doc.section("start", required=course is None)
-    if st is None:
-        start = start_behind(field_)  # type: ignore[arg-type]
+    if st is None and course is not None:  # on the lead-in, behind the first gate
+        start, course = start_behind(field_), replace(course, start_from_gates=True)
     else:
         start = Start(st.number("x1_m"), st.number("x2_m"),
                       math.radians(st.number("heading_deg")),
