@@ -11,12 +11,15 @@ Records written before ``rudder_out`` existed are read into these same columns (
 from __future__ import annotations
 
 import csv
+import io
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from companion.link.writer import QueuedFile
 
 __all__ = ["COLUMNS", "Record", "RecordWriter", "read_record", "write_record"]
 
@@ -35,21 +38,19 @@ class Record:
 
 
 class RecordWriter:
-    """Writes rows as they come, flushed every ``flush_every`` rows, so a run that is killed
-    still leaves a readable record of all but its last moments."""
+    """Queues each row as it comes; the background writer (:mod:`companion.link.writer`)
+    formats and writes them in batches off the control loop, and :meth:`close` writes the
+    rest, so a run stopped by SIGTERM keeps every row and one killed outright all but its
+    last half second."""
 
-    def __init__(self, path: str | Path, mission_path: str, flush_every: int = 10):
-        self._out = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115 - close()
-        self._out.write(f"{_HEADER}{mission_path}\n")
-        self._writer = csv.DictWriter(self._out, fieldnames=COLUMNS, extrasaction="ignore")
-        self._writer.writeheader()
-        self._flush_every, self.rows = flush_every, 0
+    def __init__(self, path: str | Path, mission_path: str):
+        self._out = QueuedFile(path, _render_rows, text=True,
+                               header=f"{_HEADER}{mission_path}\n{_csv_lines([COLUMNS])}")
+        self.rows = 0
 
     def write(self, row: Mapping[str, float]) -> None:
-        self._writer.writerow({k: _fmt(row.get(k)) for k in COLUMNS})
+        self._out.put(dict(row))
         self.rows += 1
-        if self.rows % self._flush_every == 0:
-            self._out.flush()
 
     def close(self) -> None:
         self._out.close()
@@ -63,10 +64,20 @@ class RecordWriter:
 
 def write_record(path: str | Path, mission_path: str, rows: Iterable[Mapping[str, float]]) -> int:
     """Write rows (mappings over :data:`COLUMNS`; missing values blank); returns the count."""
-    with RecordWriter(path, mission_path, flush_every=1000) as writer:
+    with RecordWriter(path, mission_path) as writer:
         for row in rows:
             writer.write(row)
         return writer.rows
+
+
+def _csv_lines(rows: Iterable[Iterable[str]]) -> str:
+    out = io.StringIO()
+    csv.writer(out).writerows(rows)
+    return out.getvalue()
+
+
+def _render_rows(rows: Iterable[Mapping[str, float]]) -> str:
+    return _csv_lines([_fmt(row.get(k)) for k in COLUMNS] for row in rows)
 
 
 def _fmt(value: float | None) -> str:

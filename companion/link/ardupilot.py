@@ -38,20 +38,64 @@ mavlink = mavutil.mavlink
 ROVER_MODES = {name: number for number, name in mavutil.mode_mapping_rover.items()}
 COMPANION_COMPONENT = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 _IGNORE, _RELEASE = 65535, 0  # RC_CHANNELS_OVERRIDE, channels 1-8
-# streams the loop needs (message id -> share of the control rate)
-_STREAMS = {
-    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1.0,
-    mavlink.MAVLINK_MSG_ID_ATTITUDE: 1.0,
-    mavlink.MAVLINK_MSG_ID_WIND: 0.2,
-    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 0.2,
-    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 0.2,
-    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 0.2,
+# What the link asks for, by SET_MESSAGE_INTERVAL, and nothing else: the state at the control
+# rate (None), the autopilot's wind at 1 Hz. Everything else keeps the board's own rates.
+_STREAMS: dict[int, float | None] = {
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: None,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: None,
+    mavlink.MAVLINK_MSG_ID_WIND: 1.0,
 }
 MAX_STREAM_HZ = 25.0  # per stream, what a board at SCHED_LOOP_RATE 50 grants
+# Only for a board that will not set a message's interval: the data stream carrying it
+# (REQUEST_DATA_STREAM raises the whole group), and the rest of that group in Rover
+# (GCS_Mavlink.cpp), put back to 1 Hz message by message where the board allows it.
+_FALLBACK_GROUPS: dict[int, tuple[int, tuple[int, ...]]] = {
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: (
+        mavlink.MAV_DATA_STREAM_POSITION, (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,)),
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: (
+        mavlink.MAV_DATA_STREAM_EXTRA1,
+        (mavlink.MAVLINK_MSG_ID_SIMSTATE, mavlink.MAVLINK_MSG_ID_AHRS2,
+         mavlink.MAVLINK_MSG_ID_AHRS3, mavlink.MAVLINK_MSG_ID_RPM,
+         mavlink.MAVLINK_MSG_ID_PID_TUNING)),
+    mavlink.MAVLINK_MSG_ID_WIND: (
+        mavlink.MAV_DATA_STREAM_EXTRA3, (mavlink.MAVLINK_MSG_ID_AHRS,
+                                         mavlink.MAVLINK_MSG_ID_SYSTEM_TIME)),
+}
+# The messages the receive thread decodes, with their handlers; any other frame is only
+# copied to the .tlog, never decoded.
+_HANDLERS = {
+    mavlink.MAVLINK_MSG_ID_HEARTBEAT: "_on_heartbeat",
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: "_on_global_position_int",
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: "_on_attitude",
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: "_on_local_position_ned",
+    mavlink.MAVLINK_MSG_ID_WIND: "_on_wind",
+    mavlink.MAVLINK_MSG_ID_COMMAND_ACK: "_on_command_ack",
+    mavlink.MAVLINK_MSG_ID_STATUSTEXT: "_on_statustext",
+    mavlink.MAVLINK_MSG_ID_PARAM_VALUE: "_on_param_value",
+}
+# RC_CHANNELS_OVERRIDE framed here, not through pymavlink's generic encoder: it goes out every
+# control cycle. MAVLink 2 drops the extension channels 9-18 (zeros) from the payload.
+_RC_PAYLOAD = struct.Struct("<8HBB")  # chan1_raw..chan8_raw, target system, target component
+_V2_HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sys, comp, id
+_CRC = struct.Struct("<H")
+_RC_ID = mavlink.MAVLINK_MSG_ID_RC_CHANNELS_OVERRIDE
+_RC_CRC_EXTRA = bytes([mavlink.MAVLink_rc_channels_override_message.crc_extra])
 
 
 def _deg_e7(value: int) -> float:
     return value * 1e-7
+
+
+def _decode_only(mav, wanted) -> None:
+    """Make ``mav``'s parser decode only the message ids in ``wanted``: any other frame comes
+    out of ``parse_char`` as its raw bytes (a bytearray), for the .tlog, unchecked."""
+    decode = type(mav).decode.__get__(mav)
+
+    def selective(frame: bytearray):
+        msg_id = (frame[7] | frame[8] << 8 | frame[9] << 16) if frame[0] == 0xFD else frame[5]
+        return decode(frame) if msg_id in wanted else frame
+
+    mav.decode = selective
 
 
 class ArduPilotLink:
@@ -84,6 +128,8 @@ class ArduPilotLink:
         self.target_system, self.target_component = 1, 1
         self.conn = None
         self.bad_frames = 0
+        self._handlers = {msg_id: getattr(self, name) for msg_id, name in _HANDLERS.items()}
+        self._decoding = None  # the pymavlink parser made selective
 
     # --- connection -------------------------------------------------------------------
     def open(self, timeout: float = 10.0) -> None:
@@ -96,6 +142,7 @@ class ArduPilotLink:
         if self._tlog_path:
             self._tlog = TlogWriter(self._tlog_path)
             self.conn.mav.set_send_callback(lambda msg: self._tlog.write(msg.get_msgbuf()))
+        self._selective_parser()
         self._spawn(self._receive, "mavlink-rx")
         self._spawn(self._heartbeat, "mavlink-heartbeat")
         if not self._box.wait_for(lambda tel: math.isfinite(tel.heartbeat_at), timeout):
@@ -115,7 +162,10 @@ class ArduPilotLink:
         if self.conn is not None:
             self.conn.close()
         if self._tlog is not None:
-            self._tlog.close()
+            try:
+                self._tlog.close()
+            except OSError as exc:
+                self._log(f"the .tlog is incomplete: {exc}")
 
     def _send(self, method: str, *args) -> None:
         try:
@@ -135,22 +185,49 @@ class ArduPilotLink:
     def _receive(self) -> None:
         while not self._stop.is_set():
             try:
-                msg = self.conn.recv_match(blocking=True, timeout=0.05)
+                if not self._drain():
+                    self.conn.select(0.25)  # a close() is noticed within this
             except (OSError, ValueError):
                 time.sleep(0.05)
-                continue
+
+    def _selective_parser(self):
+        mav = self.conn.mav
+        if mav is not self._decoding:  # pymavlink replaces it when it switches protocol
+            _decode_only(mav, self._handlers)
+            self._decoding = mav
+        return mav
+
+    def _drain(self) -> bool:
+        """Parse and handle everything that has arrived (pymavlink's framing and checks, for
+        decoded messages, without its per-message bookkeeping); whether anything had."""
+        conn = self.conn
+        mav = self._selective_parser()
+        got = False
+        while True:
+            data = conn.recv(mav.bytes_needed())
+            if data and conn.first_byte:
+                conn.auto_mavlink_version(data)
+                mav = self._selective_parser()
+            msg = mav.parse_char(data)
             if msg is None:
+                if not data:
+                    return got
                 continue
-            if msg.get_type() == "BAD_DATA":
+            got = True
+            if isinstance(msg, bytearray):  # a message the link does not use
+                if self._tlog is not None:
+                    self._tlog.write(msg)
+                continue
+            msg_id = msg.get_msgId()
+            if msg_id < 0:  # BAD_DATA: a corrupt frame or junk between frames
                 self.bad_frames += 1
                 continue
             if self._tlog is not None:
                 self._tlog.write(msg.get_msgbuf())
-            if msg.get_srcSystem() != self.target_system and msg.get_type() != "HEARTBEAT":
+            if (msg.get_srcSystem() != self.target_system
+                    and msg_id != mavlink.MAVLINK_MSG_ID_HEARTBEAT):
                 continue
-            handler = getattr(self, f"_on_{msg.get_type().lower()}", None)
-            if handler is not None:
-                handler(msg, self._clock())
+            self._handlers[msg_id](msg, self._clock())
 
     def _on_heartbeat(self, msg, now: float) -> None:
         if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID or msg.get_srcComponent() != 1:
@@ -174,7 +251,8 @@ class ArduPilotLink:
                          yaw_rate_ned=msg.yawspeed)
 
     def _on_local_position_ned(self, msg, now: float) -> None:
-        self._box.update(position_ready=True)  # ArduPilot sends it only once the EKF is ready
+        if not self._box.get().position_ready:  # once: the waiters want the change only
+            self._box.update(position_ready=True)  # ArduPilot sends it once the EKF is ready
 
     def _on_wind(self, msg, now: float) -> None:
         self._box.update(wind_at=now, wind_speed=msg.speed,
@@ -202,19 +280,25 @@ class ArduPilotLink:
         return self._box.wait_position(after_boot_time, timeout)
 
     def request_rates(self, hz: float) -> None:
-        """SET_MESSAGE_INTERVAL per message (ArduPilot streams all at 1 Hz until asked), and
-        REQUEST_DATA_STREAM as the fallback older firmware understands."""
-        for msg_id, share in _STREAMS.items():
-            rate = min(MAX_STREAM_HZ, max(1.0, hz * share))
+        """SET_MESSAGE_INTERVAL for each message the link uses (ArduPilot streams at 1 Hz
+        until asked), acknowledged; REQUEST_DATA_STREAM only for a message the board would
+        not set, as older firmware understands, the rest of its group then turned back down."""
+        failed = []
+        for msg_id, fixed in _STREAMS.items():
+            rate = min(MAX_STREAM_HZ, max(1.0, hz)) if fixed is None else fixed
             name = mavlink.mavlink_map[msg_id].msgname
             try:  # acknowledged, re-sent until it is: a lost request would leave it at 1 Hz
                 self._command_wait(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 1e6 / rate),
                                    3.0, f"stream {name} at {rate:g} Hz")
             except LinkError as exc:
-                self._log(f"{exc}; the loop predicts further between its samples")
-        for stream in (mavlink.MAV_DATA_STREAM_POSITION, mavlink.MAV_DATA_STREAM_EXTRA1):
+                self._log(f"{exc}; asking for its data stream instead")
+                failed.append((msg_id, rate))
+        for msg_id, rate in failed:
+            stream, others = _FALLBACK_GROUPS[msg_id]
             self._send("request_data_stream_send", self.target_system, self.target_component,
-                       stream, int(min(MAX_STREAM_HZ, hz)), 1)
+                       stream, max(1, round(rate)), 1)
+            for other in others:  # unanswered or refused on such a board: no matter
+                self._command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, other, 1e6)
 
     def _command(self, command: int, *params: float) -> None:
         p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
@@ -277,8 +361,36 @@ class ArduPilotLink:
                 raise LinkError(f"RC{number}: an RC override reaches channels 1..8 only; map "
                                 "steering and the mainsail to 1..8")
             values[number - 1] = pwm
-        self._send("rc_channels_override_send", self.target_system, self.target_component,
-                   *values)
+        self._send_override(values)
+
+    def _send_override(self, values: list[int]) -> None:
+        mav = self.conn.mav
+        if mav.signing.sign_outgoing or mavlink.WIRE_PROTOCOL_VERSION != "2.0":
+            self._send("rc_channels_override_send", self.target_system,
+                       self.target_component, *values)
+            return
+        try:
+            payload = _RC_PAYLOAD.pack(*values, self.target_system, self.target_component)
+        except struct.error as exc:
+            raise LinkError(f"cannot send on {self.url}: {exc}") from None
+        payload = payload.rstrip(b"\0") or b"\0"  # MAVLink 2 sends no trailing zeros
+        try:
+            with self._send_lock:
+                frame = bytearray(_V2_HEADER.pack(0xFD, len(payload), 0, 0, mav.seq,
+                                                  mav.srcSystem, mav.srcComponent,
+                                                  _RC_ID & 0xFFFF, _RC_ID >> 16))
+                frame += payload
+                crc = mavlink.x25crc(frame[1:])
+                crc.accumulate(_RC_CRC_EXTRA)
+                frame += _CRC.pack(crc.crc)
+                self.conn.write(frame)
+                mav.seq = (mav.seq + 1) % 256
+                mav.total_packets_sent += 1
+                mav.total_bytes_sent += len(frame)
+        except OSError as exc:  # a serial port gone
+            raise LinkError(f"cannot send on {self.url}: {exc}") from None
+        if self._tlog is not None:
+            self._tlog.write(frame)
 
     def send(self, rudder: float, sail: float) -> Actuation:
         r, s = rudder_pwm(rudder, self.pwm), sail_pwm(sail, self.pwm)

@@ -1,33 +1,38 @@
 """A .tlog of both directions: each MAVLink frame behind its 8-byte big-endian microsecond
-UNIX timestamp, the format MAVProxy writes and mavlogdump / MAVExplorer read."""
+UNIX timestamp, the format MAVProxy writes and mavlogdump / MAVExplorer read.
+
+:meth:`TlogWriter.write` stamps the frame and queues it; the background writer
+(:mod:`companion.link.writer`) writes the frames in batches, and :meth:`TlogWriter.close`
+writes the rest, so every frame up to the close is in the file.
+"""
 
 from __future__ import annotations
 
 import struct
-import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
+from companion.link.writer import QueuedFile
+
 __all__ = ["TlogWriter"]
+
+_STAMP = struct.Struct(">Q")
+
+
+def _render(batch: Sequence[tuple[float, bytes]]) -> bytes:
+    pack = _STAMP.pack
+    return b"".join(pack(int(t * 1e6)) + frame for t, frame in batch)
 
 
 class TlogWriter:
     def __init__(self, path: str | Path, clock=time.time):
-        self._file = open(path, "wb")  # noqa: SIM115 - closed by close()
-        self._lock = threading.Lock()
+        self._file = QueuedFile(path, _render)
         self._clock = clock
-        self.frames = 0
 
     def write(self, frame: bytes) -> None:
-        stamp = struct.pack(">Q", int(self._clock() * 1e6))
-        with self._lock:
-            if self._file.closed:
-                return
-            self._file.write(stamp + bytes(frame))
-            self.frames += 1
+        """Queue one frame, stamped now; the frame must not change afterwards."""
+        self._file.put((self._clock(), frame))
 
     def close(self) -> None:
-        with self._lock:
-            if not self._file.closed:
-                self._file.flush()
-                self._file.close()
+        self._file.close()

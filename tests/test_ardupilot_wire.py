@@ -1,0 +1,153 @@
+"""The ArduPilot link's own framing and receive path, against pymavlink, over loopback UDP:
+the RC override it frames by hand is byte for byte pymavlink's; the receive path decodes only
+what it uses, yet logs every frame; the stream requests name only what the link uses."""
+
+from __future__ import annotations
+
+import math
+import socket
+
+import pytest
+
+from companion.link.ardupilot import ArduPilotLink, mavlink, mavutil
+from companion.link.base import LinkError
+
+
+@pytest.fixture
+def wire():
+    """A link whose connection sends to a plain UDP socket (no autopilot, no threads)."""
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(2.0)
+    link = ArduPilotLink(f"udpout:127.0.0.1:{rx.getsockname()[1]}")
+    link.conn = mavutil.mavlink_connection(link.url, source_system=255, source_component=191,
+                                           dialect="ardupilotmega")
+    yield link, rx
+    link.conn.close()
+    rx.close()
+
+
+@pytest.mark.parametrize(("channels", "target"), [
+    ({1: 1600, 3: 1700}, (1, 1)),
+    ({1: 0, 3: 0}, (1, 1)),  # the release
+    ({2: 1100, 8: 1900}, (7, 0)),  # a zero last byte: MAVLink 2 trims it too
+])
+def test_the_hand_framed_override_is_pymavlinks(wire, channels, target):
+    link, rx = wire
+    link.target_system, link.target_component = target
+    seq = link.conn.mav.seq
+    link._override(channels)
+    sent = rx.recv(300)
+    values = [65535] * 8
+    for number, pwm in channels.items():
+        values[number - 1] = pwm
+    reference = mavutil.mavlink.MAVLink(None, srcSystem=255, srcComponent=191)
+    reference.seq = seq
+    expected = reference.rc_channels_override_encode(*target, *values).pack(reference)
+    assert sent == expected
+    assert link.conn.mav.seq == (seq + 1) % 256
+    msg = reference.parse_char(sent)
+    assert msg.get_type() == "RC_CHANNELS_OVERRIDE"
+    assert [getattr(msg, f"chan{i}_raw") for i in range(1, 9)] == values
+
+
+def test_an_override_out_of_range_is_a_link_error(wire):
+    link, _ = wire
+    with pytest.raises(LinkError, match="cannot send"):
+        link._override({1: 70000})
+
+
+def test_only_the_messages_it_uses_are_decoded_but_all_are_logged(tmp_path):
+    from companion.link.tlog import TlogWriter
+    from tests.e2e import read_tlog
+
+    link = ArduPilotLink("udpin:127.0.0.1:0")
+    link.conn = mavutil.mavlink_connection(link.url, source_system=255, source_component=191,
+                                           dialect="ardupilotmega")
+    link._tlog = TlogWriter(tmp_path / "run.tlog")
+    port = link.conn.port.getsockname()[1]
+    board = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    frames = [
+        board.heartbeat_encode(mavlink.MAV_TYPE_SURFACE_BOAT, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                               mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 0, 4, 3).pack(board),
+        board.sys_status_encode(0, 0, 0, 500, 12000, -1, -1, 0, 0, 0, 0, 0, 0).pack(board),
+        board.global_position_int_encode(1500, 483904000, -44861000, 0, 0, 120, -50, 0,
+                                         9000).pack(board),
+        board.attitude_encode(1500, 0.0, 0.0, 1.0, 0.0, 0.0, 0.1).pack(board),
+    ]
+    decoded = []
+    original = type(link.conn.mav).decode
+
+    def counting(self, frame):
+        decoded.append(frame[7])
+        return original(self, frame)
+
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        type(link.conn.mav).decode = counting
+        tx.sendto(frames[0] + frames[1], ("127.0.0.1", port))  # two frames in one datagram
+        for frame in frames[2:]:
+            tx.sendto(frame, ("127.0.0.1", port))
+        got = 0
+        while got < len(frames):
+            link.conn.select(1.0)
+            link._drain()
+            got = len(link._tlog._file._queue)
+    finally:
+        type(link.conn.mav).decode = original
+        tx.close()
+        link.conn.close()
+    link._tlog.close()
+    assert mavlink.MAVLINK_MSG_ID_SYS_STATUS not in decoded  # logged, never decoded
+    assert len(decoded) == 3
+    tel = link.telemetry()
+    assert (tel.mode, tel.armed) == ("MANUAL", True)
+    assert tel.latitude_deg == pytest.approx(48.3904) and tel.velocity_north == 1.2
+    assert tel.yaw_ned == pytest.approx(1.0) and math.isfinite(tel.attitude_at)
+    logged = [f.msg.get_type() for f in read_tlog(tmp_path / "run.tlog")]
+    assert logged == ["HEARTBEAT", "SYS_STATUS", "GLOBAL_POSITION_INT", "ATTITUDE"]
+
+
+class _Board:
+    """Answers COMMAND_LONGs as a board does: accepted, or refused for these message ids."""
+
+    def __init__(self, link: ArduPilotLink, refuse=()):
+        self.link, self.refuse, self.sent = link, set(refuse), []
+
+    def __call__(self, method: str, *args) -> None:
+        self.sent.append((method, args))
+        if method == "command_long_send":
+            command, msg_id = args[2], int(args[4])
+            result = (mavlink.MAV_RESULT_DENIED if msg_id in self.refuse
+                      else mavlink.MAV_RESULT_ACCEPTED)
+            self.link._on_command_ack(mavlink.MAVLink_command_ack_message(command, result), 0.0)
+
+
+def _intervals(sent):
+    return {int(a[4]): a[5] for m, a in sent if m == "command_long_send"
+            and a[2] == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL}
+
+
+def test_stream_requests_name_only_what_the_link_uses():
+    link = ArduPilotLink("udpout:127.0.0.1:9")
+    link._send = board = _Board(link)
+    link.request_rates(25.0)
+    assert _intervals(board.sent) == {
+        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 4e4,  # 25 Hz
+        mavlink.MAVLINK_MSG_ID_ATTITUDE: 4e4,
+        mavlink.MAVLINK_MSG_ID_WIND: 1e6,  # 1 Hz
+    }
+    assert not [m for m, _ in board.sent if m == "request_data_stream_send"]  # no group raised
+
+
+def test_a_refused_interval_falls_back_to_the_group_and_turns_the_rest_down():
+    link = ArduPilotLink("udpout:127.0.0.1:9")
+    link._send = board = _Board(link, refuse={mavlink.MAVLINK_MSG_ID_ATTITUDE})
+    link.request_rates(10.0)
+    streams = [a for m, a in board.sent if m == "request_data_stream_send"]
+    assert streams == [(1, 1, mavlink.MAV_DATA_STREAM_EXTRA1, 10, 1)]
+    turned_down = _intervals(board.sent[board.sent.index(("request_data_stream_send",
+                                                          streams[0])):])
+    assert turned_down[mavlink.MAVLINK_MSG_ID_AHRS2] == 1e6
+    assert turned_down[mavlink.MAVLINK_MSG_ID_SIMSTATE] == 1e6
+    assert mavlink.MAVLINK_MSG_ID_ATTITUDE not in turned_down
