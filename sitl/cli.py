@@ -17,6 +17,7 @@ from collections.abc import Sequence
 
 from companion.argtypes import check_lat_lon, floats, number, one_line_errors
 from companion.core.geo import DEFAULT_ORIGIN
+from companion.link.signing import SigningKeyError, read_key
 from companion.sim.models import make_model
 from sitl.net.server import LinkSpec, SitlConfig, SitlServer, parse_link
 from sitl.vehicle.ardupilot import ParamTable, Profile
@@ -123,6 +124,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--duration", type=number(positive=True), metavar="SECONDS",
         help="exit after this much sim time",
     )  # fmt: skip
+    p.add_argument(
+        "--signing-key", metavar="FILE",
+        help="MAVLink 2 signing with the key of the passphrase in FILE (as MAVProxy's 'signing "
+        "setup PASSPHRASE'): everything sent is signed, unsigned messages are ignored",
+    )  # fmt: skip
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -157,6 +163,10 @@ def build_config(args: argparse.Namespace) -> SitlConfig:
     for name in params:
         if table.resolve(name) is None:
             raise ValueError(f"--param: no ArduPilot parameter named {name!r}")
+    try:
+        key = read_key(args.signing_key) if args.signing_key else None
+    except SigningKeyError as exc:
+        raise ValueError(f"--signing-key: {exc}") from None
     lat, lon, alt, heading = args.home
     return SitlConfig(
         links=list(args.link) if args.link else [parse_link(x) for x in DEFAULT_LINKS],
@@ -180,6 +190,7 @@ def build_config(args: argparse.Namespace) -> SitlConfig:
         seed=args.seed,
         silence_after=args.silence_after,
         duration=args.duration,
+        signing_key=key,
     )
 
 

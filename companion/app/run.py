@@ -22,6 +22,7 @@ from companion.argtypes import InputError, check_lat_lon, floats, number, whole
 from companion.core.geo import DEFAULT_ORIGIN, LocalFrame
 from companion.link.actuators import Channel, PwmMap
 from companion.link.base import Link, LinkError, Stopped, TakenOver
+from companion.link.signing import SigningKeyError, read_key
 from companion.link.urls import EndpointError, free_udp_port, parse_endpoint
 from companion.mission import (
     END_MODES,
@@ -116,18 +117,30 @@ def check_pymavlink_url(url: str) -> str:
     return endpoint.pymavlink_url
 
 
-def open_link(args, mission: Mission, tlog: str | None) -> Link:
+def signing_key(args) -> bytes | None:
+    """The key of ``--signing-key FILE``, None without one; InputError naming the file."""
+    if not getattr(args, "signing_key", None):
+        return None
+    try:
+        return read_key(args.signing_key)
+    except SigningKeyError as exc:
+        raise InputError(f"--signing-key: {exc}") from None
+
+
+def open_link(args, mission: Mission, tlog: str | None, key: bytes | None = None) -> Link:
+    if key is not None:
+        say("MAVLink 2 signing on: everything sent is signed, only signed messages are used")
     if args.autopilot == "px4":
         from companion.link.px4 import Px4Link
 
-        link = Px4Link(args.connect, tlog=tlog, log=say)
+        link = Px4Link(args.connect, tlog=tlog, log=say, signing_key=key)
         link.open(args.timeout)
         return link
     from companion.link.ardupilot import ArduPilotLink
 
     url = check_pymavlink_url(args.connect)
     sysid = mission.companion.gcs_sysid if args.gcs_sysid is None else args.gcs_sysid
-    link = ArduPilotLink(url, gcs_sysid=sysid, tlog=tlog, log=say)
+    link = ArduPilotLink(url, gcs_sysid=sysid, tlog=tlog, log=say, signing_key=key)
     link.open(args.timeout)
     link.pwm = board_pwm_map(link, mission)
     r, s = link.pwm.rudder, link.pwm.sail
@@ -250,6 +263,7 @@ class _Signals:
 
 
 def cmd_run(args) -> int:
+    key = signing_key(args)
     mission = load_mission(args.mission)
     if mission.boat.model not in SAILBOATS:
         raise MissionError(mission.source, "boat.model",
@@ -271,7 +285,7 @@ def cmd_run(args) -> int:
                             wind_source=args.wind)
     with _Signals(stop):
         try:
-            link = open_link(args, mission, str(out / "run.tlog"))
+            link = open_link(args, mission, str(out / "run.tlog"), key)
         except LinkError as exc:
             print(f"slalom run: {exc}", file=sys.stderr)
             return EXIT_LINK
@@ -363,6 +377,7 @@ def cmd_demo(args) -> int:
     import subprocess
 
 
+    signing_key(args)  # a bad key file: said before anything starts
     mission = load_mission(args.mission)
     origin = args.origin or mission.origin or DEFAULT_ORIGIN
     mission = placed(mission, origin)
@@ -370,6 +385,8 @@ def cmd_demo(args) -> int:
     port = free_udp_port()
     argv = [sys.executable, "-m", "sitl", "--link", f"udpout:127.0.0.1:{port}",
             *sitl_options(mission, origin, args.autopilot, args.speedup, args.lockstep)]
+    if args.signing_key:
+        argv += ["--signing-key", args.signing_key]
     say(f"starting the SITL boat ({args.autopilot} profile, {mission.boat.model} model, "
         f"{'lockstep' if args.lockstep else f'x{args.speedup:g}'}); log in {out}/sitl.log")
     with open(out / "sitl.log", "w") as log:
@@ -382,7 +399,8 @@ def cmd_demo(args) -> int:
             timeout=args.timeout, arm=True, origin=origin, out=str(out), plot=True,
             mode_policy="set",
             speedup=args.speedup, lockstep=args.lockstep, wind="auto", end_mode=None,
-            no_anticipation=args.no_anticipation, rudder_effectiveness=None)
+            no_anticipation=args.no_anticipation, rudder_effectiveness=None,
+            signing_key=args.signing_key)
         return cmd_run(run_args)
     finally:
         sitl.terminate()
@@ -400,6 +418,7 @@ def cmd_calibrate(args) -> int:
     frame = LocalFrame(origin)
     wind = Wind.from_compass(args.wind[0], args.wind[1], origin.x1_bearing_deg) if args.wind \
         else None
+    key = signing_key(args)
     stop = threading.Event()
     mission = _CalibrationMission()
     spec = mission.companion  # the limits and end mode a mission would give, by default
@@ -408,7 +427,7 @@ def cmd_calibrate(args) -> int:
                             end_mode=args.end_mode or spec.end_mode)
     with _Signals(stop):
         try:
-            link = open_link(args, mission, args.tlog)
+            link = open_link(args, mission, args.tlog, key)
         except LinkError as exc:
             print(f"slalom calibrate: {exc}", file=sys.stderr)
             return EXIT_LINK
@@ -482,6 +501,13 @@ def _link_options(p: argparse.ArgumentParser) -> None:
                        help="wait for the pilot to switch into MANUAL, then fly (for a service "
                             "started at boot)")
     p.set_defaults(mode_policy="check")
+    _signing_option(p)
+
+
+def _signing_option(p: argparse.ArgumentParser, whose: str = "the one given to MAVProxy's "
+                    "'signing setup PASSPHRASE' on the board") -> None:
+    p.add_argument("--signing-key", metavar="FILE",
+                   help=f"MAVLink 2 signing with the key of the passphrase in FILE, {whose}")
 
 
 def register(sub) -> None:
@@ -528,6 +554,7 @@ def register(sub) -> None:
     p.add_argument("--timeout", type=_positive, default=20.0,
                    help="seconds to wait for the SITL and its position (default 20)")
     p.add_argument("--no-anticipation", action="store_true", help="the classical baseline")
+    _signing_option(p, "for the SITL and the companion both")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("calibrate", help="measure the boat's rudder effectiveness and sign",

@@ -29,6 +29,7 @@ from companion.link.actuators import (
     sail_pwm,
 )
 from companion.link.base import Actuation, LinkError, TelemetryBox
+from companion.link.signing import signing_timestamp
 from companion.link.telemetry import Telemetry
 from companion.link.tlog import TlogWriter
 
@@ -112,8 +113,10 @@ class ArduPilotLink:
         tlog: str | None = None,
         clock: Callable[[], float] = time.monotonic,
         log: Callable[[str], None] = lambda _line: None,
+        signing_key: bytes | None = None,
     ):
         self.url, self.pwm, self.gcs_sysid = url, pwm or PwmMap(), gcs_sysid
+        self._signing_key = signing_key  # MAVLink 2 signing: sign all, decode only signed
         self._clock, self._log = clock, log
         self._tlog_path = tlog
         self._tlog: TlogWriter | None = None
@@ -139,6 +142,9 @@ class ArduPilotLink:
                 dialect="ardupilotmega", autoreconnect=True)
         except Exception as exc:  # pymavlink raises bare OSErrors and others for bad URLs
             raise LinkError(f"cannot open {self.url}: {exc}") from None
+        if self._signing_key is not None:  # unsigned frames are refused, whatever they are
+            self.conn.setup_signing(self._signing_key, sign_outgoing=True,
+                                    allow_unsigned_callback=lambda _mav, _msg_id: False)
         if self._tlog_path:
             self._tlog = TlogWriter(self._tlog_path)
             self.conn.mav.set_send_callback(lambda msg: self._tlog.write(msg.get_msgbuf()))
@@ -148,7 +154,30 @@ class ArduPilotLink:
         if not self._box.wait_for(lambda tel: math.isfinite(tel.heartbeat_at), timeout):
             self.close()
             raise LinkError(f"no heartbeat from an autopilot on {self.url} within "
-                            f"{timeout:g} s: is it connected and sending?")
+                            f"{timeout:g} s: {self._why_silent()}")
+        if self._signing_key is None and self.conn.mav.signing.sig_count:
+            self._log("the autopilot signs its messages (MAVLink 2 signing is on) and this "
+                      "link has no signing key: the board will ignore what it sends (except "
+                      "over USB); give the key file of its passphrase")
+
+    def _why_silent(self) -> str:
+        signing = self.conn.mav.signing
+        if self._signing_key is None or not signing.reject_count:
+            return "is it connected and sending?"
+        if signing.badsig_count:
+            return (f"{signing.badsig_count} messages were signed with another key than the "
+                    "signing key: give the passphrase the board was set up with")
+        return (f"{signing.reject_count} messages came unsigned, and with a signing key only "
+                "signed ones are used: set the board up with MAVProxy's 'signing setup "
+                "PASSPHRASE', or run without the signing key")
+
+    def _keep_signing_time(self) -> None:
+        """Never behind the wall clock, as MAVProxy does: pymavlink adds one per frame only,
+        and a board that restarts refuses a stream more than a minute behind its clock."""
+        signing = self.conn.mav.signing
+        if signing.sign_outgoing:
+            with self._send_lock:
+                signing.timestamp = max(signing.timestamp, signing_timestamp())
 
     def _spawn(self, target: Callable[[], None], name: str) -> None:
         thread = threading.Thread(target=target, name=name, daemon=True)
@@ -176,6 +205,7 @@ class ArduPilotLink:
 
     def _heartbeat(self) -> None:
         while not self._stop.is_set():
+            self._keep_signing_time()
             with contextlib.suppress(LinkError):  # the loop notices a dead link
                 self._send("heartbeat_send", mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
                            mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE)
@@ -278,6 +308,10 @@ class ArduPilotLink:
 
     def wait_telemetry(self, after_boot_time: float, timeout: float) -> Telemetry:
         return self._box.wait_position(after_boot_time, timeout)
+
+    def wait_fresh(self, after_position_at: float, after_attitude_at: float,
+                   timeout: float) -> bool:
+        return self._box.wait_fresh(after_position_at, after_attitude_at, timeout)
 
     def request_rates(self, hz: float) -> None:
         """SET_MESSAGE_INTERVAL for each message the link uses (ArduPilot streams at 1 Hz

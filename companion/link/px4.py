@@ -7,10 +7,12 @@ MAVSDK's subscriptions, whose callbacks run on MAVSDK's one callback thread and 
 values into a :class:`~companion.link.TelemetryBox`: a blocking MAVSDK call from a callback
 would deadlock that thread for good.
 
-With a ``tlog``, this module owns the socket: MAVSDK gets a ``raw://`` connection, every
-received datagram goes to ``Mavsdk.pass_received_raw_bytes`` and every byte MAVSDK sends comes
-out of ``subscribe_raw_bytes_to_be_sent``; both streams are split into frames by pymavlink's
-parser and written to the .tlog. Without one, MAVSDK opens the URL itself.
+With a ``tlog`` or a signing key, this module owns the socket: MAVSDK gets a ``raw://``
+connection, every received datagram goes to ``Mavsdk.pass_received_raw_bytes`` and every byte
+MAVSDK sends comes out of ``subscribe_raw_bytes_to_be_sent``; both streams are split into
+frames by pymavlink's parser and written to the .tlog. Without either, MAVSDK opens the URL
+itself. With a signing key (MAVLink 2 signing, which MAVSDK does not do) every frame MAVSDK
+sends is signed on its way out, and only frames signed with the key reach MAVSDK.
 
 PX4 has no RC override: a DO_SET_ACTUATOR value stays until the next one, so
 :meth:`Px4Link.release` leaves the actuators safe (rudder centred, sail eased) and the
@@ -39,6 +41,7 @@ from companion.core.frames import wind_vector_from
 from companion.link import urls
 from companion.link.actuators import normalized_rudder, normalized_sail
 from companion.link.base import Actuation, LinkError, TelemetryBox
+from companion.link.signing import Signer, Verdict, Verifier
 from companion.link.telemetry import Telemetry as Snapshot
 from companion.link.tlog import TlogWriter
 
@@ -97,10 +100,15 @@ udpin:0.0.0.0:14550), or a serial device /dev/ttyX:BAUD or serial:///dev/ttyX:BA
 
 
 class _RawTransport:
-    """The socket under MAVSDK's ``raw://`` connection, with both directions in a .tlog."""
+    """The socket under MAVSDK's ``raw://`` connection: both directions in a .tlog (if any),
+    MAVLink 2 signing (with a key): MAVSDK's frames signed, only signed ones passed to it."""
 
-    def __init__(self, endpoint: Endpoint, tlog: TlogWriter, log: Callable[[str], None]):
+    def __init__(self, endpoint: Endpoint, tlog: TlogWriter | None, log: Callable[[str], None],
+                 signing_key: bytes | None = None):
         self.endpoint, self._tlog, self._log = endpoint, tlog, log
+        self.signer = Signer(signing_key) if signing_key else None
+        self.verifier = Verifier(signing_key) if signing_key else None
+        self.unsignable = 0  # MAVSDK frames that could not be signed (MAVLink 1, unknown id)
         self._rx_parser, self._tx_parser = mavlink.MAVLink(None), mavlink.MAVLink(None)
         for parser in (self._rx_parser, self._tx_parser):
             parser.robust_parsing = True
@@ -129,16 +137,28 @@ class _RawTransport:
 
     def send(self, data: bytes) -> None:
         """MAVSDK's outgoing bytes (called on a MAVSDK thread: never blocks, never raises)."""
+        if self.signer is not None:
+            for frame in self._frames(self._tx_parser, data):
+                signed = self.signer.sign_message(frame)
+                if signed is None:
+                    self.unsignable += 1
+                elif self._write(signed) and self._tlog is not None:
+                    self._tlog.write(signed)
+        elif self._write(data):
+            self._record(self._tx_parser, data)
+
+    def _write(self, data: bytes) -> bool:
+        """Whether ``data`` went out."""
         try:
             if self.endpoint.scheme == "tcpout":
                 self._sock.sendall(data)
             elif self._peer is not None:  # udpin: nobody to send to before the first packet
                 self._sock.sendto(data, self._peer)
             else:
-                return
+                return False
         except OSError:
-            return
-        self._record(self._tx_parser, data)
+            return False
+        return True
 
     def _receive(self, sdk: Mavsdk) -> None:
         while not self._stop.is_set():
@@ -150,7 +170,7 @@ class _RawTransport:
                         return
                 else:
                     data, sender = self._sock.recvfrom(65536)
-                    if self.endpoint.scheme == "udpin":
+                    if self.endpoint.scheme == "udpin" and self.verifier is None:
                         self._peer = sender
             except TimeoutError:
                 continue
@@ -158,20 +178,52 @@ class _RawTransport:
                 if self._stop.wait(_RECV_POLL):
                     return
                 continue
-            sdk.pass_received_raw_bytes(data)
-            self._record(self._rx_parser, data)
+            if self.verifier is None:
+                sdk.pass_received_raw_bytes(data)
+                self._record(self._rx_parser, data)
+                continue
+            for frame in self._frames(self._rx_parser, data):
+                if self._tlog is not None:
+                    self._tlog.write(frame)
+                if self.verifier.check(frame) is Verdict.SIGNED:
+                    if self.endpoint.scheme == "udpin":
+                        self._peer = sender  # only a signed frame says where the board is
+                    sdk.pass_received_raw_bytes(frame)
 
-    def _record(self, parser, data: bytes) -> None:
+    def _frames(self, parser, data: bytes) -> list[bytes]:
+        """The whole frames in ``data`` (with what came before), corrupt ones counted."""
         try:
-            frames = parser.parse_buffer(data) or []
+            msgs = parser.parse_buffer(data) or []
         except Exception:  # pymavlink raises on some malformed input even when robust
             self.bad_frames += 1
-            return
-        for msg in frames:
+            return []
+        frames = []
+        for msg in msgs:
             if msg.get_type() == "BAD_DATA":
                 self.bad_frames += 1
             else:
-                self._tlog.write(msg.get_msgbuf())
+                frames.append(bytes(msg.get_msgbuf()))
+        return frames
+
+    def _record(self, parser, data: bytes) -> None:
+        if self._tlog is None:
+            return
+        for frame in self._frames(parser, data):
+            self._tlog.write(frame)
+
+    def signing_problem(self) -> str | None:
+        """Why no autopilot may have been seen with signing on, or None."""
+        if self.verifier is None:
+            return None
+        counts = self.verifier.counts
+        if counts[Verdict.BAD]:
+            return (f"{counts[Verdict.BAD]} messages were signed with another key than the "
+                    "signing key: give the passphrase the board was set up with")
+        if counts[Verdict.UNSIGNED] and not counts[Verdict.SIGNED]:
+            return (f"{counts[Verdict.UNSIGNED]} messages came unsigned, and with a signing key "
+                    "only signed ones are used: set the board up with the key (MAVProxy's "
+                    "'signing setup PASSPHRASE'), or run without the signing key")
+        return None
 
     def stop(self) -> None:
         """Stop receiving (before MAVSDK is destroyed: nothing may feed a dead instance)."""
@@ -182,6 +234,9 @@ class _RawTransport:
     def close(self) -> None:
         self.stop()
         self._sock.close()
+        if self.unsignable:
+            self._log(f"{self.unsignable} frames MAVSDK sent could not be signed (MAVLink 1, "
+                      "or a message pymavlink does not know) and were not sent")
 
 
 class _Actuators:
@@ -325,8 +380,10 @@ class Px4Link:
         tlog: str | None = None,
         clock: Callable[[], float] = time.monotonic,
         log: Callable[[str], None] = lambda _line: None,
+        signing_key: bytes | None = None,
     ):
         self.endpoint = parse_url(url)
+        self._signing_key = signing_key
         self.url = self.endpoint.url
         self._tlog_path, self._clock, self._log = tlog, clock, log
         self._box = TelemetryBox()
@@ -353,10 +410,11 @@ class Px4Link:
             self._connect()
             system = self._sdk.first_autopilot(max(timeout, 0.0))
             if system is None:
+                why = self._raw.signing_problem() if self._raw is not None else None
                 raise LinkError(
-                    f"no autopilot heartbeat on {self.url} within {timeout:g} s: is the "
-                    "autopilot powered and sending MAVLink to this address and port "
-                    "(PX4: a MAVLink instance in Onboard mode on it)?")
+                    f"no autopilot heartbeat on {self.url} within {timeout:g} s: " + (why or
+                    "is the autopilot powered and sending MAVLink to this address and port "
+                    "(PX4: a MAVLink instance in Onboard mode on it)?"))
             # first_autopilot() returns on the autopilot's heartbeat: that one is now
             self._box.update(heartbeat_at=self._clock())
             self._system = system
@@ -377,9 +435,12 @@ class Px4Link:
 
     def _connect(self) -> None:
         e = self.endpoint
-        if self._tlog_path and e.scheme in _RAW_SCHEMES:
-            self._tlog = TlogWriter(self._tlog_path)
-            self._raw = _RawTransport(e, self._tlog, self._log)
+        if self._signing_key is not None and e.scheme not in _RAW_SCHEMES:
+            raise LinkError(f"MAVLink 2 signing on PX4 needs a connection this link owns the "
+                            f"socket of (udpin, udpout, tcpout), not {e.scheme}")
+        if (self._tlog_path or self._signing_key) and e.scheme in _RAW_SCHEMES:
+            self._tlog = TlogWriter(self._tlog_path) if self._tlog_path else None
+            self._raw = _RawTransport(e, self._tlog, self._log, self._signing_key)
             result = self._sdk.add_any_connection("raw://")
             self._sdk.subscribe_raw_bytes_to_be_sent(self._raw.send)
             self._raw.start(self._sdk)

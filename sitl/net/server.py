@@ -12,6 +12,11 @@ Time: physics runs at a fixed step (100 Hz by default). In real time, simulated 
 the wall clock times ``speedup``; in lockstep it advances one ``lockstep_period`` per accepted
 RC_CHANNELS_OVERRIDE (or DO_SET_ACTUATOR in the PX4 profile) and heartbeats follow the wall
 clock so that links stay up. Telemetry is scheduled on simulated time in both cases.
+
+Signing (``signing_key``): as ArduPilot with a key, every frame sent is signed and every
+message received unsigned or badly signed is ignored (counted, and said once per client),
+except RADIO_STATUS and RADIO; one set of stream timestamps serves all links. Without a key, a
+SETUP_SIGNING sets one (refused while armed), as ArduPilot's does until it reboots.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.core.geo import DEFAULT_ORIGIN
+from companion.link.signing import ACCEPTED_UNSIGNED, Signer, Verdict, Verifier
 from companion.link.urls import Endpoint, parse_endpoint
 from companion.sim.models import BoatModel, PaperSailboat
 from sitl.vehicle.ardupilot import (
@@ -109,14 +115,18 @@ class SitlConfig:
     seed: int = 0
     silence_after: float | None = None  # [s sim]: stop sending anything after this
     duration: float | None = None  # [s sim]: stop the run after this
+    signing_key: bytes | None = None  # MAVLink 2 signing: sign all, ignore unsigned
 
 
 class Peer:
     """One client: its parser and sequence numbers, its telemetry schedule and its queues."""
 
-    def __init__(self, name: str, write: Callable[[bytes], None]) -> None:
+    def __init__(self, name: str, write: Callable[[bytes], None], link_id: int = 0) -> None:
         self.name = name
         self._write = write
+        self.link_id = link_id  # in its signatures: ArduPilot's channel number
+        self.signer: Signer | None = None
+        self.unsigned_said: set[Verdict] = set()
         self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=COMPID)
         self.mav.robust_parsing = True
         self.scheduler = StreamScheduler()
@@ -129,6 +139,8 @@ class Peer:
     def encode(self, msg) -> bytes:
         buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
+        if self.signer is not None:
+            return self.signer.sign(buf, msg.crc_extra)
         return bytes(buf)
 
     def write(self, data: bytes) -> None:
@@ -204,9 +216,30 @@ class SitlServer:
         self._lockstep_target = 0.0
         self._next_heartbeat = 0.0
         self._missions: dict[int, list] = {}
+        self._peers_made = 0
+        self.verifier: Verifier | None = None
+        self.rx_ignored = dict.fromkeys((Verdict.UNSIGNED, Verdict.BAD), 0)
+        self._set_signing(config.signing_key)
+
+    def _set_signing(self, key: bytes | None) -> None:
+        """Signing on with ``key`` (every client, at once), or off with None."""
+        self.verifier = Verifier(key) if key else None
+        for peer in self.peers:
+            peer.signer = Signer(key, peer.link_id) if key else None
+
+    def _peer(self, name: str, write: Callable[[bytes], None]) -> Peer:
+        """A new client, numbered (its link id in signatures)."""
+        peer = Peer(name, write, self._peers_made % 256)
+        self._peers_made += 1
+        if self.verifier is not None:
+            peer.signer = Signer(self.verifier.key, peer.link_id)
+        return peer
 
     # ------------------------------------------------------------------ links
     def open(self) -> list[LinkSpec]:
+        if self.verifier is not None:
+            self.log("SITL: MAVLink 2 signing on: everything sent is signed, unsigned or "
+                     "badly signed messages are ignored")
         for spec in self.cfg.links:
             self.bound.append(self._open(spec))
         return self.bound
@@ -216,7 +249,7 @@ class SitlServer:
             sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             sock.setblocking(False)
             addr = (socket.gethostbyname(spec.host), spec.port)
-            peer = Peer(str(spec), lambda data: self._udp_send(sock, data, addr))
+            peer = self._peer(str(spec), lambda data: self._udp_send(sock, data, addr))
             self._udp_peers[(sock, addr)] = peer
             self.peers.append(peer)
             self.sel.register(sock, selectors.EVENT_READ, ("udpout", peer))
@@ -252,7 +285,7 @@ class SitlServer:
         sock.setblocking(False)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         conn = _TcpConn(sock)
-        peer = Peer(name, conn.write)
+        peer = self._peer(name, conn.write)
         self.peers.append(peer)
         self.sel.register(sock, selectors.EVENT_READ, ("tcp", (peer, conn)))
         self.log(f"SITL: client {name} connected")
@@ -407,7 +440,7 @@ class SitlServer:
             else:
                 peer = self._udp_peers.get((sock, addr))
                 if peer is None:
-                    peer = Peer(
+                    peer = self._peer(
                         f"udp:{addr[0]}:{addr[1]}",
                         lambda d, s=sock, a=addr: self._udp_send(s, d, a),
                     )
@@ -426,6 +459,8 @@ class SitlServer:
             if msg.get_type() == "BAD_DATA":
                 self.rx_bad += 1
                 continue
+            if self.verifier is not None and not self._signed(peer, msg):
+                continue
             if self.cfg.loss_pct > 0 and self.rng.random() * 100.0 < self.cfg.loss_pct:
                 continue
             self.rx_messages += 1
@@ -434,6 +469,20 @@ class SitlServer:
             except Exception as exc:  # a message we cannot make sense of must not stop us
                 self.rx_bad += 1
                 self.log(f"SITL: ignored {msg.get_type()}: {exc!r}")
+
+    def _signed(self, peer: Peer, msg) -> bool:
+        """Signing is on: whether ``msg`` is signed with the key (or may come unsigned); an
+        ignored one is counted, and said once per client and kind."""
+        assert self.verifier is not None
+        verdict = self.verifier.check(msg.get_msgbuf())
+        if verdict is Verdict.SIGNED or msg.get_msgId() in ACCEPTED_UNSIGNED:
+            return True
+        self.rx_ignored[verdict] += 1
+        if verdict not in peer.unsigned_said:
+            peer.unsigned_said.add(verdict)
+            self.log(f"SITL: signing is on: ignoring {verdict.value} messages from {peer.name} "
+                     f"(first: {msg.get_type()} from system {msg.get_srcSystem()})")
+        return False
 
     # ------------------------------------------------------------------ protocol
     def _for_us(self, msg) -> bool:
@@ -565,6 +614,20 @@ class SitlServer:
         else:
             result = self.vehicle.set_mode(msg.custom_mode)
         self._ack(peer, msg, mavlink.MAVLINK_MSG_ID_SET_MODE, result)
+
+    def _on_setup_signing(self, peer: Peer, msg) -> None:
+        """ArduPilot's: a new key (all zeros and timestamp 0: signing off), not while armed.
+        With signing on, only a signed SETUP_SIGNING gets here."""
+        if self.vehicle.armed:
+            self._statustext(CommandResult(mavlink.MAV_RESULT_DENIED,
+                                           "ERROR: Won't setup signing when armed",
+                                           mavlink.MAV_SEVERITY_WARNING))
+            return
+        key = bytes(msg.secret_key)
+        off = not any(key) and msg.initial_timestamp == 0
+        self._set_signing(None if off else key)
+        self.log(f"SITL: SETUP_SIGNING from system {msg.get_srcSystem()}: signing "
+                 f"{'off' if off else 'on'}")
 
     def _on_request_data_stream(self, peer: Peer, msg) -> None:
         peer.scheduler.request_data_stream(
@@ -770,9 +833,13 @@ class SitlServer:
                     break
                 self.poll(timeout)
         finally:
+            signing = ""
+            if self.verifier is not None or any(self.rx_ignored.values()):
+                signing = (f", {self.rx_ignored[Verdict.UNSIGNED]} unsigned and "
+                           f"{self.rx_ignored[Verdict.BAD]} badly signed ignored")
             self.log(
                 f"SITL: stopped at t={self.world.t:.2f} s; received {self.rx_messages} messages, "
-                f"{self.rx_bad} corrupt frames ignored; sent {self.tx_messages}"
+                f"{self.rx_bad} corrupt frames ignored{signing}; sent {self.tx_messages}"
             )
         return 0
 
