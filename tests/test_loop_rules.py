@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import math
 import threading
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pytest
 
-from companion.app.loop import FlightResult, LoopSettings, fly
+from companion.app.loop import FlightResult, LoopSettings, WallClock, fly
 from companion.app.records import COLUMNS, read_record, write_record
 from companion.app.run import board_pwm_map
 from companion.core.frames import heading_to_compass
@@ -49,7 +51,8 @@ class Boat:
         a, w = 10.0, 10.0  # the paper's x2 = A sin(x1 / L)
         return x1, a * math.sin(x1 / w), math.atan(a / w * math.cos(x1 / w))
 
-    def report(self, t: float, box: TelemetryBox) -> None:
+    def report(self, t: float, box: TelemetryBox, arrived: float | None = None) -> None:
+        """The boat at mission time ``t``, arrived at ``arrived`` on the link's clock."""
         if t >= self.takeover_at and box.get().mode == "MANUAL":
             box.update(mode="ACRO")
         if self.silent(t) or t - self.reports[-1] < self.every - 1e-9:
@@ -59,8 +62,9 @@ class Boat:
         lat, lon = FRAME.to_geodetic(x1, x2)
         yaw = float(heading_to_compass(heading, FRAME.x1_bearing_deg))
         north, east = math.cos(yaw) * self.speed, math.sin(yaw) * self.speed
-        box.update(position_at=t, boot_time=t, latitude_deg=lat, longitude_deg=lon,
-                   velocity_north=north, velocity_east=east, attitude_at=t, yaw_ned=yaw,
+        at = t if arrived is None else arrived
+        box.update(position_at=at, boot_time=t, latitude_deg=lat, longitude_deg=lon,
+                   velocity_north=north, velocity_east=east, attitude_at=at, yaw_ned=yaw,
                    yaw_rate_ned=0.0, position_ready=True)
 
 
@@ -118,6 +122,10 @@ class FakeLink:
 
     def wait_telemetry(self, after_boot_time: float, timeout: float):
         return self.box.wait_position(after_boot_time, timeout)
+
+    def wait_fresh(self, after_position_at: float, after_attitude_at: float,
+                   timeout: float) -> bool:
+        return self.box.wait_fresh(after_position_at, after_attitude_at, timeout)
 
     def request_rates(self, hz: float) -> None: ...
 
@@ -351,6 +359,147 @@ def test_a_release_failing_is_reported_and_not_counted_as_handed_back():
     r = run(mission=short(duration=1), fail_release=True)
     assert not r.result.handed_back and "mode" not in r.link.kinds()
     assert r.events[-1] == "hand-back incomplete: cannot send on fake: the port is gone"
+
+
+# --- on the wall clock: a cycle on fresh telemetry -------------------------------------------
+# These wait for real (tens of milliseconds): what they test is when a wait ends.
+
+def test_a_new_state_is_a_new_position_and_a_new_attitude():
+    box = TelemetryBox()
+    box.update(position_at=1.0, attitude_at=1.0)
+    got: list[bool] = []
+    waiter = threading.Thread(target=lambda: got.append(box.wait_fresh(1.0, 1.0, 5.0)))
+    waiter.start()
+    box.update(position_at=2.0)  # half a state: the attitude is the old one
+    waiter.join(0.02)
+    assert waiter.is_alive()
+    box.update(attitude_at=2.0)
+    waiter.join(2.0)
+    assert got == [True]
+    assert not box.wait_fresh(2.0, 1.0, timeout=0.0)
+
+
+def _wait(clock: WallClock, link: FakeLink, t: float, opens: float = -math.inf,
+          feed_after: float | None = None, stop_after: float | None = None,
+          used=None) -> float:
+    """Wall seconds ``clock.wait_until`` took, a new state arriving ``feed_after`` seconds in;
+    ``used``: the last cycle's telemetry (default: the link's now)."""
+    stop = threading.Event()
+    used = used or link.telemetry()
+    timers = []
+    if feed_after is not None:
+        timers.append(threading.Timer(feed_after, lambda: link.box.update(
+            position_at=time.monotonic(), attitude_at=time.monotonic())))
+    if stop_after is not None:
+        timers.append(threading.Timer(stop_after, stop.set))
+    waiter = threading.Thread(target=clock.wait_until, args=(t, link, stop), daemon=True,
+                              kwargs={"fresh_after": used, "opens": opens})
+    start = time.monotonic()
+    for timer in [*timers, waiter]:
+        timer.start()
+    waiter.join(2.0)  # a wait that does not end fails the test, not the run
+    took = time.monotonic() - start if not waiter.is_alive() else math.inf
+    stop.set()
+    for timer in timers:
+        timer.cancel()
+    return took
+
+
+def _link_with_state() -> FakeLink:
+    link = FakeLink()
+    link.box.update(position_at=time.monotonic(), attitude_at=time.monotonic())
+    return link
+
+
+def test_the_wait_ends_when_a_new_state_arrives_not_at_the_tick():
+    clock, link = WallClock(), _link_with_state()
+    took = _wait(clock, link, t=clock.now() + 2.0, feed_after=0.01)
+    assert 0.01 <= took < 1.0
+
+
+def test_the_wait_ends_at_the_tick_when_the_telemetry_is_late():
+    clock, link = WallClock(), _link_with_state()
+    took = _wait(clock, link, t=clock.now() + 0.03)
+    assert 0.03 <= took < 1.0
+    assert _wait(clock, link, t=clock.now() - 1.0) < 0.01  # a tick already past: at once
+
+
+def test_the_wait_never_ends_before_the_period_opens():
+    clock, link = WallClock(), _link_with_state()
+    used = link.telemetry()
+    link.box.update(position_at=time.monotonic(), attitude_at=time.monotonic())
+    took = _wait(clock, link, t=clock.now() + 2.0, opens=clock.now() + 0.03, used=used)
+    assert 0.03 <= took < 1.0  # new telemetry waiting: at the opening, not before
+
+
+def test_the_wait_ends_on_a_stop_request():
+    clock, link = WallClock(), _link_with_state()
+    assert _wait(clock, link, t=clock.now() + 5.0, stop_after=0.01) < 1.0
+
+
+@dataclass
+class WallLink(FakeLink):
+    """Notes, at each command, how long ago (wall) the state it acted on arrived."""
+
+    lag: list[float] = field(default_factory=list)
+
+    def send(self, rudder: float, sail: float) -> Actuation:
+        self.lag.append(time.monotonic() - self.box.get().position_at)
+        return super().send(rudder, sail)
+
+
+SCALE = 3.0  # the SITL's speed-up, as it were: a mission period is 33 ms of wall time
+WALL_PERIOD = PERIOD / SCALE
+
+
+def fly_fed(duration: float, report_at: Callable[[int], float | None]) -> tuple[FlightResult,
+                                                                                 WallLink]:
+    """Fly on the wall clock, the boat reporting at wall time ``report_at(k)`` after the
+    start for k = 0, 1, ... until it says None; stopped if it is not over in 5 s."""
+    boat, link, clock = Boat(every=0.0), WallLink(), WallClock(scale=SCALE)
+    done, stop = threading.Event(), threading.Event()
+
+    def feed() -> None:
+        k = 0
+        while (at := report_at(k)) is not None:
+            if done.wait(max(0.0, clock._t0 + at - time.monotonic())):
+                return
+            boat.report(clock.now(), link.box, arrived=time.monotonic())
+            k += 1
+
+    boat.report(0.0, link.box, arrived=time.monotonic())
+    feeder, watchdog = threading.Thread(target=feed), threading.Timer(5.0, stop.set)
+    feeder.start()
+    watchdog.start()
+    try:
+        result = fly(short(duration=duration), link, FRAME, clock, LoopSettings(), stop,
+                     on_event=lambda _: None)
+    finally:
+        done.set()
+        watchdog.cancel()
+        feeder.join()
+    return result, link
+
+
+def test_on_the_wall_clock_each_command_follows_its_telemetry_at_most_once_a_period():
+    """The boat reports half a period off the loop's tick for 0.6 s, then falls silent: the
+    commands follow each report at once (a tick would leave them half a period late), one a
+    period; then the tick carries on alone (dead reckoning, the stale rules every period)."""
+    result, link = fly_fed(1.0, lambda k: (k + 0.5) * WALL_PERIOD if k < 6 else None)
+    assert result.reason == "mission complete"
+    assert result.cycles <= round(1.0 / PERIOD) + 2  # one a period, the first at 0, the last
+    fed = sorted(link.lag[1:7])  # the cycles on the six reports
+    assert fed[len(fed) // 2] < WALL_PERIOD / 4, link.lag
+    assert 3 <= result.cycles - 7 <= 5  # the silent 0.4 s: the tick, once a period
+
+
+def test_telemetry_faster_than_the_rate_still_one_cycle_a_period():
+    """A ground station asked for 40 Hz: the 10 Hz law still runs ten times a second."""
+    result, _ = fly_fed(0.6, lambda k: (k + 1) * WALL_PERIOD / 4 if k < 100 else None)
+    assert result.reason == "mission complete"
+    # one in each period of the grid (0.6 s: six), and the first at 0 and the one past the end
+    slots = round(0.6 / PERIOD)
+    assert slots <= result.cycles <= slots + 2
 
 
 # --- the board's channel map -----------------------------------------------------------------

@@ -1,9 +1,12 @@
 """The companion's control loop: newest telemetry -> state -> law -> rudder and sail -> link.
 
-Runs at the mission's rate on a clock it is given: :class:`WallClock` (monotonic, optionally
-scaled for a faster-than-real-time SITL) or :class:`LockstepClock` (the autopilot's own time,
-for a lockstep SITL whose time advances only as it is served). Safety rules, in order, every
-cycle:
+Runs on a clock it is given: :class:`WallClock` (monotonic, optionally scaled for a
+faster-than-real-time SITL) or :class:`LockstepClock` (the autopilot's own time, for a
+lockstep SITL whose time advances only as it is served). On the wall clock a cycle runs as
+soon as a new position and a new attitude have both arrived, so the command leaves right
+after the telemetry that caused it; at most one cycle per period of the mission's rate (each
+period of a fixed grid holds one), and at the period's end without new telemetry, so the
+rules below still run every period when it is late. Safety rules, in order, every cycle:
 
 1. the pilot switched away from the steering mode -> stop commanding at once, send nothing
    more (the autopilot is in charge);
@@ -34,6 +37,8 @@ from companion.link.telemetry import Telemetry, estimate, telemetry_wind
 from companion.mission import CompanionSpec, Mission
 
 __all__ = ["FlightResult", "LockstepClock", "LoopSettings", "Staleness", "WallClock", "fly"]
+
+STOP_POLL = 0.05  # [s] wall: how often a wait on the telemetry looks at the stop request
 
 
 @dataclass(frozen=True)
@@ -110,7 +115,23 @@ class WallClock:
     def age(self, tel: Telemetry) -> float:
         return (self._monotonic() - tel.sampled_at) * self.scale
 
-    def wait_until(self, t: float, link: Link, stop: threading.Event) -> None:
+    def wait_until(self, t: float, link: Link, stop: threading.Event,
+                   fresh_after: Telemetry | None = None, opens: float = -math.inf) -> None:
+        """Until mission time ``t``; with ``fresh_after`` (what the last cycle used), sooner:
+        once a position and an attitude newer than its have both arrived, but never before
+        mission time ``opens``."""
+        self._sleep_until(min(opens, t), stop)
+        if fresh_after is None:
+            self._sleep_until(t, stop)
+            return
+        while not stop.is_set():
+            delay = (t - self.now()) / self.scale
+            # in slices: the stop request (a signal) does not wake a wait on the telemetry
+            if delay <= 0 or link.wait_fresh(fresh_after.position_at, fresh_after.attitude_at,
+                                             min(delay, STOP_POLL)):
+                return
+
+    def _sleep_until(self, t: float, stop: threading.Event) -> None:
         delay = (t - self.now()) / self.scale
         if delay > 0:
             stop.wait(delay)
@@ -139,7 +160,9 @@ class LockstepClock:
         # staleness in wall seconds: a lockstep peer that stops answering is stale
         return (self._monotonic() - tel.sampled_at) * self.scale
 
-    def wait_until(self, t: float, link: Link, stop: threading.Event) -> None:
+    def wait_until(self, t: float, link: Link, stop: threading.Event,
+                   fresh_after: Telemetry | None = None, opens: float = -math.inf) -> None:
+        # the SITL's time reaches t only once served: its telemetry for t is the fresh one
         deadline = self._monotonic() + 0.15  # then re-send: a lost packet
         while not stop.is_set() and self.now() < t - 1e-6 and self._monotonic() < deadline:
             link.wait_telemetry(t - 1e-6 + (self._t0 or 0.0), 0.05)
@@ -187,6 +210,7 @@ class _Flight:
     end_at: float  # [s] mission time: the duration, brought forward after the last gate
     staleness: Staleness
     wind_said: str = ""
+    used: Telemetry | None = None  # what the last cycle acted on: the next waits for newer
     last_pos: tuple[float, float] | None = None
     wall_prev: float | None = None
     times: list[float] = field(default_factory=list)
@@ -213,7 +237,7 @@ def fly(
                      staleness=settings.staleness(on_event))
     t_next = clock.now()
     while True:
-        clock.wait_until(t_next, link, stop)
+        clock.wait_until(t_next, link, stop, fresh_after=flight.used, opens=t_next - period)
         if stop.is_set():
             flight.result.reason = "stopped"
             break
@@ -238,7 +262,7 @@ def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: WallClock | Lo
            on_row: Callable[[dict], None] | None) -> tuple[Outcome, float]:
     """One cycle through the rules in their order; the outcome and the cycle's mission time."""
     wall = time.perf_counter()
-    tel = link.telemetry()
+    tel = flight.used = link.telemetry()
     now = clock.now()
     if tel.mode != link.manual_mode:
         _yield_to_pilot(link, tel, flight.result, on_event)

@@ -59,6 +59,12 @@ class Link(Protocol):
     def wait_telemetry(self, after_boot_time: float, timeout: float) -> Telemetry:
         """Block until a position newer than ``after_boot_time`` (autopilot time) arrives."""
 
+    def wait_fresh(self, after_position_at: float, after_attitude_at: float,
+                   timeout: float) -> bool:
+        """Block until a position and an attitude newer than these arrival times (the link's
+        clock, as in :class:`Telemetry`) have both come, or ``timeout`` seconds pass; whether
+        they have."""
+
     def request_rates(self, hz: float) -> None:
         """Ask the autopilot to stream what the loop needs at ``hz``."""
 
@@ -111,3 +117,16 @@ class TelemetryBox:
     def wait_position(self, after_boot_time: float, timeout: float) -> Telemetry:
         self.wait_for(lambda tel: tel.boot_time > after_boot_time, timeout)
         return self.get()
+
+    def wait_fresh(self, after_position_at: float, after_attitude_at: float,
+                   timeout: float) -> bool:
+        """Block until a position and an attitude that arrived after these times are both in
+        the box, or ``timeout`` seconds pass; whether they are (a new state, not half one).
+
+        >>> box = TelemetryBox()
+        >>> box.update(position_at=1.0, attitude_at=1.0)
+        >>> box.wait_fresh(0.5, 0.5, timeout=0.0), box.wait_fresh(1.0, 0.5, timeout=0.0)
+        (True, False)
+        """
+        return self.wait_for(lambda tel: tel.position_at > after_position_at
+                             and tel.attitude_at > after_attitude_at, timeout)

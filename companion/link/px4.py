@@ -564,6 +564,10 @@ class Px4Link:
     def wait_telemetry(self, after_boot_time: float, timeout: float) -> Snapshot:
         return self._box.wait_position(after_boot_time, timeout)
 
+    def wait_fresh(self, after_position_at: float, after_attitude_at: float,
+                   timeout: float) -> bool:
+        return self._box.wait_fresh(after_position_at, after_attitude_at, timeout)
+
     def request_rates(self, hz: float) -> None:
         """SET_MESSAGE_INTERVAL through MAVSDK: GLOBAL_POSITION_INT and ATTITUDE at the
         control rate (at most 25 Hz); a refusal only costs resolution, so it is logged."""
