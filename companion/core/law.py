@@ -62,7 +62,7 @@ class BoatState:
     x1: ArrayLike  # [m], mission frame
     x2: ArrayLike  # [m]
     heading: ArrayLike  # theta [rad], CCW from +x1: the direction of the velocity
-    speed: ArrayLike  # v [m/s], >= 0
+    speed: ArrayLike  # v [m/s] along the bow; negative: sternway (the boat drifts backwards)
 
 
 @dataclass(frozen=True)
@@ -106,10 +106,16 @@ def rudder_angle(
     """u1 = -1/2 asin(tanh(omega_hat / (rho2 v))) (eq. 29).
 
     tanh saturates a request the boat cannot meet: the rudder then does its best, and
-    |u1| <= pi/4. v is floored so that a boat at rest gets a bounded, sensible command.
+    |u1| <= pi/4. v is floored so that a boat at rest gets a bounded, sensible command. In
+    sternway (v < 0) the water meets the rudder from behind and it turns the boat the other
+    way (thetadot = -rho2 v sin 2 u1 changes sign with v), so the rudder is reversed: v is
+    then floored at -speed_floor. At v >= 0 this is eq. 29 as printed.
+
+    >>> rudder_angle(0.3, -1.0, 0.2, 0.5) == -rudder_angle(0.3, 1.0, 0.2, 0.5)
+    True
     """
     m = xp(omega_hat, speed)
-    v = m.maximum(speed, speed_floor)
+    v = m.where(speed < 0.0, m.minimum(speed, -speed_floor), m.maximum(speed, speed_floor))
     return -0.5 * m.arcsin(m.tanh(omega_hat / (effectiveness * v)))
 
 

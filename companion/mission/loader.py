@@ -41,6 +41,7 @@ from companion.mission.model import (
     EndSpec,
     Mission,
     Origin,
+    SailingSpec,
     Start,
 )
 from companion.mission.shipped import find_shipped
@@ -55,8 +56,12 @@ BOAT_MODELS: dict[str, tuple[str, ...]] = {
     "dubins": ("speed",),
     "realistic": ("turn_rate_per_speed", "yaw_lag", "sail_gain", "keel_loss", "hull_drag",
                   "rudder_drag"),
+    "ardupilot": ("turning_circle", "steering_angle_max_deg", "sail_area", "mass", "hull_drag"),
 }
-SAILBOATS = ("paper", "realistic")
+SAILBOATS = ("paper", "realistic", "ardupilot")
+# The no-go angle a boat model gets when the mission's ``sailing`` section gives none: the
+# models with a no-go zone tack by default; the paper's boat (eq. 20) points anywhere.
+NO_GO_DEFAULT_DEG: dict[str, float] = {"realistic": 45.0, "ardupilot": 45.0}
 END_MODES = ("HOLD", "MANUAL", "ACRO", "LOITER", "RTL", "SMART_RTL", "AUTO", "GUIDED")
 RATE_RANGE_HZ = (10.0, 50.0)
 
@@ -311,6 +316,8 @@ def _build(doc: _Located) -> Mission:
                       st.number("speed_mps", 0.0, low=0.0, high=50.0))
         st.finish()
 
+    sailing = _sailing(doc.section("sailing", required=False), boat, gates)
+
     end_doc = doc.section("end")
     after = end_doc.boolean("after_last_gate", bool(gates))
     if after and not gates:
@@ -331,7 +338,7 @@ def _build(doc: _Located) -> Mission:
     return Mission(name=name, source=doc.source, path_kind=kind, field=field_, gates=gates,
                    wind=wind, boat=boat, gains=gains, rate_hz=rate, start=start, end=end,
                    step=step, seed=seed, origin=origin, companion=companion,
-                   description=description, course=course)
+                   sailing=sailing, description=description, course=course)
 
 
 def _companion(doc: _Located | None) -> CompanionSpec:
@@ -493,6 +500,31 @@ def _course_error(doc: _Located, keys: list[tuple[_Located, str]],
         return doc.error("gates", exc.message)
     where, key = keys[exc.index]
     return where.error(key, exc.message)
+
+
+def _sailing(doc: _Located | None, boat: BoatSpec, gates: tuple[Gate, ...]) -> SailingSpec:
+    """The ``sailing`` section: the no-go angle and the corridor of the tacking guidance."""
+    default = NO_GO_DEFAULT_DEG.get(boat.model)
+    if doc is None:
+        return SailingSpec(no_go=None if default is None else math.radians(default))
+    if boat.model not in SAILBOATS:
+        raise doc.error("", f"needs a sailboat ({', '.join(SAILBOATS)}), "
+                            f"and this mission's boat is {boat.model!r}")
+    no_go = doc.number("no_go_deg", default)
+    if no_go is not None and not 0.0 < no_go < 90.0:
+        raise doc.error("no_go_deg", f"must be an angle off the wind strictly between 0 and "
+                                     f"90 deg, got {no_go:g}")
+    corridor = doc.number("corridor_m", None, positive=True)
+    if corridor is not None and gates:
+        narrowest = min(g.width for g in gates)
+        if corridor >= narrowest:
+            raise doc.error("corridor_m", f"must be narrower than the gates (the narrowest is "
+                                          f"{narrowest:g} m wide), got {corridor:g}")
+    if no_go is None and corridor is not None:
+        raise doc.error("corridor_m", "needs no_go_deg: this boat model does not tack "
+                                      "unless the mission gives its no-go angle")
+    doc.finish()
+    return SailingSpec(no_go=None if no_go is None else math.radians(no_go), corridor=corridor)
 
 
 def _boat(doc: _Located) -> BoatSpec:

@@ -78,6 +78,16 @@ class CourseSpec:
 
 
 @dataclass(frozen=True)
+class SailingSpec:
+    """How the boat sails where the path heads into the wind (``sailing:`` in the file). The
+    guidance itself is :mod:`companion.core.tacking`."""
+
+    no_go: float | None = None  # [rad] the no-go angle; None: no tacking (the paper's boat)
+    corridor: float | None = None  # [m] the corridor's full width at the gates; None: half
+    #                                each gate's width
+
+
+@dataclass(frozen=True)
 class Mission:
     name: str
     source: str
@@ -95,4 +105,5 @@ class Mission:
     origin: Origin | None
     companion: CompanionSpec = field(default_factory=CompanionSpec)
     description: str = ""
+    sailing: SailingSpec = field(default_factory=SailingSpec)
     course: CourseSpec | None = None  # set for a ``through_gates`` path

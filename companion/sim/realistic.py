@@ -7,8 +7,15 @@ state row, the yaw rate r [rad/s, CCW].
     x2dot = v sin theta
     thetadot = r
     rdot  = (-k_r v sin(2 u1) - r) / tau                     first-order yaw lag
-    vdot  = k_s W^2 (C_fwd - k_keel |C_side|) - c_h v|v| - c_rud v^2 sin^2(u1)
-            (held at 0 while v <= 0: the boat stops, it does not sail backwards)
+    vdot  = k_s W^2 (C_fwd - sign(v) k_keel |C_side|) - (c_h + c_rud sin^2(u1)) v|v|
+
+v < 0 is sternway, as in ArduPilot's ``SIM_Sailboat.cpp``: head to wind the sail's drag pushes
+the boat backwards, the hull drag opposes the motion either way, and the yaw rate, -k_r v
+sin(2 u1), changes sign with v (the rudder works backwards). The keel's loss is a drag: it
+opposes the motion, and at rest it holds the boat (like friction) unless the sail's force
+alone overcomes it ahead or astern: a boat stopped across the wind with its sheet in stays
+stopped (it would drift sideways, which this model does not have), one head to wind drifts
+back.
 
 The sail: W and awa are the apparent wind speed and its angle off the bow (0 = head to wind).
 The sheet lets the boom out to at most u2; the sail weathervanes (angle of attack 0) while
@@ -104,16 +111,19 @@ class RealisticSailboat:
         w2 = wx * wx + wy * wy
         awa_abs = m.abs(m.arctan2(-wy, -wx))  # where it comes from, off the bow: 0..pi
         c_fwd, c_side = sail_coefficients(awa_abs, u2)
-        drive = self.sail_gain * w2 * (c_fwd - self.keel_loss * m.abs(c_side))
         su = m.sin(u1)
-        vdot = drive - self.hull_drag * v * m.abs(v) - self.rudder_drag * v * v * su * su
-        vdot = m.where((v <= 0.0) & (vdot < 0.0), 0.0 * v, vdot)
+        base = (self.sail_gain * w2 * c_fwd
+                - (self.hull_drag + self.rudder_drag * su * su) * v * m.abs(v))
+        loss = self.sail_gain * w2 * self.keel_loss * m.abs(c_side)  # opposes the motion
+        ahead, astern = base - loss, base + loss
+        at_rest = m.where(ahead > 0.0, ahead, m.where(astern < 0.0, astern, 0.0 * v))
+        vdot = m.where(v > 0.0, ahead, m.where(v < 0.0, astern, at_rest))
         r_target = -self.turn_rate_per_speed * v * m.sin(2.0 * u1)
         return (
             v * m.cos(theta),  # x1dot = v cos theta
             v * m.sin(theta),  # x2dot = v sin theta
             r,  # thetadot = r
-            vdot,  # vdot = k_s W^2 (C_fwd - k_keel |C_side|) - c_h v|v| - c_rud v^2 sin^2 u1
+            vdot,  # vdot = k_s W^2 (C_fwd - sign(v) k_keel |C_side|) - (c_h + c_rud sin^2 u1) v|v|
             (r_target - r) / self.yaw_lag,  # rdot = (-k_r v sin 2u1 - r) / tau
         )
 

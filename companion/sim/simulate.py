@@ -4,6 +4,11 @@ as the machine allows, for one boat or a batch of boats at once.
 The law runs at the mission's rate with a zero-order hold on its commands; the plant is
 integrated by fixed-step RK4 (``mission.step``) in between. No I/O, no clock: deterministic
 for a given mission, start states and seed.
+
+When the mission's boat has a no-go angle (``mission.sailing``), the law runs through the
+no-go-aware guidance of :mod:`companion.core.tacking`: each boat carries its tack state from
+cycle to cycle, and its corridor narrows to each next gate. Without one, the paper's law runs
+alone, exactly as before.
 """
 
 from __future__ import annotations
@@ -18,10 +23,16 @@ from companion.core.frames import Wind
 from companion.core.gates import GateTracker
 from companion.core.law import BoatState, ControlGains, control_step
 from companion.core.metrics import RunSummary, summarize
+from companion.core.tacking import (
+    Corridor,
+    TackingParams,
+    guided_step,
+    initial_tack_state,
+)
 from companion.mission import Mission
 from companion.sim.models import BoatModel, make_model, rk4_step
 
-__all__ = ["Trajectory", "simulate", "start_states"]
+__all__ = ["Trajectory", "corridor_for", "simulate", "start_states", "tacking_for"]
 
 _CALM = Wind(0.0, 0.0)  # for the Dubins car, which has no sail
 
@@ -38,6 +49,8 @@ class Trajectory:
     sail: np.ndarray  # [rad]
     next_gate: np.ndarray  # (steps, boats): index of the gate expected next
     pass_time: np.ndarray  # (boats, gates): time each gate was passed, NaN if not
+    mode: np.ndarray | None = None  # (steps, boats): companion.core.tacking.MODES; None: no tacking
+    tack: np.ndarray | None = None  # (steps, boats): +1 / -1
 
     @property
     def boats(self) -> int:
@@ -61,6 +74,19 @@ def start_states(mission: Mission, boats: int = 1, spread: float = 0.0) -> np.nd
     return base
 
 
+def tacking_for(mission: Mission) -> TackingParams | None:
+    """The guidance settings of the mission's ``sailing`` section; None: the boat does not
+    tack (no no-go angle, or no wind)."""
+    if mission.sailing.no_go is None or mission.wind is None:
+        return None
+    return TackingParams(no_go=mission.sailing.no_go)
+
+
+def corridor_for(mission: Mission) -> Corridor:
+    """The corridor around the mission's path, narrowing to each of its gates."""
+    return Corridor.from_gates(mission.gates, mission.sailing.corridor)
+
+
 def simulate(
     mission: Mission,
     starts: np.ndarray | None = None,
@@ -68,11 +94,13 @@ def simulate(
     anticipation: bool | None = None,
     model: BoatModel | None = None,
     gains: ControlGains | None = None,
+    tacking: TackingParams | bool = True,
     progress: Callable[[float], None] | None = None,
 ) -> Trajectory:
     """Fly ``mission`` from ``starts`` ((boats, 4): x1, x2, theta, v; default the mission's
     start). ``anticipation`` overrides the mission's switch of the curvature term; ``model``
-    and ``gains`` override the mission's boat and controller."""
+    and ``gains`` override the mission's boat and controller; ``tacking``: True the mission's
+    guidance (:func:`tacking_for`), False the paper's law alone, or settings to use."""
     model = model or make_model(mission.boat.model, dict(mission.boat.params))
     gains = gains or mission.gains
     if anticipation is not None:
@@ -90,12 +118,24 @@ def simulate(
     cycles = int(np.ceil(mission.end.duration / period - 1e-9))
     tracker = GateTracker(mission.gates, boats)
     stop_at = math.inf
+    params = tacking_for(mission) if tacking is True else (tacking or None)
+    if params is not None:
+        corridor = corridor_for(mission)
+        tack_state = initial_tack_state(BoatState(x[0], x[1], x[2], x[3]), wind.toward)
+        modes, tacks = [tack_state.mode], [tack_state.tack]
 
     states, cmds, next_gate = [x], [], [tracker.next_gate.copy()]
     for cycle in range(cycles):
         if cycle * period >= stop_at:
             break
-        cmd = control_step(mission.field, gains, BoatState(x[0], x[1], x[2], x[3]), wind.toward)
+        boat_state = BoatState(x[0], x[1], x[2], x[3])
+        if params is None:
+            cmd = control_step(mission.field, gains, boat_state, wind.toward)
+        else:
+            cmd, tack_state = guided_step(mission.field, gains, params, boat_state, wind,
+                                          tack_state, corridor, tracker.next_gate, period)
+            modes.extend([tack_state.mode] * substeps)
+            tacks.extend([tack_state.tack] * substeps)
         u = model.inputs(cmd)
         start = x
         for _ in range(substeps):
@@ -115,6 +155,11 @@ def simulate(
     steps = len(states)
     state_arr = np.array(states, dtype=float).reshape(steps, len(x), boats)
     cmd_arr = np.array(cmds, dtype=float).reshape(steps, 3, boats)
+    mode_arr = tack_arr = None
+    if params is not None:
+        mode_arr = np.array(modes, dtype=float).reshape(steps, boats)
+        tack_arr = np.array(tacks, dtype=float).reshape(steps, boats)
     return Trajectory(mission=mission, t=np.arange(steps) * dt, state=state_arr,
                       omega_hat=cmd_arr[:, 0], rudder=cmd_arr[:, 1], sail=cmd_arr[:, 2],
-                      next_gate=np.array(next_gate), pass_time=tracker.pass_time.copy())
+                      next_gate=np.array(next_gate), pass_time=tracker.pass_time.copy(),
+                      mode=mode_arr, tack=tack_arr)
