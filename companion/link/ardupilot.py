@@ -81,6 +81,7 @@ _V2_HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, s
 _CRC = struct.Struct("<H")
 _RC_ID = mavlink.MAVLINK_MSG_ID_RC_CHANNELS_OVERRIDE
 _RC_CRC_EXTRA = bytes([mavlink.MAVLink_rc_channels_override_message.crc_extra])
+_PUBLISH_EVERY = 8  # messages: a receive thread that never runs dry still publishes
 
 
 def _deg_e7(value: int) -> float:
@@ -133,6 +134,7 @@ class ArduPilotLink:
         self.bad_frames = 0
         self._handlers = {msg_id: getattr(self, name) for msg_id, name in _HANDLERS.items()}
         self._decoding = None  # the pymavlink parser made selective
+        self._pending: dict = {}  # telemetry handled, not yet in the box (receive thread)
 
     # --- connection -------------------------------------------------------------------
     def open(self, timeout: float = 10.0) -> None:
@@ -232,7 +234,7 @@ class ArduPilotLink:
         decoded messages, without its per-message bookkeeping); whether anything had."""
         conn = self.conn
         mav = self._selective_parser()
-        got = False
+        got, handled = False, 0
         while True:
             data = conn.recv(mav.bytes_needed())
             if data and conn.first_byte:
@@ -241,6 +243,7 @@ class ArduPilotLink:
             msg = mav.parse_char(data)
             if msg is None:
                 if not data:
+                    self._publish()
                     return got
                 continue
             got = True
@@ -258,6 +261,16 @@ class ArduPilotLink:
                     and msg_id != mavlink.MAVLINK_MSG_ID_HEARTBEAT):
                 continue
             self._handlers[msg_id](msg, self._clock())
+            handled += 1
+            if handled % _PUBLISH_EVERY == 0:
+                self._publish()
+
+    def _publish(self) -> None:
+        """Into the box at once what one drain brought (a position and an attitude sent
+        together): one snapshot and one wake-up for the loop, not one per message."""
+        if self._pending:
+            changes, self._pending = self._pending, {}
+            self._box.update(**changes)
 
     def _on_heartbeat(self, msg, now: float) -> None:
         if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID or msg.get_srcComponent() != 1:
@@ -265,28 +278,30 @@ class ArduPilotLink:
         self.target_system = msg.get_srcSystem()
         mode = mavutil.mode_mapping_rover.get(msg.custom_mode, f"MODE{msg.custom_mode}")
         armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-        self._box.update(heartbeat_at=now, mode=mode, armed=armed)
+        self._pending.update(heartbeat_at=now, mode=mode, armed=armed)
 
     def _on_global_position_int(self, msg, now: float) -> None:
-        tel = self._box.get()
-        yaw = tel.yaw_ned
+        yaw = self._pending.get("yaw_ned")
+        if yaw is None:
+            yaw = self._box.get().yaw_ned
         if not math.isfinite(yaw) and msg.hdg != 65535:
             yaw = math.radians(msg.hdg / 100.0)
-        self._box.update(position_at=now, boot_time=msg.time_boot_ms / 1000.0,
-                         latitude_deg=_deg_e7(msg.lat), longitude_deg=_deg_e7(msg.lon),
-                         velocity_north=msg.vx / 100.0, velocity_east=msg.vy / 100.0, yaw_ned=yaw)
+        self._pending.update(position_at=now, boot_time=msg.time_boot_ms / 1000.0,
+                             latitude_deg=_deg_e7(msg.lat), longitude_deg=_deg_e7(msg.lon),
+                             velocity_north=msg.vx / 100.0, velocity_east=msg.vy / 100.0,
+                             yaw_ned=yaw)
 
     def _on_attitude(self, msg, now: float) -> None:
-        self._box.update(attitude_at=now, yaw_ned=msg.yaw % (2 * math.pi),
-                         yaw_rate_ned=msg.yawspeed)
+        self._pending.update(attitude_at=now, yaw_ned=msg.yaw % (2 * math.pi),
+                             yaw_rate_ned=msg.yawspeed)
 
     def _on_local_position_ned(self, msg, now: float) -> None:
         if not self._box.get().position_ready:  # once: the waiters want the change only
-            self._box.update(position_ready=True)  # ArduPilot sends it once the EKF is ready
+            self._pending["position_ready"] = True  # ArduPilot sends it once the EKF is ready
 
     def _on_wind(self, msg, now: float) -> None:
-        self._box.update(wind_at=now, wind_speed=msg.speed,
-                         wind_from_compass_deg=msg.direction % 360.0)
+        self._pending.update(wind_at=now, wind_speed=msg.speed,
+                             wind_from_compass_deg=msg.direction % 360.0)
 
     def _on_command_ack(self, msg, now: float) -> None:
         with self._ack_cond:
