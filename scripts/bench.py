@@ -3,8 +3,14 @@
 
 * one control step (field, law, rudder eq. 29, sail) for one boat, microseconds;
 * the offline simulator in simulated seconds per wall second, one boat and a batch;
-* the SITL's real-time factor with one client attached (scripts/bench_sitl.py), and the
-  companion's end-to-end latency and CPU per cycle (scripts/bench_companion.py), where present.
+* the SITL's real-time factor with one client attached (scripts/bench_sitl.py);
+* the companion against the SITL (scripts/bench_companion.py), each beside its target: the
+  telemetry-to-override latency at 50 Hz on the wall clock (median <= 1 ms), the compute per
+  cycle (<= 50 us), the whole process's CPU at 50 Hz without its start-up (<= 1 % of a core),
+  and the link's bytes per second each way at 10 Hz (<= 1.5 kB/s from the autopilot) and 50 Hz.
+
+Shared machines make the live figures noisy: the full run repeats the 50 Hz flight and prints
+medians (``--quick`` flies it once).
 """
 
 from __future__ import annotations

@@ -1,34 +1,68 @@
 #!/usr/bin/env python3
-"""The companion against the SITL over UDP: end-to-end latency and CPU per control cycle.
+"""The companion against the SITL over UDP: latency, compute, CPU and link bandwidth.
 
-* latency: from the arrival of a telemetry message (GLOBAL_POSITION_INT) at the companion to
-  the RC override it causes leaving it, read from the companion's own .tlog (both directions,
-  time-stamped as they pass). In lockstep the loop is event-driven, so this is the
-  receive-compute-send path; at 50 Hz on the wall clock it adds the wait for the next tick.
-* CPU per control cycle at 50 Hz: the companion process's user+system CPU time over the
-  number of cycles it flew, against a real-time SITL.
+Every figure comes from a real run of the two processes (the SITL real-time unless said) and
+is printed beside its target:
 
-Run: ``python scripts/bench_companion.py [--seconds 20]``.
+* latency telemetry -> override: from the arrival at the companion of the newest
+  GLOBAL_POSITION_INT or ATTITUDE to the RC override that follows it, read from the
+  companion's own .tlog (both directions, time-stamped as they pass); at 50 Hz on the wall
+  clock (target: median 1 ms or less) and in lockstep (the receive-compute-send path);
+* compute per cycle: the run's own figure (summary.txt: telemetry read to command sent, wall
+  clock, mean) at 50 Hz (target: 50 us or less);
+* CPU: the companion process's user+system time (/proc) from 1 s after it starts flying to
+  1 s before the end, in % of one core, at 50 Hz (target: 1 % or less);
+* bandwidth: the MAVLink bytes of the flight in the .tlog, each direction, per second, at
+  10 Hz and at 50 Hz (target from the autopilot at 10 Hz: 1.5 kB/s or less).
+
+Figures vary with the machine's load: ``--repeat N`` flies the 50 Hz run N times and prints
+the medians. Run: ``python scripts/bench_companion.py [--quick] [--seconds 24] [--repeat 3]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import resource
+import re
 import statistics
 import subprocess
 import sys
 import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+os.environ.setdefault("MAVLINK20", "1")
 
-from companion.app.records import read_record  # noqa: E402
 from companion.mission import load_mission  # noqa: E402
 from tests.e2e import MISSIONS, companion_cmd, read_tlog, sitl_for  # noqa: E402
 from tests.sitl_process import free_udp_port  # noqa: E402
+
+__all__ = ["Run", "fly"]
+
+TARGET_LATENCY_MS = 1.0  # median, 50 Hz, wall clock
+TARGET_COMPUTE_US = 50.0  # per cycle, 50 Hz
+TARGET_CPU_PCT = 1.0  # of one core, 50 Hz, start-up excluded
+TARGET_FROM_AUTOPILOT_BPS = 1500.0  # at 10 Hz control
+_TELEMETRY = ("GLOBAL_POSITION_INT", "ATTITUDE")
+
+
+@dataclass
+class Run:
+    latencies: list[float] = field(default_factory=list)  # [s]
+    compute_us: float = float("nan")  # mean, the run's summary
+    cpu_pct: float = float("nan")  # of one core, steady flight
+    from_autopilot_bps: float = float("nan")
+    to_autopilot_bps: float = float("nan")
+    returncode: int = 0
+    output: str = ""
+
+    @property
+    def median_latency_ms(self) -> float:
+        return statistics.median(self.latencies) * 1e3 if self.latencies else float("nan")
 
 
 def _mission_at(rate_hz: float, seconds: float, folder: Path) -> Path:
@@ -37,69 +71,147 @@ def _mission_at(rate_hz: float, seconds: float, folder: Path) -> Path:
     text = text.replace("  after_last_gate: true\n", "  after_last_gate: false\n")
     text = text.replace("  duration_s: 400\n", f"  duration_s: {seconds:g}\n")
     text = text.replace("  step_s: 0.05\n", f"  step_s: {min(0.05, 1 / rate_hz):g}\n")
-    path = folder / f"bench-{rate_hz:g}hz.yaml"
+    path = folder / f"bench-{rate_hz:g}hz-{seconds:g}s.yaml"
     path.write_text(text)
     return path
 
 
-def _fly(mission_path: Path, out: Path, lockstep: bool) -> tuple[list[float], float, int]:
-    """Latencies [s], companion CPU [s], cycles."""
-    mission = load_mission(mission_path)
+def _cpu_seconds(pid: int) -> float | None:
+    """User+system CPU time of a process so far (all its threads), or None off Linux."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = stat.rpartition(")")[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def fly(rate_hz: float, seconds: float, folder: Path, *, lockstep: bool = False) -> Run:
+    """One run of ``seconds`` of mission at ``rate_hz`` (the SITL at real time, or in
+    lockstep), and its figures."""
+    mission_path = _mission_at(rate_hz, seconds, folder)
+    out = folder / f"run-{rate_hz:g}hz-{'lockstep' if lockstep else 'wall'}-{time.time_ns()}"
     port = free_udp_port()
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    with sitl_for(mission, port, lockstep=lockstep, speedup=1.0):
+    run = Run()
+    with sitl_for(load_mission(mission_path), port, lockstep=lockstep, speedup=1.0):
         cmd = companion_cmd(mission_path, port, out, lockstep=lockstep, speedup=1.0)
-        subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600, check=False)
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    frames = read_tlog(out / "run.tlog")
-    latencies, last_in = [], None
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True)
+        lines: list[str] = []
+        flying_at: list[float] = []  # monotonic, when the companion said it flies
+
+        def read() -> None:
+            for line in proc.stdout:
+                if "flying" in line and not flying_at:
+                    flying_at.append(time.monotonic())
+                lines.append(line)
+
+        reader = threading.Thread(target=read, daemon=True)
+        reader.start()
+        cpu: list[tuple[float, float | None]] = []
+        deadline = time.monotonic() + 120.0
+        while not flying_at and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        if flying_at and not lockstep and seconds > 3.0:
+            for at in (1.0, seconds - 1.0):  # the steady flight: no start-up, no hand-back
+                time.sleep(max(0.0, flying_at[0] + at - time.monotonic()))
+                cpu.append((time.monotonic(), _cpu_seconds(proc.pid)))
+        run.returncode = proc.wait(timeout=600)
+        reader.join(timeout=5)
+    run.output = "".join(lines)
+    if len(cpu) == 2 and None not in (cpu[0][1], cpu[1][1]):
+        run.cpu_pct = (cpu[1][1] - cpu[0][1]) / (cpu[1][0] - cpu[0][0]) * 100
+    summary = (out / "summary.txt").read_text() if (out / "summary.txt").exists() else ""
+    found = re.search(r"compute per cycle\s+(\d+(?:\.\d+)?) us mean", summary)
+    if found:
+        run.compute_us = float(found.group(1))
+    _from_tlog(run, out / "run.tlog")
+    return run
+
+
+def _from_tlog(run: Run, path: Path) -> None:
+    if not path.exists():
+        return
+    frames = read_tlog(path)
+    steering = [f for f in frames if f.ours and f.msg.get_type() == "RC_CHANNELS_OVERRIDE"
+                and f.msg.chan1_raw not in (0, 65535)]
+    newest_in = None  # the newest telemetry not yet answered
     for f in frames:
         kind = f.msg.get_type()
-        if not f.ours and kind == "GLOBAL_POSITION_INT":
-            last_in = f.t
-        elif f.ours and kind == "RC_CHANNELS_OVERRIDE" and last_in is not None:
-            if f.msg.chan1_raw not in (0, 65535):
-                latencies.append(f.t - last_in)
-            last_in = None
-    cycles = len(read_record(out / "run.csv").columns["t_s"])
-    return latencies, cpu, cycles
+        if not f.ours and kind in _TELEMETRY:
+            newest_in = f.t
+        elif (f.ours and kind == "RC_CHANNELS_OVERRIDE" and f.msg.chan1_raw not in (0, 65535)
+              and newest_in is not None):
+            run.latencies.append(f.t - newest_in)
+            newest_in = None
+    if len(steering) < 2:
+        return
+    t0, t1 = steering[0].t, steering[-1].t
+    sent = {True: 0, False: 0}
+    for f in frames:
+        if t0 <= f.t <= t1:
+            sent[f.ours] += len(f.msg.get_msgbuf())
+    run.from_autopilot_bps = sent[False] / (t1 - t0)
+    run.to_autopilot_bps = sent[True] / (t1 - t0)
 
 
 def _pct(values: list[float], q: float) -> float:
     return sorted(values)[min(len(values) - 1, int(q * len(values)))]
 
 
+def _median(values: list[float]) -> float:
+    values = [v for v in values if v == v]
+    return statistics.median(values) if values else float("nan")
+
+
+def _mark(ok: bool) -> str:
+    return "meets" if ok else "MISSES"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=24.0, help="run length at 50 Hz")
-    parser.add_argument("--quick", action="store_true", help="shorter runs")
+    parser.add_argument("--repeat", type=int, default=3, help="50 Hz runs (medians printed)")
+    parser.add_argument("--quick", action="store_true", help="shorter runs, one of each")
     args = parser.parse_args(argv)
     if args.quick:
-        args.seconds = min(args.seconds, 12.0)
+        args.seconds, args.repeat = min(args.seconds, 12.0), 1
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        lat, _, _ = _fly(_mission_at(10, 60, folder), folder / "lockstep", lockstep=True)
-        print(f"companion latency telemetry -> override, lockstep (event-driven): "
-              f"median {statistics.median(lat) * 1e3:.2f} ms, p95 {_pct(lat, 0.95) * 1e3:.2f} ms "
-              f"({len(lat)} pairs)")
-        # RUSAGE_CHILDREN is read once the companion has exited and before the SITL is
-        # reaped, so it is the companion's alone; two run lengths cancel its start-up
-        # (interpreter, imports, pre-flight)
-        short = max(4.0, args.seconds / 3)
-        _, cpu_short, cycles_short = _fly(_mission_at(50, short, folder), folder / "short",
-                                          lockstep=False)
-        lat, cpu_long, cycles_long = _fly(_mission_at(50, args.seconds, folder),
-                                          folder / "long", lockstep=False)
-        print(f"companion latency telemetry -> override, 50 Hz wall clock: "
-              f"median {statistics.median(lat) * 1e3:.2f} ms, p95 {_pct(lat, 0.95) * 1e3:.2f} ms")
-        per_cycle = (cpu_long - cpu_short) / (cycles_long - cycles_short)
-        print(f"companion CPU per control cycle at 50 Hz: {per_cycle * 1e6:.0f} us "
-              f"(steady state: {cycles_long - cycles_short} cycles between a {short:g} s and "
-              f"a {args.seconds:g} s run; {per_cycle * 50 * 100:.1f}% of a core)")
+        lock = fly(10, 60, folder, lockstep=True)
+        lat = lock.latencies
+        print(f"companion latency telemetry -> override, lockstep (event-driven): median "
+              f"{lock.median_latency_ms:.2f} ms, p95 {_pct(lat, 0.95) * 1e3:.2f} ms "
+              f"({len(lat)} pairs)" if lat else "companion lockstep run: no override")
+        runs = [fly(50, args.seconds, folder) for _ in range(max(1, args.repeat))]
+        for r in runs:
+            if r.returncode not in (0, 1):  # 1: gates missed, as a short bench run does
+                print(f"companion run failed ({r.returncode}):\n{r.output}", file=sys.stderr)
+        of = f"median of {len(runs)} runs" if len(runs) > 1 else "one run"
+        lat_ms = _median([r.median_latency_ms for r in runs])
+        p95 = _median([_pct(r.latencies, 0.95) * 1e3 for r in runs if r.latencies])
+        print(f"companion latency telemetry -> override, 50 Hz wall clock: median "
+              f"{lat_ms:.2f} ms, p95 {p95:.2f} ms ({of}) | target <= {TARGET_LATENCY_MS:g} ms "
+              f"median: {_mark(lat_ms <= TARGET_LATENCY_MS)}")
+        compute = _median([r.compute_us for r in runs])
+        print(f"companion compute per cycle at 50 Hz (the run's summary, mean): "
+              f"{compute:.0f} us ({of}) | target <= {TARGET_COMPUTE_US:g} us: "
+              f"{_mark(compute <= TARGET_COMPUTE_US)}")
+        cpu = _median([r.cpu_pct for r in runs])
+        print(f"companion process CPU at 50 Hz, start-up excluded: {cpu:.2f}% of a core "
+              f"({cpu / 50 * 1e4:.0f} us per cycle; {of}) | target <= {TARGET_CPU_PCT:g}%: "
+              f"{_mark(cpu <= TARGET_CPU_PCT)}")
+        slow = fly(10, max(10.0, args.seconds * 0.8), folder)
+        print(f"link at 10 Hz: {slow.from_autopilot_bps / 1e3:.2f} kB/s from the autopilot, "
+              f"{slow.to_autopilot_bps / 1e3:.2f} kB/s to it | target from the autopilot <= "
+              f"{TARGET_FROM_AUTOPILOT_BPS / 1e3:g} kB/s: "
+              f"{_mark(slow.from_autopilot_bps <= TARGET_FROM_AUTOPILOT_BPS)}")
+        up = _median([r.from_autopilot_bps for r in runs])
+        down = _median([r.to_autopilot_bps for r in runs])
+        print(f"link at 50 Hz: {up / 1e3:.2f} kB/s from the autopilot, {down / 1e3:.2f} kB/s "
+              f"to it ({of})")
     return 0
 
 
 if __name__ == "__main__":
-    os.environ.setdefault("MAVLINK20", "1")
     sys.exit(main())
