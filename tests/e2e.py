@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
+import pytest
 from pymavlink import mavutil
 
 from companion.app.run import DEFAULT_ORIGIN, sitl_options
@@ -19,6 +20,9 @@ from tests.sitl_process import ROOT, SitlProcess, free_udp_port
 MISSIONS = ROOT / "missions"
 ORIGIN: Origin = DEFAULT_ORIGIN
 COMPANIONS = (191, 195)  # component ids: ours over pymavlink, MAVSDK's companion computer
+# The wall-clock runs (SITL at x2..x4) whose figures (loop rate, seconds to the radio) machine
+# load can spoil: under pytest-xdist's --dist loadgroup they run one at a time, on one worker
+REALTIME = pytest.mark.xdist_group("realtime")
 
 
 def sitl_for(mission: Mission, port: int, *, lockstep: bool = True, speedup: float = 4.0,

@@ -16,6 +16,7 @@ from companion.mission import Origin, load_mission, placed
 from tests.e2e import (
     MISSIONS,
     ORIGIN,
+    REALTIME,
     companion_cmd,
     fly,
     pilot_takes_over,
@@ -49,6 +50,7 @@ def paper_flight(tmp_path_factory):
     return fly("paper-slalom.yaml", tmp_path_factory.mktemp("paper-flight"))
 
 
+@pytest.mark.xdist_group("paper-flight")  # one worker, one flight
 def test_paper_slalom_every_gate_and_a_tlog_pymavlink_reads(paper_flight, tmp_path):
     flight = paper_flight
     assert flight.returncode == 0, flight.stdout
@@ -121,6 +123,7 @@ def test_a_rotated_mission_frame_flies_the_same(tmp_path):
     assert "--wind 2,307.000" in sitl and f",{37.0 - math.degrees(home.heading):.3f}" in sitl
 
 
+@pytest.mark.xdist_group("paper-flight")
 def test_companion_raises_the_one_hertz_default_rates(paper_flight):
     """The SITL streams at ArduPilot's 1 Hz until asked; the requests are on the wire and the
     positions then come at the control rate."""
@@ -142,6 +145,7 @@ def test_companion_raises_the_one_hertz_default_rates(paper_flight):
     assert sorted(gaps)[len(gaps) // 2] <= 110  # then 10 Hz in the SITL's own time
 
 
+@REALTIME
 def test_twenty_percent_packet_loss_still_every_gate(tmp_path):
     """Real time at x4 (the retries are timed in wall seconds), over the first 4 gates."""
     flight = fly(short_mission(tmp_path), tmp_path, lockstep=False, speedup=4.0,
@@ -171,6 +175,7 @@ def test_silent_autopilot_safe_then_released_within_the_limit(tmp_path):
     assert all(f.t - last_in < 1.0 + 0.5 for f in steering)  # dead reckoning, then safe only
 
 
+@REALTIME
 def test_pilot_mode_change_stops_every_override(tmp_path):
     """The pilot flips to ACRO (sticks straight to the servos): the companion sends one
     release and nothing more, so the rudder is the radio's again well before the
@@ -292,6 +297,7 @@ def test_sigterm_while_waiting_for_the_pilot_exits_cleanly(tmp_path):
     assert not [f for f in _overrides(frames) if f.msg.chan1_raw not in (0, 65535, 1500)]
 
 
+@REALTIME
 def test_a_killed_companion_leaves_only_overrides_that_expire(tmp_path):
     """SIGKILL: no hand-back runs, yet the board drops the last override after
     RC_OVERRIDE_TIME (3 s) and the rudder returns to the radio's neutral."""

@@ -24,6 +24,7 @@ from companion.link.px4 import Px4Link, parse_url
 from companion.mission import Origin, load_mission
 from tests.e2e import (
     MISSIONS,
+    REALTIME,
     companion_cmd,
     fly,
     pilot_takes_over,
@@ -318,6 +319,7 @@ def test_px4_set_mode_switches_the_board_to_manual_then_steers(tmp_path):
 
 
 @pytest.mark.e2e
+@REALTIME
 def test_px4_twenty_percent_packet_loss_still_every_gate(tmp_path):
     """Lost commands and acks (MAVSDK retries each after 0.5 s of wall time) neither stall
     the loop nor end the run."""
@@ -356,6 +358,7 @@ def test_px4_silent_autopilot_safe_values_then_released(tmp_path):
 
 
 @pytest.mark.e2e
+@REALTIME
 def test_px4_pilot_mode_change_one_release_and_nothing_after(tmp_path):
     """The pilot flips to ACRO from a ground station: the companion leaves the actuators
     safe once (PX4 keeps DO_SET_ACTUATOR values) and commands nothing more."""
