@@ -25,8 +25,8 @@ along it, ``w`` the corridor's half-width there (:class:`Corridor`). Modes:
   tack whose course crosses the gate, and tacks on the layline: when the other tack's course,
   from where a tack begun now would end (``tack_lead`` further on), crosses the gate within
   the corridor's width there; once the gate's centre bears outside the padded zone it steers
-  straight for it. Back to ``FOLLOW`` once the field is
-  outside the padded zone, |alpha| >= zeta_b: the band zeta..zeta_b is the hysteresis.
+  straight for it. Back to ``FOLLOW`` once the field is outside the padded zone,
+  |alpha| >= zeta_b: the band zeta..zeta_b is the hysteresis.
 * ``RETURN``: following, but outside the corridor (after a beat the boat may be metres off the
   path, and the paper's field pulls it back at only k = 0.1 1/s): head for the path at the
   ``intercept`` angle, tau - sign(e) intercept, until back inside half the corridor; beat if
