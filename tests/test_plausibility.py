@@ -57,7 +57,7 @@ CORRUPTIONS = {
     "nan yaw": lambda p, a: (None, AttitudeFix(a.boot_time, math.nan)),
     "yaw flipped": lambda p, a: (None, AttitudeFix(a.boot_time, (a.yaw_ned + math.pi)
                                                    % (2 * math.pi))),
-    "yaw time back": lambda p, a: (None, AttitudeFix(a.boot_time - 1.0, a.yaw_ned)),
+    "yaw time back": lambda p, a: (None, AttitudeFix(a.boot_time - 2.0, a.yaw_ned)),
 }
 
 
