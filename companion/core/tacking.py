@@ -81,6 +81,7 @@ from numpy.typing import ArrayLike
 
 from companion.core.fields import LineField, SineSlalomField, VectorField
 from companion.core.frames import Wind, wrap_pi
+from companion.core.gate_path import GatePathField
 from companion.core.gates import Gate
 from companion.core.law import (
     SAIL_MAX,
@@ -156,9 +157,10 @@ def path_frame(field: VectorField, p1: ArrayLike, p2: ArrayLike) -> tuple:
     travel, and the direction of travel along the path there [rad].
 
     Sine: the vertical offset e(p) of eq. 21 scaled to the normal distance, the tangent at the
-    same x1. Line: exact. Any other field: the distance ``cross_track`` with its side from the
-    distance's gradient (finite differences) and the tangent from the field's direction with
-    the gradient's part removed.
+    same x1. Line: exact. A path through gates: exact, the field's own foot point (the one
+    its ``value`` just found, so no second search). Any other field: the distance
+    ``cross_track`` with its side from the distance's gradient (finite differences) and the
+    tangent from the field's direction with the gradient's part removed.
 
     >>> f = SineSlalomField(5.0, 10.0, 0.1)
     >>> [round(float(c), 6) for c in path_frame(f, 0.0, 1.0)]  # above the path: to its left
@@ -173,6 +175,9 @@ def path_frame(field: VectorField, p1: ArrayLike, p2: ArrayLike) -> tuple:
     if isinstance(field, LineField):
         (a1, a2), (b1, b2) = field.start, field.end
         return field.offset(p1, p2), m.like(p1 + 0.0 * p2, math.atan2(b2 - a2, b1 - a1))
+    if isinstance(field, GatePathField):
+        _, _, t1, t2, _, e = field.foot(p1, p2)
+        return e, m.arctan2(t2, t1)
     h = 0.05  # [m]
     d = field.cross_track(p1, p2)
     g1 = (field.cross_track(p1 + h, p2) - field.cross_track(p1 - h, p2)) / (2.0 * h)
