@@ -383,8 +383,12 @@ def test_px4_pilot_mode_change_one_release_and_nothing_after(tmp_path):
     assert actuations[0][0] < acro_seen
     after = [(i, v) for t, i, v in actuations if t > acro_seen]
     # the release is last and sent once; before it at most the one cycle that was on its way
-    # while MAVSDK handed the ACRO heartbeat (logged on receipt) to its callback thread
-    assert after[-2:] == [(1, 0.0), (2, 1.0)] and len(after) in (2, 4), after
+    # while MAVSDK handed the ACRO heartbeat (logged on receipt) to its callback thread: at
+    # most one value per actuator, and maybe only the sail's (one command in flight per
+    # actuator, so that cycle's rudder value can have been overtaken by the release's)
+    assert after[-2:] == [(1, 0.0), (2, 1.0)], after
+    in_flight = [i for i, _ in after[:-2]]
+    assert len(in_flight) == len(set(in_flight)) <= 2, after
     # and no mode change (MAVSDK's own REQUEST_MESSAGE aside): the pilot's mode stands
     assert not [f for f in frames if f.ours and f.t > acro_seen
                 and f.msg.get_type() == "COMMAND_LONG"
