@@ -32,9 +32,20 @@ from companion.core.gates import GateTracker
 from companion.core.geo import LocalFrame
 from companion.core.law import BoatState, Command, control_step
 from companion.core.metrics import RunSummary, summarize
+from companion.core.tacking import (
+    BEAT,
+    MODES,
+    RECOVER,
+    Corridor,
+    TackingParams,
+    TackState,
+    guided_step,
+    initial_tack_state,
+)
 from companion.link.base import Actuation, Link, LinkError
 from companion.link.telemetry import Telemetry, estimate, telemetry_wind
 from companion.mission import CompanionSpec, Mission
+from companion.sim.simulate import corridor_for, tacking_for
 
 __all__ = ["FlightResult", "LockstepClock", "LoopSettings", "Staleness", "WallClock", "fly"]
 
@@ -217,6 +228,16 @@ class _Flight:
     x1s: list[float] = field(default_factory=list)
     x2s: list[float] = field(default_factory=list)
     speeds: list[float] = field(default_factory=list)
+    # the no-go-aware guidance (the simulator's), when the mission's boat tacks
+    tacking: TackingParams | None = None
+    corridor: Corridor | None = None
+    tack: TackState | None = None  # carried from one steered cycle to the next
+    steered_at: float | None = None  # [s] mission time of the last steered cycle
+
+    def __post_init__(self) -> None:
+        self.tacking = tacking_for(self.mission)
+        if self.tacking is not None:
+            self.corridor = corridor_for(self.mission)
 
 
 def fly(
@@ -273,7 +294,7 @@ def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: WallClock | Lo
     state = estimate(tel, frame, now - clock.sample_time(tel))
     wind = _choose_wind(tel, frame, clock, settings, flight, on_event)
     try:
-        cmd, out = _steer(link, flight.mission, state, wind)
+        cmd, out = _steer(link, flight, state, wind, now, on_event)
     except LinkError as exc:
         flight.result.reason = f"link failed: {exc}"
         return "over", now
@@ -326,11 +347,41 @@ def _choose_wind(tel: Telemetry, frame: LocalFrame, clock: WallClock | LockstepC
     return wind or flight.mission.wind or Wind(0.0, 0.0)
 
 
-def _steer(link: Link, mission: Mission, state: BoatState, wind: Wind) -> tuple[Command,
-                                                                                 Actuation]:
-    """The law's rudder and sail, sent; raises LinkError."""
-    cmd = control_step(mission.field, mission.gains, state, wind.toward)
+def _steer(link: Link, flight: _Flight, state: BoatState, wind: Wind, now: float,
+           on_event: Callable[[str], None]) -> tuple[Command, Actuation]:
+    """The law's rudder and sail, sent; raises LinkError. A boat that tacks goes through the
+    no-go-aware guidance (:func:`companion.core.tacking.guided_step`, as in the simulator)
+    with its tack state carried from cycle to cycle, in the wind of this cycle."""
+    mission = flight.mission
+    if flight.tacking is None:
+        cmd = control_step(mission.field, mission.gains, state, wind.toward)
+        return cmd, link.send(float(cmd.rudder), float(cmd.sail))
+    before = flight.tack
+    if before is None:
+        before = initial_tack_state(state, wind.toward)
+    period = 1.0 / mission.rate_hz
+    dt = period if flight.steered_at is None else min(max(now - flight.steered_at, 0.0),
+                                                       10.0 * period)
+    cmd, after = guided_step(mission.field, mission.gains, flight.tacking, state, wind, before,
+                             flight.corridor, int(flight.tracker.next_gate[0]), dt)
+    flight.tack, flight.steered_at = after, now
+    _say_tacking(before, after, now, on_event)
     return cmd, link.send(float(cmd.rudder), float(cmd.sail))
+
+
+def _say_tacking(before: TackState, after: TackState, now: float,
+                 on_event: Callable[[str], None]) -> None:
+    """Said once each: a beat begins, a tack, in irons; not every cycle."""
+    mode, was = int(after.mode), int(before.mode)
+    side = "starboard" if after.tack > 0 else "port"  # q = +1: the wind on the right bow
+    if mode == RECOVER and was != RECOVER:
+        on_event(f"in irons at t = {now:.1f} s: bearing away on {side} tack")
+    elif mode == BEAT and was != BEAT:
+        on_event(f"upwind at t = {now:.1f} s: beating on {side} tack")
+    elif mode == BEAT and after.tack != before.tack:
+        on_event(f"tack at t = {now:.1f} s: onto {side} tack")
+    elif mode != was and was in (BEAT, RECOVER):
+        on_event(f"{MODES[mode]} at t = {now:.1f} s")
 
 
 def _time_cycle(flight: _Flight, wall: float) -> None:
@@ -364,6 +415,8 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
         "rudder_pwm": out.rudder_pwm, "sail_pwm": out.sail_pwm,
         "next_gate": int(tracker.next_gate[0]),
         "cross_track_m": float(mission.field.cross_track(state.x1, state.x2)),
+        "mode": None if flight.tack is None else int(flight.tack.mode),
+        "tack": None if flight.tack is None else int(flight.tack.tack),
     }
 
 

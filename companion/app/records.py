@@ -6,6 +6,10 @@ What a live run sent: ``rudder_out`` -1..1 of full rudder (positive turns clockw
 ``sail_pwm`` the RC override's values [us], blank where the autopilot takes none (PX4).
 Records written before ``rudder_out`` existed are read into these same columns (see
 :func:`read_record`).
+
+A boat that tacks also records the guidance's ``mode`` (0 follow, 1 beat, 2 recover from
+irons, 3 return to the path: :data:`companion.core.tacking.MODES`) and ``tack`` (+1 starboard,
+the heading counter-clockwise of the wind's eye; -1 port); blank for one that does not.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ __all__ = ["COLUMNS", "Record", "RecordWriter", "read_record", "write_record"]
 COLUMNS = (
     "t_s", "x1_m", "x2_m", "heading_rad", "speed_mps", "wind_speed_mps", "wind_toward_rad",
     "omega_hat_radps", "rudder_rad", "sail_rad", "rudder_out", "sail_out", "rudder_pwm",
-    "sail_pwm", "next_gate", "cross_track_m",
+    "sail_pwm", "next_gate", "cross_track_m", "mode", "tack",
 )
 _HEADER = "# slalom-companion record; mission: "
 

@@ -11,7 +11,7 @@ from companion.core.frames import Wind, compass_to_heading
 from companion.core.geo import LocalFrame
 from companion.core.law import BoatState
 
-__all__ = ["MAX_PREDICTION", "Telemetry", "estimate", "telemetry_wind"]
+__all__ = ["MAX_PREDICTION", "Telemetry", "estimate", "signed_speed", "telemetry_wind"]
 
 MAX_PREDICTION = 1.0  # [s]: never dead-reckon further than this; past it the data is stale
 
@@ -59,18 +59,31 @@ def telemetry_wind(tel: Telemetry, frame: LocalFrame, now: float, max_age: float
     return None
 
 
+def signed_speed(tel: Telemetry) -> float:
+    """The velocity along the bow [m/s] from the NED velocity and yaw: negative in sternway.
+
+    >>> round(signed_speed(Telemetry(velocity_north=-1.0, velocity_east=0.0, yaw_ned=0.0)), 9)
+    -1.0
+    """
+    if not math.isfinite(tel.yaw_ned):
+        return tel.ground_speed
+    return tel.velocity_north * math.cos(tel.yaw_ned) + tel.velocity_east * math.sin(tel.yaw_ned)
+
+
 def estimate(tel: Telemetry, frame: LocalFrame, ahead: float) -> BoatState:
     """The boat's state ``ahead`` seconds after the telemetry sample, in the mission frame.
 
     Between samples (ArduPilot streams at up to 25 Hz, the law may run at 50) the state is
     dead-reckoned at constant speed and yaw rate; ``ahead`` is clamped to [0, MAX_PREDICTION].
-    Heading is the yaw (the paper's model has no leeway); speed is the GPS ground speed.
+    Heading is the yaw (the paper's model has no leeway); speed is signed: the GPS velocity
+    along the heading, negative when the boat makes sternway (in irons, the rudder then
+    works backwards), the ground speed when there is no yaw yet.
     """
     dt = min(max(ahead, 0.0), MAX_PREDICTION)
     x1, x2 = frame.to_local(tel.latitude_deg, tel.longitude_deg)
     heading = float(compass_to_heading(tel.yaw_ned, frame.x1_bearing_deg))
     turn = -tel.yaw_rate_ned  # mission angles are counter-clockwise
-    speed = tel.ground_speed
+    speed = signed_speed(tel)
     if dt > 0.0:
         mid = heading + 0.5 * turn * dt  # midpoint heading: exact for constant turn to O(dt^3)
         x1 += speed * math.cos(mid) * dt
