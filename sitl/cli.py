@@ -26,7 +26,7 @@ from sitl.vehicle.world import Home
 __all__ = ["build_config", "main", "register", "run"]
 
 DEFAULT_LINKS = ("udpout:127.0.0.1:14550", "tcpin:127.0.0.1:5760")
-MODELS = ("paper", "realistic")
+MODELS = ("paper", "realistic", "ardupilot")  # companion.sim.models.make_model
 
 
 def _assignment(text: str) -> tuple[str, float]:

@@ -387,6 +387,8 @@ def cmd_demo(args) -> int:
             *sitl_options(mission, origin, args.autopilot, args.speedup, args.lockstep)]
     if args.signing_key:
         argv += ["--signing-key", args.signing_key]
+    if args.wind_shift:
+        argv += ["--wind-shift", f"{args.wind_shift[0]:g},{args.wind_shift[1]:g}"]
     say(f"starting the SITL boat ({args.autopilot} profile, {mission.boat.model} model, "
         f"{'lockstep' if args.lockstep else f'x{args.speedup:g}'}); log in {out}/sitl.log")
     with open(out / "sitl.log", "w") as log:
@@ -554,6 +556,9 @@ def register(sub) -> None:
     p.add_argument("--timeout", type=_positive, default=20.0,
                    help="seconds to wait for the SITL and its position (default 20)")
     p.add_argument("--no-anticipation", action="store_true", help="the classical baseline")
+    p.add_argument("--wind-shift", type=floats(2, "T,NEW_FROM_DEG"), metavar="T,NEW_FROM_DEG",
+                   help="the SITL's wind comes from NEW_FROM_DEG (compass) from its time T [s] "
+                        "on (its boot: the companion starts a few seconds later)")
     _signing_option(p, "for the SITL and the companion both")
     p.set_defaults(func=cmd_demo)
 
