@@ -57,24 +57,30 @@ def test_an_override_out_of_range_is_a_link_error(wire):
         link._override({1: 70000})
 
 
-def test_only_the_messages_it_uses_are_decoded_but_all_are_logged(tmp_path):
+def _receiving_link(tmp_path):
     from companion.link.tlog import TlogWriter
-    from tests.e2e import read_tlog
 
     link = ArduPilotLink("udpin:127.0.0.1:0")
     link.conn = mavutil.mavlink_connection(link.url, source_system=255, source_component=191,
                                            dialect="ardupilotmega")
     link._tlog = TlogWriter(tmp_path / "run.tlog")
-    port = link.conn.port.getsockname()[1]
-    board = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
-    frames = [
+    return link
+
+
+def _board_frames(sysid: int = 1):
+    board = mavutil.mavlink.MAVLink(None, srcSystem=sysid, srcComponent=1)
+    return [
         board.heartbeat_encode(mavlink.MAV_TYPE_SURFACE_BOAT, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                                mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 0, 4, 3).pack(board),
         board.sys_status_encode(0, 0, 0, 500, 12000, -1, -1, 0, 0, 0, 0, 0, 0).pack(board),
         board.global_position_int_encode(1500, 483904000, -44861000, 0, 0, 120, -50, 0,
                                          9000).pack(board),
-        board.attitude_encode(1500, 0.0, 0.0, 1.0, 0.0, 0.0, 0.1).pack(board),
+        board.attitude_encode(1500, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0).pack(board),  # zeros trimmed
     ]
+
+
+def _feed(link, datagrams, drain_between: bool) -> list[int]:
+    """Send the datagrams to the link's socket and drain; the message ids pymavlink decoded."""
     decoded = []
     original = type(link.conn.mav).decode
 
@@ -82,30 +88,62 @@ def test_only_the_messages_it_uses_are_decoded_but_all_are_logged(tmp_path):
         decoded.append(frame[7])
         return original(self, frame)
 
+    port = link.conn.port.getsockname()[1]
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         type(link.conn.mav).decode = counting
-        tx.sendto(frames[0] + frames[1], ("127.0.0.1", port))  # two frames in one datagram
-        for frame in frames[2:]:
-            tx.sendto(frame, ("127.0.0.1", port))
-        got = 0
-        while got < len(frames):
-            link.conn.select(1.0)
-            link._drain()
-            got = len(link._tlog._file._queue)
+        for i, datagram in enumerate(datagrams):
+            tx.sendto(datagram, ("127.0.0.1", port))
+            if drain_between or i == len(datagrams) - 1:
+                link.conn.select(1.0)
+                link._drain()
     finally:
         type(link.conn.mav).decode = original
         tx.close()
+    return decoded
+
+
+@pytest.mark.parametrize("drain_between", [True, False])
+def test_only_the_messages_it_uses_are_decoded_but_all_are_logged(tmp_path, drain_between):
+    """A datagram of one frame of GLOBAL_POSITION_INT or ATTITUDE is unpacked by the link
+    itself; several frames together, or frames behind a half-parsed one, go through pymavlink;
+    either way a message the link does not use is never decoded, and every frame is logged."""
+    from tests.e2e import read_tlog
+
+    link = _receiving_link(tmp_path)
+    frames = _board_frames()
+    try:
+        decoded = _feed(link, [frames[0] + frames[1], *frames[2:]], drain_between)
+    finally:
         link.conn.close()
-    link._tlog.close()
+        link._tlog.close()
     assert mavlink.MAVLINK_MSG_ID_SYS_STATUS not in decoded  # logged, never decoded
-    assert len(decoded) == 3
+    assert len(decoded) == (1 if drain_between else 3)  # the heartbeat alone by pymavlink
     tel = link.telemetry()
     assert (tel.mode, tel.armed) == ("MANUAL", True)
     assert tel.latitude_deg == pytest.approx(48.3904) and tel.velocity_north == 1.2
-    assert tel.yaw_ned == pytest.approx(1.0) and math.isfinite(tel.attitude_at)
+    assert tel.velocity_east == -0.5 and tel.boot_time == 1.5
+    assert tel.yaw_ned == pytest.approx(1.0) and tel.yaw_rate_ned == 0.0
+    assert math.isfinite(tel.attitude_at) and math.isfinite(tel.position_at)
     logged = [f.msg.get_type() for f in read_tlog(tmp_path / "run.tlog")]
     assert logged == ["HEARTBEAT", "SYS_STATUS", "GLOBAL_POSITION_INT", "ATTITUDE"]
+    assert link.bad_frames == 0
+
+
+def test_a_corrupt_or_foreign_datagram_changes_nothing(tmp_path):
+    link = _receiving_link(tmp_path)
+    heartbeat, _, position, _ = _board_frames()
+    corrupt = bytearray(position)
+    corrupt[14] ^= 0x40  # a bit of the latitude flipped: the CRC no longer holds
+    try:
+        _feed(link, [heartbeat, bytes(corrupt), _board_frames(sysid=7)[3]], True)
+    finally:
+        link.conn.close()
+        link._tlog.close()
+    tel = link.telemetry()
+    assert link.bad_frames == 1
+    assert not math.isfinite(tel.position_at)  # the corrupt position was dropped
+    assert not math.isfinite(tel.attitude_at)  # another system's attitude is not ours
 
 
 class _Board:

@@ -82,6 +82,26 @@ _CRC = struct.Struct("<H")
 _RC_ID = mavlink.MAVLINK_MSG_ID_RC_CHANNELS_OVERRIDE
 _RC_CRC_EXTRA = bytes([mavlink.MAVLink_rc_channels_override_message.crc_extra])
 _PUBLISH_EVERY = 8  # messages: a receive thread that never runs dry still publishes
+# The two messages that come at the control rate, unpacked here from a UDP datagram holding
+# one unsigned MAVLink 2 frame (the usual case), without pymavlink's message objects:
+# id -> (payload struct in wire order, CRC extra byte, the fields the link reads)
+_FAST: dict[int, tuple[struct.Struct, bytes, tuple[int, ...]]] = {}
+for _cls, _fields in (
+        (mavlink.MAVLink_global_position_int_message,
+         ("time_boot_ms", "lat", "lon", "vx", "vy", "hdg")),
+        (mavlink.MAVLink_attitude_message, ("yaw", "yawspeed"))):
+    if all(f in _cls.ordered_fieldnames for f in _fields):  # else pymavlink decodes them
+        _FAST[_cls.id] = (_cls.unpacker, bytes([_cls.crc_extra]),
+                          tuple(_cls.ordered_fieldnames.index(f) for f in _fields))
+
+
+def _crc(buf: bytes, extra: bytes) -> int:
+    """MAVLink's CRC-16/MCRF4XX of ``buf`` then its CRC-extra byte."""
+    if mavlink.mcrf4xx is not None:  # pymavlink's C implementation (fastcrc)
+        return mavlink.mcrf4xx(bytes(buf) + extra, 0xFFFF)
+    crc = mavlink.x25crc(buf)
+    crc.accumulate(extra)
+    return crc.crc
 
 
 def _deg_e7(value: int) -> float:
@@ -134,6 +154,7 @@ class ArduPilotLink:
         self.bad_frames = 0
         self._handlers = {msg_id: getattr(self, name) for msg_id, name in _HANDLERS.items()}
         self._decoding = None  # the pymavlink parser made selective
+        self._fast = False  # datagrams unpacked here (_FAST): UDP, no signing
         self._pending: dict = {}  # telemetry handled, not yet in the box (receive thread)
 
     # --- connection -------------------------------------------------------------------
@@ -227,6 +248,8 @@ class ArduPilotLink:
         if mav is not self._decoding:  # pymavlink replaces it when it switches protocol
             _decode_only(mav, self._handlers)
             self._decoding = mav
+            self._fast = (isinstance(self.conn, mavutil.mavudp)
+                          and mav.signing.secret_key is None)  # signed: pymavlink checks
         return mav
 
     def _drain(self) -> bool:
@@ -240,6 +263,16 @@ class ArduPilotLink:
             if data and conn.first_byte:
                 conn.auto_mavlink_version(data)
                 mav = self._selective_parser()
+            if self._fast and mav.buf_len() == 0:  # nothing half-parsed in pymavlink
+                if not data:
+                    self._publish()
+                    return got
+                if self._datagram(data):
+                    got = True
+                    handled += 1
+                    if handled % _PUBLISH_EVERY == 0:
+                        self._publish()
+                    continue
             msg = mav.parse_char(data)
             if msg is None:
                 if not data:
@@ -265,6 +298,38 @@ class ArduPilotLink:
             if handled % _PUBLISH_EVERY == 0:
                 self._publish()
 
+    def _datagram(self, data: bytes) -> bool:
+        """Handle a datagram that is one whole unsigned MAVLink 2 frame of a message the link
+        does not use or of one in _FAST, as the pymavlink path would; False for anything else
+        (left to pymavlink)."""
+        n = len(data) - 12
+        if data[0] != 0xFD or data[1] != n or data[2] != 0:
+            return False
+        msg_id = data[7] | data[8] << 8 | data[9] << 16
+        if msg_id not in self._handlers:  # logged only
+            if self._tlog is not None:
+                self._tlog.write(data)
+            return True
+        fast = _FAST.get(msg_id)
+        if fast is None:
+            return False
+        unpacker, extra, picks = fast
+        if _crc(data[1:10 + n], extra) != data[10 + n] | data[11 + n] << 8:
+            self.bad_frames += 1
+            return True
+        if self._tlog is not None:
+            self._tlog.write(data)
+        if data[5] == self.target_system:
+            payload = data[10:10 + n]
+            size = unpacker.size  # MAVLink 2 drops trailing zeros: put them back
+            values = unpacker.unpack(payload[:size] if n >= size else payload.ljust(size, b"\0"))
+            fields = [values[i] for i in picks]
+            if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE:
+                self._attitude(*fields, self._clock())
+            else:
+                self._position(*fields, self._clock())
+        return True
+
     def _publish(self) -> None:
         """Into the box at once what one drain brought (a position and an attitude sent
         together): one snapshot and one wake-up for the loop, not one per message."""
@@ -281,19 +346,25 @@ class ArduPilotLink:
         self._pending.update(heartbeat_at=now, mode=mode, armed=armed)
 
     def _on_global_position_int(self, msg, now: float) -> None:
+        self._position(msg.time_boot_ms, msg.lat, msg.lon, msg.vx, msg.vy, msg.hdg, now)
+
+    def _position(self, time_boot_ms: int, lat: int, lon: int, vx: int, vy: int, hdg: int,
+                  now: float) -> None:
         yaw = self._pending.get("yaw_ned")
         if yaw is None:
             yaw = self._box.get().yaw_ned
-        if not math.isfinite(yaw) and msg.hdg != 65535:
-            yaw = math.radians(msg.hdg / 100.0)
-        self._pending.update(position_at=now, boot_time=msg.time_boot_ms / 1000.0,
-                             latitude_deg=_deg_e7(msg.lat), longitude_deg=_deg_e7(msg.lon),
-                             velocity_north=msg.vx / 100.0, velocity_east=msg.vy / 100.0,
-                             yaw_ned=yaw)
+        if not math.isfinite(yaw) and hdg != 65535:
+            yaw = math.radians(hdg / 100.0)
+        self._pending.update(position_at=now, boot_time=time_boot_ms / 1000.0,
+                             latitude_deg=_deg_e7(lat), longitude_deg=_deg_e7(lon),
+                             velocity_north=vx / 100.0, velocity_east=vy / 100.0, yaw_ned=yaw)
 
     def _on_attitude(self, msg, now: float) -> None:
-        self._pending.update(attitude_at=now, yaw_ned=msg.yaw % (2 * math.pi),
-                             yaw_rate_ned=msg.yawspeed)
+        self._attitude(msg.yaw, msg.yawspeed, now)
+
+    def _attitude(self, yaw: float, yawspeed: float, now: float) -> None:
+        self._pending.update(attitude_at=now, yaw_ned=yaw % (2 * math.pi),
+                             yaw_rate_ned=yawspeed)
 
     def _on_local_position_ned(self, msg, now: float) -> None:
         if not self._box.get().position_ready:  # once: the waiters want the change only
@@ -429,9 +500,7 @@ class ArduPilotLink:
                                                   mav.srcSystem, mav.srcComponent,
                                                   _RC_ID & 0xFFFF, _RC_ID >> 16))
                 frame += payload
-                crc = mavlink.x25crc(frame[1:])
-                crc.accumulate(_RC_CRC_EXTRA)
-                frame += _CRC.pack(crc.crc)
+                frame += _CRC.pack(_crc(frame[1:], _RC_CRC_EXTRA))
                 self.conn.write(frame)
                 mav.seq = (mav.seq + 1) % 256
                 mav.total_packets_sent += 1
