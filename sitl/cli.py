@@ -158,11 +158,11 @@ def build_config(args: argparse.Namespace) -> SitlConfig:
         allowed = {f.name for f in dataclasses.fields(model)} - {"name", "n_states"}
         if set(model_params) - allowed:
             raise ValueError(f"--model-param: expected one of {', '.join(sorted(allowed))}")
-    table = ParamTable()
+    table = ParamTable(profile=Profile(args.profile))  # the PX4 profile has COM_* too
     params = dict(args.param)
     for name in params:
         if table.resolve(name) is None:
-            raise ValueError(f"--param: no ArduPilot parameter named {name!r}")
+            raise ValueError(f"--param: no parameter named {name!r} in the {args.profile} profile")
     try:
         key = read_key(args.signing_key) if args.signing_key else None
     except SigningKeyError as exc:

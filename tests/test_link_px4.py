@@ -1,14 +1,16 @@
-"""Px4Link (MAVSDK 4) against the real SITL in its PX4 profile, over loopback UDP and TCP."""
+"""Px4Link (MAVSDK 4) against the real SITL in its PX4 profile, over loopback UDP and TCP:
+steering in Offboard with a setpoint stream, and PX4's offboard-loss failsafe when it stops."""
 
 from __future__ import annotations
 
 import math
+import os
 import re
 import signal
 import subprocess
 import sys
 import time
-from collections import Counter
+from itertools import pairwise
 
 import pytest
 
@@ -20,8 +22,9 @@ from companion.app.records import read_record
 from companion.core.frames import heading_to_compass
 from companion.core.geo import LocalFrame
 from companion.link.base import Actuation, LinkError
-from companion.link.px4 import Px4Link, parse_url
+from companion.link.px4 import KEEPALIVE, OFFBOARD_RUDDER, OFFBOARD_SAIL, Px4Link, parse_url
 from companion.mission import Origin, load_mission
+from sitl.vehicle.ardupilot import ParamTable, Profile, RoverMode, Vehicle
 from tests.e2e import (
     MISSIONS,
     REALTIME,
@@ -34,18 +37,20 @@ from tests.e2e import (
     sitl_for,
     start,
 )
+from tests.sitl_client import Client
 from tests.sitl_process import ROOT, SitlProcess, free_udp_port
 
 mavlink = mavutil.mavlink
 DO_SET_ACTUATOR = mavlink.MAV_CMD_DO_SET_ACTUATOR
+SETPOINT = "SET_ACTUATOR_CONTROL_TARGET"
 
 HOME = (48.39, -4.49, 0.0, 123.0)
 PX4 = ["--profile", "px4", "--speedup", "4", "--ekf-settle", "1"]
 MISSION = ROOT / "missions" / "paper-slalom.yaml"
 ORIGIN = Origin(48.3904, -4.4861, 90.0)
-# MAVSDK resends a lost command after 0.5 s of wall time, which is SPEEDUP x 0.5 s of the
-# boat's: x2 keeps a loss at 1 s of rudder held, as a 2 Hz real-time link would
 SPEEDUP_LOSSY = 2.0
+COM_OF_LOSS_T = 1.0  # [s] PX4's default, the SITL's too
+HOLD_ON_LOSS = ["--param", "COM_OBL_RC_ACT=5"]  # the README's setting for a boat: Hold
 
 
 def _home(home=HOME) -> list[str]:
@@ -87,7 +92,7 @@ def test_px4link_discovers_the_boat_and_reads_home_heading_and_mode(url, record,
             assert tel.longitude_deg == pytest.approx(HOME[1], abs=1e-6)
             assert math.degrees(tel.yaw_ned) == pytest.approx(HOME[3], abs=0.05)
             assert tel.ground_speed == pytest.approx(0.0, abs=0.02)
-            assert tel.mode == link.manual_mode == "MANUAL"
+            assert tel.mode == link.manual_mode == "OFFBOARD"  # the PX4 profile boots in it
             assert tel.armed is False
             assert math.isfinite(tel.heartbeat_at)
             # the autopilot's own clock moves, and wait_telemetry waits for it
@@ -99,28 +104,39 @@ def test_px4link_discovers_the_boat_and_reads_home_heading_and_mode(url, record,
         assert (tmp_path / "a.tlog").stat().st_size > 0
 
 
-def _tlog_counts(path) -> tuple[Counter, list]:
-    log = mavutil.mavlink_connection(str(path))
-    counts, rudder_cmds = Counter(), []
-    while (msg := log.recv_match()) is not None:
-        kind = msg.get_type()
-        key = (kind, msg.get_srcSystem(), msg.get_srcComponent())
-        if kind == "COMMAND_LONG":
-            key += (msg.command,)
-            if msg.command == mavutil.mavlink.MAV_CMD_DO_SET_ACTUATOR:
-                rudder_cmds.append(msg)
-        if kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
-            key += (msg.autopilot,)
-        if kind == "COMMAND_ACK":
-            key += (msg.command, msg.result)
-        if kind == "SERVO_OUTPUT_RAW":
-            key += (msg.servo1_raw,)
-        counts[key] += 1
-    return counts, rudder_cmds
+def _setpoints(frames) -> list[tuple[float, float, float, int]]:
+    """Our Offboard setpoints as (time, rudder, sail, time_usec)."""
+    return [(f.t, f.msg.controls[OFFBOARD_RUDDER], f.msg.controls[OFFBOARD_SAIL],
+             f.msg.time_usec) for f in frames if f.ours and f.msg.get_type() == SETPOINT]
+
+
+def _commands(frames, command: int, ours: bool = True) -> list:
+    return [f for f in frames if f.ours == ours and f.msg.get_type() == "COMMAND_LONG"
+            and f.msg.command == command]
+
+
+def _main_mode(msg) -> int:
+    return (msg.custom_mode >> 16) & 0xFF  # PX4: main << 16 | sub << 24
+
+
+def _px4_heartbeats(frames) -> list:
+    return [f for f in frames if not f.ours and f.msg.get_type() == "HEARTBEAT"
+            and f.msg.autopilot == mavlink.MAV_AUTOPILOT_PX4]
+
+
+def _steer_while(link: Px4Link, rudder: float, sail: float, ok, timeout: float = 10.0):
+    """Send the command every 50 ms, as a loop would, until ``ok(telemetry)``."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        link.send(rudder, sail)
+        if ok(link.telemetry()):
+            return link.telemetry()
+        time.sleep(0.05)
+    raise AssertionError(f"not reached within {timeout} s: {link.telemetry()}")
 
 
 @pytest.mark.e2e
-def test_send_is_acked_turns_the_boat_and_both_directions_are_in_the_tlog(tmp_path):
+def test_offboard_setpoints_steer_the_boat_and_both_directions_are_in_the_tlog(tmp_path):
     port = free_udp_port()
     home = (*HOME[:3], 90.0)
     args = [*PX4, *_home(home), "--wind", "3,0", "--start-speed", "2"]
@@ -139,56 +155,66 @@ def test_send_is_acked_turns_the_boat_and_both_directions_are_in_the_tlog(tmp_pa
                 positions.add(link.telemetry().position_at)
                 time.sleep(0.005)
             assert len(heartbeats) <= 5 and len(positions) >= 20, (heartbeats, len(positions))
+            assert link.telemetry().mode == link.manual_mode == "OFFBOARD"
+            link.arm()  # in Offboard: safe setpoints stream first, or PX4 would refuse
             tel = link.telemetry()
-            link.arm()
-            assert link.telemetry().armed
-            # full right rudder, sail half out: -1..1 on the wire, each command acked
+            assert tel.armed
+            # full right rudder, sail half out: -1..1 on the wire, in one setpoint
             assert link.send(math.pi / 4, math.pi / 4) == Actuation(1.0, 0.0)
-            turned = _wait(link, lambda t: abs(_turn(tel.yaw_ned, t.yaw_ned)) > math.radians(20))
+            turned = _steer_while(link, math.pi / 4, math.pi / 4,
+                                  lambda t: abs(_turn(tel.yaw_ned, t.yaw_ned)) > math.radians(20))
             assert _turn(tel.yaw_ned, turned.yaw_ned) > 0.0, "turned left on right rudder"
-            assert turned.boot_time > tel.boot_time
             # hold it 1.5 s of the autopilot's time: at least one SERVO_OUTPUT_RAW (1 Hz) of it
-            _wait(link, lambda t: t.boot_time > turned.boot_time + 1.5)
+            _steer_while(link, math.pi / 4, math.pi / 4,
+                         lambda t: t.boot_time > turned.boot_time + 1.5)
             assert link.send(-math.pi / 8, 0.0) == Actuation(-0.5, -1.0)
             assert link.send_safe() == Actuation(0.0, 1.0)
-            link.release()
-            link.set_mode("MANUAL")  # already there: nothing to do
+            link.set_mode("OFFBOARD")  # already there: nothing to do
             with pytest.raises(LinkError, match="ACRO"):
                 link.set_mode("ACRO")  # not something MAVSDK can do
+            link.release()
             link.set_mode("HOLD")
             assert link.telemetry().mode == "HOLD" != link.manual_mode  # the loop would stop
             link.set_mode("MANUAL")  # DO_SET_MODE with PX4's main mode 1
             assert link.telemetry().mode == "MANUAL"
+            link.set_mode("OFFBOARD")  # armed: the stream first, then main mode 6
+            assert link.telemetry().mode == "OFFBOARD"
+            link.release()
         finally:
             link.close()
     with pytest.raises(LinkError, match="not open"):
         link.send(0.0, 0.0)
 
-    counts, actuator_cmds = _tlog_counts(tlog)
-    px4 = mavutil.mavlink.MAV_AUTOPILOT_PX4
-    assert counts[("HEARTBEAT", 1, 1, px4)] >= 1  # from the SITL
-    assert counts[("HEARTBEAT", 1, 195)] >= 1  # from us (MAVSDK's companion identity)
-    # asynchronous: a value asked for while one is in flight waits, only the newest, so
-    # the 4 sends and the release are 6 to 10 commands, every one acknowledged, and the
-    # release's safe values are the last on the wire
-    assert counts[("COMMAND_LONG", 1, 195, 187)] == len(actuator_cmds)
-    assert 6 <= len(actuator_cmds) <= 10
-    assert counts[("COMMAND_ACK", 1, 1, 187, mavutil.mavlink.MAV_RESULT_ACCEPTED)] == len(
-        actuator_cmds)
-    rudder = [c.param1 for c in actuator_cmds if not math.isnan(c.param1)]
-    sail = [c.param2 for c in actuator_cmds if not math.isnan(c.param2)]
-    assert rudder[0] == 1.0 and sail[0] == 0.0 and rudder[-1] == 0.0 and sail[-1] == 1.0
-    set_modes = [f.msg for f in read_tlog(tlog) if f.ours and f.msg.get_type() == "COMMAND_LONG"
-                 and f.msg.command == mavlink.MAV_CMD_DO_SET_MODE]
-    # PX4 custom modes: HOLD = AUTO (4) / LOITER (3), through Action; MANUAL = main mode 1
-    assert list(dict.fromkeys((m.param2, m.param3) for m in set_modes)) == [(4, 3), (1, 0)]
-    assert set_modes[-1].param1 == mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-    assert counts[("GLOBAL_POSITION_INT", 1, 1)] >= 10
-    first_rudder = actuator_cmds[0]
-    assert first_rudder.param1 == 1.0 and math.isnan(first_rudder.param2)
-    assert first_rudder.param7 == 0.0  # actuator set 0
+    frames = read_tlog(tlog)
+    assert _px4_heartbeats(frames)  # from the SITL
+    assert [f for f in frames if f.ours and f.msg.get_type() == "HEARTBEAT"
+            and f.msg.get_srcComponent() == 195]  # from us (MAVSDK's companion identity)
+    assert not _commands(frames, DO_SET_ACTUATOR)  # no actuator value that would persist
+    sp = _setpoints(frames)
+    assert (1.0, 0.0) in {(r, s) for _, r, s, _ in sp}
+    assert all(f.msg.group_mlx == 0 and f.msg.target_system == 1 for f in frames
+               if f.ours and f.msg.get_type() == SETPOINT)
+    # a stream: from the arming lead to the first release, never a gap PX4 would time out on
+    first_release = next(i for i, (_, r, s, _) in enumerate(sp) if i and (r, s) == (0.0, 1.0)
+                         and sp[i - 1][1:3] == (-0.5, -1.0)) + 1
+    gaps = [b[0] - a[0] for a, b in pairwise(sp[:first_release])]
+    assert max(gaps) < KEEPALIVE + 0.1, max(gaps)
+    # a repeat keeps its time_usec, a new value gets a new one
+    stamps = {}
+    for _, r, s, stamp in sp:
+        stamps.setdefault(stamp, set()).add((r, s))
+    assert all(len(v) == 1 for v in stamps.values())
     # the rudder output moved: servo 1 = 1500 + 500 * value (2000 at full right)
-    assert any(key[0] == "SERVO_OUTPUT_RAW" and key[3] == 2000 for key in counts)
+    assert any(f.msg.get_type() == "SERVO_OUTPUT_RAW" and f.msg.servo1_raw == 2000
+               for f in frames if not f.ours)
+    # PX4 custom modes: HOLD = AUTO (4) / LOITER (3) through Action; MANUAL 1; OFFBOARD 6
+    modes = [(m.msg.param2, m.msg.param3) for m in _commands(frames, mavlink.MAV_CMD_DO_SET_MODE)]
+    assert list(dict.fromkeys(modes)) == [(4, 3), (1, 0), (6, 0)]
+    offboard = _commands(frames, mavlink.MAV_CMD_DO_SET_MODE)[-1]
+    assert offboard.msg.param1 == mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    # the stream ran again before the switch to Offboard, for the lead
+    before = [t for t, _, _, _ in sp if t < offboard.t]
+    assert offboard.t - min(t for t in before if t > sp[first_release - 1][0]) > 0.9
 
 
 @pytest.mark.parametrize("record", [False, True])
@@ -210,6 +236,65 @@ def test_pymavlink_urls_are_converted():
     assert parse_url("udpout:10.0.0.2:14580").url == "udpout://10.0.0.2:14580"
     assert parse_url("udp:0.0.0.0:14540").url == "udpin://0.0.0.0:14540"
     assert parse_url("serial:///dev/ttyAMA0:921600").url == "serial:///dev/ttyAMA0:921600"
+
+
+# --- the SITL's PX4 Offboard, as PX4's commander does it ---------------------------------
+def _offboard_boat(action: int = 0) -> Vehicle:
+    v = Vehicle(ParamTable({"COM_OBL_RC_ACT": action}, Profile.PX4), Profile.PX4, 0.0)
+    assert v.mode is RoverMode.GUIDED  # boots in Offboard, disarmed
+    return v
+
+
+def _setpoint(v: Vehicle, t: float, rudder: float = 0.5, sail: float = -1.0) -> None:
+    controls = [0.0] * 8
+    controls[OFFBOARD_RUDDER], controls[OFFBOARD_SAIL] = rudder, sail
+    v.offboard_setpoint(0, controls, round(t * 1e6), t)
+    v.tick(t)
+
+
+def test_sitl_px4_offboard_needs_the_stream_and_fails_safe_after_com_of_loss_t():
+    v = _offboard_boat(action=5)  # Hold
+    assert "Arm: no offboard signal" in v.arm(1.0).text  # arming in Offboard needs the stream
+    assert v.set_mode(RoverMode.HOLD).ok and v.arm(1.0).ok
+    refused = v.set_mode(RoverMode.GUIDED)  # armed, no setpoints: PX4 refuses Offboard
+    assert refused.result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    assert refused.text == "Switching to Offboard is currently not available"
+    _setpoint(v, 1.0)
+    assert v.set_mode(RoverMode.GUIDED).ok
+    _setpoint(v, 1.1)
+    assert v.servo_outputs(1.1)[0] == 1750 and v.servo_outputs(1.1)[3] == 1000  # steered
+    # no setpoint for COM_OF_LOSS_T: Hold at once, rudder centred, sail eased, and it says so
+    assert v.tick(1.1 + COM_OF_LOSS_T) is None and v.failsafe is None
+    note = v.tick(1.11 + COM_OF_LOSS_T)
+    assert note.text == "Failsafe activated" and v.failsafe == "Hold"
+    hb = v.heartbeat()
+    assert (_main_mode(hb), hb.custom_mode >> 24) == (4, 3)  # AUTO.LOITER
+    assert hb.system_status == mavlink.MAV_STATE_CRITICAL
+    assert v.servo_outputs(2.2)[0] == 1500 and v.servo_outputs(2.2)[3] == 2000
+    # the setpoints come back: Offboard again (the pilot's mode never changed)
+    _setpoint(v, 3.0)
+    assert v.failsafe is None and _main_mode(v.heartbeat()) == 6
+    assert v.servo_outputs(3.0)[0] == 1750
+    # the pilot picks a mode: that is the mode, failsafe or not
+    v.tick(4.5)
+    assert v.failsafe == "Hold" and v.set_mode(RoverMode.MANUAL).ok
+    assert v.failsafe is None and _main_mode(v.heartbeat()) == 1
+
+
+@pytest.mark.parametrize(("action", "main", "armed", "sail_pwm"), [
+    (0, 3, True, 2000),  # PX4's default: Position mode (POSCTL), sticks neutral: stop
+    (3, 4, True, 2000),  # Return
+    (7, 6, False, 1000),  # Disarm: disarmed in Offboard, the radio's (sheet tight) again
+])
+def test_sitl_px4_offboard_loss_takes_the_com_obl_rc_act_action(action, main, armed,
+                                                                sail_pwm):
+    v = _offboard_boat(action)
+    _setpoint(v, 1.0)
+    assert v.arm(1.0).ok
+    _setpoint(v, 1.05)
+    assert v.tick(1.1 + COM_OF_LOSS_T).text == "Failsafe activated"
+    assert _main_mode(v.heartbeat()) == main and v.armed is armed
+    assert v.servo_outputs(3.0)[0] == 1500 and v.servo_outputs(3.0)[3] == sail_pwm
 
 
 @pytest.mark.e2e
@@ -244,9 +329,10 @@ def test_slalom_run_flies_every_gate_through_the_px4_link(tmp_path):
     assert set(columns["rudder_out"]) - {0.0}, "the rudder never moved"
     assert all(-1.0 <= v <= 1.0 for v in columns["rudder_out"])  # PX4: -1..1
     assert all(math.isnan(v) for v in columns["rudder_pwm"])  # no PWM went on PX4's wire
-    counts, _ = _tlog_counts(out / "run.tlog")
-    assert counts[("COMMAND_LONG", 1, 195, 187)] > 100
-    assert counts[("COMMAND_LONG", 1, 195, 176)] >= 1  # the hand-back to HOLD
+    frames = read_tlog(out / "run.tlog")
+    assert len(_setpoints(frames)) > 100 and not _commands(frames, DO_SET_ACTUATOR)
+    hand_back = _commands(frames, mavlink.MAV_CMD_DO_SET_MODE)[-1].msg
+    assert (hand_back.param2, hand_back.param3) == (4, 3)  # the hand-back to HOLD
 
 
 # --- the safety rules end to end: the companion CLI against the SITL's PX4 profile --------
@@ -257,26 +343,8 @@ def _px4(mission: str = "paper-slalom.yaml"):
     return MISSIONS / mission, load_mission(MISSIONS / mission)
 
 
-def _actuations(frames) -> list[tuple[float, int, float]]:
-    """Our DO_SET_ACTUATOR commands as (time, actuator, value); NaN params are unset."""
-    out = []
-    for f in frames:
-        m = f.msg
-        if f.ours and m.get_type() == "COMMAND_LONG" and m.command == DO_SET_ACTUATOR:
-            out += [(f.t, i, v) for i, v in ((1, m.param1), (2, m.param2)) if not math.isnan(v)]
-    return out
-
-
-def _main_mode(msg) -> int:
-    return (msg.custom_mode >> 16) & 0xFF  # PX4: main << 16 | sub << 24
-
-
-def _last(actuations, actuator: int) -> float:
-    return [v for _, i, v in actuations if i == actuator][-1]
-
-
 @pytest.mark.e2e
-def test_px4_refuses_a_board_not_in_manual_and_commands_nothing(tmp_path):
+def test_px4_refuses_a_board_not_in_offboard_and_sends_nothing(tmp_path):
     path, mission = _px4()
     port = free_udp_port()
     with sitl_for(mission, port, autopilot="px4", lockstep=False, extra=HOLD):
@@ -284,17 +352,16 @@ def test_px4_refuses_a_board_not_in_manual_and_commands_nothing(tmp_path):
                                             lockstep=False), capture_output=True, text=True,
                               timeout=60, cwd=ROOT)
     assert proc.returncode == 3, proc.stdout + proc.stderr
-    assert "the vehicle is in HOLD, not MANUAL" in proc.stderr and "Traceback" not in proc.stderr
+    assert "the vehicle is in HOLD, not OFFBOARD" in proc.stderr and "Traceback" not in proc.stderr
     frames = read_tlog(tmp_path / "run.tlog")
-    assert any(_main_mode(f.msg) == 4 for f in frames if f.msg.get_type() == "HEARTBEAT"
-               and not f.ours)
-    assert not _actuations(frames)  # not even the release: it never commanded the actuators
-    assert not [f for f in frames if f.ours and f.msg.get_type() == "COMMAND_LONG"
-                and f.msg.command == mavlink.MAV_CMD_DO_SET_MODE]
+    assert any(_main_mode(f.msg) == 4 for f in _px4_heartbeats(frames))
+    # not a setpoint: a stream could put a board whose failsafe left Offboard back into it
+    assert not _setpoints(frames)
+    assert not _commands(frames, mavlink.MAV_CMD_DO_SET_MODE)
 
 
 @pytest.mark.e2e
-def test_px4_set_mode_switches_the_board_to_manual_then_steers(tmp_path):
+def test_px4_set_mode_streams_first_then_switches_to_offboard_and_steers(tmp_path):
     path, mission = _px4()
     port = free_udp_port()
     with sitl_for(mission, port, autopilot="px4", lockstep=False, extra=HOLD):
@@ -304,44 +371,39 @@ def test_px4_set_mode_switches_the_board_to_manual_then_steers(tmp_path):
         proc.send_signal(signal.SIGTERM)
         out = "".join(lines) + proc.communicate(timeout=30)[0]
     assert proc.returncode == 0, out
-    assert "mode MANUAL" in out and "gate 1/8 passed" in out
+    assert "mode OFFBOARD" in out and "gate 1/8 passed" in out
     frames = read_tlog(tmp_path / "run.tlog")
-    switch = next(f for f in frames if f.ours and f.msg.get_type() == "COMMAND_LONG"
-                  and f.msg.command == mavlink.MAV_CMD_DO_SET_MODE)
+    switch = _commands(frames, mavlink.MAV_CMD_DO_SET_MODE)[0]
     assert (switch.msg.param1, switch.msg.param2, switch.msg.param3) == (
-        mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 1, 0)
+        mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6, 0)
     assert any(f.msg.get_type() == "COMMAND_ACK" and f.msg.command == switch.msg.command
                and f.msg.result == mavlink.MAV_RESULT_ACCEPTED for f in frames if not f.ours)
-    manual_at = min(f.t for f in frames if not f.ours and f.msg.get_type() == "HEARTBEAT"
-                    and f.msg.autopilot == mavlink.MAV_AUTOPILOT_PX4 and _main_mode(f.msg) == 1)
-    assert manual_at > switch.t  # it was HOLD until the companion switched it
-    assert min(t for t, _, _ in _actuations(frames)) > manual_at  # and steered only then
+    offboard_at = min(f.t for f in _px4_heartbeats(frames) if _main_mode(f.msg) == 6)
+    assert offboard_at > switch.t  # it was HOLD until the companion switched it
+    sp = _setpoints(frames)
+    assert switch.t - sp[0][0] > 0.9  # the stream came first, a second of it
+    assert all((r, s) == (0.0, 1.0) for t, r, s, _ in sp if t < offboard_at)  # safe till then
+    assert {(r, s) for t, r, s, _ in sp if t > offboard_at} - {(0.0, 1.0)}  # then it steered
 
 
 @pytest.mark.e2e
 @REALTIME
 def test_px4_twenty_percent_packet_loss_still_every_gate(tmp_path):
-    """Lost commands and acks (MAVSDK retries each after 0.5 s of wall time) neither stall
-    the loop nor end the run."""
+    """On the wall clock, with a fifth of the packets lost each way: the stream never starves
+    PX4 for COM_OF_LOSS_T, and every gate is passed."""
     flight = fly(short_mission(tmp_path), tmp_path, autopilot="px4", lockstep=False,
                  speedup=SPEEDUP_LOSSY, sitl_extra=["--loss", "20", "--seed", "3"])
     assert flight.returncode == 0, flight.stdout[-3000:]
     passed, total = flight.gates()
     assert passed == total == 4
     assert flight.rms() < 0.5
-    # the loop kept its 10 Hz in mission time: a cycle blocked on an ack would not
     t = read_record(tmp_path / "run.csv").columns["t_s"]
-    assert len(t) >= 0.9 * 10 * (t[-1] - t[0])
-    frames = read_tlog(tmp_path / "run.tlog")
-    sent = [f for f in frames if f.ours and f.msg.get_type() == "COMMAND_LONG"
-            and f.msg.command == DO_SET_ACTUATOR]
-    acked = [f for f in frames if not f.ours and f.msg.get_type() == "COMMAND_ACK"
-             and f.msg.command == DO_SET_ACTUATOR]
-    assert len(acked) < 0.8 * len(sent)  # the loss did hit the commands
+    assert len(t) >= 0.9 * 10 * (t[-1] - t[0])  # the loop kept its 10 Hz in mission time
+    assert not [line for line in flight.sitl_lines if "offboard signal lost" in line]
 
 
 @pytest.mark.e2e
-def test_px4_silent_autopilot_safe_values_then_released(tmp_path):
+def test_px4_silent_autopilot_safe_setpoints_then_the_stream_stops(tmp_path):
     flight = fly("paper-slalom.yaml", tmp_path, autopilot="px4",
                  sitl_extra=["--silence-after", "30"])
     assert flight.returncode == 3, flight.stdout[-3000:]
@@ -349,19 +411,18 @@ def test_px4_silent_autopilot_safe_values_then_released(tmp_path):
     out = flight.stdout
     safe_at = out.index("old: rudder centred, sail eased")
     assert out.index("telemetry lost", safe_at) < out.index(
-        "actuators left safe (rudder centred, sail eased)", safe_at)
+        "Offboard setpoints stopped after a safe one (rudder centred, sail eased)", safe_at)
     frames = read_tlog(tmp_path / "run.tlog")
     last_in = max(f.t for f in frames if not f.ours)
-    after = [a for a in _actuations(frames) if a[0] > last_in]
-    assert (1, 0.0) in {(i, v) for _, i, v in after}  # the safe rudder went out
-    assert _last(after, 1) == 0.0 and _last(after, 2) == 1.0  # and the safe values last
+    after = [(r, s) for t, r, s, _ in _setpoints(frames) if t > last_in]
+    assert after and after[-1] == (0.0, 1.0)  # safe setpoints, a safe one last
 
 
 @pytest.mark.e2e
 @REALTIME
 def test_px4_pilot_mode_change_one_release_and_nothing_after(tmp_path):
-    """The pilot flips to ACRO from a ground station: the companion leaves the actuators
-    safe once (PX4 keeps DO_SET_ACTUATOR values) and commands nothing more."""
+    """The pilot flips to ACRO from a ground station: the companion sends one safe setpoint
+    and nothing more (no stream, no mode change)."""
     path, mission = _px4()
     port = free_udp_port()
     with sitl_for(mission, port, autopilot="px4", tcp=True, lockstep=False,
@@ -373,30 +434,25 @@ def test_px4_pilot_mode_change_one_release_and_nothing_after(tmp_path):
             lambda gcs: gcs.command(mavlink.MAV_CMD_DO_SET_MODE,
                                     mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 5, 0))  # ACRO
     assert proc.returncode == 3, out
-    assert ("pilot took over (mode ACRO): actuators left safe (rudder centred, sail eased)"
-            in out)
-    assert centred.time_usec / 1e6 - switched < 2.0  # a heartbeat (1 Hz) and a cycle
+    assert ("pilot took over (mode ACRO): Offboard setpoints stopped after a safe one (rudder "
+            "centred, sail eased)" in out)
+    assert centred.time_usec / 1e6 - switched < 2.0  # ACRO's sticks: the rudder centred
     frames = read_tlog(tmp_path / "run.tlog")
-    acro_seen = min(f.t for f in frames if not f.ours and f.msg.get_type() == "HEARTBEAT"
-                    and f.msg.autopilot == mavlink.MAV_AUTOPILOT_PX4 and _main_mode(f.msg) == 5)
-    actuations = _actuations(frames)
-    assert actuations[0][0] < acro_seen
-    after = [(i, v) for t, i, v in actuations if t > acro_seen]
-    # the release is last and sent once; before it at most the one cycle that was on its way
-    # while MAVSDK handed the ACRO heartbeat (logged on receipt) to its callback thread: at
-    # most one value per actuator, and maybe only the sail's (one command in flight per
-    # actuator, so that cycle's rudder value can have been overtaken by the release's)
-    assert after[-2:] == [(1, 0.0), (2, 1.0)], after
-    in_flight = [i for i, _ in after[:-2]]
-    assert len(in_flight) == len(set(in_flight)) <= 2, after
+    acro_seen = min(f.t for f in _px4_heartbeats(frames) if _main_mode(f.msg) == 5)
+    sp = _setpoints(frames)
+    assert sp[0][0] < acro_seen
+    after = [(r, s) for t, r, s, _ in sp if t > acro_seen]
+    # the release is last and sent once; before it at most the cycle or two on their way
+    # while MAVSDK handed the ACRO heartbeat (logged on receipt) to its callback thread
+    assert after[-1] == (0.0, 1.0) and len(after) <= 4, after
     # and no mode change (MAVSDK's own REQUEST_MESSAGE aside): the pilot's mode stands
     assert not [f for f in frames if f.ours and f.t > acro_seen
                 and f.msg.get_type() == "COMMAND_LONG"
-                and f.msg.command not in (DO_SET_ACTUATOR, mavlink.MAV_CMD_REQUEST_MESSAGE)]
+                and f.msg.command != mavlink.MAV_CMD_REQUEST_MESSAGE]
 
 
 @pytest.mark.e2e
-def test_px4_sigterm_leaves_the_actuators_safe_and_a_complete_log(tmp_path):
+def test_px4_sigterm_hands_back_to_hold_and_leaves_a_complete_log(tmp_path):
     path, mission = _px4()
     port = free_udp_port()
     with sitl_for(mission, port, autopilot="px4", lockstep=False):
@@ -406,56 +462,60 @@ def test_px4_sigterm_leaves_the_actuators_safe_and_a_complete_log(tmp_path):
         out = "".join(lines) + proc.communicate(timeout=30)[0]
     assert proc.returncode == 0, out
     assert "SIGTERM: stopping" in out
-    assert "stopped: actuators left safe (rudder centred, sail eased)" in out
+    assert "stopped: Offboard setpoints stopped after a safe one (rudder centred, sail eased)" \
+        in out and "switched to HOLD" in out
     frames = read_tlog(tmp_path / "run.tlog")
-    actuations = _actuations(frames)
-    assert _last(actuations, 1) == 0.0 and _last(actuations, 2) == 1.0
-    last_cmd = max(t for t, _, _ in actuations)
-    acks = [f.msg for f in frames if not f.ours and f.msg.get_type() == "COMMAND_ACK"
-            and f.msg.command == DO_SET_ACTUATOR and f.t >= last_cmd]
-    assert acks and acks[-1].result == mavlink.MAV_RESULT_ACCEPTED  # the board has them
-    modes = [f.msg for f in frames if f.ours and f.msg.get_type() == "COMMAND_LONG"
-             and f.msg.command == mavlink.MAV_CMD_DO_SET_MODE]
-    assert (modes[-1].param2, modes[-1].param3) == (4, 3)  # then HOLD (AUTO.LOITER)
+    sp = _setpoints(frames)
+    assert sp[-1][1:3] == (0.0, 1.0)
+    hold = _commands(frames, mavlink.MAV_CMD_DO_SET_MODE)[-1]
+    assert (hold.msg.param2, hold.msg.param3) == (4, 3)  # then HOLD (AUTO.LOITER)
+    assert hold.t >= sp[-1][0]  # and the stream had stopped: nothing after the safe one
+    assert any(_main_mode(f.msg) == 4 and f.t > hold.t for f in _px4_heartbeats(frames))
     record = read_record(tmp_path / "run.csv")
     assert record.columns["next_gate"][-1] >= 1  # the record runs to the signal
     assert (tmp_path / "summary.txt").read_text().startswith("paper-slalom: stopped")
 
 
 @pytest.mark.e2e
-def test_px4_a_refusal_is_a_link_error_at_the_next_send():
-    """An ArduPilot board answers MAVSDK's actuator command (DO_SET_SERVO there) with FAILED
-    on a channel that has a function: refused, not lost, so the next send raises."""
+@REALTIME
+def test_px4_sigkill_mid_run_px4_failsafe_within_com_of_loss_t(tmp_path):
+    """The companion is killed mid-run (no hand-back at all): the SITL keeps its last
+    setpoint until COM_OF_LOSS_T has passed without one, then, at once, Hold (COM_OBL_RC_ACT
+    5), rudder centred and sail eased: measured on the SITL's clock."""
+    path, mission = _px4()
     port = free_udp_port()
-    with SitlProcess(["--speedup", "4", "--ekf-settle", "1"], (f"udpout:127.0.0.1:{port}",)):
-        link = Px4Link(f"udpin://127.0.0.1:{port}")
-        link.open(10.0)
+    with sitl_for(mission, port, autopilot="px4", tcp=True, lockstep=False,
+                  extra=HOLD_ON_LOSS) as sitl:
+        proc = start(companion_cmd(path, port, tmp_path, autopilot="px4", lockstep=False))
+        read_until(proc, "gate 1/8 passed")
+        watcher = Client(sitl.tcp, sysid=250)
         try:
-            link.send(0.1, 0.2)  # returns at once: the answer comes later
-            deadline = time.monotonic() + 10.0  # a failure bound, not a figure
-            with pytest.raises(LinkError, match="refused to set the rudder: FAILED"):
-                while time.monotonic() < deadline:
-                    link.send(0.1, 0.2)
-                    time.sleep(0.01)
+            watcher.stream_all(20)
+            first = watcher.wait("SERVO_OUTPUT_RAW").time_usec
+            # a sample of the 20 Hz stream, read as it comes: the SITL's time now
+            fresh = watcher.wait("SERVO_OUTPUT_RAW", lambda m: 0 < m.time_usec - first < 60_000)
+            os.kill(proc.pid, signal.SIGKILL)
+            killed_at = fresh.time_usec / 1e6  # [s] SITL time
+            proc.wait(10)
+            samples = []
+            safe = watcher.wait("SERVO_OUTPUT_RAW", lambda m: samples.append(m) or (
+                m.servo1_raw, m.servo4_raw) == (1500, 2000), timeout=30)
+            hold = watcher.wait("HEARTBEAT", lambda m: m.autopilot == mavlink.MAV_AUTOPILOT_PX4
+                                and (_main_mode(m), m.custom_mode >> 24) == (4, 3))
         finally:
-            link.close()
-
-
-@pytest.mark.e2e
-def test_px4_a_silent_autopilot_is_a_link_error_only_after_a_run_of_failures():
-    port = free_udp_port()
-    with SitlProcess([*PX4, "--silence-after", "4"], (f"udpout:127.0.0.1:{port}",)):
-        link = Px4Link(f"udpin://127.0.0.1:{port}")
-        link.open(10.0)
-        try:
-            sends = 0
-            deadline = time.monotonic() + 20.0  # a failure bound, not a figure
-            with pytest.raises(LinkError, match=r"no actuator command acknowledged for 2\.\d "
-                                                r"s \(TIMEOUT\)"):
-                while time.monotonic() < deadline:
-                    link.send(0.1, 0.2)
-                    sends += 1
-                    time.sleep(0.02)
-            assert sends > 50  # the first timeouts did not end it
-        finally:
-            link.close()
+            watcher.close()
+    assert proc.returncode == -signal.SIGKILL
+    went_safe = safe.time_usec / 1e6 - killed_at
+    print(f"SIGKILL at SITL t={killed_at:.2f} s: outputs safe {went_safe:.2f} s later")
+    # safe within COM_OF_LOSS_T and a margin: the last setpoints already on their way, this
+    # watcher's view of the SITL's time (about 50 ms of wall time, 0.2 s at x4), a 20 Hz sample
+    assert went_safe <= COM_OF_LOSS_T + 0.5, went_safe
+    # ... and not before: it is PX4's timeout that did it, the last setpoint held till then
+    assert went_safe >= COM_OF_LOSS_T - 0.2, went_safe
+    assert (samples[-2].servo1_raw, samples[-2].servo4_raw) != (1500, 2000)
+    assert hold.system_status == mavlink.MAV_STATE_CRITICAL  # PX4: a failsafe is in force
+    assert "Failsafe activated" in watcher.texts
+    lost = next(line for line in sitl.lines if "offboard signal lost" in line)
+    at, last = map(float, re.search(r"at t=([\d.]+) s \(last setpoint: ([\d.]+) s", lost).groups())
+    assert COM_OF_LOSS_T < at - last <= COM_OF_LOSS_T + 0.02  # one 100 Hz physics step
+    assert "failsafe Hold" in lost

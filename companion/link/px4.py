@@ -1,11 +1,38 @@
-"""The PX4 link: MAVSDK 4 (the in-process native binding), actuator commands.
+"""The PX4 link: MAVSDK 4 (the in-process native binding), steering in Offboard.
 
-The companion speaks as MAVSDK's COMPANION_COMPUTER (system 1, component 195). The rudder and
-the sail are actuators 1 and 2 of ``MAV_CMD_DO_SET_ACTUATOR`` (``Action.set_actuator``,
--1..1; the board maps them with its "Offboard Actuator Set" outputs). Telemetry comes from
-MAVSDK's subscriptions, whose callbacks run on MAVSDK's one callback thread and only copy
+The companion speaks as MAVSDK's COMPANION_COMPUTER (system 1, component 195). Telemetry comes
+from MAVSDK's subscriptions, whose callbacks run on MAVSDK's one callback thread and only copy
 values into a :class:`~companion.link.TelemetryBox`: a blocking MAVSDK call from a callback
 would deadlock that thread for good.
+
+**Steering through something PX4 times out.** A DO_SET_ACTUATOR value never expires on PX4
+(``src/lib/mixer_module/functions/FunctionActuatorSet.hpp`` keeps it until the next one), so a
+companion that dies leaves the rudder where it was. The companion therefore steers only in
+PX4's **Offboard** mode, with a stream of SET_ACTUATOR_CONTROL_TARGET setpoints (group 0:
+control 2, yaw, the rudder -1..1; control 3, throttle, the sail -1 tight .. +1 eased; the
+others 0), sent through MAVSDK's MavlinkDirect at every control cycle and at least every
+``KEEPALIVE`` seconds between them (:class:`_Setpoints`). PX4 takes each one as the proof of
+life its offboard check wants (``commander/HealthAndArmingChecks/checks/offboardCheck.cpp``):
+with none for ``COM_OF_LOSS_T`` (default 1 s) it leaves Offboard at once for the
+``COM_OBL_RC_ACT`` action (``commander/failsafe/failsafe.cpp``, ``checkModeFallback``; set 5,
+Hold, for a boat), and its own controller drives the outputs again. SIGKILL, a crash or a
+power cut of the companion thus ends in PX4's failsafe within COM_OF_LOSS_T. Armed, PX4 refuses
+Offboard until the setpoints stream (``Commander.cpp``: TEMPORARILY_REJECTED), so switching to
+it (``set_mode("OFFBOARD")``) or arming in it streams safe setpoints for ``OFFBOARD_LEAD``
+first ("the signal for more than a second", PX4's Offboard page).
+
+The stream is the companion's alone: between the loop's commands it repeats the last one for
+at most ``HOLD_LAST`` seconds, then safe values (rudder centred, sail eased); when nothing
+has called the link for ``SILENT_AFTER`` seconds (a hung loop in a live process) it stops, so
+PX4's failsafe acts then too. MAVSDK's Offboard plugin is not used: it resends the last
+setpoint at 20 Hz from its own thread for as long as the process lives, a hung loop included.
+
+**Which PX4.** SET_ACTUATOR_CONTROL_TARGET in Offboard drives the outputs on PX4 v1.13
+(``mavlink_receiver.cpp``, offboard_control_mode.actuator). PX4 v1.14 and later dropped the
+message with the control-allocation rework; direct actuators in Offboard are there only
+through ROS 2 / uXRCE-DDS (OffboardControlMode.direct_actuator with ActuatorServos), which this
+link does not speak. Such a board never sees the stream, so it refuses the switch to Offboard
+(armed) and the companion says so; it is never steered unprotected.
 
 With a ``tlog`` or a signing key, this module owns the socket: MAVSDK gets a ``raw://``
 connection, every received datagram goes to ``Mavsdk.pass_received_raw_bytes`` and every byte
@@ -13,17 +40,11 @@ MAVSDK sends comes out of ``subscribe_raw_bytes_to_be_sent``; both streams are s
 frames by pymavlink's parser and written to the .tlog. Without either, MAVSDK opens the URL
 itself. With a signing key (MAVLink 2 signing, which MAVSDK does not do) every frame MAVSDK
 sends is signed on its way out, and only frames signed with the key reach MAVSDK.
-
-PX4 has no RC override: a DO_SET_ACTUATOR value stays until the next one, so
-:meth:`Px4Link.release` leaves the actuators safe (rudder centred, sail eased) and the
-hand-back proper is the end-mode switch that follows it. The commands are asynchronous: a
-lost acknowledgement never stalls the loop (see :class:`Px4Link`).
 """
 
 from __future__ import annotations
 
 import contextlib
-import itertools
 import json
 import math
 import socket
@@ -32,7 +53,7 @@ import time
 from collections.abc import Callable
 
 from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
-from mavsdk.plugins.action import Action, ActionError, ActionResult
+from mavsdk.plugins.action import Action, ActionError
 from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkDirectError, MavlinkMessage
 from mavsdk.plugins.telemetry import FlightMode, Telemetry, TelemetryError
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -45,17 +66,17 @@ from companion.link.signing import Signer, Verdict, Verifier
 from companion.link.telemetry import Telemetry as Snapshot
 from companion.link.tlog import TlogWriter
 
-__all__ = ["RUDDER_ACTUATOR", "SAIL_ACTUATOR", "Endpoint", "Px4Link", "parse_url"]
+__all__ = ["OFFBOARD_RUDDER", "OFFBOARD_SAIL", "Endpoint", "Px4Link", "parse_url"]
 
-RUDDER_ACTUATOR, SAIL_ACTUATOR = 1, 2  # DO_SET_ACTUATOR index (MAVSDK counts from 1)
-_NAMES = {RUDDER_ACTUATOR: "rudder", SAIL_ACTUATOR: "sail"}
+OFFBOARD_RUDDER, OFFBOARD_SAIL = 2, 3  # SET_ACTUATOR_CONTROL_TARGET group 0: yaw, throttle
+SAFE = (0.0, 1.0)  # rudder centred, sail fully eased (-1..1 each)
+KEEPALIVE = 0.15  # [s] longest gap between setpoints (PX4 wants > 2 Hz; x4 SITL: 0.6 s)
+HOLD_LAST = 0.5  # [s] the loop's last command repeated at most this long, then safe values
+SILENT_AFTER = 3.0  # [s] nothing called the link this long: the stream stops (PX4 takes over)
+OFFBOARD_LEAD = 1.0  # [s] setpoints streamed before asking for Offboard or arming in it
 MAX_STREAM_HZ = 25.0
 CLOSE_WAIT = 3.0  # [s] longer than MAVSDK's command timeout (4 tries x 0.5 s)
-FAIL_AFTER = 2.0  # [s] every actuator command failing this long (none acked) -> LinkError
-PX4_MAIN_MODE_MANUAL = 1  # DO_SET_MODE param2 (px4_custom_mode.h PX4_CUSTOM_MAIN_MODE_MANUAL)
-# results that say nothing about the autopilot's will: the command or its ack was lost
-_TRANSIENT = frozenset({ActionResult.TIMEOUT, ActionResult.NO_SYSTEM,
-                        ActionResult.CONNECTION_ERROR, ActionResult.BUSY})
+PX4_MAIN_MODE_MANUAL, PX4_MAIN_MODE_OFFBOARD = 1, 6  # px4_custom_mode.h main modes
 _RECV_POLL = 0.1  # [s] how often the receiving thread looks at the stop flag
 _RAW_SCHEMES = ("udpin", "udpout", "tcpout")  # what this module can own the socket of
 
@@ -239,140 +260,150 @@ class _RawTransport:
                       "or a message pymavlink does not know) and were not sent")
 
 
-class _Actuators:
-    """DO_SET_ACTUATOR commands through ``Action.set_actuator_async``: at most one in flight
-    per actuator, and only the newest value waits for it.
+class _Setpoints:
+    """The Offboard setpoint stream: SET_ACTUATOR_CONTROL_TARGET through MavlinkDirect.
 
-    A TIMEOUT (MAVSDK's 4 tries lost) sends that value again unless a newer one waits.
-    MAVSDK matches an acknowledgement to its command by the command id alone, so with the
-    rudder's and the sail's in flight together the ack of one can complete the other (a lost
-    rudder command reported as a success, the next cycle's value making up for it): once
-    :meth:`final` is called, commands go one at a time, so that the safe values' results are
-    their own. Results come on MAVSDK's callback thread, never blocked here: the lock is only
-    held to copy values, and ``set_actuator_async`` only queues.
+    :meth:`stream` sends at once and keeps streaming: a background thread sends the values
+    again whenever ``KEEPALIVE`` seconds pass without a setpoint, the loop's last command for
+    ``HOLD_LAST`` seconds, then safe values; it stops by itself once ``alive`` has not been
+    called for ``SILENT_AFTER`` seconds outside a call (:meth:`busy`). Each new value gets a
+    new ``time_usec``; a repeat keeps its stamp (a lockstep SITL advances only on new ones).
     """
 
-    def __init__(self, action: Action, clock: Callable[[], float]):
-        self._action, self._clock = action, clock
-        # reentrant: a result delivered inside set_actuator_async would find it held
-        self._cond = threading.Condition(threading.RLock())
-        self._waiting: dict[int, float] = {}  # actuator -> newest value to send, in turn order
-        self._in_flight: set[int] = set()  # actuators whose command MAVSDK holds
-        self._one_at_a_time = False
-        self._tokens = itertools.count()
-        self._trampolines: dict[int, object] = {}  # token -> its ctypes callback, in flight
-        self._answered: list = []  # ctypes callbacks of answered commands, oldest first
-        self._failing_since: float | None = None  # first failure since the last success
-        self._failure = ""
-        self._refusal: str | None = None  # for the next check()
-        self._stopped = False
-        self.commanded = False  # anything asked for since open
+    def __init__(self, direct: MavlinkDirect, target_system: int,
+                 clock: Callable[[], float], log: Callable[[str], None]):
+        self._direct, self._target, self._clock, self._log = direct, target_system, clock, log
+        self._cond = threading.Condition()
+        self._values: tuple[float, float] | None = None  # (rudder, sail); None: not streaming
+        self._safe = False  # the values are the safe ones (kept for good, not HOLD_LAST)
+        self._stamp = 0  # time_usec of the values
+        self._set_at = 0.0  # when the companion asked for them
+        self._sent_at = -math.inf
+        self._alive_at = clock()
+        self._in_calls = 0
+        self._closed = False
+        self._failure: str | None = None  # a send that failed, for the next stream()
+        self._thread: threading.Thread | None = None
+        self.sent = 0
 
-    def set(self, index: int, value: float) -> None:
+    @property
+    def streaming(self) -> bool:
         with self._cond:
-            self.commanded = True
-            self._waiting[index] = value  # a value already waiting keeps its turn
-            self._pump()
+            return self._values is not None
 
-    def final(self, values: dict[int, float]) -> None:
-        """The last values: sent one at a time from now on, each result its own."""
+    def alive(self) -> None:
+        """The companion called the link: the stream may go on."""
+        self._alive_at = self._clock()
+
+    @contextlib.contextmanager
+    def busy(self):
+        """A call into the link that may block (a MAVSDK call, a wait): alive throughout."""
         with self._cond:
-            self._one_at_a_time = True
-            for index, value in values.items():
-                self.set(index, value)
+            self._in_calls += 1
+        try:
+            yield
+        finally:
+            with self._cond:
+                self._in_calls -= 1
+            self.alive()
 
-    def check(self) -> None:
-        """Raise :class:`LinkError` for a refusal since the last call, or for every command
-        failing (none acknowledged) for more than ``FAIL_AFTER`` seconds."""
+    def stream(self, rudder: float, sail: float, safe: bool = False) -> None:
+        """Send these values now and keep streaming them; raises LinkError if a send failed."""
         with self._cond:
-            if self._refusal is not None:
-                refusal, self._refusal = self._refusal, None
-                raise LinkError(refusal)
-            if self._failing_since is not None:
-                failing = self._clock() - self._failing_since
-                if failing > FAIL_AFTER:
-                    raise LinkError(f"no actuator command acknowledged for {failing:.1f} s "
-                                    f"({self._failure}): is the autopilot still there?")
-
-    def drain(self, timeout: float) -> None:
-        """Wait (at most ``timeout``) for what is waiting or in flight, then send nothing."""
-        with self._cond:
-            self._cond.wait_for(lambda: not self._in_flight and not self._waiting, timeout)
-            self._stopped = True
-
-    def _pump(self) -> None:
-        for index in list(self._waiting):
-            if self._stopped or (self._in_flight and self._one_at_a_time):
-                return
-            if index not in self._in_flight:
-                self._dispatch(index, self._waiting.pop(index))
-
-    def _dispatch(self, index: int, value: float) -> None:
-        self._in_flight.add(index)
-        token = next(self._tokens)
-        kept = getattr(self._action, "_callbacks", None)
-        before = {id(c) for c in kept} if isinstance(kept, list) else None
-        self._action.set_actuator_async(index, value, self._result, (index, value, token))
-        # the wrapper keeps every ctypes callback for good (about 1 kB each, 20 a second at
-        # 10 Hz): note ours, to let it go once it has surely returned (see _forget)
-        if before is not None:
-            new = [c for c in kept if id(c) not in before]
-            if len(new) == 1:
-                self._trampolines[token] = new[0]
-
-    def _result(self, result: ActionResult, user_data: tuple[int, float, int]) -> None:
-        index, value, token = user_data
-        with self._cond:
-            self._forget(token)
-            if result == ActionResult.SUCCESS:
-                self._failing_since = None
-            elif result in _TRANSIENT:
-                if self._failing_since is None:
-                    self._failing_since, self._failure = self._clock(), result.name
-                if result == ActionResult.TIMEOUT:
-                    self._waiting.setdefault(index, value)  # lost: again, unless newer waits
-            elif self._refusal is None:
-                self._refusal = (f"the autopilot refused to set the {_NAMES[index]}: "
-                                 f"{result.name}")
-            self._in_flight.discard(index)
-            self._pump()
+            if self._failure is not None:
+                failure, self._failure = self._failure, None
+                raise LinkError(failure)
+            if self._closed:
+                raise LinkError("cannot set the actuators: the PX4 link is not open")
+            self._set(rudder, sail, safe)
+            self._send()
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._run, name="px4-setpoints",
+                                                daemon=True)
+                self._thread.start()
             self._cond.notify_all()
+        self.alive()
 
-    def _forget(self, token: int) -> None:
-        """Drop the ctypes callbacks of commands answered two or more results ago: MAVSDK
-        calls each once, and its one callback thread has returned from those since."""
-        trampoline = self._trampolines.pop(token, None)
-        if trampoline is None:
+    def stop(self, last: tuple[float, float] | None = None) -> bool:
+        """Stop streaming, after one more setpoint ``last`` if given; whether it was streaming
+        (nothing is sent if it was not)."""
+        with self._cond:
+            was = self._values is not None
+            if was and last is not None and not self._closed:
+                self._set(*last, safe=True)
+                self._send()
+            self._values = None
+            self._cond.notify_all()
+            return was
+
+    def close(self) -> None:
+        """Nothing is sent after this (before MAVSDK is destroyed)."""
+        with self._cond:
+            self._closed = True
+            self._values = None
+            self._cond.notify_all()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+
+    def _set(self, rudder: float, sail: float, safe: bool) -> None:
+        self._values, self._safe = (rudder, sail), safe
+        self._stamp = max(self._stamp + 1, int(self._clock() * 1e6))
+        self._set_at = self._clock()
+
+    def _send(self) -> None:
+        """One setpoint with the values (the lock held; MavlinkDirect only queues it)."""
+        rudder, sail = self._values
+        controls = [0.0] * 8
+        controls[OFFBOARD_RUDDER], controls[OFFBOARD_SAIL] = rudder, sail
+        fields = {"time_usec": self._stamp, "group_mlx": 0, "target_system": self._target,
+                  "target_component": mavlink.MAV_COMP_ID_AUTOPILOT1, "controls": controls}
+        try:
+            self._direct.send_message(MavlinkMessage(
+                "SET_ACTUATOR_CONTROL_TARGET", 0, 0, self._target,
+                mavlink.MAV_COMP_ID_AUTOPILOT1, json.dumps(fields)))
+        except MavlinkDirectError as exc:
+            self._failure = f"MAVSDK could not send the Offboard setpoint: {exc.result.name}"
             return
-        self._answered.append(trampoline)
-        kept = getattr(self._action, "_callbacks", None)
-        while len(self._answered) > 2:
-            old = self._answered.pop(0)
-            if isinstance(kept, list):
-                with contextlib.suppress(ValueError):
-                    kept.remove(old)
+        self._sent_at = self._clock()
+        self.sent += 1
+
+    def _run(self) -> None:
+        with self._cond:
+            while not self._closed:
+                if self._values is None:
+                    self._cond.wait()
+                    continue
+                now = self._clock()
+                due = self._sent_at + KEEPALIVE
+                if now < due:
+                    self._cond.wait(due - now)
+                    continue
+                if self._in_calls == 0 and now - self._alive_at > SILENT_AFTER:
+                    self._values = None
+                    self._log(f"nothing called the PX4 link for {now - self._alive_at:.1f} s: "
+                              "the Offboard setpoints stop, PX4 leaves Offboard after "
+                              "COM_OF_LOSS_T (COM_OBL_RC_ACT)")
+                    continue
+                if not self._safe and now - self._set_at > HOLD_LAST:
+                    self._set(*SAFE, safe=True)  # the loop went quiet: safe values only
+                self._send()
 
 
 class Px4Link:
     """:class:`~companion.link.Link` to a PX4 autopilot through MAVSDK 4.
 
-    The companion steers only in ``MANUAL`` (PX4's main mode 1): the pilot switching away
-    from it stops the loop. ``position_ready`` needs a position and MAVSDK's health
-    ``is_global_position_ok`` (SYS_STATUS), as PX4 refuses to arm before that.
-
-    Actuator commands are asynchronous (``Action.set_actuator_async``, see
-    :class:`_Actuators`): :meth:`send` never waits for an acknowledgement, and a value asked
-    for while a command is in flight waits, only the newest of it. A lost command (MAVSDK's
-    TIMEOUT after 4 tries) costs no more than its turn; :meth:`send` raises
-    :class:`LinkError` when the autopilot refuses one (DENIED, UNSUPPORTED, FAILED) or when
-    every command has failed for ``FAIL_AFTER`` seconds. The loop's staleness rule acts on a
-    silent autopilot before that.
+    The companion steers only in ``OFFBOARD`` (PX4's main mode 6), with a stream of setpoints
+    (see the module and :class:`_Setpoints`): the pilot switching away from it, or PX4's own
+    offboard-loss failsafe, stops the loop. :meth:`send` never waits (a setpoint has no
+    acknowledgement; the loop's staleness rule acts on a silent autopilot). ``position_ready``
+    needs a position and MAVSDK's health ``is_global_position_ok`` (SYS_STATUS), as PX4
+    refuses to arm before that.
     """
 
     autopilot = "px4"
-    manual_mode = "MANUAL"
-    end_modes = ("MANUAL", "HOLD", "RTL", "RETURN_TO_LAUNCH")  # what set_mode can do
-    released = "actuators left safe (rudder centred, sail eased)"
+    manual_mode = "OFFBOARD"
+    end_modes = ("MANUAL", "HOLD", "RTL", "RETURN_TO_LAUNCH")  # what set_mode can hand back in
+    released = "Offboard setpoints stopped after a safe one (rudder centred, sail eased)"
 
     def __init__(
         self,
@@ -388,8 +419,8 @@ class Px4Link:
         self._tlog_path, self._clock, self._log = tlog, clock, log
         self._box = TelemetryBox()
         self._cmd_lock = threading.Lock()  # one blocking MAVSDK call at a time, none at close
-        self._actuators: _Actuators | None = None
-        self._closing = False  # no new command: close() is waiting for those in flight
+        self._setpoints: _Setpoints | None = None
+        self._closing = False  # no new command: close() is under way
         self._closed = False
         self._have_attitude = False
         self._global_position_ok = False
@@ -419,8 +450,9 @@ class Px4Link:
             self._box.update(heartbeat_at=self._clock())
             self._system = system
             self._tel, self._action = Telemetry(system), Action(system)
-            self._actuators = _Actuators(self._action, self._clock)
             self._direct = MavlinkDirect(system)
+            self._setpoints = _Setpoints(self._direct, system.get_system_id(), self._clock,
+                                         self._log)
             self._subscribe()
             if not self._box.wait_for(lambda tel: tel.mode != "UNKNOWN",
                                       max(0.0, deadline - self._clock())):
@@ -522,13 +554,13 @@ class Px4Link:
         box.update(mode=tel.flight_mode().name, armed=bool(tel.armed()))
 
     def close(self) -> None:
-        """Let the actuator commands in flight end (the hand-back's safe values among them,
-        at most ``CLOSE_WAIT``), stop receiving, then destroy MAVSDK: never with a blocking
-        call in flight, which would stay blocked for good (the instance is then left to the
+        """Stop the setpoint stream (PX4 leaves Offboard after COM_OF_LOSS_T if nothing handed
+        back before), stop receiving, then destroy MAVSDK: never with a blocking call in
+        flight, which would stay blocked for good (the instance is then left to the
         interpreter's exit, and the socket and .tlog are closed all the same)."""
         self._closing = True
-        if self._actuators is not None:
-            self._actuators.drain(CLOSE_WAIT)
+        if self._setpoints is not None:
+            self._setpoints.close()
         got = self._cmd_lock.acquire(timeout=CLOSE_WAIT)
         self._closed = True
         try:
@@ -557,23 +589,31 @@ class Px4Link:
             except (ActionError, MavlinkDirectError) as exc:
                 raise LinkError(f"the autopilot refused to {what}: {exc.result.name}") from None
 
+    def _busy(self):
+        """A call that may block: the setpoint stream knows the companion is alive."""
+        return self._setpoints.busy() if self._setpoints is not None else contextlib.nullcontext()
+
     # --- the Link interface -----------------------------------------------------------
     def telemetry(self) -> Snapshot:
+        if self._setpoints is not None:
+            self._setpoints.alive()
         return self._box.get()
 
     def wait_telemetry(self, after_boot_time: float, timeout: float) -> Snapshot:
-        return self._box.wait_position(after_boot_time, timeout)
+        with self._busy():
+            return self._box.wait_position(after_boot_time, timeout)
 
     def wait_fresh(self, after_position_at: float, after_attitude_at: float,
                    timeout: float) -> bool:
-        return self._box.wait_fresh(after_position_at, after_attitude_at, timeout)
+        with self._busy():
+            return self._box.wait_fresh(after_position_at, after_attitude_at, timeout)
 
     def request_rates(self, hz: float) -> None:
         """SET_MESSAGE_INTERVAL through MAVSDK: GLOBAL_POSITION_INT and ATTITUDE at the
         control rate (at most 25 Hz); a refusal only costs resolution, so it is logged."""
         rate = min(MAX_STREAM_HZ, hz)
         for name in ("position", "velocity_ned", "attitude_euler"):
-            with self._cmd_lock:
+            with self._busy(), self._cmd_lock:
                 if self._closed or self._tel is None:
                     raise LinkError("cannot request rates: the PX4 link is not open")
                 try:
@@ -610,85 +650,115 @@ class Px4Link:
         params = self._param = getattr(self, "_param", None) or Param(self._system)
         deadline = self._clock() + tries * timeout
         while True:
-            value = self._call(f"read {name}", ask)
+            with self._busy():
+                value = self._call(f"read {name}", ask)
             if not isinstance(value, ParamResult):
                 return value
             if self._clock() >= deadline:
                 return None
 
+
     def set_mode(self, mode: str, timeout: float = 3.0) -> None:
-        """:attr:`end_modes`: MANUAL (DO_SET_MODE with PX4's custom main mode 1, through
-        MAVSDK's MavlinkDirect), HOLD and RETURN_TO_LAUNCH (or RTL) through its Action."""
+        """OFFBOARD (the steering mode: safe setpoints streamed for ``OFFBOARD_LEAD`` first,
+        as PX4 wants) and MANUAL by DO_SET_MODE with PX4's custom main mode, through MAVSDK's
+        MavlinkDirect; :attr:`end_modes` HOLD and RETURN_TO_LAUNCH (or RTL) through its
+        Action. Leaving Offboard by any of them ends the stream once the board says so."""
         target = "RETURN_TO_LAUNCH" if mode == "RTL" else mode
         if target == self._box.get().mode:
             return
-        if mode not in self.end_modes:
+        if mode not in (*self.end_modes, self.manual_mode):
             raise LinkError(f"MAVSDK cannot switch a PX4 autopilot to {mode!r} (it can: "
                             f"{', '.join(self.end_modes)}); switch it from the radio")
-        if target == "MANUAL":
-            self._call("switch to MANUAL", self._set_manual)
-        elif target == "HOLD":
-            self._call("switch to HOLD", lambda: self._action.hold())
-        else:
-            self._call(f"switch to {mode}", lambda: self._action.return_to_launch())
-        if not self._box.wait_for(lambda tel: tel.mode == target, timeout):
-            raise LinkError(f"the autopilot accepted {mode} but still reports "
-                            f"{self._box.get().mode}")
+        with self._busy():
+            if target == self.manual_mode:
+                self._lead()
+                try:
+                    self._call("switch to OFFBOARD",
+                               lambda: self._set_main_mode(PX4_MAIN_MODE_OFFBOARD, "OFFBOARD"))
+                except LinkError:
+                    self._setpoints.stop()  # no stream left behind a refusal
+                    raise
+            elif target == "MANUAL":
+                self._call("switch to MANUAL",
+                           lambda: self._set_main_mode(PX4_MAIN_MODE_MANUAL, "MANUAL"))
+            elif target == "HOLD":
+                self._call("switch to HOLD", lambda: self._action.hold())
+            else:
+                self._call(f"switch to {mode}", lambda: self._action.return_to_launch())
+            if not self._box.wait_for(lambda tel: tel.mode == target, timeout):
+                raise LinkError(f"the autopilot accepted {mode} but still reports "
+                                f"{self._box.get().mode}")
+        if target != self.manual_mode and self._setpoints is not None:
+            self._setpoints.stop()
 
-    def _set_manual(self) -> None:
-        """MAV_CMD_DO_SET_MODE: param1 custom mode enabled, param2 PX4's main mode MANUAL,
-        param3 no sub mode (px4_custom_mode.h); acknowledged, or LinkError."""
+    def _lead(self) -> None:
+        """Stream safe setpoints for ``OFFBOARD_LEAD`` (unless already streaming): PX4 takes
+        Offboard, or arming in it, only once they come."""
+        if self._setpoints is None or self._closing:
+            raise LinkError("cannot stream setpoints: the PX4 link is not open")
+        if self._setpoints.streaming:
+            return
+        self._setpoints.stream(*SAFE, safe=True)
+        time.sleep(OFFBOARD_LEAD)
+
+    def _set_main_mode(self, main: int, name: str) -> None:
+        """MAV_CMD_DO_SET_MODE: param1 custom mode enabled, param2 PX4's main mode, param3 no
+        sub mode (px4_custom_mode.h); acknowledged, or LinkError."""
         fields = {"target_system": self._system.get_system_id(),
                   "target_component": mavlink.MAV_COMP_ID_AUTOPILOT1,
                   "command": mavlink.MAV_CMD_DO_SET_MODE, "confirmation": 0,
                   "param1": float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-                  "param2": float(PX4_MAIN_MODE_MANUAL), "param3": 0.0, "param4": 0.0,
+                  "param2": float(main), "param3": 0.0, "param4": 0.0,
                   "param5": 0.0, "param6": 0.0, "param7": 0.0}
         ack = self._direct.send_command(MavlinkMessage(
             "COMMAND_LONG", target_system_id=fields["target_system"],
             target_component_id=fields["target_component"], fields_json=json.dumps(fields)))
         result = json.loads(ack.fields_json).get("result")
-        if result != mavlink.MAV_RESULT_ACCEPTED:
-            name = mavlink.enums["MAV_RESULT"].get(result)
-            raise LinkError("the autopilot refused to switch to MANUAL: "
-                            f"{name.name if name else result}")
+        if result == mavlink.MAV_RESULT_ACCEPTED:
+            return
+        enum = mavlink.enums["MAV_RESULT"].get(result)
+        why = enum.name if enum else result
+        if main == PX4_MAIN_MODE_OFFBOARD:
+            raise LinkError(f"the autopilot refused to switch to OFFBOARD ({why}) although the "
+                            f"setpoints have streamed for {OFFBOARD_LEAD:g} s: PX4 v1.14 and "
+                            "later no longer take SET_ACTUATOR_CONTROL_TARGET (see the README, "
+                            "PX4); or switch to Offboard from the radio")
+        raise LinkError(f"the autopilot refused to switch to {name}: {why}")
 
     def arm(self, timeout: float = 5.0) -> None:
-        """``Action.arm()``, then wait until the heartbeat says armed."""
+        """``Action.arm()``, then wait until the heartbeat says armed. In Offboard, safe
+        setpoints stream first: PX4 arms only in a mode that can run."""
         if self._system is None:
             raise LinkError("cannot arm: the PX4 link is not open")
-        self._call("arm", lambda: self._action.arm())
-        if not self._box.wait_for(lambda tel: tel.armed, timeout):
-            raise LinkError("the autopilot accepted arming but still reports disarmed")
+        with self._busy():
+            if self._box.get().mode == self.manual_mode:
+                self._lead()
+            self._call("arm", lambda: self._action.arm())
+            if not self._box.wait_for(lambda tel: tel.armed, timeout):
+                raise LinkError("the autopilot accepted arming but still reports disarmed")
 
     def send(self, rudder: float, sail: float) -> Actuation:
-        """Rudder -1..1 (-pi/4..pi/4, positive turns clockwise) and sail -1..1 (0..pi/2) as
-        DO_SET_ACTUATOR 1 and 2, without waiting for either acknowledgement (see the class).
-        Raises :class:`LinkError` for a refusal since the last call, or after ``FAIL_AFTER``
-        seconds with every command failing."""
+        """Rudder -1..1 (-pi/4..pi/4, positive turns clockwise) and sail -1..1 (0..pi/2) as one
+        Offboard setpoint, sent now and then streamed (see :class:`_Setpoints`). Raises
+        :class:`LinkError` if the link is closed or MAVSDK could not send the last one."""
         r = normalized_rudder(rudder)
         s = 2.0 * normalized_sail(sail) - 1.0
-        if self._closing or self._actuators is None:
+        if self._closing or self._setpoints is None:
             raise LinkError("cannot set the actuators: the PX4 link is not open")
-        self._actuators.check()
-        self._actuators.set(RUDDER_ACTUATOR, r)
-        self._actuators.set(SAIL_ACTUATOR, s)
+        self._setpoints.stream(r, s, safe=(r, s) == SAFE)
         return Actuation(r, s)
 
     def send_safe(self) -> Actuation:
         return self.send(0.0, math.pi / 2)
 
     def release(self) -> None:
-        """PX4 has no override to hand back: a DO_SET_ACTUATOR value stays on the output
-        until the next one, so leave the actuators safe (rudder centred, sail eased).
+        """Hand back: one safe setpoint (rudder centred, sail eased), then the stream stops.
 
-        The two commands are queued, never waited for (a lost one is resent until
-        :meth:`close`, which waits at most ``CLOSE_WAIT`` for them), and sent even after a
-        failure :meth:`send` reported; nothing is sent if the companion never commanded the
-        actuators. If the companion dies without this (SIGKILL, a crash, power), PX4 keeps
-        the last values it received: the rudder stays where the companion last put it until
-        the pilot or the autopilot's mode drives that output again.
+        Out of Offboard (the pilot took over) PX4 ignores it, and nothing follows it; in
+        Offboard the end-mode switch that follows leaves Offboard, and if it does not come,
+        PX4 does after COM_OF_LOSS_T (to COM_OBL_RC_ACT). Nothing is sent if the companion
+        never streamed. If the companion dies without this (SIGKILL, a crash, power), PX4's
+        failsafe takes the boat COM_OF_LOSS_T after the last setpoint.
         """
-        a = self._actuators
-        if a is not None and a.commanded and not self._closing:
-            a.final({RUDDER_ACTUATOR: 0.0, SAIL_ACTUATOR: 1.0})
+        if self._setpoints is not None and not self._closing:
+            self._setpoints.stop(last=SAFE)

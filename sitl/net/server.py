@@ -10,8 +10,9 @@ the port actually bound is printed at start-up.
 
 Time: physics runs at a fixed step (100 Hz by default). In real time, simulated time follows
 the wall clock times ``speedup``; in lockstep it advances one ``lockstep_period`` per accepted
-RC_CHANNELS_OVERRIDE (or DO_SET_ACTUATOR in the PX4 profile) and heartbeats follow the wall
-clock so that links stay up. Telemetry is scheduled on simulated time in both cases.
+RC_CHANNELS_OVERRIDE (in the PX4 profile: per new SET_ACTUATOR_CONTROL_TARGET, or
+DO_SET_ACTUATOR of the rudder) and heartbeats follow the wall clock so that links stay up.
+Telemetry is scheduled on simulated time in both cases; so is PX4's offboard-loss failsafe.
 
 Signing (``signing_key``): as ArduPilot with a key, every frame sent is signed and every
 message received unsigned or badly signed is ignored (counted, and said once per client),
@@ -185,7 +186,8 @@ class SitlServer:
         self.clock = clock
         self.log = log or (lambda text: print(text, flush=True))
         self.params = ParamTable(
-            {"SIM_WIND_SPD": config.wind_speed, "SIM_WIND_DIR": config.wind_from_deg}
+            {"SIM_WIND_SPD": config.wind_speed, "SIM_WIND_DIR": config.wind_from_deg},
+            config.profile,
         )
         for name, value in config.params.items():
             if self.params.set(name, value) is None:
@@ -366,7 +368,20 @@ class SitlServer:
         """One physics step, then the telemetry that fell due."""
         _, u1, u2 = self.vehicle.model_inputs(self.world.t)
         self.world.step(u1, u2)
+        self._failsafe_check()
         self._emit_due()
+
+    def _failsafe_check(self) -> None:
+        """PX4's offboard-loss failsafe (PX4 profile), on simulated time."""
+        v = self.vehicle
+        note = v.tick(self.world.t)
+        if note is not None:
+            what = (f"failsafe {v.failsafe}, rudder centred, sail eased" if v.failsafe
+                    else "failsafe Disarm, disarmed")
+            last = f"{v.offboard_at:.2f} s" if v.offboard_at is not None else "never"
+            self.log(f"SITL: offboard signal lost at t={self.world.t:.2f} s (last setpoint: "
+                     f"{last}, COM_OF_LOSS_T {self.params['COM_OF_LOSS_T']:g} s): {what}")
+            self._statustext(note)
 
     def advance_to(self, t_target: float, max_steps: int | None = None) -> int:
         steps = 0
@@ -516,6 +531,14 @@ class SitlServer:
             self.vehicle.rc_override(msg.get_srcSystem(), msg.target_system, chans, t)
             and self.cfg.lockstep
         ):
+            self.lockstep_advance()
+
+    def _on_set_actuator_control_target(self, peer: Peer, msg) -> None:
+        """PX4 Offboard setpoints (PX4 profile; ArduPilot ignores the message)."""
+        t = self.world.t
+        new = self.vehicle.offboard_setpoint(msg.group_mlx, list(msg.controls), msg.time_usec, t)
+        self._failsafe_check()
+        if new and self.cfg.lockstep:
             self.lockstep_advance()
 
     def _on_command_long(self, peer: Peer, msg) -> None:

@@ -3,7 +3,11 @@
 This module holds the vehicle's behaviour as ArduPilot Rover 4.6/master shows it on its own
 sailboat SITL, so that :mod:`sitl.net.server` only moves bytes and keeps time:
 
-* the parameter table with ArduPilot's names (:class:`ParamTable`);
+* the parameter table with ArduPilot's names (:class:`ParamTable`), and in the PX4 profile
+  PX4's offboard-loss parameters ``COM_OF_LOSS_T`` and ``COM_OBL_RC_ACT``;
+* the PX4 profile's Offboard mode: SET_ACTUATOR_CONTROL_TARGET setpoints drive rudder and sail,
+  Offboard is refused while armed without them, and PX4's offboard-loss failsafe
+  (:meth:`Vehicle.tick`);
 * modes (:class:`RoverMode`, ArduPilot's numbers, and the PX4 encoding for the PX4 profile),
   the mode switch on ``MODE_CH``, arming and its checks (:class:`Vehicle`);
 * RC override rules (GCS system id only, 0 releases, 65535 leaves, ``RC_OVERRIDE_TIME``);
@@ -17,7 +21,14 @@ Every time ``t`` is simulated seconds since boot, passed in by the caller.
 Sources: ArduPilot ``Rover/`` (modes, ``GCS_Mavlink.cpp``), ``libraries/AR_Motors``
 (sailboat mainsail output), ``libraries/RC_Channel`` (override, dead zone),
 ``libraries/SITL/SIM_Sailboat.cpp`` (servo 1 = rudder, servo 4 = mainsail, 1000-2000 us =
-0-90 deg of boom).
+0-90 deg of boom). PX4 profile: PX4-Autopilot ``src/modules/commander``
+(``commander_params.yaml``: COM_OF_LOSS_T 1 s, COM_OBL_RC_ACT; ``HealthAndArmingChecks/checks/
+offboardCheck.cpp``: the signal is lost when the last setpoint is older than COM_OF_LOSS_T;
+``failsafe/failsafe.cpp`` ``checkModeFallback``: the COM_OBL_RC_ACT action, at once, cleared
+when the signal returns; ``UserModeIntention.cpp`` and ``Commander.cpp``: armed, a mode that
+cannot run is refused with TEMPORARILY_REJECTED, "Switching to Offboard is currently not
+available"), ``src/modules/mavlink/mavlink_receiver.cpp`` of v1.13 (SET_ACTUATOR_CONTROL_TARGET:
+proof of life always, the controls applied only in Offboard).
 
 >>> v = Vehicle(ParamTable())
 >>> v.mode is RoverMode.MANUAL, v.armed
@@ -39,6 +50,9 @@ from companion.core.frames import compass_deg, ned_direction, wrap_pi
 
 __all__ = [
     "ARM_FORCE_MAGIC",
+    "OFFBOARD_LOSS_ACTIONS",
+    "OFFBOARD_RUDDER",
+    "OFFBOARD_SAIL",
     "REQUEST_DATA_STREAM_MAX_HZ",
     "SERVO_MAINSAIL",
     "SERVO_STEERING",
@@ -105,8 +119,9 @@ class RoverMode(IntEnum):
 
 
 # PX4 custom_mode = main_mode << 16 | sub_mode << 24 (px4_custom_mode.h)
-_PX4_MAIN_MANUAL, _PX4_MAIN_AUTO, _PX4_MAIN_ACRO, _PX4_MAIN_OFFBOARD = 1, 4, 5, 6
-_PX4_SUB_LOITER, _PX4_SUB_MISSION, _PX4_SUB_RTL = 3, 4, 5
+_PX4_MAIN_MANUAL, _PX4_MAIN_ALTCTL, _PX4_MAIN_POSCTL, _PX4_MAIN_AUTO = 1, 2, 3, 4
+_PX4_MAIN_ACRO, _PX4_MAIN_OFFBOARD, _PX4_MAIN_STABILIZED = 5, 6, 7
+_PX4_SUB_LOITER, _PX4_SUB_MISSION, _PX4_SUB_RTL, _PX4_SUB_LAND = 3, 4, 5, 6
 _PX4_MODES: dict[RoverMode, tuple[int, int]] = {
     RoverMode.MANUAL: (_PX4_MAIN_MANUAL, 0),
     RoverMode.ACRO: (_PX4_MAIN_ACRO, 0),
@@ -114,6 +129,24 @@ _PX4_MODES: dict[RoverMode, tuple[int, int]] = {
     RoverMode.AUTO: (_PX4_MAIN_AUTO, _PX4_SUB_MISSION),
     RoverMode.RTL: (_PX4_MAIN_AUTO, _PX4_SUB_RTL),
     RoverMode.GUIDED: (_PX4_MAIN_OFFBOARD, 0),
+}
+
+
+# PX4 Offboard (the GUIDED slot of the PX4 profile): SET_ACTUATOR_CONTROL_TARGET group 0, as
+# PX4 v1.13's ground-vehicle mixer reads it: control 2 (yaw) steers, control 3 (throttle) is
+# here the sail, -1 sheet tight .. +1 fully eased
+OFFBOARD_RUDDER, OFFBOARD_SAIL = 2, 3
+# COM_OBL_RC_ACT -> (PX4's name of the action, the main and sub mode PX4 then reports).
+# Failsafe::fromOffboardLossActParam; Terminate shows as MANUAL, as PX4 encodes termination
+OFFBOARD_LOSS_ACTIONS: dict[int, tuple[str, int, int]] = {
+    0: ("Position", _PX4_MAIN_POSCTL, 0),
+    1: ("Altitude", _PX4_MAIN_ALTCTL, 0),
+    2: ("Stabilized", _PX4_MAIN_STABILIZED, 0),
+    3: ("Return", _PX4_MAIN_AUTO, _PX4_SUB_RTL),
+    4: ("Land", _PX4_MAIN_AUTO, _PX4_SUB_LAND),
+    5: ("Hold", _PX4_MAIN_AUTO, _PX4_SUB_LOITER),
+    6: ("Terminate", _PX4_MAIN_MANUAL, 0),
+    7: ("Disarm", _PX4_MAIN_OFFBOARD, 0),
 }
 
 
@@ -144,14 +177,17 @@ _INT8, _INT16, _INT32, _REAL32 = (
 PARAM_ALIASES = {"SYSID_MYGCS": "MAV_GCS_SYSID", "SYSID_THISMAV": "MAV_SYSID"}
 
 
-def _default_params() -> dict[str, tuple[float, int]]:
+def _default_params(profile: Profile = Profile.ARDUPILOT) -> dict[str, tuple[float, int]]:
+    # the PX4 profile boots in Offboard (disarmed PX4 takes any mode), the companion's steering
+    # mode there, as a pilot selecting it before arming would leave it
+    initial = RoverMode.GUIDED if profile is Profile.PX4 else RoverMode.MANUAL
     p: dict[str, tuple[float, int]] = {
         "MAV_SYSID": (SYSID, _INT16),
         "MAV_GCS_SYSID": (255, _INT16),
         "FRAME_CLASS": (2, _INT8),  # 2 = Boat
         "FRAME_TYPE": (0, _INT8),
         "SCHED_LOOP_RATE": (SCHED_LOOP_RATE_HZ, _INT16),
-        "INITIAL_MODE": (int(RoverMode.MANUAL), _INT8),
+        "INITIAL_MODE": (int(initial), _INT8),
         "MODE_CH": (8, _INT8),
     }
     for i in range(1, 7):
@@ -201,6 +237,11 @@ def _default_params() -> dict[str, tuple[float, int]]:
         "SIM_WIND_DIR": (0.0, _REAL32),  # the direction the wind comes FROM, compass degrees
         "SIM_SPEEDUP": (1.0, _REAL32),
     }
+    if profile is Profile.PX4:  # PX4's names and defaults (commander_params.yaml)
+        p |= {
+            "COM_OF_LOSS_T": (1.0, _REAL32),  # [s] no offboard setpoint this long: lost
+            "COM_OBL_RC_ACT": (0, _INT32),  # then: 0 Position ... 5 Hold, 7 Disarm
+        }
     return p
 
 
@@ -214,10 +255,11 @@ class ParamTable:
     True
     """
 
-    def __init__(self, overrides: dict[str, float] | None = None) -> None:
+    def __init__(self, overrides: dict[str, float] | None = None,
+                 profile: Profile = Profile.ARDUPILOT) -> None:
         self._values: dict[str, float] = {}
         self._types: dict[str, int] = {}
-        for name, (value, ptype) in _default_params().items():
+        for name, (value, ptype) in _default_params(profile).items():
             self._values[name] = float(value)
             self._types[name] = ptype
         self._names = list(self._values)
@@ -362,6 +404,14 @@ class Vehicle:
     _switch_position: int | None = None
     override_count: int = 0  # accepted RC_CHANNELS_OVERRIDE messages
     ignored_override_count: int = 0
+    # PX4 Offboard: the last setpoint's sim time (any mode: proof of life), its time_usec, and
+    # the (rudder, sail) it set while armed in Offboard; the offboard-loss failsafe in force
+    offboard_at: float | None = None
+    _offboard_stamp: int | None = None
+    _offboard: tuple[float, float] | None = None
+    failsafe: str | None = None  # the COM_OBL_RC_ACT action PX4 took (the mode it reports)
+    _failsafe_mode: tuple[int, int] = (0, 0)
+    _t: float = 0.0  # [s] the latest sim time the vehicle was told
 
     def __post_init__(self) -> None:
         self.mode = RoverMode(self.params.int("INITIAL_MODE"))
@@ -450,8 +500,63 @@ class Vehicle:
             new = RoverMode(mode)
         except ValueError:
             return CommandResult(mavlink.MAV_RESULT_FAILED, f"Mode change to {mode} failed")
+        if self.profile is Profile.PX4:
+            if (new is RoverMode.GUIDED and self.armed
+                    and not self.offboard_signal(self._t)):
+                # armed, PX4 refuses a mode that cannot run: Offboard needs the stream first
+                return CommandResult(mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
+                                     "Switching to Offboard is currently not available")
+            self.failsafe = None  # the pilot's new choice ends the offboard-loss failsafe
+            self._offboard = None  # Offboard applies only setpoints that come in it
         self.mode = new
         return ACCEPTED
+
+    # ---- PX4 Offboard
+    def offboard_setpoint(self, group: int, controls: list[float], stamp: int,
+                          t: float) -> bool:
+        """SET_ACTUATOR_CONTROL_TARGET (PX4 profile): proof of life in any mode; armed in
+        Offboard, group 0's control 2 steers (-1..1) and control 3 sets the sail (-1 tight ..
+        1 eased). Returns whether it is a new setpoint (its time_usec changed: a repeat of the
+        same setpoint does not advance lockstep time)."""
+        if self.profile is not Profile.PX4:
+            return False
+        self._t = t
+        self.offboard_at = t
+        new = stamp != self._offboard_stamp
+        self._offboard_stamp = stamp
+        if group == 0 and self.mode is RoverMode.GUIDED and self.armed:
+            rudder, sail = controls[OFFBOARD_RUDDER], controls[OFFBOARD_SAIL]
+            if math.isfinite(rudder) and math.isfinite(sail):
+                self._offboard = (min(max(rudder, -1.0), 1.0), min(max(sail, -1.0), 1.0))
+        return new
+
+    def offboard_signal(self, t: float) -> bool:
+        """PX4's offboard check: a setpoint within the last COM_OF_LOSS_T seconds."""
+        return self.offboard_at is not None and t - self.offboard_at <= self.params[
+            "COM_OF_LOSS_T"]
+
+    def tick(self, t: float) -> CommandResult | None:
+        """PX4's offboard-loss failsafe, run as time passes (PX4 profile): armed, the pilot's
+        mode Offboard and no setpoint for COM_OF_LOSS_T -> the COM_OBL_RC_ACT action at once
+        (a mode fallback: no COM_FAIL_ACT_T hold first), the outputs safe; the action ends when
+        setpoints come again (back to Offboard) or the pilot picks a mode. Terminate never ends,
+        Disarm disarms. Returns the STATUSTEXT to send when it engages."""
+        self._t = t
+        if self.profile is not Profile.PX4:
+            return None
+        lost = self.armed and self.mode is RoverMode.GUIDED and not self.offboard_signal(t)
+        if lost and self.failsafe is None:
+            action = self.params.int("COM_OBL_RC_ACT")
+            name, main, sub = OFFBOARD_LOSS_ACTIONS.get(action, OFFBOARD_LOSS_ACTIONS[5])
+            self._offboard = None
+            if name == "Disarm":
+                self.armed = False
+            else:
+                self.failsafe, self._failsafe_mode = name, (main, sub)
+            return CommandResult(mavlink.MAV_RESULT_ACCEPTED, "Failsafe activated")
+        if not lost and self.failsafe is not None and self.failsafe != "Terminate":
+            self.failsafe = None
+        return None
 
     def set_px4_mode(self, main: int, sub: int) -> CommandResult:
         mode = mode_from_px4(main, sub)
@@ -485,6 +590,9 @@ class Vehicle:
     def arming_failure(self, t: float) -> str | None:
         if not self.position_ready(t):
             return "AHRS: waiting for home"
+        if (self.profile is Profile.PX4 and self.mode is RoverMode.GUIDED
+                and not self.offboard_signal(t)):
+            return "no offboard signal (stream setpoints before arming in Offboard)"
         roll, throttle = self.params.int("RCMAP_ROLL"), self.params.int("RCMAP_THROTTLE")
         if not self._neutral(roll, t):
             return f"Roll (RC{roll}) is not neutral"
@@ -495,6 +603,7 @@ class Vehicle:
     def disarm(self) -> CommandResult:
         was = self.armed
         self.armed = False
+        self._offboard = None
         return CommandResult(
             mavlink.MAV_RESULT_ACCEPTED,
             "Disarming motors" if was else None,
@@ -525,13 +634,21 @@ class Vehicle:
 
     def autonomous_hold(self) -> bool:
         """Modes that do not pass the sticks through; with nothing to navigate to the boat
-        holds: rudder centred, sail fully eased (ArduPilot's HOLD for a sailboat)."""
+        holds: rudder centred, sail fully eased (ArduPilot's HOLD for a sailboat). In the PX4
+        profile, so does every offboard-loss failsafe action; Offboard itself is not one."""
+        if self.failsafe is not None:
+            return True
+        if self.profile is Profile.PX4 and self.mode is RoverMode.GUIDED:
+            return False
         return self.mode not in (RoverMode.MANUAL, RoverMode.ACRO)
 
     def servo_outputs(self, t: float) -> list[int]:
-        """SERVO1..SERVO16 PWM. Live while disarmed, as on ArduPilot's sailboat."""
+        """SERVO1..SERVO16 PWM. Live while disarmed, as on ArduPilot's sailboat. PX4 Offboard:
+        the last setpoint's rudder and sail, the radio's before any."""
         if self.autonomous_hold():
             steering, sail = 0.0, 100.0
+        elif self._offboard is not None:
+            steering, sail = self._offboard[0], 50.0 * (self._offboard[1] + 1.0)
         else:
             steering, sail = self.steering_input(t), self.mainsail_input(t)
         out = []
@@ -574,11 +691,16 @@ class Vehicle:
             base |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED
         if self.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        if self.profile is Profile.PX4:
+        if self.profile is Profile.PX4 and self.failsafe is not None:
+            main, sub = self._failsafe_mode
+            autopilot, custom = mavlink.MAV_AUTOPILOT_PX4, (main << 16) | (sub << 24)
+        elif self.profile is Profile.PX4:
             autopilot, custom = mavlink.MAV_AUTOPILOT_PX4, px4_custom_mode(self.mode)
         else:
             autopilot, custom = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, int(self.mode)
         status = mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY
+        if self.failsafe is not None:
+            status = mavlink.MAV_STATE_CRITICAL  # PX4: vehicle_status.failsafe
         return mavlink.MAVLink_heartbeat_message(
             mavlink.MAV_TYPE_SURFACE_BOAT, autopilot, base, custom, status, 3
         )
