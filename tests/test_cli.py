@@ -58,8 +58,10 @@ def test_check_warns_of_the_no_go_zone(tmp_path):
     proc = slalom("check", str(MISSIONS / "paper-slalom.yaml"))
     assert proc.returncode == 0
     assert "45 deg off the wind" in proc.stdout and "no-go zone" in proc.stdout
-    proc = slalom("check", str(MISSIONS / "realistic-slalom.yaml"))
-    assert proc.returncode == 0 and "no-go" not in proc.stdout
+    assert "(legs 1, 3, 5, 7)" in proc.stdout
+    proc = slalom("check", str(MISSIONS / "realistic-slalom.yaml"))  # a crosswind slalom
+    assert proc.returncode == 0 and "no leg needs a tack" in proc.stdout
+    assert "warning" not in proc.stdout and "beat" not in proc.stdout
 
 
 def test_plot_refuses_a_file_that_is_not_a_record(tmp_path):

@@ -42,30 +42,21 @@ def _mission(path: str) -> Mission:
     return load_mission(path)
 
 
-def _no_go_note(mission: Mission) -> str | None:
-    """A warning if the path heads inside a real boat's no-go zone."""
-    import math
+def _feasibility(mission: Mission) -> list[str]:
+    """Leg by leg, where the course needs tacks in the mission's wind and the expected extra
+    time (:func:`companion.sim.sailing.feasibility_lines`); for the paper's boat, which points
+    anywhere, a warning where a real boat would have to tack."""
+    from companion.sim.sailing import feasibility_lines
 
-    from companion.core.feasibility import NO_GO_DEG, closest_to_wind
-    from companion.mission import SAILBOATS
-
-    if mission.wind is None or mission.boat.model not in SAILBOATS:
-        return None
-    angle, x1 = closest_to_wind(mission.field, mission.wind)
-    if math.degrees(angle) > NO_GO_DEG:
-        return None
-    return (f"warning: the path heads {math.degrees(angle):.0f} deg off the wind near "
-            f"x1 = {x1:.1f} m, at or inside a real boat's no-go zone (~{NO_GO_DEG:.0f} deg): "
-            f"the paper's model sails it, a real boat will stall there")
+    return feasibility_lines(mission)
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
     mission = _mission(args.mission)
     print(f"{args.mission}: ok: {mission.path_kind} path, {len(mission.gates)} gates, "
           f"{mission.boat.model} boat, control at {mission.rate_hz:g} Hz")
-    note = _no_go_note(mission)
-    if note:
-        print(note)
+    for line in _feasibility(mission):
+        print(line)
     return EXIT_OK
 
 
@@ -76,14 +67,13 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     mission = _mission(args.mission)
     anticipation = False if args.no_anticipation else None
     starts = start_states(mission, args.boats, args.spread)
+    label = "classical (no anticipation)" if args.no_anticipation else "field-following law"
+    print(f"{mission.name}: {label}, {mission.boat.model} boat", flush=True)
+    for line in _feasibility(mission):
+        print(f"  {line}", flush=True)
     traj = simulate(mission, starts, anticipation=anticipation,
                     progress=Progress(f"simulating {mission.name}"))
     summary = traj.summary(0)
-    label = "classical (no anticipation)" if args.no_anticipation else "field-following law"
-    print(f"{mission.name}: {label}, {mission.boat.model} boat")
-    note = _no_go_note(mission)
-    if note:
-        print(f"  {note}")
     for line in summary.lines():
         print(f"  {line}")
     if traj.boats > 1:
@@ -115,6 +105,8 @@ def _sim_rows(traj):
             "omega_hat_radps": traj.omega_hat[k, 0], "rudder_rad": traj.rudder[k, 0],
             "sail_rad": traj.sail[k, 0], "next_gate": int(traj.next_gate[k, 0]),
             "cross_track_m": xte[k],
+            "mode": None if traj.mode is None else int(traj.mode[k, 0]),
+            "tack": None if traj.tack is None else int(traj.tack[k, 0]),
         }
 
 

@@ -278,6 +278,10 @@ def cmd_run(args) -> int:
         mission = placed(mission, args.origin)
     frame = _frame(mission)
     out = _out_dir(args, mission)
+    from companion.sim.sailing import feasibility_lines
+
+    for line in feasibility_lines(mission):  # in the mission's wind: the autopilot's may differ
+        say(line.strip())
     stop = threading.Event()
     settings = LoopSettings(stale_after=mission.companion.stale_after,
                             release_after=mission.companion.release_after,

@@ -106,6 +106,7 @@ __all__ = [
     "guided_step",
     "initial_tack_state",
     "path_frame",
+    "sheet_trim",
 ]
 
 FOLLOW, BEAT, RECOVER, RETURN = 0, 1, 2, 3
@@ -283,6 +284,19 @@ def _crossing(view: GateView, heading: Any, m: Any) -> tuple[Any, Any]:
     return forward, view.across + view.along * s / m.where(forward, c, 1.0)
 
 
+def sheet_trim(params: TackingParams, heading: ArrayLike, speed: ArrayLike, wind: Wind) -> Any:
+    """The sheet of the guided modes [rad]: on the apparent wind, ``|awa| - sail_ideal``
+    (ArduPilot's auto trim), let fly (SAIL_MAX) with the bow inside the no-go zone."""
+    m = xp(heading, speed)
+    zero = 0.0 * (heading + speed)
+    # the apparent wind (air over the boat, boat frame: a_w e^(i rel) - v)
+    rel = wind.toward - heading
+    awa = m.abs(m.arctan2(-wind.speed * m.sin(rel), speed - wind.speed * m.cos(rel)))
+    trim = m.minimum(m.maximum(awa - params.sail_ideal, zero), zero + SAIL_MAX)
+    bow = wrap_pi(heading - (wind.toward + math.pi))
+    return m.where(m.abs(bow) < params.no_go, zero + SAIL_MAX, trim)
+
+
 def guided_step(
     field: VectorField,
     gains: ControlGains,
@@ -378,11 +392,7 @@ def guided_step(
     omega_hat = m.where(guided, -params.turn_gain * wrap_pi(theta - target),
                         turn_rate_request(field, state, gains.anticipation))
     rudder = rudder_angle(omega_hat, v, gains.rudder_effectiveness, gains.speed_floor)
-    # the sheet on the apparent wind (air over the boat, boat frame: a_w e^(i rel) - v)
-    rel = wind.toward - theta
-    awa = m.abs(m.arctan2(-wind.speed * m.sin(rel), v - wind.speed * m.cos(rel)))
-    trim = m.minimum(m.maximum(awa - params.sail_ideal, zero), zero + SAIL_MAX)
-    trim = m.where(m.abs(bow) < zeta, zero + SAIL_MAX, trim)  # let fly in the no-go zone
+    trim = sheet_trim(params, theta, v, wind)
     sail = m.where(guided, trim, sail_opening(theta, wind.toward, gains.sail_exponent))
     return (Command(omega_hat=omega_hat, rudder=rudder, sail=sail),
             TackState(mode=mode, tack=q, timer=timer))

@@ -1,0 +1,159 @@
+"""What a boat model makes under the companion's control, measured by simulation, and the
+mission's feasibility report built from it (:mod:`companion.core.feasibility`).
+
+* the polar: the steady speed sailing straight (rudder centred) at each angle off the wind
+  with the law's sheet (control.md §5), from 1 m/s, after a minute;
+* the beat: the no-go-aware guidance (:func:`companion.core.tacking.guided_step`, the
+  simulator's) beats up a straight path dead into the wind in two corridors, 4 m and 16 m
+  wide; each run's time per metre made good is ``1 / (v_cb cos zeta_b) + c n`` with n its own
+  count of tacks per metre, so the two give the close-hauled speed v_cb and a tack's cost c.
+
+Both in the mission's wind speed, on the mission's model and controller; a few tenths of a
+second, cached.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from companion.core.feasibility import (
+    NO_GO_DEG,
+    BoatSpeeds,
+    Leg,
+    closest_to_wind,
+    course_samples,
+    legs,
+)
+from companion.core.fields import SineSlalomField
+from companion.core.frames import DEFAULT_X1_BEARING_DEG, Wind
+from companion.core.law import BoatState, ControlGains, sail_opening
+from companion.core.tacking import (
+    BEAT,
+    Corridor,
+    TackingParams,
+    guided_step,
+    initial_tack_state,
+)
+from companion.mission import SAILBOATS, Mission
+from companion.sim.models import BoatModel, make_model, rk4_step
+from companion.sim.simulate import corridor_for, tacking_for
+
+__all__ = ["boat_speeds", "feasibility_lines", "mission_legs"]
+
+_ANGLES = np.radians(np.arange(0.0, 181.0, 5.0))
+_WIDTHS = (2.0, 8.0)  # [m] the two corridors' half-widths of the beat runs
+_BEAT_S = 240.0  # [s] each beat run; the first _SETTLE_S not counted
+_SETTLE_S = 30.0
+
+
+def _polar(model: BoatModel, wind: Wind, gains: ControlGains) -> np.ndarray:
+    """Steady speeds [m/s] at each of ``_ANGLES`` off the wind, sheet by the law."""
+    theta = wind.toward + math.pi + _ANGLES
+    x = tuple(np.array(c, dtype=float) for c in
+              zip(*[model.initial_state(0.0, 0.0, float(t), 1.0) for t in theta], strict=True))
+    u = (np.zeros_like(theta), sail_opening(theta, wind.toward, gains.sail_exponent))
+    for _ in range(600):  # 60 s
+        x = rk4_step(model, x, u, wind, 0.1)
+    return np.maximum(np.asarray(x[3], dtype=float), 0.0)
+
+
+def _beat(model: BoatModel, wind_speed: float, gains: ControlGains, params: TackingParams,
+          half_width: float) -> tuple[float, float]:
+    """(seconds per metre made good, tacks per metre) beating dead upwind in a corridor."""
+    # a path of no pull to speak of (the field stays in the no-go zone) along +x1, the wind
+    # from +x1
+    field = SineSlalomField(1e-6, 1e4, 0.1)
+    wind_along = Wind(wind_speed, math.pi)
+    corridor = Corridor.from_gates((), widest=half_width)
+    x = model.initial_state(0.0, 0.0, params.close_hauled, 1.0)
+    ts = initial_tack_state(BoatState(*x[:4]), wind_along.toward)
+    period, sub = 0.1, 2
+    x0 = t0 = None
+    tacks, last_q = 0, ts.tack
+    t = 0.0
+    while t < _BEAT_S:
+        cmd, ts = guided_step(field, gains, params, BoatState(*x[:4]), wind_along, ts,
+                              corridor, 0, period)
+        u = model.inputs(cmd)
+        for _ in range(sub):
+            x = rk4_step(model, x, u, wind_along, period / sub)
+        t += period
+        if x0 is None and t >= _SETTLE_S:
+            x0, t0, tacks = float(x[0]), t, 0
+        if ts.mode == BEAT and ts.tack != last_q and x0 is not None:
+            tacks += 1
+        last_q = ts.tack
+    made = max(float(x[0]) - (x0 or 0.0), 1e-3)
+    return (t - (t0 or 0.0)) / made, tacks / made
+
+
+@functools.lru_cache(maxsize=32)
+def boat_speeds(model: BoatModel, wind_speed: float, gains: ControlGains,
+                params: TackingParams) -> BoatSpeeds:
+    """The polar, the close-hauled speed and a tack's cost of ``model`` in ``wind_speed``."""
+    wind = Wind(wind_speed, math.pi)
+    polar = _polar(model, wind, gains)
+    (t1, n1), (t2, n2) = (_beat(model, wind_speed, gains, params, w) for w in _WIDTHS)
+    cost = max((t1 - t2) / (n1 - n2), 0.0) if abs(n1 - n2) > 1e-6 else 0.0
+    base = max(t2 - cost * n2, 1e-3)  # seconds per metre made good without tacks
+    close_hauled = 1.0 / (base * math.cos(params.close_hauled))
+    return BoatSpeeds(_ANGLES, polar, close_hauled, cost)
+
+
+def mission_legs(mission: Mission) -> tuple[list[Leg], TackingParams | None]:
+    """The feasibility legs of the mission in its wind (empty for a path with no course to
+    sample), and the guidance settings (None: the boat does not tack; then the legs are for a
+    real boat's ``NO_GO_DEG`` and carry no times)."""
+    course = course_samples(mission.field, (mission.start.x1, mission.start.x2),
+                            mission.gates)
+    if course is None or mission.wind is None:
+        return [], None
+    params = tacking_for(mission)
+    if params is None:
+        zeta = math.radians(NO_GO_DEG)
+        return legs(course, mission.wind, zeta + 1e-9, zeta), None
+    model = make_model(mission.boat.model, dict(mission.boat.params))
+    speeds = boat_speeds(model, float(mission.wind.speed), mission.gains, params)
+    return legs(course, mission.wind, params.no_go, params.close_hauled, speeds,
+                corridor_for(mission)), params
+
+
+def feasibility_lines(mission: Mission) -> list[str]:
+    """The report ``slalom check``, ``sim`` and ``run`` print: leg by leg, where the course
+    needs tacks in the mission's wind and the expected extra time."""
+    if mission.wind is None or mission.boat.model not in SAILBOATS:
+        return []
+    wind = mission.wind
+    bearing = mission.origin.x1_bearing_deg if mission.origin else DEFAULT_X1_BEARING_DEG
+    where = (f"in the mission's wind ({wind.speed:g} m/s from "
+             f"{wind.from_compass_deg(bearing):.0f} deg)")
+    found, params = mission_legs(mission)
+    if params is None:  # the paper's boat: it points anywhere, a real boat cannot
+        angle, x1 = closest_to_wind(mission.field, wind)
+        if math.degrees(angle) > NO_GO_DEG:
+            return []
+        upwind = [leg for leg in found if round(math.degrees(leg.closest)) <= NO_GO_DEG]
+        legs_said = (f" (legs {', '.join(str(leg.index + 1) for leg in upwind)})"
+                     if upwind else "")
+        return [f"warning: the path heads {math.degrees(angle):.0f} deg off the wind near "
+                f"x1 = {x1:.1f} m{legs_said}, at or inside a real boat's no-go zone "
+                f"(~{NO_GO_DEG:.0f} deg): the paper's model sails it, a real boat would "
+                "have to tack there"]
+    head = (f"feasibility {where}, no-go {math.degrees(params.no_go):.0f} deg, close-hauled "
+            f"{math.degrees(params.close_hauled):.0f} deg:")
+    if not found:
+        return [head, "  no course to sample on this path"]
+    lines = [head] + [f"  {leg.line()}" for leg in found]
+    beating = [leg for leg in found if leg.beat > 0.0]
+    total = sum(leg.time for leg in found)
+    if beating:
+        lines.append(f"  tacks needed on {len(beating)} of {len(found)} legs, "
+                     f"~{sum(leg.tacks for leg in found):.0f} tacks, "
+                     f"+{sum(leg.extra for leg in found):.0f} s: "
+                     f"~{total:.0f} s to the last gate")
+    else:
+        lines.append(f"  no leg needs a tack: ~{total:.0f} s to the last gate")
+    return lines

@@ -1,0 +1,102 @@
+"""Feasibility before sailing (issue 7): leg by leg, where the course needs tacks in the
+mission's wind and the expected extra time, for the sine path and a path through gates, from
+the field's own headings; the estimate against the simulator. Offline, no process."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from companion.app.cli import main
+from companion.core.feasibility import course_samples, legs
+from companion.core.frames import Wind
+from companion.core.tacking import BEAT
+from companion.mission import load_mission
+from companion.mission.model import BoatSpec
+from companion.sim.sailing import feasibility_lines, mission_legs
+from companion.sim.simulate import simulate
+
+
+def _in_wind(name: str, from_deg: float, model: str | None = None):
+    m = load_mission(name)
+    m = replace(m, wind=Wind.from_compass(m.wind.speed, float(from_deg)))
+    return m if model is None else replace(m, boat=BoatSpec(model, {}))
+
+
+@pytest.mark.parametrize("model", ["realistic", "ardupilot"])
+@pytest.mark.parametrize("from_deg", [0, 30, 90, 120, 210])
+def test_the_expected_time_is_the_simulators_within_ten_percent(model, from_deg):
+    mission = _in_wind("realistic-slalom", from_deg, model)
+    found, params = mission_legs(mission)
+    assert params is not None and len(found) == len(mission.gates)
+    expected = sum(leg.time for leg in found)
+    traj = simulate(mission)
+    assert expected == pytest.approx(traj.summary().time_to_last_gate, rel=0.10)
+    # it says tacks where the simulated boat beats, and nowhere else
+    beats = bool(np.any(traj.mode == BEAT))
+    assert any(leg.beat > 0 for leg in found) == beats
+    assert (sum(leg.extra for leg in found) > 5.0) == beats
+
+
+def test_a_path_through_gates_uses_its_own_curve_and_the_lead_in():
+    mission = _in_wind("buoys", 90)
+    course = course_samples(mission.field, (mission.start.x1, mission.start.x2), mission.gates)
+    assert course is not None
+    assert np.array_equal(np.unique(course.leg), np.arange(len(mission.gates)))
+    # the lead-in: from the start's foot on the ray to gate 1, along gate 1's direction
+    (c1, c2), (u1, u2) = mission.gates[0].center, mission.gates[0].unit
+    lead = -((mission.start.x1 - c1) * u1 + (mission.start.x2 - c2) * u2)
+    assert course.ds[course.leg == 0].sum() == pytest.approx(lead, abs=0.5)
+    # the curve's length, leg by leg, is the field's own polyline's
+    pts = mission.field.points(per_segment=2000)
+    total = np.hypot(*np.diff(pts, axis=0).T).sum()
+    assert course.ds[course.leg > 0].sum() == pytest.approx(total, rel=0.01)
+    found, _ = mission_legs(mission)
+    expected = sum(leg.time for leg in found)
+    assert expected == pytest.approx(simulate(mission).summary().time_to_last_gate, rel=0.15)
+    assert sum(leg.beat for leg in found) > 0.5 * sum(leg.length for leg in found)
+
+
+def test_legs_without_speeds_say_where_only():
+    mission = _in_wind("realistic-slalom", 90)
+    course = course_samples(mission.field, (mission.start.x1, mission.start.x2), mission.gates)
+    found = legs(course, mission.wind, math.radians(45), math.radians(55))
+    assert all(leg.beat > 0 and math.isnan(leg.time) and leg.tacks == 0 for leg in found)
+    assert found[0].line().startswith("leg 1 (start -> gate 1, ")
+    assert found[1].line().endswith(": beat 33 m") and "gate 1 -> gate 2" in found[1].line()
+
+
+def test_a_westward_sine_is_sampled_the_way_it_is_sailed():
+    mission = load_mission("slalom-westward")
+    course = course_samples(mission.field, (mission.start.x1, mission.start.x2), mission.gates)
+    assert course is not None and np.all(np.diff(course.points[:, 0]) < 0)
+    assert np.array_equal(np.unique(course.leg), np.arange(len(mission.gates)))
+
+
+def test_the_report_reads_leg_by_leg():
+    lines = feasibility_lines(_in_wind("realistic-slalom", 90))
+    assert lines[0] == ("feasibility in the mission's wind (3 m/s from 90 deg), no-go 45 deg, "
+                        "close-hauled 55 deg:")
+    assert len(lines) == 1 + 6 + 1
+    assert all(": beat " in line and " tacks, ~" in line and "(+" in line for line in lines[1:7])
+    assert lines[-1].startswith("  tacks needed on 6 of 6 legs, ~")
+    reach = feasibility_lines(_in_wind("realistic-slalom", 0))
+    assert all("no tack" in line for line in reach[1:7])
+    assert reach[-1].startswith("  no leg needs a tack: ~")
+    assert feasibility_lines(load_mission("dubins-line")) == []  # not a sailboat
+
+
+def test_check_and_sim_print_it_first(tmp_path, capsys):
+    path = tmp_path / "upwind.yaml"
+    text = Path(load_mission("realistic-slalom").source).read_text()
+    path.write_text(text.replace("from_compass_deg: 0", "from_compass_deg: 90"))
+    assert main(["check", str(path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[1].startswith("feasibility in the mission's wind") and len(out) == 9
+    assert main(["sim", str(path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[1].startswith("  feasibility") and out[9].startswith("  gates passed      6/6")
