@@ -46,10 +46,11 @@ def test_meets_the_model_contract_and_batch_matches_scalar():
 @pytest.mark.parametrize("twa", [30.0, 35.0])
 def test_no_go_zone_close_to_the_wind(twa):
     boat = RealisticSailboat()
-    for sheet_deg in range(0, 91, 5):
-        x = _run(boat, boat.initial_state(0, 0, _heading_for_twa(twa), 0.0),
-                 (0.0, math.radians(sheet_deg)), 30.0)  # fmt: skip
-        assert x[3] < 0.05, sheet_deg
+    sheets = np.radians(np.arange(0, 91, 5))  # every sheet setting, one boat each, as a batch
+    x0 = np.array(boat.initial_state(0, 0, _heading_for_twa(twa), 0.0), dtype=float)
+    x = _run(boat, np.repeat(x0[:, None], len(sheets), axis=1),
+             (np.zeros_like(sheets), sheets), 30.0)
+    assert np.all(x[3] < 0.05), np.degrees(sheets[x[3] >= 0.05])
 
 
 def test_sails_on_a_reach_and_the_paper_boat_has_no_no_go_zone():
