@@ -14,7 +14,7 @@ from pathlib import Path
 
 from companion import __version__
 from companion.app.exits import EXIT_INPUT, EXIT_INTERNAL, EXIT_LINK, EXIT_MISSED, EXIT_OK
-from companion.argtypes import InputError, number, one_line_errors, whole
+from companion.argtypes import InputError, floats, number, one_line_errors, whole
 from companion.mission import Mission, MissionError, load_mission
 
 __all__ = ["main"]
@@ -87,7 +87,9 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
         x = traj.state[:, :, 0]
         plot_run(mission, traj.t, x[:, 0], x[:, 1], args.plot,
-                 title=f"{mission.name}: {label}")
+                 title=f"{mission.name}: {label}",
+                 mode=None if traj.mode is None else traj.mode[:, 0],
+                 tack=None if traj.tack is None else traj.tack[:, 0])
         print(f"  wrote {args.plot}")
     return EXIT_OK if summary.all_gates else EXIT_MISSED
 
@@ -126,9 +128,57 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     mission = _mission(mission_path)
     out = args.output or str(Path(args.record).with_suffix(".png"))
     c = record.columns
-    plot_run(mission, c["t_s"], c["x1_m"], c["x2_m"], out, title=f"{mission.name}: {args.record}")
+    plot_run(mission, c["t_s"], c["x1_m"], c["x2_m"], out, title=f"{mission.name}: {args.record}",
+             mode=c["mode"], tack=c["tack"])
     print(f"wrote {out}")
     return EXIT_OK
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import time
+
+    from companion.sim.sweep import sweep
+
+    mission = _mission(args.mission)
+    if mission.wind is None:
+        raise InputError(f"{args.mission}: a {mission.boat.model} has no wind to sweep")
+    speeds = args.speeds or [mission.wind.speed]
+    print(f"{mission.name}: {mission.boat.model} boat, the wind from {args.directions} "
+          f"directions at {', '.join(f'{s:g}' for s in speeds)} m/s: "
+          f"{args.directions * len(speeds)} boats in one batch", flush=True)
+    wall = time.perf_counter()
+    result = sweep(mission, args.directions, speeds, args.duration,
+                   progress=Progress(f"sweeping {mission.name}"))
+    wall = time.perf_counter() - wall
+    for line in result.table():
+        print(f"  {line}")
+    print(f"  {wall:.1f} s wall")
+    if args.plot:
+        from companion.app.plot import plot_sweep
+
+        plot_sweep(result, args.plot, course_deg=_course_deg(mission),
+                   title=f"{mission.name} ({mission.boat.model} boat, at most "
+                         f"{result.mission.end.duration:g} s): the wind from each compass "
+                         f"direction; all gates in {int((result.passed == result.gates).sum())}"
+                         f" of {result.passed.size} winds")
+        print(f"  wrote {args.plot}")
+    return EXIT_OK if bool((result.passed == result.gates).all()) else EXIT_MISSED
+
+
+def _course_deg(mission: Mission) -> float | None:
+    """The compass direction from the first gate to the last (None with fewer than 2)."""
+    import math
+
+    from companion.core.frames import DEFAULT_X1_BEARING_DEG, heading_to_compass
+
+    if len(mission.gates) < 2:
+        return None
+    (a1, a2), (b1, b2) = mission.gates[0].center, mission.gates[-1].center
+    heading = math.atan2(b2 - a2, b1 - a1)
+    if mission.path_kind == "sine":  # the slalom's own axis
+        heading = 0.0 if mission.field.direction > 0 else math.pi
+    bearing = mission.origin.x1_bearing_deg if mission.origin else DEFAULT_X1_BEARING_DEG
+    return math.degrees(float(heading_to_compass(heading, bearing)))
 
 
 def _cmd_missions(args: argparse.Namespace) -> int:
@@ -145,6 +195,10 @@ def _cmd_missions(args: argparse.Namespace) -> int:
         for name, file in shipped.items():
             print(f"{name}: {file}")
     return EXIT_OK
+
+
+def _positive_speeds(values: list[float]) -> str | None:
+    return None if all(v > 0 for v in values) else "every wind speed must be > 0"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -176,6 +230,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spread", type=number(low=0), default=2.0,
                    help="start jitter of the batch [m] (default 2)")
     p.set_defaults(func=_cmd_sim)
+
+    p = sub.add_parser("sweep", help="fly a mission in many winds at once: a table and a "
+                       "wind rose of gates passed and time",
+                       description="Fly MISSION with the wind from N directions (every 360/N "
+                                   "deg from north) at each speed, one boat per wind in one "
+                                   "batch of the simulator; only the wind changes.")
+    p.add_argument("mission", help=mission_help)
+    p.add_argument("--directions", type=whole(low=1, high=360), default=12, metavar="N",
+                   help="wind directions (default 12: every 30 deg)")
+    p.add_argument("--speeds", type=floats(tuple(range(1, 13)), "A,B,...", _positive_speeds),
+                   metavar="A,B,...", help="wind speeds [m/s] (default the mission's)")
+    p.add_argument("--duration", type=number(positive=True), metavar="S",
+                   help="fly each for at most S seconds (default the mission's duration)")
+    p.add_argument("--plot", metavar="FILE.png", help="draw the wind rose")
+    p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("plot", help="draw a run's CSV record (from 'sim --csv' or 'run')")
     p.add_argument("record", help="CSV record")

@@ -1,5 +1,7 @@
 """The picture of a run, as the paper's Figure 4 shows it (path, gates, trajectory, wind
-arrow), with the cross-track error over time under it. Draws to a PNG file, headless."""
+arrow), with the cross-track error over time under it; for a boat that tacks, the beats, the
+tacks and the recoveries from irons marked on it. And the wind rose of a sweep. Draws to PNG
+files, headless."""
 
 from __future__ import annotations
 
@@ -10,7 +12,9 @@ import numpy as np
 
 from companion.mission import Mission
 
-__all__ = ["plot_run"]
+__all__ = ["plot_run", "plot_sweep"]
+
+BEAT, RECOVER = 1, 2  # companion.core.tacking's modes (the record's ``mode`` column)
 
 
 def plot_run(
@@ -20,8 +24,12 @@ def plot_run(
     x2: np.ndarray,
     out: str | Path,
     title: str | None = None,
+    mode: np.ndarray | None = None,
+    tack: np.ndarray | None = None,
 ) -> None:
-    """Draw one boat's run of ``mission`` to the PNG ``out``."""
+    """Draw one boat's run of ``mission`` to the PNG ``out``; ``mode`` and ``tack`` (the
+    guidance's, per sample; None or all NaN for a boat that does not tack) mark the beats,
+    the tacks and the recoveries from irons."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -42,6 +50,9 @@ def plot_run(
                     color="tab:blue", fontsize=8)
     ax.plot(x1, x2, color="black", lw=1.2, label="boat")
     ax.plot(x1[0], x2[0], "o", color="black", ms=4)
+    tacking = mode is not None and tack is not None and bool(np.isfinite(mode).any())
+    if tacking:
+        _mark_tacking(ax, x1, x2, np.asarray(mode, float), np.asarray(tack, float))
     if mission.wind is not None:
         _wind_arrow(ax, mission)
     ax.set_aspect("equal", adjustable="datalim")
@@ -52,9 +63,98 @@ def plot_run(
     ax.grid(alpha=0.3)
 
     ax_err.plot(t, mission.field.cross_track(x1, x2), color="tab:red", lw=1)
+    if tacking:
+        m = np.asarray(mode, float)
+        for lo_t, hi_t in _spans(t, m == RECOVER):
+            ax_err.axvspan(lo_t, hi_t, color="tab:purple", alpha=0.25, lw=0)
+        for lo_t, hi_t in _spans(t, m == BEAT):
+            ax_err.axvspan(lo_t, hi_t, color="tab:orange", alpha=0.12, lw=0)
     ax_err.set_xlabel("t [s]")
     ax_err.set_ylabel("cross-track [m]")
     ax_err.grid(alpha=0.3)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
+def _mark_tacking(ax, x1: np.ndarray, x2: np.ndarray, mode: np.ndarray,
+                  tack: np.ndarray) -> None:
+    """Beats drawn over the track in orange, each tack a triangle, each recovery from irons
+    purple with a cross where it began."""
+    beat = np.where(mode == BEAT, x2, np.nan)
+    if np.isfinite(beat).any():
+        ax.plot(x1, beat, color="tab:orange", lw=1.6, label="beating")
+    tacks = np.flatnonzero((np.diff(tack) != 0) & (mode[1:] == BEAT)) + 1
+    if len(tacks):
+        ax.plot(x1[tacks], x2[tacks], "^", color="tab:orange", mec="black", mew=0.5, ms=6,
+                ls="none", label=f"tack ({len(tacks)})")
+    rec = np.where(mode == RECOVER, x2, np.nan)
+    if np.isfinite(rec).any():
+        starts = np.flatnonzero((mode[1:] == RECOVER) & (mode[:-1] != RECOVER)) + 1
+        if mode[0] == RECOVER:
+            starts = np.concatenate([[0], starts])
+        ax.plot(x1, rec, color="tab:purple", lw=2.2, label="out of irons")
+        ax.plot(x1[starts], x2[starts], "X", color="tab:purple", mec="black", mew=0.5, ms=7,
+                ls="none", label=f"in irons ({len(starts)})")
+
+
+def _spans(t: np.ndarray, on: np.ndarray) -> list[tuple[float, float]]:
+    """The time intervals where ``on`` holds."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
+    return [(float(t[a]), float(t[min(b, len(t) - 1)])) for a, b in zip(edges[::2],
+                                                                          edges[1::2],
+                                                                          strict=True)]
+
+
+def plot_sweep(result, out: str | Path, title: str | None = None,
+               course_deg: float | None = None) -> None:
+    """The wind rose of a :class:`companion.sim.sweep.Sweep`: for each direction the wind
+    comes from (compass, north up, clockwise) and each speed, the gates passed (left) and the
+    time to the last gate (right; a missed gate leaves a gap and a cross on the rim).
+    ``course_deg``: the compass direction the course runs toward, drawn dashed (a wind from
+    there is dead ahead)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_g, ax_t) = plt.subplots(1, 2, figsize=(12, 6.2),
+                                     subplot_kw={"projection": "polar"},
+                                     constrained_layout=True)
+    theta = np.radians(np.append(result.directions, result.directions[0] + 360.0))
+    colors = plt.cm.viridis(np.linspace(0.1, 0.85, len(result.speeds)))
+    for j, (speed, color) in enumerate(zip(result.speeds, colors, strict=True)):
+        passed = np.append(result.passed[:, j], result.passed[0, j])
+        time = np.append(result.time[:, j], result.time[0, j])
+        ax_g.plot(theta, passed, "o-", color=color, ms=4, lw=1.2, label=f"{speed:g} m/s")
+        ax_t.plot(theta, time, "o-", color=color, ms=4, lw=1.2, label=f"{speed:g} m/s")
+    finite = result.time[np.isfinite(result.time)]
+    top = 1.08 * float(finite.max()) if finite.size else 1.0
+    ax_t.set_ylim(0, top)
+    for j, color in enumerate(colors):  # a gate missed: a cross on the rim, the speed's colour
+        missed = np.flatnonzero(~np.isfinite(result.time[:, j]))
+        if len(missed):
+            ax_t.plot(np.radians(result.directions[missed]), np.full(len(missed), 0.97 * top),
+                      "X", color=color, mec="tab:red", mew=1.2, ms=8, ls="none",
+                      label=f"{result.speeds[j]:g} m/s: a gate missed", clip_on=False)
+    ax_g.set_ylim(0, result.gates + 0.5)
+    ax_g.set_yticks(range(0, result.gates + 1, max(1, result.gates // 3)))
+    for ax, what in ((ax_g, f"gates passed (of {result.gates})"),
+                     (ax_t, "time to the last gate [s]")):
+        if course_deg is not None:
+            top = ax.get_ylim()[1]
+            ax.plot([math.radians(course_deg)] * 2, [0, top], "--", color="gray", lw=1)
+            ax.annotate("course\nahead", (math.radians(course_deg), 0.82 * top),
+                        color="gray", fontsize=8, ha="center", va="center",
+                        bbox={"fc": "white", "ec": "none", "alpha": 0.7, "pad": 1})
+        ax.set_theta_zero_location("N")
+        ax.set_theta_direction(-1)
+        ax.set_title(what, fontsize=10)
+        ax.grid(alpha=0.4)
+    ax_t.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, title="wind")
+    ok = int((result.passed == result.gates).sum())
+    fig.suptitle(title or f"{result.mission.name}: the wind from each direction (compass, "
+                 f"where it comes from); all gates in {ok} of {result.passed.size} winds",
+                 fontsize=11)
     fig.savefig(out, dpi=110)
     plt.close(fig)
 

@@ -238,7 +238,7 @@ def _write_outputs(out: Path, mission: Mission, result: FlightResult, plot: bool
 
         c = read_record(out / "run.csv").columns
         plot_run(mission, c["t_s"], c["x1_m"], c["x2_m"], out / "run.png",
-                 title=f"{mission.name}: companion run")
+                 title=f"{mission.name}: companion run", mode=c["mode"], tack=c["tack"])
     print(f"  records in {out}/ (run.csv, run.tlog, summary.txt{', run.png' if plot else ''})")
 
 

@@ -95,12 +95,15 @@ def simulate(
     model: BoatModel | None = None,
     gains: ControlGains | None = None,
     tacking: TackingParams | bool = True,
+    wind: Wind | None = None,
     progress: Callable[[float], None] | None = None,
 ) -> Trajectory:
     """Fly ``mission`` from ``starts`` ((boats, 4): x1, x2, theta, v; default the mission's
     start). ``anticipation`` overrides the mission's switch of the curvature term; ``model``
     and ``gains`` override the mission's boat and controller; ``tacking``: True the mission's
-    guidance (:func:`tacking_for`), False the paper's law alone, or settings to use."""
+    guidance (:func:`tacking_for`), False the paper's law alone, or settings to use;
+    ``wind`` overrides the mission's, its speed and direction floats or arrays (boats,): one
+    wind per boat, for a sweep of winds in one batch."""
     model = model or make_model(mission.boat.model, dict(mission.boat.params))
     gains = gains or mission.gains
     if anticipation is not None:
@@ -110,7 +113,9 @@ def simulate(
     rows0 = [model.initial_state(*row) for row in starts]
     # one boat: a tuple of floats (the fast scalar path); a batch: a tuple of arrays
     x: tuple = rows0[0] if boats == 1 else tuple(np.array(col) for col in zip(*rows0, strict=False))
-    wind = mission.wind or _CALM
+    if wind is not None and boats == 1:  # one boat: stay on the fast scalar path
+        wind = Wind(float(np.ravel(wind.speed)[0]), float(np.ravel(wind.toward)[0]))
+    wind = wind or mission.wind or _CALM
 
     period = 1.0 / mission.rate_hz
     substeps = max(1, round(period / mission.step))

@@ -1,0 +1,99 @@
+"""The sweep (issue 7): a mission flown in N wind directions x speeds, one boat per wind in
+one batch of the simulator, its table and wind rose; and the run plot's tack marks.
+Offline, in-process."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from companion.app.cli import main
+from companion.app.records import read_record
+from companion.core.frames import Wind
+from companion.mission import load_mission
+from companion.sim.simulate import simulate
+from companion.sim.sweep import sweep
+
+REALISTIC = load_mission("realistic-slalom")
+
+
+def test_a_wind_per_boat_in_one_batch_is_each_boat_flown_alone():
+    winds = [Wind.from_compass(s, d) for d, s in ((0, 3.0), (90, 3.0), (150, 2.5))]
+    batch = simulate(REALISTIC, np.repeat([[-10.0, -2.0, 0.0, 1.0]], 3, axis=0),
+                     wind=Wind(np.array([w.speed for w in winds]),
+                               np.array([w.toward for w in winds])))
+    for i, w in enumerate(winds):
+        alone = simulate(replace(REALISTIC, wind=w))
+        assert np.allclose(batch.pass_time[i], alone.pass_time[0], equal_nan=True)
+        assert np.array_equal(batch.mode[: len(alone.t), i], alone.mode[:, 0])
+
+
+def test_sweep_table_and_figures():
+    result = sweep(REALISTIC, directions=4, speeds=[2.0, 3.0])
+    assert result.passed.shape == (4, 2) and list(result.directions) == [0, 90, 180, 270]
+    # 3 m/s: every gate in every direction; 2 m/s dead upwind runs out of the mission's 400 s
+    assert np.all(result.passed[:, 1] == 6)
+    assert result.passed[1, 0] < 6 and math.isnan(result.time[1, 0])
+    alone = simulate(replace(REALISTIC, wind=Wind.from_compass(3.0, 90.0))).summary()
+    assert result.time[1, 1] == pytest.approx(alone.time_to_last_gate)
+    assert result.tacks[1, 1] > 10 and result.tacks[0, 1] == 0
+    assert result.recoveries[1, 1] > 0 and result.recoveries[0, 1] == 0
+    lines = result.table()
+    assert lines[0].split() == ["from", "[deg]", "2", "m/s", "3", "m/s"]
+    assert lines[3].split()[:4] == ["90", "4/6", "-", str(result.tacks[1, 0])]
+    assert lines[-1] == "all gates in 7 of 8 winds"
+    # it ran out of time, it was not stuck: given 900 s it passes them all
+    longer = simulate(replace(REALISTIC, wind=Wind.from_compass(2.0, 90.0),
+                              end=replace(REALISTIC.end, duration=900.0)))
+    assert longer.summary().all_gates
+
+
+def test_slalom_sweep_prints_the_table_and_draws_the_rose(tmp_path, capsys):
+    png = tmp_path / "rose.png"
+    # 150 s: enough on a reach or a run, not dead upwind; a gate missed: exit 1, as sim
+    assert main(["sweep", "realistic-slalom", "--directions", "4", "--speeds", "3,4",
+                 "--duration", "150", "--plot", str(png)]) == 1
+    out = capsys.readouterr().out
+    assert "8 boats in one batch" in out and "all gates in 6 of 8 winds" in out
+    assert png.stat().st_size > 20_000
+
+
+@pytest.mark.parametrize("argv", [["--speeds", "0,3"], ["--speeds", "x"],
+                                  ["--directions", "0"]])
+def test_slalom_sweep_bad_input_is_one_line_exit_2(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["sweep", "realistic-slalom", *argv])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+
+
+def test_the_run_plot_marks_tacks_and_recoveries(tmp_path, capsys, monkeypatch):
+    """sim --csv carries mode and tack; sim --plot and plot RECORD draw them."""
+    path = tmp_path / "upwind.yaml"
+    text = Path(REALISTIC.source).read_text()
+    path.write_text(text.replace("from_compass_deg: 0", "from_compass_deg: 90"))
+    drawn = {}
+    import companion.app.plot as plot
+
+    def mark(ax, x1, x2, mode, tack):
+        drawn["beat"] = int(np.count_nonzero(mode == plot.BEAT))
+        drawn["tacks"] = int(np.count_nonzero((np.diff(tack) != 0) & (mode[1:] == plot.BEAT)))
+        return original(ax, x1, x2, mode, tack)
+
+    original = plot._mark_tacking
+    monkeypatch.setattr(plot, "_mark_tacking", mark)
+    csv, png = tmp_path / "up.csv", tmp_path / "up.png"
+    assert main(["sim", str(path), "--csv", str(csv), "--plot", str(png)]) == 0
+    c = read_record(csv).columns
+    assert set(np.unique(c["mode"])) == {0, 1, 2, 3} and set(np.unique(c["tack"])) == {-1, 1}
+    assert drawn["tacks"] > 10 and png.stat().st_size > 20_000
+    first = dict(drawn)
+    drawn.clear()
+    assert main(["plot", str(csv), str(path), "-o", str(tmp_path / "again.png")]) == 0
+    assert drawn == first  # the record redraws the same marks
+    capsys.readouterr()
