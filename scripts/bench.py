@@ -3,6 +3,8 @@
 
 * one control step (field, law, rudder eq. 29, sail) for one boat, microseconds;
 * the offline simulator in simulated seconds per wall second, one boat and a batch;
+* the wind sweep (``slalom sweep``): the realistic slalom in 24 directions x 3 wind speeds,
+  72 boats in one batch, its wall time (and what one boat alone takes);
 * the SITL's real-time factor with one client attached (scripts/bench_sitl.py);
 * the companion against the SITL (scripts/bench_companion.py), each beside its target: the
   telemetry-to-override latency at 50 Hz on the wall clock (median <= 1 ms), the compute per
@@ -30,6 +32,7 @@ from companion.mission import load_mission  # noqa: E402
 from companion.sim.simulate import simulate, start_states  # noqa: E402
 
 PAPER = ROOT / "missions" / "paper-slalom.yaml"
+REALISTIC = ROOT / "missions" / "realistic-slalom.yaml"
 
 
 def _best_of(fn, repeat: int) -> float:
@@ -67,6 +70,26 @@ def bench_simulator(boats: int, repeat: int) -> tuple[float, float]:
     return sim_seconds / wall, wall
 
 
+def bench_sweep(repeat: int) -> tuple[float, float, int]:
+    """(wall of the 24 x 3 sweep [s], wall of one boat dead upwind [s], winds with all gates)."""
+    from dataclasses import replace
+
+    from companion.core.frames import Wind
+    from companion.sim.sweep import sweep
+
+    mission = load_mission(REALISTIC)
+    result = None
+
+    def run() -> None:
+        nonlocal result
+        result = sweep(mission, 24, [2.0, 3.0, 4.0])
+
+    wall = _best_of(run, repeat)
+    upwind = replace(mission, wind=Wind.from_compass(3.0, 90.0))
+    one = _best_of(lambda: simulate(upwind), repeat)
+    return wall, one, int((result.passed == result.gates).sum())
+
+
 def _optional(name: str):
     path = ROOT / "scripts" / f"{name}.py"
     if not path.exists():
@@ -92,6 +115,10 @@ def main() -> int:
     rtf, wall = bench_simulator(args.batch, max(1, repeat // 2))
     print(f"offline simulator, batch of {args.batch}: {rtf:,.0f} boat-seconds per wall second "
           f"({wall:.2f} s per run)")
+    wall, one, ok = bench_sweep(max(1, repeat // 2))
+    print(f"wind sweep, realistic slalom, 24 directions x 3 speeds (72 boats, one batch): "
+          f"{wall:.2f} s wall, all gates in {ok}/72 winds (one boat dead upwind alone: "
+          f"{one:.2f} s)")
     if args.skip_live:
         return 0
     for name in ("bench_sitl", "bench_companion"):
