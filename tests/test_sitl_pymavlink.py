@@ -32,6 +32,12 @@ def client(sitl):
     c.close()
 
 
+def _ms_apart(a: int, b: int, ms: int) -> bool:
+    """Two time_boot_ms ``ms`` apart, to the 1 ms the SITL's stamp can be early by (it sends
+    int(t * 1000) of a float sim time: 32.51 s can read 32509)."""
+    return abs(b - a - ms) <= 1
+
+
 def _set_param(c: Client, name: str, value: float, kind: int) -> None:
     c.mav.param_set_send(1, 1, name.encode(), value, kind)
     echo = c.wait("PARAM_VALUE", lambda m: m.param_id == name)
@@ -167,7 +173,7 @@ def test_stream_rates_requested_and_refused(client):
     )
     assert ack.result == mavlink.MAV_RESULT_ACCEPTED
     pos = [client.wait("GLOBAL_POSITION_INT").time_boot_ms for _ in range(2)]
-    assert pos[1] - pos[0] == 1000  # the other streams stay at 1 Hz
+    assert _ms_apart(*pos, 1000), pos  # the other streams stay at 1 Hz
     client.command(mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_VFR_HUD)
     assert client.wait("MESSAGE_INTERVAL").interval_us == 200_000
     client.mav.request_data_stream_send(1, 1, mavlink.MAV_DATA_STREAM_ALL, 1, 1)
@@ -180,8 +186,8 @@ def test_each_client_gets_the_rates_it_asked_for(sitl):
         a.wait("ATTITUDE")
         fast = [a.wait("ATTITUDE").time_boot_ms for _ in range(3)]
         slow = [b.wait("ATTITUDE").time_boot_ms for _ in range(3)]
-        assert fast[2] - fast[1] == 50
-        assert slow[2] - slow[1] == 1000
+        assert _ms_apart(fast[1], fast[2], 50), fast
+        assert _ms_apart(slow[1], slow[2], 1000), slow
     finally:
         a.close()
         b.close()
