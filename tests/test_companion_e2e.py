@@ -95,9 +95,11 @@ def test_every_gate_in_both_profiles_and_another_wind(tmp_path, mission, autopil
     assert passed == total == len(load_mission(MISSIONS / mission).gates)
     assert flight.rms() < 0.5
     frames = read_tlog(tmp_path / "run.tlog")
-    if autopilot == "px4":  # actuator commands, and no RC override at all
-        assert [f for f in frames if f.msg.get_type() == "COMMAND_LONG"
-                and f.msg.command == mavlink.MAV_CMD_DO_SET_ACTUATOR]
+    if autopilot == "px4":  # Offboard setpoints; no RC override, no DO_SET_ACTUATOR at all
+        assert len([f for f in frames if f.ours
+                    and f.msg.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]) > 100
+        assert not [f for f in frames if f.ours and f.msg.get_type() == "COMMAND_LONG"
+                    and f.msg.command == mavlink.MAV_CMD_DO_SET_ACTUATOR]
         assert not _overrides(frames)
         assert any(f.msg.get_type() == "HEARTBEAT" and f.msg.autopilot ==
                    mavlink.MAV_AUTOPILOT_PX4 for f in frames if not f.ours)
