@@ -60,6 +60,9 @@ def test_demo_beats_through_every_gate_with_the_wind_from_straight_ahead(tmp_pat
     path = _mission(tmp_path, wind_from=90, gates=3, heading=-60)
     out, c = _demo(path, tmp_path / "out")
     assert "gates passed      3/3" in out
+    # the run began with the feasibility report: every leg a beat
+    assert "[companion] feasibility in the mission's wind (3 m/s from 90 deg)" in out
+    assert "[companion] tacks needed on 3 of 3 legs" in out
     assert "beating on" in out and "tack at t = " in out
     mode, tack = c["mode"], c["tack"]
     assert (mode == BEAT).mean() > 0.3
