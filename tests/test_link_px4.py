@@ -491,11 +491,13 @@ def test_px4_sigkill_mid_run_px4_failsafe_within_com_of_loss_t(tmp_path):
         watcher = Client(sitl.tcp, sysid=250)
         try:
             watcher.stream_all(20)
-            first = watcher.wait("SERVO_OUTPUT_RAW").time_usec
-            # a sample of the 20 Hz stream, read as it comes: the SITL's time now
-            fresh = watcher.wait("SERVO_OUTPUT_RAW", lambda m: 0 < m.time_usec - first < 60_000)
+            watcher.wait("SERVO_OUTPUT_RAW")
             os.kill(proc.pid, signal.SIGKILL)
-            killed_at = fresh.time_usec / 1e6  # [s] SITL time
+            # the SITL's time of the kill: its answer to a TIMESYNC sent right after, read in
+            # the same turn as the companion's last datagrams (a lagging SITL stamps both late)
+            watcher.mav.timesync_send(0, 4242)
+            marker = watcher.wait("TIMESYNC", lambda m: m.ts1 == 4242 and m.tc1 != 0)
+            killed_at = (marker.tc1 - 1) / 1e9  # [s] SITL time
             proc.wait(10)
             samples = []
             safe = watcher.wait("SERVO_OUTPUT_RAW", lambda m: samples.append(m) or (
@@ -507,15 +509,15 @@ def test_px4_sigkill_mid_run_px4_failsafe_within_com_of_loss_t(tmp_path):
     assert proc.returncode == -signal.SIGKILL
     went_safe = safe.time_usec / 1e6 - killed_at
     print(f"SIGKILL at SITL t={killed_at:.2f} s: outputs safe {went_safe:.2f} s later")
-    # safe within COM_OF_LOSS_T and a margin: the last setpoints already on their way, this
-    # watcher's view of the SITL's time (about 50 ms of wall time, 0.2 s at x4), a 20 Hz sample
-    assert went_safe <= COM_OF_LOSS_T + 0.5, went_safe
+    # safe within COM_OF_LOSS_T and a margin (a 100 Hz physics step, a 20 Hz sample) ...
+    assert went_safe <= COM_OF_LOSS_T + 0.1, (went_safe, [x for x in sitl.lines if "lost" in x])
     # ... and not before: it is PX4's timeout that did it, the last setpoint held till then
-    assert went_safe >= COM_OF_LOSS_T - 0.2, went_safe
-    assert (samples[-2].servo1_raw, samples[-2].servo4_raw) != (1500, 2000)
+    # (sent at most a cycle or a keepalive before the kill)
+    assert went_safe >= COM_OF_LOSS_T - 0.3, went_safe
+    assert len(samples) > 1 and (samples[-2].servo1_raw, samples[-2].servo4_raw) != (1500, 2000)
     assert hold.system_status == mavlink.MAV_STATE_CRITICAL  # PX4: a failsafe is in force
     assert "Failsafe activated" in watcher.texts
     lost = next(line for line in sitl.lines if "offboard signal lost" in line)
     at, last = map(float, re.search(r"at t=([\d.]+) s \(last setpoint: ([\d.]+) s", lost).groups())
     assert COM_OF_LOSS_T < at - last <= COM_OF_LOSS_T + 0.02  # one 100 Hz physics step
-    assert "failsafe Hold" in lost
+    assert at - killed_at <= COM_OF_LOSS_T + 0.02 and "failsafe Hold" in lost  # out of Offboard
