@@ -7,12 +7,16 @@ actuator commands) implement :class:`Link`. Every method either works or raises
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
 from companion.link.telemetry import Telemetry
+
+_TELEMETRY_FIELDS = frozenset(f.name for f in dataclasses.fields(Telemetry))
 
 __all__ = ["Actuation", "Link", "LinkError", "Stopped", "TakenOver"]
 
@@ -103,10 +107,15 @@ class TelemetryBox:
             return self._tel
 
     def update(self, **changes) -> None:
-        from dataclasses import replace
-
+        """A new snapshot with ``changes``; every receive path calls it, so it copies the
+        snapshot's fields rather than re-running the dataclass's ``__init__`` (``replace``)."""
+        unknown = changes.keys() - _TELEMETRY_FIELDS
+        if unknown:
+            raise TypeError(f"Telemetry has no field {sorted(unknown)[0]!r}")
         with self._cond:
-            self._tel = replace(self._tel, **changes)
+            new = copy.copy(self._tel)
+            new.__dict__.update(changes)  # a fresh frozen instance, filled before anyone sees it
+            self._tel = new
             self._cond.notify_all()
 
     def wait_for(self, ready: Callable[[Telemetry], bool], timeout: float) -> bool:
