@@ -8,8 +8,8 @@ is printed beside its target:
   GLOBAL_POSITION_INT or ATTITUDE to the RC override that follows it, read from the
   companion's own .tlog (both directions, time-stamped as they pass); at 50 Hz on the wall
   clock (target: median 1 ms or less) and in lockstep (the receive-compute-send path);
-* compute per cycle: the run's own figure (summary.txt: telemetry read to command sent, wall
-  clock, mean) at 50 Hz (target: 50 us or less);
+* compute per cycle: the run's own figure (summary.txt: the loop thread's CPU time from the
+  telemetry read to the command sent, mean) at 50 Hz (target: 50 us or less);
 * CPU: the companion process's user+system time (/proc) from 1 s after it starts flying to
   1 s before the end, in % of one core, at 50 Hz (target: 1 % or less);
 * bandwidth: the MAVLink bytes of the flight in the .tlog, each direction, per second, at

@@ -186,7 +186,9 @@ class FlightResult:
     summary: RunSummary | None
     cycles: int = 0
     periods: list[float] = field(default_factory=list)  # [s] wall, between cycles
-    compute: list[float] = field(default_factory=list)  # [s] wall, telemetry to link.send
+    # [s] of this thread's CPU from reading the telemetry to link.send returning: the work of a
+    # cycle, without the time the scheduler gave to other processes (which wall time counts)
+    compute: list[float] = field(default_factory=list)
     wind_source: str = ""
 
     @property
@@ -203,7 +205,7 @@ class FlightResult:
             f"loop period       {mean * 1e3:.2f} ms mean (wall clock)",
             f"loop jitter       {statistics.pstdev(self.periods) * 1e3:.2f} ms std, "
             f"{max(abs(p - mean) for p in self.periods) * 1e3:.2f} ms max",
-            f"compute per cycle {statistics.mean(self.compute) * 1e6:.0f} us mean, "
+            f"compute per cycle {statistics.mean(self.compute) * 1e6:.0f} us mean CPU, "
             f"{max(self.compute) * 1e6:.0f} us max",
         ]
 
@@ -282,7 +284,7 @@ def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: WallClock | Lo
            settings: LoopSettings, on_event: Callable[[str], None],
            on_row: Callable[[dict], None] | None) -> tuple[Outcome, float]:
     """One cycle through the rules in their order; the outcome and the cycle's mission time."""
-    wall = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.thread_time()
     tel = flight.used = link.telemetry()
     now = clock.now()
     if tel.mode != link.manual_mode:
@@ -298,7 +300,7 @@ def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: WallClock | Lo
     except LinkError as exc:
         flight.result.reason = f"link failed: {exc}"
         return "over", now
-    _time_cycle(flight, wall)
+    _time_cycle(flight, wall, cpu)
     row = _gates_and_row(flight, now, state, wind, cmd, out, on_event)
     if on_row is not None:
         on_row(row)
@@ -384,9 +386,9 @@ def _say_tacking(before: TackState, after: TackState, now: float,
         on_event(f"{MODES[mode]} at t = {now:.1f} s")
 
 
-def _time_cycle(flight: _Flight, wall: float) -> None:
+def _time_cycle(flight: _Flight, wall: float, cpu: float) -> None:
     result = flight.result
-    result.compute.append(time.perf_counter() - wall)
+    result.compute.append(time.thread_time() - cpu)
     if flight.wall_prev is not None:
         result.periods.append(wall - flight.wall_prev)
     flight.wall_prev = wall
