@@ -38,8 +38,16 @@ class Progress:
         self.stream.flush()
 
 
-def _mission(path: str) -> Mission:
-    return load_mission(path)
+def _mission(path: str, pending_ok: bool = False) -> Mission:
+    """The mission file; one whose gates come from the autopilot only where ``pending_ok``
+    (the others need the gates: a one-line refusal)."""
+    mission = load_mission(path)
+    if mission.gates_pending and not pending_ok:
+        raise MissionError(mission.source, "gates.source",
+                           "autopilot: the gates come from the autopilot's stored mission, "
+                           "which only 'slalom run' downloads; to fly the course offline, "
+                           "list its buoys in the file or give a plan file (source: plan)")
+    return mission
 
 
 def _feasibility(mission: Mission) -> list[str]:
@@ -52,7 +60,14 @@ def _feasibility(mission: Mission) -> list[str]:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    mission = _mission(args.mission)
+    mission = _mission(args.mission, pending_ok=True)
+    if mission.gates_pending:
+        print(f"{args.mission}: ok: {mission.path_kind} path, gates from the autopilot's "
+              f"stored mission (each NAV_WAYPOINT a buoy, {mission.course.width:g} m wide), "
+              f"{mission.boat.model} boat, control at {mission.rate_hz:g} Hz")
+        print("  the gates come later: 'slalom run' downloads them before it flies, lays the "
+              "path through them and reports the course (turns, tacks) then")
+        return EXIT_OK
     print(f"{args.mission}: ok: {mission.path_kind} path, {len(mission.gates)} gates, "
           f"{mission.boat.model} boat, control at {mission.rate_hz:g} Hz")
     for line in _feasibility(mission):
@@ -188,7 +203,8 @@ def _cmd_missions(args: argparse.Namespace) -> int:
     width = max(map(len, shipped))
     for name, file in shipped.items():
         mission = load_mission(file)  # a shipped mission that does not load is a bug
-        print(f"{name:<{width}}  {mission.path_kind:<11} {len(mission.gates):2d} gates  "
+        gates = "autopilot" if mission.gates_pending else f"{len(mission.gates):2d} gates "
+        print(f"{name:<{width}}  {mission.path_kind:<11} {gates}  "
               f"{mission.boat.model:<9}  {mission.description}")
     if args.paths:
         print()

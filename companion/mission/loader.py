@@ -217,12 +217,16 @@ def _key_lines(node: yaml.Node, path: str, lines: dict[str, int]) -> None:
 def placed(mission: Mission, origin: Origin) -> Mission:
     """The mission laid at ``origin``. The path lives in the mission frame, so it moves with
     the frame; the file's wind is a compass direction (``from_compass_deg``), so it is
-    re-expressed in the new frame."""
+    re-expressed in the new frame. Gates still to come from the autopilot are laid in this
+    frame, each at its own position."""
     old = mission.origin.x1_bearing_deg if mission.origin else DEFAULT_X1_BEARING_DEG
     wind = mission.wind
     if wind is not None:
         wind = Wind.from_compass(wind.speed, wind.from_compass_deg(old), origin.x1_bearing_deg)
-    return replace(mission, origin=origin, wind=wind)
+    course = mission.course
+    if mission.gates_pending and course is not None:  # the buoys, once known, are laid in
+        course = replace(course, origin_from_gates=False)  # this frame, where they are
+    return replace(mission, origin=origin, wind=wind, course=course)
 
 
 def load_mission(path: str | Path) -> Mission:
@@ -302,13 +306,21 @@ def _build(doc: _Located) -> Mission:
         gates = _gates(doc, field_, kind)
     else:  # the path is laid through the gates: they come first, and may place the frame
         gates, field_, laid_origin, width = _course(doc, through, origin, gains)
-        course = CourseSpec(min_turn_radius=field_.min_turn_radius, gain=field_.gain,
-                            width=width, origin_from_gates=origin is None
-                            and laid_origin is not None)  # geographic gates placed the frame
+        if field_ is None:  # from the autopilot's stored mission, laid once downloaded
+            gain, radius = through
+            course = CourseSpec(min_turn_radius=radius or default_turn_radius(
+                gains.rudder_effectiveness), gain=gain, width=width,
+                origin_from_gates=origin is None, source="autopilot")
+        else:
+            course = CourseSpec(min_turn_radius=field_.min_turn_radius, gain=field_.gain,
+                                width=width, origin_from_gates=origin is None
+                                and laid_origin is not None)  # geographic gates placed it
         origin = laid_origin
 
     st = doc.section("start", required=course is None)
-    if st is None and course is not None:  # on the lead-in, behind the first gate
+    if st is None and course is not None and field_ is None:  # placed with the gates, later
+        start, course = Start(0.0, 0.0, 0.0, 0.0), replace(course, start_from_gates=True)
+    elif st is None and course is not None:  # on the lead-in, behind the first gate
         start, course = start_behind(field_), replace(course, start_from_gates=True)
     else:
         start = Start(st.number("x1_m"), st.number("x2_m"),
@@ -316,11 +328,13 @@ def _build(doc: _Located) -> Mission:
                       st.number("speed_mps", 0.0, low=0.0, high=50.0))
         st.finish()
 
-    sailing = _sailing(doc.section("sailing", required=False), boat, gates)
+    sailing = _sailing(doc.section("sailing", required=False), boat, gates,
+                       course.width if course is not None else None)
 
     end_doc = doc.section("end")
-    after = end_doc.boolean("after_last_gate", bool(gates))
-    if after and not gates:
+    pending = course is not None and course.source == "autopilot"
+    after = end_doc.boolean("after_last_gate", bool(gates) or pending)
+    if after and not gates and not pending:
         raise end_doc.error("after_last_gate", "needs gates, and this mission has none")
     duration = end_doc.number("duration_s", _REQUIRED if not after else 3600.0, positive=True)
     end = EndSpec(duration, after, end_doc.number("linger_s", 0.0, low=0.0, high=600.0))
@@ -427,7 +441,11 @@ def _course(doc: _Located, options: tuple[float, float | None],
         if spec.has("place"):
             raise spec.error("place", "placing gates on the path needs a sine path; a "
                                       "through_gates path is laid through listed gates")
-        spec.choice("source", ("plan",))
+        source = spec.choice("source", ("plan", "autopilot"))
+        if source == "autopilot":  # the autopilot's stored mission: 'slalom run' lays them
+            width = spec.number("width_m", positive=True)
+            spec.finish()
+            return (), None, origin, width
         name = spec.text("file")
         width = spec.number("width_m", positive=True)
         spec.finish()
@@ -481,8 +499,8 @@ def _course(doc: _Located, options: tuple[float, float | None],
                 raise _course_error(doc, keys, exc) from None
             return gates, field_, origin, None
     else:
-        raise doc.error("gates", f"must be a list of gates or a mapping with source: plan, "
-                                 f"got {_kind(raw)}")
+        raise doc.error("gates", f"must be a list of gates or a mapping with source: plan "
+                                 f"or autopilot, got {_kind(raw)}")
     if not buoys:
         raise doc.error("gates", "a through_gates path needs at least 2 gates, got none")
     if origin is None:
@@ -502,8 +520,10 @@ def _course_error(doc: _Located, keys: list[tuple[_Located, str]],
     return where.error(key, exc.message)
 
 
-def _sailing(doc: _Located | None, boat: BoatSpec, gates: tuple[Gate, ...]) -> SailingSpec:
-    """The ``sailing`` section: the no-go angle and the corridor of the tacking guidance."""
+def _sailing(doc: _Located | None, boat: BoatSpec, gates: tuple[Gate, ...],
+             width: float | None = None) -> SailingSpec:
+    """The ``sailing`` section: the no-go angle and the corridor of the tacking guidance;
+    ``width``: every gate's, for gates that come later (from the autopilot)."""
     default = NO_GO_DEFAULT_DEG.get(boat.model)
     if doc is None:
         return SailingSpec(no_go=None if default is None else math.radians(default))
@@ -515,8 +535,9 @@ def _sailing(doc: _Located | None, boat: BoatSpec, gates: tuple[Gate, ...]) -> S
         raise doc.error("no_go_deg", f"must be an angle off the wind strictly between 0 and "
                                      f"90 deg, got {no_go:g}")
     corridor = doc.number("corridor_m", None, positive=True)
-    if corridor is not None and gates:
-        narrowest = min(g.width for g in gates)
+    widths = [g.width for g in gates] or ([width] if width is not None else [])
+    if corridor is not None and widths:
+        narrowest = min(widths)
         if corridor >= narrowest:
             raise doc.error("corridor_m", f"must be narrower than the gates (the narrowest is "
                                           f"{narrowest:g} m wide), got {corridor:g}")
@@ -553,8 +574,8 @@ def _gates(doc: _Located, field_: VectorField, kind: str) -> tuple[Gate, ...]:
     geographic = (isinstance(raw, dict) and "source" in raw) or (isinstance(raw, list) and any(
         isinstance(g, dict) and ("latitude_deg" in g or "longitude_deg" in g) for g in raw))
     if geographic:
-        raise doc.error("gates", "gates by latitude/longitude or from a plan file need "
-                                 "path.kind: through_gates")
+        raise doc.error("gates", "gates by latitude/longitude, from a plan file or from "
+                                 "the autopilot need path.kind: through_gates")
     if isinstance(raw, dict):
         spec = doc.section("gates")
         if kind != "sine":

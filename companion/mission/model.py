@@ -75,6 +75,8 @@ class CourseSpec:
     width: float | None = None  # [m]: every gate's width, for buoys given by position only
     origin_from_gates: bool = False  # the mission frame's origin is the first gate
     start_from_gates: bool = False  # the start is on the lead-in, behind the first gate
+    source: str = "file"  # where the gates come from: "file" (listed, a plan file) or
+    #                       "autopilot" (its stored mission, downloaded by 'slalom run')
 
 
 @dataclass(frozen=True)
@@ -92,7 +94,7 @@ class Mission:
     name: str
     source: str
     path_kind: str
-    field: VectorField
+    field: VectorField  # None only while the gates are pending (see gates_pending)
     gates: tuple[Gate, ...]
     wind: Wind | None  # None only for the Dubins car
     boat: BoatSpec
@@ -107,3 +109,10 @@ class Mission:
     description: str = ""
     sailing: SailingSpec = field(default_factory=SailingSpec)
     course: CourseSpec | None = None  # set for a ``through_gates`` path
+
+    @property
+    def gates_pending(self) -> bool:
+        """The gates come later, from the autopilot's stored mission: until
+        :func:`companion.mission.course.with_buoys` lays them there are none, ``field`` is
+        None and ``start`` a placeholder."""
+        return self.course is not None and self.course.source == "autopilot" and not self.gates
