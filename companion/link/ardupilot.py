@@ -28,7 +28,22 @@ from companion.link.actuators import (
     rudder_pwm,
     sail_pwm,
 )
-from companion.link.base import Actuation, LinkError, TelemetryBox
+from companion.link.base import (
+    Actuation,
+    LinkError,
+    TelemetryBox,
+    Waypoint,
+    statustext_chunks,
+)
+from companion.link.plausibility import (
+    AttitudeFix,
+    Bounds,
+    Doubts,
+    PositionFix,
+    SampleGuard,
+    ekf_position_fault,
+    gps_fix_fault,
+)
 from companion.link.signing import signing_timestamp
 from companion.link.telemetry import Telemetry
 from companion.link.tlog import TlogWriter
@@ -40,11 +55,14 @@ ROVER_MODES = {name: number for number, name in mavutil.mode_mapping_rover.items
 COMPANION_COMPONENT = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 _IGNORE, _RELEASE = 65535, 0  # RC_CHANNELS_OVERRIDE, channels 1-8
 # What the link asks for, by SET_MESSAGE_INTERVAL, and nothing else: the state at the control
-# rate (None), the autopilot's wind at 1 Hz. Everything else keeps the board's own rates.
+# rate (None), the autopilot's wind at 1 Hz, its word on its position (EKF status, GPS fix) at
+# 2 Hz. Everything else keeps the board's own rates.
 _STREAMS: dict[int, float | None] = {
     mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: None,
     mavlink.MAVLINK_MSG_ID_ATTITUDE: None,
     mavlink.MAVLINK_MSG_ID_WIND: 1.0,
+    mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 2.0,
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
 }
 MAX_STREAM_HZ = 25.0  # per stream, what a board at SCHED_LOOP_RATE 50 grants
 # Only for a board that will not set a message's interval: the data stream carrying it
@@ -61,6 +79,16 @@ _FALLBACK_GROUPS: dict[int, tuple[int, tuple[int, ...]]] = {
     mavlink.MAVLINK_MSG_ID_WIND: (
         mavlink.MAV_DATA_STREAM_EXTRA3, (mavlink.MAVLINK_MSG_ID_AHRS,
                                          mavlink.MAVLINK_MSG_ID_SYSTEM_TIME)),
+    mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: (
+        mavlink.MAV_DATA_STREAM_EXTRA3, (mavlink.MAVLINK_MSG_ID_AHRS,
+                                         mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
+                                         mavlink.MAVLINK_MSG_ID_VIBRATION)),
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: (
+        mavlink.MAV_DATA_STREAM_EXTENDED_STATUS, (mavlink.MAVLINK_MSG_ID_SYS_STATUS,
+                                                  mavlink.MAVLINK_MSG_ID_POWER_STATUS,
+                                                  mavlink.MAVLINK_MSG_ID_MEMINFO,
+                                                  mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
+                                                  mavlink.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT)),
 }
 # The messages the receive thread decodes, with their handlers; any other frame is only
 # copied to the .tlog, never decoded.
@@ -70,9 +98,15 @@ _HANDLERS = {
     mavlink.MAVLINK_MSG_ID_ATTITUDE: "_on_attitude",
     mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: "_on_local_position_ned",
     mavlink.MAVLINK_MSG_ID_WIND: "_on_wind",
+    mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: "_on_ekf_status_report",
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: "_on_gps_raw_int",
     mavlink.MAVLINK_MSG_ID_COMMAND_ACK: "_on_command_ack",
     mavlink.MAVLINK_MSG_ID_STATUSTEXT: "_on_statustext",
     mavlink.MAVLINK_MSG_ID_PARAM_VALUE: "_on_param_value",
+    mavlink.MAVLINK_MSG_ID_MISSION_COUNT: "_on_mission_count",  # download_mission
+    mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT: "_on_mission_item_int",
+    mavlink.MAVLINK_MSG_ID_MISSION_ITEM: "_on_mission_item",
+    mavlink.MAVLINK_MSG_ID_MISSION_ACK: "_on_mission_ack",
 }
 # RC_CHANNELS_OVERRIDE framed here, not through pymavlink's generic encoder: it goes out every
 # control cycle. MAVLink 2 drops the extension channels 9-18 (zeros) from the payload.
@@ -89,7 +123,7 @@ _FAST: dict[int, tuple[struct.Struct, bytes, tuple[int, ...]]] = {}
 for _cls, _fields in (
         (mavlink.MAVLink_global_position_int_message,
          ("time_boot_ms", "lat", "lon", "vx", "vy", "hdg")),
-        (mavlink.MAVLink_attitude_message, ("yaw", "yawspeed"))):
+        (mavlink.MAVLink_attitude_message, ("time_boot_ms", "yaw", "yawspeed"))):
     if all(f in _cls.ordered_fieldnames for f in _fields):  # else pymavlink decodes them
         _FAST[_cls.id] = (_cls.unpacker, bytes([_cls.crc_extra]),
                           tuple(_cls.ordered_fieldnames.index(f) for f in _fields))
@@ -135,6 +169,7 @@ class ArduPilotLink:
         clock: Callable[[], float] = time.monotonic,
         log: Callable[[str], None] = lambda _line: None,
         signing_key: bytes | None = None,
+        bounds: Bounds | None = None,
     ):
         self.url, self.pwm, self.gcs_sysid = url, pwm or PwmMap(), gcs_sysid
         self._signing_key = signing_key  # MAVLink 2 signing: sign all, decode only signed
@@ -148,6 +183,10 @@ class ArduPilotLink:
         self._acks: dict[int, int] = {}
         self._ack_cond = threading.Condition()
         self._params: dict[str, float] = {}
+        self._download: _Download | None = None  # a mission download under way
+        self._gcs_mav = None  # packs what ground stations show (status, named_value)
+        self._text_ids = 0  # the last STATUSTEXT id given to a chunked text
+        self._opened_at = clock()
         self.statustext: list[str] = []
         self.target_system, self.target_component = 1, 1
         self.conn = None
@@ -156,6 +195,10 @@ class ArduPilotLink:
         self._decoding = None  # the pymavlink parser made selective
         self._fast = False  # datagrams unpacked here (_FAST): UDP, no signing
         self._pending: dict = {}  # telemetry handled, not yet in the box (receive thread)
+        # plausibility, owned by the receive thread: refused samples never reach the box
+        self._guard = SampleGuard(bounds or Bounds())
+        self._distrust = Doubts()  # by sample kind, since the link's clock
+        self._health = Doubts()  # by report (ekf, gps), since the autopilot's time
 
     # --- connection -------------------------------------------------------------------
     def open(self, timeout: float = 10.0) -> None:
@@ -350,21 +393,60 @@ class ArduPilotLink:
 
     def _position(self, time_boot_ms: int, lat: int, lon: int, vx: int, vy: int, hdg: int,
                   now: float) -> None:
+        fix = PositionFix(time_boot_ms / 1000.0, _deg_e7(lat), _deg_e7(lon), vx / 100.0,
+                          vy / 100.0)
+        if not self._trust("position", self._guard.accept_position(fix), now):
+            return
         yaw = self._pending.get("yaw_ned")
         if yaw is None:
             yaw = self._box.get().yaw_ned
         if not math.isfinite(yaw) and hdg != 65535:
             yaw = math.radians(hdg / 100.0)
-        self._pending.update(position_at=now, boot_time=time_boot_ms / 1000.0,
-                             latitude_deg=_deg_e7(lat), longitude_deg=_deg_e7(lon),
-                             velocity_north=vx / 100.0, velocity_east=vy / 100.0, yaw_ned=yaw)
+        self._pending.update(position_at=now, boot_time=fix.boot_time,
+                             latitude_deg=fix.latitude_deg, longitude_deg=fix.longitude_deg,
+                             velocity_north=fix.velocity_north, velocity_east=fix.velocity_east,
+                             yaw_ned=yaw)
 
     def _on_attitude(self, msg, now: float) -> None:
-        self._attitude(msg.yaw, msg.yawspeed, now)
+        self._attitude(msg.time_boot_ms, msg.yaw, msg.yawspeed, now)
 
-    def _attitude(self, yaw: float, yawspeed: float, now: float) -> None:
-        self._pending.update(attitude_at=now, yaw_ned=yaw % (2 * math.pi),
-                             yaw_rate_ned=yawspeed)
+    def _attitude(self, time_boot_ms: int, yaw: float, yawspeed: float, now: float) -> None:
+        fix = AttitudeFix(time_boot_ms / 1000.0, yaw % (2 * math.pi), yawspeed)
+        if not self._trust("heading", self._guard.accept_attitude(fix), now):
+            return
+        self._pending.update(attitude_at=now, yaw_ned=fix.yaw_ned, yaw_rate_ned=yawspeed)
+
+    def _trust(self, kind: str, why: str | None, now: float) -> bool:
+        """Whether the sample of ``kind`` the guard judged (``why`` it refused it, or None) may
+        be used; a refusal, or the good sample that ends one, goes into the box."""
+        if why is not None:
+            self._distrust.note(kind, f"{kind} sample refused: {why}", now)
+            self._pending.update(refused=self._guard.rejected, refused_at=now,
+                                 distrust=self._distrust.text,
+                                 distrust_at=self._distrust.since)
+            return False
+        if self._distrust.note(kind, None, now):
+            self._pending.update(distrust=self._distrust.text,
+                                 distrust_at=self._distrust.since if self._distrust.reasons
+                                 else -math.inf)
+        return True
+
+    def _on_ekf_status_report(self, msg, now: float) -> None:
+        armed = self._pending.get("armed", self._box.get().armed)
+        self._health_report("ekf", ekf_position_fault(
+            msg.flags, msg.velocity_variance, msg.pos_horiz_variance, msg.compass_variance,
+            armed))
+
+    def _on_gps_raw_int(self, msg, now: float) -> None:
+        self._health_report("gps", gps_fix_fault(msg.fix_type))
+
+    def _health_report(self, source: str, why: str | None) -> None:
+        """The autopilot's word on its position, stamped with its own newest time (0 before
+        any position: bad since boot, as far as the link knows)."""
+        boot = self._pending.get("boot_time", self._box.get().boot_time)
+        if self._health.note(source, why, boot if math.isfinite(boot) else 0.0):
+            self._pending.update(unhealthy=self._health.text,
+                                 unhealthy_since=self._health.since)
 
     def _on_local_position_ned(self, msg, now: float) -> None:
         if not self._box.get().position_ready:  # once: the waiters want the change only
@@ -520,3 +602,130 @@ class ArduPilotLink:
 
     def release(self) -> None:
         self._override({self.pwm.rudder.number: _RELEASE, self.pwm.sail.number: _RELEASE})
+
+    # --- the autopilot's stored mission (MAVLink mission protocol, download) -----------
+    def download_mission(self, timeout: float = 10.0, retry: float = 0.5) -> list[Waypoint]:
+        """The NAV_WAYPOINT items of the board's stored mission, in order: MISSION_REQUEST_LIST
+        -> MISSION_COUNT, MISSION_REQUEST_INT -> MISSION_ITEM_INT for each item (each request
+        made again after ``retry`` seconds unanswered: a lost packet), then MISSION_ACK.
+        ArduPilot keeps its home as item 0, which is not a buoy: left out, so an empty mission
+        (count 1) gives []. LinkError if the board refuses or does not finish within
+        ``timeout`` seconds."""
+        mav = mavlink
+        deadline = self._clock() + timeout
+        with self._ack_cond:
+            self._download = job = _Download()
+
+        def wait(ready: Callable[[], bool], what: str, send: Callable[[], None]) -> None:
+            while True:
+                send()
+                with self._ack_cond:
+                    self._ack_cond.wait_for(lambda: ready() or job.refused is not None, retry)
+                    if ready():
+                        return
+                    refused = job.refused
+                if refused is not None:
+                    name = mav.enums["MAV_MISSION_RESULT"].get(refused)
+                    raise LinkError(f"the autopilot refused to send its mission ("
+                                    f"{name.name if name else refused}) at {what}")
+                if self._clock() > deadline:
+                    raise LinkError(f"the autopilot did not send its mission within "
+                                    f"{timeout:g} s (no answer to {what})")
+
+        ts, tc, mission = self.target_system, self.target_component, mav.MAV_MISSION_TYPE_MISSION
+        try:
+            wait(lambda: job.count is not None, "MISSION_REQUEST_LIST",
+                 lambda: self._send("mission_request_list_send", ts, tc, mission))
+            for seq in range(job.count):
+                wait(lambda seq=seq: seq in job.items, f"MISSION_REQUEST_INT {seq}",
+                     lambda seq=seq: self._send("mission_request_int_send", ts, tc, seq, mission))
+            self._send("mission_ack_send", ts, tc, mav.MAV_MISSION_ACCEPTED, mission)
+        finally:
+            with self._ack_cond:
+                self._download = None
+        return [Waypoint(seq, lat, lon, frame)  # from 1: item 0 is ArduPilot's home
+                for seq, (frame, command, lat, lon) in sorted(job.items.items())
+                if seq >= 1 and command == mav.MAV_CMD_NAV_WAYPOINT]
+
+    def _for_me(self, msg) -> bool:
+        """A reply addressed to this link (a ground station on the same link, with the same
+        system id, gets its own replies: told apart by the component)."""
+        return (getattr(msg, "mission_type", 0) == mavlink.MAV_MISSION_TYPE_MISSION
+                and msg.target_system in (0, self.gcs_sysid)
+                and msg.target_component in (0, COMPANION_COMPONENT))
+
+    def _on_mission_count(self, msg, now: float) -> None:
+        with self._ack_cond:
+            if self._download is not None and self._for_me(msg):
+                self._download.count = msg.count
+                self._ack_cond.notify_all()
+
+    def _mission_item(self, msg, lat: float, lon: float) -> None:
+        with self._ack_cond:
+            job = self._download
+            if job is not None and self._for_me(msg) and job.count is not None:
+                job.items[msg.seq] = (msg.frame, msg.command, lat, lon)
+                self._ack_cond.notify_all()
+
+    def _on_mission_item_int(self, msg, now: float) -> None:
+        self._mission_item(msg, _deg_e7(msg.x), _deg_e7(msg.y))
+
+    def _on_mission_item(self, msg, now: float) -> None:
+        self._mission_item(msg, float(msg.x), float(msg.y))
+
+    def _on_mission_ack(self, msg, now: float) -> None:
+        with self._ack_cond:
+            if (self._download is not None and self._for_me(msg)
+                    and msg.type != mavlink.MAV_MISSION_ACCEPTED):
+                self._download.refused = msg.type
+                self._ack_cond.notify_all()
+
+    # --- what ground stations show ----------------------------------------------------
+    def status(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
+        """STATUSTEXT from the vehicle's system id and this companion's component (1/191 for
+        a board of system 1): the MAVLink way for an onboard computer to speak, and what
+        QGroundControl shows among the vehicle's messages (it drops any message whose system
+        id is not the vehicle's, so the companion's own 255 would be invisible there). The
+        board forwards it, as a broadcast, to every other link it has heard from. Longer
+        than 50 characters: MAVLink 2 chunks with one id. A failure to send is logged only."""
+        chunks = statustext_chunks(text)
+        text_id = 0
+        if len(chunks) > 1:  # one id for the chunks of one text
+            self._text_ids = text_id = self._text_ids % 65535 + 1
+        for chunk, seq in chunks:
+            self._send_to_gcs(mavlink.MAVLink_statustext_message(severity, chunk, text_id, seq))
+
+    def named_value(self, name: str, value: float) -> None:
+        """NAMED_VALUE_FLOAT ``name`` = ``value``, from the same ids as :meth:`status`;
+        ``time_boot_ms`` is the companion's time since the link opened."""
+        ms = int((self._clock() - self._opened_at) * 1000) & 0xFFFFFFFF
+        self._send_to_gcs(mavlink.MAVLink_named_value_float_message(
+            ms, name.encode("ascii")[:10], float(value)))
+
+    def _send_to_gcs(self, msg) -> None:
+        if self.conn is None:
+            return
+        try:
+            with self._send_lock:
+                if self._gcs_mav is None:
+                    self._gcs_mav = mavlink.MAVLink(None, srcComponent=COMPANION_COMPONENT)
+                packer = self._gcs_mav
+                packer.srcSystem = self.target_system
+                packer.signing = self.conn.mav.signing  # signed alike, one timestamp
+                frame = msg.pack(packer)
+                packer.seq = (packer.seq + 1) % 256
+                self.conn.write(frame)
+        except (OSError, struct.error) as exc:
+            self._log(f"could not send {msg.get_type()} for the ground station: {exc}")
+            return
+        if self._tlog is not None:
+            self._tlog.write(frame)
+
+
+class _Download:
+    """What a mission download has received so far (under the link's lock)."""
+
+    def __init__(self) -> None:
+        self.count: int | None = None
+        self.items: dict[int, tuple[int, int, float, float]] = {}  # seq: frame, cmd, lat, lon
+        self.refused: int | None = None  # a MISSION_ACK's error

@@ -62,6 +62,14 @@ from companion.core.frames import wind_vector_from
 from companion.link import urls
 from companion.link.actuators import normalized_rudder, normalized_sail
 from companion.link.base import Actuation, LinkError, TelemetryBox
+from companion.link.plausibility import (
+    AttitudeFix,
+    Bounds,
+    Doubts,
+    PositionFix,
+    SampleGuard,
+    gps_fix_fault,
+)
 from companion.link.signing import Signer, Verdict, Verifier
 from companion.link.telemetry import Telemetry as Snapshot
 from companion.link.tlog import TlogWriter
@@ -412,6 +420,7 @@ class Px4Link:
         clock: Callable[[], float] = time.monotonic,
         log: Callable[[str], None] = lambda _line: None,
         signing_key: bytes | None = None,
+        bounds: Bounds | None = None,
     ):
         self.endpoint = parse_url(url)
         self._signing_key = signing_key
@@ -424,6 +433,9 @@ class Px4Link:
         self._closed = False
         self._have_attitude = False
         self._global_position_ok = False
+        # plausibility, owned by MAVSDK's callback thread: refused samples never reach the box
+        self._guard = SampleGuard(bounds or Bounds())
+        self._distrust, self._health = Doubts(), Doubts()
         self._tlog: TlogWriter | None = None
         self._raw: _RawTransport | None = None
         self._sdk: Mavsdk | None = None
@@ -489,24 +501,37 @@ class Px4Link:
         tel, box, clock = self._tel, self._box, self._clock
 
         def on_position(p, _ud) -> None:
-            if math.isfinite(p.latitude_deg) and math.isfinite(p.longitude_deg):
-                now = clock()
+            # MAVSDK's position has no time stamp: the autopilot's newest (the attitude's)
+            now = clock()
+            tel_now = box.get()
+            fix = PositionFix(tel_now.boot_time if math.isfinite(tel_now.boot_time) else 0.0,
+                              p.latitude_deg, p.longitude_deg)
+            if self._trust("position", self._guard.accept_position(fix), now):
                 box.update(position_at=now, latitude_deg=p.latitude_deg,
                            longitude_deg=p.longitude_deg, position_ready=self._global_position_ok)
 
         def on_velocity(v, _ud) -> None:
-            box.update(velocity_north=v.north_m_s, velocity_east=v.east_m_s)
+            finite = math.isfinite(v.north_m_s) and math.isfinite(v.east_m_s)
+            if not finite:
+                self._guard.rejected += 1
+            if self._trust("velocity", None if finite else "a field is NaN or infinite",
+                           clock()):
+                box.update(velocity_north=v.north_m_s, velocity_east=v.east_m_s)
 
         def on_attitude(a, _ud) -> None:
-            if not math.isfinite(a.yaw_deg):
+            now = clock()
+            # ATTITUDE.time_boot_ms: the autopilot's clock, in the same MAVLink cycle as the
+            # position just before it
+            boot = a.timestamp_us * 1e-6 if a.timestamp_us > 0 else now
+            fix = AttitudeFix(boot, math.radians(a.yaw_deg) % (2 * math.pi))
+            if not self._trust("heading", self._guard.accept_attitude(fix), now):
                 return
             self._have_attitude = True
-            changes = {"yaw_ned": math.radians(a.yaw_deg) % (2 * math.pi),
-                       "attitude_at": clock()}
-            if a.timestamp_us > 0:  # ATTITUDE.time_boot_ms: the autopilot's clock, in the
-                # same MAVLink cycle as the position just before it
-                changes["boot_time"] = a.timestamp_us * 1e-6
+            changes = {"yaw_ned": fix.yaw_ned, "attitude_at": now}
+            if a.timestamp_us > 0:
+                changes["boot_time"] = boot
             box.update(**changes)
+
 
         def on_rates(w, _ud) -> None:
             if math.isfinite(w.yaw_rad_s):
@@ -521,6 +546,12 @@ class Px4Link:
             # SYS_STATUS: PX4 refuses to arm before its estimator has a global position
             self._global_position_ok = bool(h.is_global_position_ok)
             box.update(position_ready=self._global_position_ok and box.get().has_position)
+            self._health_report("estimator", None if self._global_position_ok else
+                                "global position not ok (SYS_STATUS, MAVSDK health)")
+
+        def on_gps_info(g, _ud) -> None:
+            self._health_report("gps", gps_fix_fault(int(g.fix_type)))
+
 
         def on_armed(armed, _ud) -> None:
             box.update(armed=bool(armed))
@@ -546,12 +577,33 @@ class Px4Link:
         tel.subscribe_attitude_angular_velocity_body(on_rates)
         tel.subscribe_heading(on_heading)
         tel.subscribe_health(on_health)
+        tel.subscribe_gps_info(on_gps_info)
         tel.subscribe_armed(on_armed)
         tel.subscribe_flight_mode(on_mode)
         tel.subscribe_wind(on_wind)
         self._direct.subscribe_message("HEARTBEAT", on_heartbeat)
         # the mode and arming state of the heartbeat that discovery already consumed
         box.update(mode=tel.flight_mode().name, armed=bool(tel.armed()))
+
+    def _trust(self, kind: str, why: str | None, now: float) -> bool:
+        """Whether a sample of ``kind`` may be used (``why`` the guard refused it, or None); a
+        refusal, or the good sample that ends one, goes into the box. MAVSDK's thread only."""
+        if why is not None:
+            self._distrust.note(kind, f"{kind} sample refused: {why}", now)
+            self._box.update(refused=self._guard.rejected, refused_at=now,
+                             distrust=self._distrust.text,
+                             distrust_at=self._distrust.since)
+            return False
+        if self._distrust.note(kind, None, now):
+            self._box.update(distrust=self._distrust.text, distrust_at=self._distrust.since
+                             if self._distrust.reasons else -math.inf)
+        return True
+
+    def _health_report(self, source: str, why: str | None) -> None:
+        """The autopilot's word on its position, stamped with its newest time (as boot_time)."""
+        boot = self._box.get().boot_time
+        if self._health.note(source, why, boot if math.isfinite(boot) else 0.0):
+            self._box.update(unhealthy=self._health.text, unhealthy_since=self._health.since)
 
     def close(self) -> None:
         """Stop the setpoint stream (PX4 leaves Offboard after COM_OF_LOSS_T if nothing handed

@@ -835,7 +835,7 @@ def _cdeg(yaw_ned: float) -> int:
 
 
 def _boot_ms(t: float) -> int:
-    return int(t * 1000) & 0xFFFFFFFF
+    return round(t * 1000) & 0xFFFFFFFF  # int() would read 31.51 s as 31509 ms
 
 
 _SENSORS = (
