@@ -15,9 +15,10 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from companion.app.exits import EXIT_LINK, EXIT_MISSED, EXIT_OK
+from companion.app.exits import EXIT_INPUT, EXIT_LINK, EXIT_MISSED, EXIT_OK
 from companion.app.loop import FlightResult, LockstepClock, LoopSettings, WallClock, fly
 from companion.app.records import RecordWriter
+from companion.app.report import GroundReport
 from companion.argtypes import InputError, check_lat_lon, floats, number, whole
 from companion.core.geo import DEFAULT_ORIGIN, LocalFrame
 from companion.link.actuators import Channel, PwmMap
@@ -33,6 +34,7 @@ from companion.mission import (
     load_mission,
     placed,
 )
+from companion.mission.course import CourseError, with_buoys
 from companion.mission.shipped import DEMO_MISSION
 
 __all__ = ["open_link", "preflight", "register"]
@@ -276,12 +278,10 @@ def cmd_run(args) -> int:
                                                  rudder_effectiveness=args.rudder_effectiveness))
     if args.origin:
         mission = placed(mission, args.origin)
-    frame = _frame(mission)
+    frame = None if mission.gates_pending else _frame(mission)  # pending: once laid
     out = _out_dir(args, mission)
-    from companion.sim.sailing import feasibility_lines
-
-    for line in feasibility_lines(mission):  # in the mission's wind: the autopilot's may differ
-        say(line.strip())
+    if not mission.gates_pending:
+        _say_feasibility(mission)
     stop = threading.Event()
     settings = LoopSettings(stale_after=mission.companion.stale_after,
                             release_after=mission.companion.release_after,
@@ -293,6 +293,17 @@ def cmd_run(args) -> int:
         except LinkError as exc:
             print(f"slalom run: {exc}", file=sys.stderr)
             return EXIT_LINK
+        report = GroundReport(link, say, gates=len(mission.gates))
+        if mission.gates_pending:  # before anything that could change the board
+            try:
+                mission = _autopilot_gates(link, mission, args.timeout)
+                frame, report.gates = _frame(mission), len(mission.gates)
+            except (InputError, MissionError, LinkError) as exc:
+                print(f"slalom run: {exc}", file=sys.stderr)
+                report.refusal(str(exc))
+                report.close()
+                link.close()
+                return EXIT_LINK if isinstance(exc, LinkError) else EXIT_INPUT
         try:
             if settings.end_mode not in link.end_modes:
                 raise LinkError(f"the end mode {settings.end_mode} is not one this autopilot "
@@ -304,24 +315,63 @@ def cmd_run(args) -> int:
             say(f"flying {mission.name}: {len(mission.gates)} gates, {mission.rate_hz:g} Hz, "
                 f"{'lockstep' if args.lockstep else f'x{args.speedup:g} clock'}")
             with RecordWriter(out / "run.csv", mission.source) as record:
-                result = fly(mission, link, frame, clock, settings, stop, on_event=say,
-                             on_row=record.write)
+                result = fly(mission, link, frame, clock, settings, stop,
+                             on_event=report.event,
+                             on_row=lambda row: (record.write(row), report.row(row)))
         except Stopped:
             say("stopped before the flight began")
             return EXIT_OK
         except LinkError as exc:
             print(f"slalom run: {exc}", file=sys.stderr)
+            report.refusal(str(exc))
             _release_quietly(link)
             return EXIT_LINK
         except BaseException:
             _release_quietly(link)  # whatever went wrong, the board gets its channels back
             raise
         finally:
+            report.close()
             link.close()
     _write_outputs(out, mission, result, args.plot)
     if result.completed:
         return EXIT_OK if result.summary and result.summary.all_gates else EXIT_MISSED
     return EXIT_OK if result.reason == "stopped" else EXIT_LINK
+
+
+def _say_feasibility(mission: Mission) -> None:
+    from companion.sim.sailing import feasibility_lines
+
+    for line in feasibility_lines(mission):  # in the mission's wind: the autopilot's may differ
+        say(line.strip())
+
+
+def _autopilot_gates(link: Link, mission: Mission, timeout: float) -> Mission:
+    """``mission`` with its gates at the NAV_WAYPOINTs of the autopilot's stored mission,
+    downloaded now; InputError (bad input: exit 2) for none, or for waypoints no course can
+    be laid through, LinkError if the board does not send it. Nothing on the board changes."""
+    say("downloading the autopilot's stored mission (its waypoints are the buoys)")
+    waypoints = link.download_mission(timeout)
+    if not waypoints:
+        raise InputError("the autopilot has no stored mission (no NAV_WAYPOINT item): plan "
+                         "the buoys as waypoints in the ground station and upload them "
+                         "(QGroundControl: Plan, Upload; Mission Planner: Write WPs; MAVProxy: "
+                         "wp load FILE), or list the gates in the mission file")
+    for w in waypoints:
+        if not w.geographic or (w.latitude_deg == 0.0 and w.longitude_deg == 0.0):
+            where = f"in frame {w.frame}" if not w.geographic else "at 0, 0"
+            raise InputError(f"the autopilot's mission item {w.seq} is a waypoint {where}, "
+                             "not a buoy's latitude and longitude: plan each buoy as a waypoint "
+                             "on the map")
+    try:
+        laid = with_buoys(mission, [(w.latitude_deg, w.longitude_deg) for w in waypoints],
+                          label=lambda i: f"mission item {waypoints[i].seq}")
+    except CourseError as exc:
+        raise InputError(f"the autopilot's mission: {exc.message}") from None
+    say(f"{len(waypoints)} buoys from the autopilot's mission (items "
+        f"{', '.join(str(w.seq) for w in waypoints)}), gates {mission.course.width:g} m wide; "
+        f"first buoy {waypoints[0].latitude_deg:.7f}, {waypoints[0].longitude_deg:.7f}")
+    _say_feasibility(laid)
+    return laid
 
 
 def _start_fresh(link: Link, clock, max_age: float, lockstep: bool,
@@ -383,6 +433,10 @@ def cmd_demo(args) -> int:
 
     signing_key(args)  # a bad key file: said before anything starts
     mission = load_mission(args.mission)
+    if mission.gates_pending:
+        raise InputError(f"{args.mission}: the gates come from the autopilot's stored mission "
+                         "and the built-in SITL starts with none: run 'slalom sitl', upload "
+                         "the buoys to it (MAVProxy: wp load FILE) and fly with 'slalom run'")
     origin = args.origin or mission.origin or DEFAULT_ORIGIN
     mission = placed(mission, origin)
     out = _out_dir(args, mission)

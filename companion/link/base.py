@@ -18,7 +18,14 @@ from companion.link.telemetry import Telemetry
 
 _TELEMETRY_FIELDS = frozenset(f.name for f in dataclasses.fields(Telemetry))
 
-__all__ = ["Actuation", "Link", "LinkError", "Stopped", "TakenOver"]
+__all__ = ["GLOBAL_FRAMES", "STATUSTEXT_LEN", "Actuation", "Link", "LinkError", "Stopped",
+           "TakenOver", "Waypoint", "statustext_chunks"]
+
+# MAV_FRAME_GLOBAL, _RELATIVE_ALT, _INT, _RELATIVE_ALT_INT, _TERRAIN_ALT, _TERRAIN_ALT_INT: a
+# mission item in one of these is at a latitude and longitude
+GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
+STATUSTEXT_LEN = 50  # characters of one STATUSTEXT
+MAX_CHUNKS = 4  # a longer text is cut: 200 characters at most on the link
 
 
 class LinkError(RuntimeError):
@@ -48,9 +55,48 @@ class Actuation:
     sail_pwm: int | None = None
 
 
+@dataclass(frozen=True)
+class Waypoint:
+    """One NAV_WAYPOINT of the autopilot's stored mission."""
+
+    seq: int  # its number in the mission, as the ground station shows it
+    latitude_deg: float
+    longitude_deg: float
+    frame: int  # MAV_FRAME of the item
+
+    @property
+    def geographic(self) -> bool:
+        return self.frame in GLOBAL_FRAMES
+
+
+def statustext_chunks(text: str, limit: int = STATUSTEXT_LEN,
+                      max_chunks: int = MAX_CHUNKS) -> list[tuple[bytes, int]]:
+    """``text`` as the (text, chunk_seq) of the STATUSTEXTs that carry it: one message when it
+    fits, else MAVLink 2 chunks of ``limit`` bytes (sent with one non-zero ``id``; MAVProxy and
+    QGroundControl join them), at most ``max_chunks``, the last cut with "...". ASCII only.
+
+    >>> statustext_chunks("gate 1/6 passed")
+    [(b'gate 1/6 passed', 0)]
+    >>> [len(c) for c, _ in statustext_chunks("x" * 120)], statustext_chunks("y" * 60)[1]
+    ([50, 50, 20], (b'yyyyyyyyyy', 1))
+    >>> [len(c) for c, _ in statustext_chunks("w" * 100)]  # short last chunk: the end
+    [50, 50, 0]
+    >>> cut = statustext_chunks("z" * 500)
+    >>> [len(c) for c, _ in cut], cut[-1][0][-3:]
+    ([50, 50, 50, 49], b'...')
+    """
+    data = text.encode("ascii", "replace")
+    if len(data) > limit * max_chunks:
+        data = data[:limit * max_chunks - 4] + b"..."
+    chunks = [(data[i:i + limit], n) for n, i in enumerate(range(0, max(len(data), 1), limit))]
+    if len(chunks) > 1 and len(chunks[-1][0]) == limit:  # a full last chunk: an empty one ends
+        chunks.append((b"", len(chunks)))  # the text (a receiver joins until a short chunk)
+    return chunks
+
+
 class Link(Protocol):
     autopilot: str  # "ardupilot" | "px4"
-    manual_mode: str  # the one mode the companion steers in
+    manual_mode: str  # the one mode the companion steers in (PX4: as its output)
     end_modes: tuple[str, ...]  # the modes set_mode can hand back in
     released: str  # what release() leaves, for the log: "overrides released", ...
 
@@ -91,6 +137,18 @@ class Link(Protocol):
     def release(self) -> None:
         """Hand every channel back to the pilot/autopilot without commanding anything; also
         what the loop sends, once, when the pilot takes over."""
+
+    def download_mission(self, timeout: float = 10.0) -> list[Waypoint]:
+        """The NAV_WAYPOINT items of the autopilot's stored mission, in order, over the MAVLink
+        mission protocol (ArduPilot's home, item 0, left out); [] when it stores none. Other
+        items are skipped. LinkError if it does not answer within ``timeout`` or refuses."""
+
+    def status(self, text: str, severity: int = 6) -> None:
+        """``text`` as STATUSTEXT (``severity`` a MAV_SEVERITY, 6 INFO) to every ground
+        station on the link; never blocks for long, never raises for a lost message."""
+
+    def named_value(self, name: str, value: float) -> None:
+        """NAMED_VALUE_FLOAT ``name`` (at most 10 characters) = ``value``, as :meth:`status`."""
 
     def close(self) -> None: ...
 

@@ -61,7 +61,13 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from companion.core.frames import wind_vector_from
 from companion.link import urls
 from companion.link.actuators import normalized_rudder, normalized_sail
-from companion.link.base import Actuation, LinkError, TelemetryBox
+from companion.link.base import (
+    Actuation,
+    LinkError,
+    TelemetryBox,
+    Waypoint,
+    statustext_chunks,
+)
 from companion.link.plausibility import (
     AttitudeFix,
     Bounds,
@@ -804,13 +810,68 @@ class Px4Link:
         return self.send(0.0, math.pi / 2)
 
     def release(self) -> None:
-        """Hand back: one safe setpoint (rudder centred, sail eased), then the stream stops.
+        """Hand back, and leave rudder centred and sail eased.
 
-        Out of Offboard (the pilot took over) PX4 ignores it, and nothing follows it; in
-        Offboard the end-mode switch that follows leaves Offboard, and if it does not come,
-        PX4 does after COM_OF_LOSS_T (to COM_OBL_RC_ACT). Nothing is sent if the companion
-        never streamed. If the companion dies without this (SIGKILL, a crash, power), PX4's
+        Offboard: one safe setpoint, then the stream stops. Out of Offboard (the pilot took
+        over) PX4 ignores it, and nothing follows it; in Offboard the end-mode switch that
+        follows leaves Offboard, and if it does not come, PX4 does after COM_OF_LOSS_T (to
+        COM_OBL_RC_ACT). If the companion dies without this (SIGKILL, a crash, power), PX4's
         failsafe takes the boat COM_OF_LOSS_T after the last setpoint.
+
+        Actuator: PX4 has no override to hand back and keeps a DO_SET_ACTUATOR value until the
+        next one, so the safe values are queued (sent even after a failure :meth:`send`
+        reported); the hand-back proper is the end-mode switch that follows. If the companion
+        dies without this, PX4 keeps the last values it received, in every mode, until the
+        boat is disarmed. Either way nothing is sent if the companion never commanded.
         """
-        if self._setpoints is not None and not self._closing:
-            self._setpoints.stop(last=SAFE)
+        if self._output is not None and not self._closing:
+            self._output.release()
+
+    # --- the autopilot's stored mission, and what ground stations show ----------------
+    def download_mission(self, timeout: float = 10.0) -> list[Waypoint]:
+        """The NAV_WAYPOINT items of PX4's stored mission, in order, through MAVSDK's
+        MissionRaw download (the MAVLink mission protocol: MISSION_REQUEST_LIST,
+        MISSION_REQUEST_INT for each item, MISSION_ACK, with MAVSDK's own retries and
+        timeout, so ``timeout`` is not used); PX4 keeps no home item. [] for none."""
+        from mavsdk.plugins.mission_raw import MissionRaw, MissionRawError, MissionRawResult
+
+        if self._system is None:
+            raise LinkError("cannot download the mission: the PX4 link is not open")
+        with self._busy(), self._cmd_lock:
+            if self._closed:
+                raise LinkError("cannot download the mission: the PX4 link is not open")
+            try:
+                items = MissionRaw(self._system).download_mission()
+            except MissionRawError as exc:
+                if exc.result == MissionRawResult.NO_MISSION_AVAILABLE:
+                    return []
+                raise LinkError(f"the autopilot did not send its mission: "
+                                f"{exc.result.name}") from None
+        return [Waypoint(i.seq, i.x * 1e-7, i.y * 1e-7, i.frame) for i in items
+                if i.command == mavlink.MAV_CMD_NAV_WAYPOINT]
+
+    def status(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
+        """STATUSTEXT through MavlinkDirect, from MAVSDK's companion-computer ids (the
+        vehicle's system id, component 195); PX4 passes it to the ground station's link when
+        that MAVLink instance forwards (MAV_n_FORWARD 1). Chunked beyond 50 characters."""
+        chunks = statustext_chunks(text)
+        text_id = 0
+        if len(chunks) > 1:
+            self._text_ids = text_id = getattr(self, "_text_ids", 0) % 65535 + 1
+        for chunk, seq in chunks:
+            self._broadcast("STATUSTEXT", {"severity": severity, "text": chunk.decode("ascii"),
+                                           "id": text_id, "chunk_seq": seq})
+
+    def named_value(self, name: str, value: float) -> None:
+        """NAMED_VALUE_FLOAT through MavlinkDirect, as :meth:`status`."""
+        ms = int(self._clock() * 1000) & 0xFFFFFFFF
+        self._broadcast("NAMED_VALUE_FLOAT", {"time_boot_ms": ms, "name": name[:10],
+                                              "value": float(value)})
+
+    def _broadcast(self, name: str, fields: dict) -> None:
+        if self._direct is None or self._closing:
+            return
+        try:
+            self._direct.send_message(MavlinkMessage(name, 0, 0, 0, 0, json.dumps(fields)))
+        except MavlinkDirectError as exc:
+            self._log(f"could not send {name} for the ground station: {exc.result.name}")

@@ -61,6 +61,16 @@ LINK_SCHEMES = ("udpout", "udpin", "tcpin", "tcpout")  # tcpout: pymavlink's tcp
 PARAMS_PER_POLL = 40  # PARAM_VALUEs sent per loop turn while a list is being downloaded
 MAX_LAG_S = 0.25  # [s wall] behind this, the real-time loop drops time instead of catching up
 UNIX_EPOCH_OFFSET = time.time()
+# MAV_FRAME_GLOBAL and its variants: a mission item's x, y are a latitude and longitude
+GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
+# Messages a client sends with no target (or target system 0) go on to every other client
+# that has spoken (ArduPilot's MAVLink_routing: a broadcast is forwarded on each link it has
+# learned a route on), the frame as it came, signature and all; except these, which
+# ArduPilot does not forward as broadcasts (HEARTBEAT: forwarded by a rule of its own there,
+# not here; TIMESYNC: the SITL answers it)
+NOT_FORWARDED = frozenset({mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_RADIO,
+                           mavlink.MAVLINK_MSG_ID_RADIO_STATUS, mavlink.MAVLINK_MSG_ID_ADSB_VEHICLE,
+                           mavlink.MAVLINK_MSG_ID_TIMESYNC})
 
 
 class LinkSpec(Endpoint):
@@ -218,6 +228,7 @@ class SitlServer:
         self._lockstep_target = 0.0
         self._next_heartbeat = 0.0
         self._missions: dict[int, list] = {}
+        self.forwarded = 0  # client messages forwarded to other clients
         self._peers_made = 0
         self.verifier: Verifier | None = None
         self.rx_ignored = dict.fromkeys((Verdict.UNSIGNED, Verdict.BAD), 0)
@@ -508,12 +519,46 @@ class SitlServer:
         kind = msg.get_type()
         if not peer.greeted:
             self._greet(peer)
+        self._route(peer, msg)
         if kind == "HEARTBEAT":
             peer.sysid = msg.get_srcSystem()
             return
         handler = getattr(self, f"_on_{kind.lower()}", None)
         if handler is not None and self._for_us(msg):
             handler(peer, msg)
+
+    def _route(self, peer: Peer, msg) -> None:
+        """A broadcast (no target system, or 0) goes on, unchanged, to every other client
+        that has sent something (a route learned), as ArduPilot forwards a companion's
+        STATUSTEXT and NAMED_VALUE_FLOAT to the ground stations on its other links; through
+        the same faults (loss, latency, silence) as the SITL's own messages."""
+        if msg.get_msgId() in NOT_FORWARDED or getattr(msg, "target_system", 0) != 0:
+            return
+        data = bytes(msg.get_msgbuf())
+        for other in list(self.peers):
+            if other is not peer and other.greeted:
+                self._relay(other, data)
+
+    def _relay(self, peer: Peer, data: bytes) -> None:
+        if self.silenced() or peer.closed:
+            return
+        self.forwarded += 1
+        if self.cfg.loss_pct > 0 and self.rng.random() * 100.0 < self.cfg.loss_pct:
+            return
+        if self.cfg.latency_ms > 0:
+            self._delayed_seq += 1
+            due = self.clock() + self.cfg.latency_ms / 1000.0
+            heapq.heappush(self._delayed, (due, self._delayed_seq, peer, data))
+            return
+        peer.write(data)
+
+    def _on_statustext(self, peer: Peer, msg) -> None:
+        """ArduPilot writes another system's STATUSTEXT to its onboard log (GCS_Common.cpp,
+        handle_statustext): "GCS:" and the text from its GCS system id, else "SRC=sys/comp:";
+        the SITL prints that line."""
+        src, comp = msg.get_srcSystem(), msg.get_srcComponent()
+        prefix = "GCS:" if src == self.params.int("MAV_GCS_SYSID") else f"SRC={src}/{comp}:"
+        self.log(f"SITL: log: {prefix}{msg.text}")
 
     def _ack(self, peer: Peer, msg, command: int, result: CommandResult) -> None:
         self.send(
@@ -695,15 +740,18 @@ class SitlServer:
                 if name is not None:
                     self.send(peer, self._param_value(name))
 
-    # ---- missions (ArduPilot keeps home as item 0 of the mission)
+    # ---- missions: items kept as MISSION_ITEM_INT fields (frame, command, current,
+    # autocontinue, param1-4, x, y, z). ArduPilot keeps home as item 0 of the mission: an
+    # empty one has count 1, and item 0 is always reported as home (AP_Mission reads it from
+    # the AHRS), whatever an upload put there. PX4 has no home item: empty is count 0.
     def _mission(self, mission_type: int) -> list:
         items = self._missions.get(mission_type, [])
-        if mission_type == mavlink.MAV_MISSION_TYPE_MISSION and not items:
-            h = self.cfg.home
-            return [
-                (deg_to_e7(h.lat_deg), deg_to_e7(h.lon_deg), h.alt_m, mavlink.MAV_CMD_NAV_WAYPOINT)
-            ]
-        return items
+        if mission_type != mavlink.MAV_MISSION_TYPE_MISSION or self.cfg.profile is Profile.PX4:
+            return items
+        h = self.cfg.home
+        home = (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, 0.0,
+                deg_to_e7(h.lat_deg), deg_to_e7(h.lon_deg), h.alt_m)
+        return [home, *items[1:]]
 
     def _on_mission_request_list(self, peer: Peer, msg) -> None:
         mtype = getattr(msg, "mission_type", 0)
@@ -729,22 +777,14 @@ class SitlServer:
                 ),
             )
             return
-        lat, lon, alt, command = items[msg.seq]
-        src = (
-            msg.get_srcSystem(),
-            msg.get_srcComponent(),
-            msg.seq,
-            mavlink.MAV_FRAME_GLOBAL,
-            command,
-            0,
-            1,
-        )
+        frame, command, current, auto, p1, p2, p3, p4, x, y, z = items[msg.seq]
+        src = (msg.get_srcSystem(), msg.get_srcComponent(), msg.seq, frame, command, current,
+               auto, p1, p2, p3, p4)
         if integer:
-            out = mavlink.MAVLink_mission_item_int_message(*src, 0, 0, 0, 0, lat, lon, alt, mtype)
+            out = mavlink.MAVLink_mission_item_int_message(*src, x, y, z, mtype)
         else:
-            out = mavlink.MAVLink_mission_item_message(
-                *src, 0, 0, 0, 0, lat / 1e7, lon / 1e7, alt, mtype
-            )
+            scale = 1e-7 if frame in GLOBAL_FRAMES else 1.0
+            out = mavlink.MAVLink_mission_item_message(*src, x * scale, y * scale, z, mtype)
         self.send(peer, out)
 
     def _on_mission_request_int(self, peer: Peer, msg) -> None:
@@ -781,18 +821,22 @@ class SitlServer:
         )
 
     def _on_mission_item_int(self, peer: Peer, msg) -> None:
-        self._receive_item(peer, msg, (msg.x, msg.y, msg.z, msg.command))
+        self._receive_item(peer, msg, (msg.x, msg.y))
 
     def _on_mission_item(self, peer: Peer, msg) -> None:
-        self._receive_item(peer, msg, (deg_to_e7(msg.x), deg_to_e7(msg.y), msg.z, msg.command))
+        if msg.frame in GLOBAL_FRAMES:  # degrees as floats: as MISSION_ITEM_INT's degE7
+            self._receive_item(peer, msg, (deg_to_e7(msg.x), deg_to_e7(msg.y)))
+        else:
+            self._receive_item(peer, msg, (round(msg.x), round(msg.y)))
 
-    def _receive_item(self, peer: Peer, msg, item: tuple) -> None:
+    def _receive_item(self, peer: Peer, msg, xy: tuple[int, int]) -> None:
         if peer.upload is None:
             return
         mtype, count, items = peer.upload
         if msg.seq != len(items):
             return
-        items.append(item)
+        items.append((msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1,
+                      msg.param2, msg.param3, msg.param4, *xy, msg.z))
         if len(items) < count:
             req = mavlink.MAVLink_mission_request_int_message(
                 msg.get_srcSystem(), msg.get_srcComponent(), len(items), mtype
@@ -863,6 +907,7 @@ class SitlServer:
             self.log(
                 f"SITL: stopped at t={self.world.t:.2f} s; received {self.rx_messages} messages, "
                 f"{self.rx_bad} corrupt frames ignored{signing}; sent {self.tx_messages}"
+                + (f", forwarded {self.forwarded}" if self.forwarded else "")
             )
         return 0
 

@@ -1,0 +1,128 @@
+"""What the ground station sees of a run: the course watched in QGroundControl, Mission
+Planner or MAVProxy, through the autopilot (README, "Watching the course").
+
+* **STATUSTEXT** for each gate passed (INFO, as ArduPilot's own "Reached waypoint"), the
+  hand-back (NOTICE), the pilot taking over and stale telemetry (WARNING) and each refusal
+  (ERROR), prefixed ``slalom:``; a text longer than 50 characters goes as MAVLink 2 chunks.
+  The tacking and wind lines stay in the terminal and the log only.
+* **NAMED_VALUE_FLOAT** ``xtrack`` (the cross-track error, metres from the path) and
+  ``nextgate`` (the next gate's number, 1 for the first; 0 once the last is behind) every
+  ``period`` seconds of mission time (1 s: 1 Hz on the water), from the loop's record rows.
+
+The loop hands them over through ``on_event`` and ``on_row`` and never waits: a thread of
+this module's own sends them through the link from a small queue, and what does not fit
+(a link that blocks) is dropped and counted, never queued without bound.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import queue
+import threading
+from collections.abc import Callable
+
+from companion.link.base import Link
+
+__all__ = ["NEXT_GATE", "PREFIX", "REPORT_PERIOD_S", "XTRACK", "GroundReport",
+           "severity_of"]
+
+REPORT_PERIOD_S = 1.0  # [s] of mission time between two NAMED_VALUE_FLOAT pairs
+XTRACK, NEXT_GATE = "xtrack", "nextgate"  # NAMED_VALUE_FLOAT names (10 characters at most)
+PREFIX = "slalom: "
+INFO, NOTICE, WARNING, ERROR = 6, 5, 4, 3  # MAV_SEVERITY
+QUEUE_SIZE = 64
+_STOP = object()
+
+
+def severity_of(text: str, released: str) -> int | None:
+    """The MAV_SEVERITY an event of the loop goes to the ground station with; None: not sent.
+
+    >>> released = "overrides released"
+    >>> severity_of("gate 2/6 passed at t = 31.2 s", released)
+    6
+    >>> severity_of("mission complete: overrides released", released)
+    5
+    >>> severity_of("pilot took over (mode HOLD): overrides released; the companion stops "
+    ...             "commanding", released)
+    4
+    >>> severity_of("tack at t = 40.1 s: onto port tack", released) is None
+    True
+    """
+    if text.startswith("gate ") and " passed" in text:
+        return INFO
+    if text.startswith(("pilot took over", "telemetry ", "hand-back incomplete")):
+        return WARNING
+    if text.endswith(released) or text.startswith("switched to "):
+        return NOTICE
+    return None
+
+
+class GroundReport:
+    """The run's messages for the ground station, sent by a thread of their own.
+
+    ``say`` prints an event where the companion's own lines go (the terminal, the journal);
+    :meth:`event` does that and sends what a ground station shows; :meth:`row` takes the
+    loop's record rows and sends ``xtrack`` and ``nextgate`` every ``period`` s.
+    """
+
+    def __init__(self, link: Link, say: Callable[[str], None] = print,
+                 period: float = REPORT_PERIOD_S, gates: int | None = None):
+        self.link, self.say, self.period = link, say, period
+        self.gates = gates  # how many: ``nextgate`` is 0 once the last is behind
+        self.dropped = 0  # messages that did not fit in the queue
+        self.failed = 0  # messages the link could not send
+        self._next_at: float | None = None
+        self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_SIZE)
+        self._thread = threading.Thread(target=self._send_all, name="ground-report",
+                                        daemon=True)
+        self._thread.start()
+
+    # --- what the loop and the run call (never blocking) ---------------------------------
+    def event(self, text: str) -> None:
+        """An event of the loop: said, and sent as STATUSTEXT if a ground station shows it."""
+        self.say(text)
+        severity = severity_of(text, self.link.released)
+        if severity is not None:
+            self._put(("status", PREFIX + text, severity))
+
+    def refusal(self, text: str) -> None:
+        """The run refused to fly (or stopped on a link problem): STATUSTEXT ERROR."""
+        self._put(("status", f"{PREFIX}refused: {text}", ERROR))
+
+    def row(self, row: dict) -> None:
+        """A record row of the loop: ``xtrack`` and ``nextgate`` once per ``period``."""
+        t = row["t_s"]
+        if self._next_at is not None and t < self._next_at:
+            return
+        self._next_at = t + self.period
+        next_gate = int(row["next_gate"])  # 0-based; the number of gates once all are passed
+        done = self.gates is not None and next_gate >= self.gates
+        self._put(("value", XTRACK, float(row["cross_track_m"])))
+        self._put(("value", NEXT_GATE, 0.0 if done else float(next_gate + 1)))
+
+    def close(self, timeout: float = 2.0) -> None:
+        """Send what is queued (for at most ``timeout`` seconds), then stop."""
+        with contextlib.suppress(queue.Full):
+            self._queue.put(_STOP, timeout=timeout)
+        self._thread.join(timeout)
+        if self.dropped or self.failed:
+            self.say(f"ground station messages: {self.dropped} dropped (the link was busy), "
+                     f"{self.failed} not sent")
+
+    # --- the sending thread -------------------------------------------------------------
+    def _put(self, item: tuple) -> None:
+        try:
+            self._queue.put_nowait(item)
+        except queue.Full:
+            self.dropped += 1
+
+    def _send_all(self) -> None:
+        while (item := self._queue.get()) is not _STOP:
+            kind, *args = item
+            try:
+                if kind == "status":
+                    self.link.status(args[0], args[1])
+                else:
+                    self.link.named_value(args[0], args[1])
+            except Exception:  # a link gone: the run itself notices and says so
+                self.failed += 1

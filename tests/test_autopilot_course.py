@@ -1,0 +1,399 @@
+"""The course planned and watched in the ground station (issue 8, parts 3 and 4): the gates are
+the waypoints of the autopilot's stored mission (uploaded with MAVProxy's ``wp load`` or
+pymavlink, downloaded by the companion over the MAVLink mission protocol); the gates passed,
+the refusals and the hand-back go to the ground station as STATUSTEXT, the cross-track error
+and the next gate as NAMED_VALUE_FLOAT, forwarded by the SITL to its other clients."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from companion.app.report import GroundReport
+from companion.mission import load_mission
+from companion.mission.course import with_buoys
+from tests.e2e import MISSIONS, Flight, companion_cmd, read_tlog, sitl_for
+from tests.sitl_client import Client, mavlink
+from tests.sitl_process import ROOT, SitlProcess, free_udp_port
+
+MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).with_name("mavproxy.py"))
+PENDING = MISSIONS / "buoys-autopilot.yaml"
+BUOYS = [(g["latitude_deg"], g["longitude_deg"])
+         for g in yaml.safe_load((MISSIONS / "buoys.yaml").read_text())["gates"]]
+HOME = "48.39025,-4.48600,0,100"
+GCS_TYPES = ("STATUSTEXT", "NAMED_VALUE_FLOAT")
+
+
+# -- helpers ---------------------------------------------------------------------------------
+
+def _wpl(path: Path, buoys=BUOYS, home=(48.39025, -4.486)) -> Path:
+    """A QGC WPL 110 file (MAVProxy's and Mission Planner's): home, then one waypoint a buoy."""
+    lines = ["QGC WPL 110", f"0\t1\t0\t16\t0\t0\t0\t0\t{home[0]}\t{home[1]}\t0\t1"]
+    lines += [f"{i}\t0\t3\t16\t0\t0\t0\t0\t{lat:.7f}\t{lon:.7f}\t0\t1"
+              for i, (lat, lon) in enumerate(buoys, start=1)]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _upload(url: str, buoys=BUOYS, home: bool = True, extra: int | None = None) -> int:
+    """Upload ``buoys`` as NAV_WAYPOINTs with pymavlink (after a home item 0, ArduPilot's way;
+    ``extra``: a DO_CHANGE_SPEED item put before that buoy); the MISSION_ACK result."""
+    items = [(mavlink.MAV_CMD_NAV_WAYPOINT, lat, lon) for lat, lon in buoys]
+    if extra is not None:
+        items.insert(extra, (mavlink.MAV_CMD_DO_CHANGE_SPEED, 0.0, 0.0))
+    if home:
+        items.insert(0, (mavlink.MAV_CMD_NAV_WAYPOINT, 0.0, 0.0))
+    c = Client(url, sysid=250)
+    try:
+        c.conn.wait_heartbeat(timeout=15)
+        c.mav.mission_count_send(1, 1, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
+        for seq, (command, lat, lon) in enumerate(items):
+            c.wait("MISSION_REQUEST_INT", lambda m, seq=seq: m.seq == seq)
+            c.mav.mission_item_int_send(
+                1, 1, seq, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, command, 0, 1, 0, 0, 0, 0,
+                round(lat * 1e7), round(lon * 1e7), 0, mavlink.MAV_MISSION_TYPE_MISSION)
+        return c.wait("MISSION_ACK").type
+    finally:
+        c.close()
+
+
+class MavProxy:
+    """MAVProxy (the package, headless) on the SITL's TCP port, its output read line by line;
+    ``--target-component 0``: its console prints the STATUSTEXT of every component of system 1
+    (the companion's 191 too), not only the autopilot's."""
+
+    def __init__(self, url: str, state: Path, cmds: str):
+        self.lines: list[str] = []
+        self.proc = subprocess.Popen(
+            [sys.executable, MAVPROXY, "--master", url, "--non-interactive",
+             "--state-basedir", str(state), "--default-modules", "wp", "--target-system", "1",
+             "--target-component", "0", "--cmd", cmds],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=state,
+            env=dict(os.environ, MAVLINK20="1", PYTHONUNBUFFERED="1"))
+        self._got = threading.Condition()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            with self._got:
+                self.lines.append(line.rstrip())
+                self._got.notify_all()
+
+    def wait_for(self, text: str, timeout: float = 30.0) -> str:
+        with self._got:
+            ok = self._got.wait_for(lambda: any(text in line for line in self.lines), timeout)
+        assert ok, f"MAVProxy never said {text!r}:\n" + "\n".join(self.lines)
+        return next(line for line in self.lines if text in line)
+
+    def stop(self) -> None:
+        self.proc.terminate()
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+
+
+class Watcher:
+    """A pymavlink ground station on the SITL's other endpoint: it says who it is (a
+    heartbeat, so the SITL, as ArduPilot, has a route to it) and keeps every STATUSTEXT and
+    NAMED_VALUE_FLOAT, and the SITL's time of each NAMED_VALUE_FLOAT."""
+
+    def __init__(self, url: str):
+        self.client = Client(url, sysid=250)
+        self.client.conn.wait_heartbeat(timeout=15)
+        self.client.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                       0)
+        self.got: list = []
+        self.boot_ms = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            msg = self.client.recv(0.2)
+            if msg is None:
+                continue
+            if msg.get_type() == "GLOBAL_POSITION_INT":
+                self.boot_ms = msg.time_boot_ms
+            elif msg.get_type() in GCS_TYPES and msg.get_srcComponent() != 1:
+                self.got.append((self.boot_ms, msg))
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(5)
+        self.client.close()
+
+    def texts(self) -> list[str]:
+        return [m.text for _, m in self.got if m.get_type() == "STATUSTEXT"]
+
+    def values(self, name: str) -> list[tuple[int, float]]:
+        return [(t, m.value) for t, m in self.got
+                if m.get_type() == "NAMED_VALUE_FLOAT" and m.name == name]
+
+
+def _one_line(proc: subprocess.CompletedProcess) -> str:
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    return lines[0]
+
+
+# -- the mission file and the ground-station messages, without a process ------------------
+
+def test_a_pending_mission_lays_the_downloaded_buoys_as_the_file_would():
+    pending = load_mission(PENDING)
+    assert pending.gates_pending and pending.field is None and not pending.gates
+    assert pending.course.width == 4.0 and pending.course.min_turn_radius == 2.0
+    laid = with_buoys(pending, BUOYS, label=lambda i: f"mission item {i + 1}")
+    ref = load_mission(MISSIONS / "buoys.yaml")
+    assert not laid.gates_pending and laid.origin == ref.origin
+    assert np.array([g.center for g in laid.gates]) == pytest.approx(
+        np.array([g.center for g in ref.gates]))
+    assert {g.width for g in laid.gates} == {4.0}
+    assert (laid.start.x1, laid.start.x2) == pytest.approx((ref.start.x1, ref.start.x2))
+
+
+class _SlowLink:
+    """A link whose every send takes 0.2 s (a serial port that is full)."""
+
+    released = "overrides released"
+
+    def __init__(self):
+        self.sent: list[tuple] = []
+
+    def status(self, text: str, severity: int = 6) -> None:
+        time.sleep(0.2)
+        self.sent.append(("status", text, severity))
+
+    def named_value(self, name: str, value: float) -> None:
+        time.sleep(0.2)
+        self.sent.append(("value", name, value))
+
+
+def test_the_report_never_makes_the_loop_wait_and_sends_what_a_gcs_shows():
+    link, said = _SlowLink(), []
+    report = GroundReport(link, said.append, period=1.0, gates=2)
+    wall = time.perf_counter()
+    report.event("wind: from the autopilot WIND message")
+    report.event("gate 1/2 passed at t = 3.0 s")
+    for k in range(40):  # 4 s of rows at 10 Hz: 4 reports of both values
+        report.row({"t_s": 0.1 * k, "next_gate": 0 if k < 30 else 2, "cross_track_m": 0.25})
+    report.event("mission complete: overrides released")
+    assert time.perf_counter() - wall < 0.1  # the loop's calls return at once
+    report.close(timeout=5.0)
+    assert said[0].startswith("wind") and len(said) == 3  # every event is said
+    statuses = [s for s in link.sent if s[0] == "status"]
+    assert statuses == [("status", "slalom: gate 1/2 passed at t = 3.0 s", 6),
+                        ("status", "slalom: mission complete: overrides released", 5)]
+    assert [v[2] for v in link.sent if v[1] == "nextgate"] == [1.0, 1.0, 1.0, 0.0]
+    assert [v[2] for v in link.sent if v[1] == "xtrack"] == [0.25] * 4
+
+
+# -- the SITL round-trips a mission ----------------------------------------------------------
+
+@pytest.mark.e2e
+def test_the_sitl_round_trips_a_mission_uploaded_with_pymavlink():
+    from companion.link.ardupilot import ArduPilotLink
+
+    with SitlProcess(["--speedup", "5", "--ekf-settle", "1", "--home", HOME]) as sitl:
+        link = ArduPilotLink(sitl.tcp)
+        link.open(15)
+        try:
+            assert link.download_mission(5) == []  # ArduPilot's empty mission: home only
+            assert _upload(sitl.tcp, extra=3) == mavlink.MAV_MISSION_ACCEPTED
+            got = link.download_mission(5)
+        finally:
+            link.close()
+        # item 0 reads back as the home, as ArduPilot's, whatever was uploaded there
+        c = Client(sitl.tcp, sysid=250)
+        c.mav.mission_request_int_send(1, 1, 0, 0)
+        home = c.wait("MISSION_ITEM_INT", lambda m: m.seq == 0)
+        c.mav.mission_request_send(1, 1, 4, 0)  # the older float form, the DO item
+        do = c.wait("MISSION_ITEM", lambda m: m.seq == 4)
+        c.close()
+    assert np.array([(w.latitude_deg, w.longitude_deg) for w in got]) == pytest.approx(
+        np.array(BUOYS), abs=1e-7)
+    assert [w.seq for w in got] == [1, 2, 3, 5, 6, 7]  # item 4 is not a waypoint
+    assert all(w.frame == mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT for w in got)
+    assert (home.x, home.y) == (483902500, -44860000)
+    assert do.command == mavlink.MAV_CMD_DO_CHANGE_SPEED
+
+
+@pytest.mark.e2e
+@pytest.mark.skipif(not Path(MAVPROXY).exists(), reason="MAVProxy is not installed")
+def test_mavproxy_wp_load_then_the_companion_downloads_the_buoys(tmp_path):
+    from companion.link.ardupilot import ArduPilotLink
+
+    with SitlProcess(["--speedup", "5", "--ekf-settle", "1", "--home", HOME]) as sitl:
+        gcs = MavProxy(sitl.tcp, tmp_path, f"wp load {_wpl(tmp_path / 'course.waypoints')}")
+        try:
+            gcs.wait_for("Got MISSION_ACK")
+            assert "ACCEPTED" in gcs.wait_for("Got MISSION_ACK")
+        finally:
+            gcs.stop()
+        link = ArduPilotLink(sitl.tcp)
+        link.open(15)
+        try:
+            got = link.download_mission(5)
+        finally:
+            link.close()
+    assert [w.seq for w in got] == [1, 2, 3, 4, 5, 6]
+    assert np.array([(w.latitude_deg, w.longitude_deg) for w in got]) == pytest.approx(
+        np.array(BUOYS), abs=2e-7)  # MAVProxy truncates to 1e-7 deg (1 cm)
+
+
+@pytest.mark.e2e
+def test_px4_profile_mission_download_and_gcs_messages_through_mavsdk():
+    """PX4 keeps no home item (an empty mission is count 0); MAVSDK's MissionRaw downloads
+    the mission, and STATUSTEXT/NAMED_VALUE_FLOAT from MAVSDK reach the other client."""
+    from companion.link.px4 import Px4Link
+
+    with SitlProcess(["--speedup", "5", "--ekf-settle", "1", "--profile", "px4"]) as sitl:
+        watcher = Watcher(sitl.tcp)
+        link = Px4Link(f"tcpout://127.0.0.1:{sitl.ports['tcpin']}")
+        link.open(15)
+        try:
+            assert link.download_mission(10) == []
+            assert _upload(sitl.tcp, home=False) == mavlink.MAV_MISSION_ACCEPTED
+            got = link.download_mission(10)
+            link.status("slalom: gate 1/6 passed at t = 9.0 s", 6)
+            link.named_value("xtrack", 0.5)
+            deadline = time.monotonic() + 10
+            while len(watcher.got) < 2 and time.monotonic() < deadline:
+                time.sleep(0.05)
+        finally:
+            link.close()
+            watcher.stop()
+    assert [w.seq for w in got] == [0, 1, 2, 3, 4, 5]
+    assert np.array([(w.latitude_deg, w.longitude_deg) for w in got]) == pytest.approx(
+        np.array(BUOYS), abs=1e-7)
+    assert watcher.texts() == ["slalom: gate 1/6 passed at t = 9.0 s"]
+    assert [v for _, v in watcher.values("xtrack")] == [0.5]
+
+
+# -- slalom run with the gates from the autopilot, watched from the ground station ----------
+
+def _frames_bytes(frames, kinds, ours=True) -> int:
+    return sum(len(f.msg.get_msgbuf()) for f in frames
+               if f.ours == ours and f.msg.get_type() in kinds)
+
+
+@pytest.mark.e2e
+@pytest.mark.skipif(not Path(MAVPROXY).exists(), reason="MAVProxy is not installed")
+def test_slalom_run_flies_the_waypoints_uploaded_and_the_gcs_watches_it(tmp_path):
+    """Lockstep: MAVProxy uploads six waypoints (``wp load``) and stays on the SITL's TCP
+    port; ``slalom run`` with ``gates: {source: autopilot}`` downloads them and passes all
+    six; MAVProxy's console and a pymavlink client see the gate STATUSTEXTs and the hand-back,
+    the client the NAMED_VALUE_FLOATs at 1 Hz of the boat's time."""
+    laid = with_buoys(load_mission(PENDING), BUOYS)
+    port = free_udp_port()
+    with sitl_for(laid, port, lockstep=True, tcp=True, origin=laid.origin) as sitl:
+        gcs = MavProxy(sitl.tcp, tmp_path, f"wp load {_wpl(tmp_path / 'course.waypoints')}")
+        try:
+            assert "ACCEPTED" in gcs.wait_for("Got MISSION_ACK")
+            watcher = Watcher(sitl.tcp)
+            try:
+                proc = subprocess.run(companion_cmd(PENDING, port, tmp_path / "run",
+                                                    origin=laid.origin),
+                                      capture_output=True, text=True, timeout=300, cwd=ROOT)
+                time.sleep(1.0)  # the last forwarded messages
+            finally:
+                watcher.stop()
+            console = list(gcs.lines)
+        finally:
+            gcs.stop()
+    flight = Flight(proc.returncode, proc.stdout + proc.stderr, tmp_path / "run", sitl.lines)
+    assert proc.returncode == 0, flight.stdout[-3000:]
+    assert flight.gates() == (6, 6)
+    assert "6 buoys from the autopilot's mission (items 1, 2, 3, 4, 5, 6)" in flight.stdout
+
+    texts = watcher.texts()
+    gates = [t for t in texts if " passed at t = " in t]
+    assert [t.split()[2] for t in gates] == [f"{k}/6" for k in range(1, 7)], texts
+    assert "slalom: mission complete: overrides released" in texts
+    assert all(m.get_srcSystem() == 1 and m.get_srcComponent() == 191 for _, m in watcher.got)
+    for k in range(1, 7):  # MAVProxy's console prints them ("AP: ...")
+        assert any(f"AP: slalom: gate {k}/6 passed" in line for line in console), console
+    assert any("SRC=1/191:slalom: gate 6/6 passed" in line for line in sitl.lines)
+
+    xtrack, nextgate = watcher.values("xtrack"), watcher.values("nextgate")
+    span = (xtrack[-1][0] - xtrack[0][0]) / 1000.0  # [s] of the boat's time
+    assert len(xtrack) == len(nextgate) and 0.8 <= (len(xtrack) - 1) / span <= 1.2
+    assert max(v for _, v in xtrack) < 3.0
+    seen = [int(v) for _, v in nextgate]
+    assert seen == sorted(seen, key=lambda g: g or 7)  # 1, 1, .., 6, 0: in order, 0 at the end
+    assert set(seen) == {0, 1, 2, 3, 4, 5, 6}
+
+    # what it costs the link: the companion's .tlog, per second of the boat's time
+    frames = read_tlog(tmp_path / "run" / "run.tlog")
+    boot = [f.msg.time_boot_ms for f in frames if f.msg.get_type() == "GLOBAL_POSITION_INT"]
+    seconds = (boot[-1] - boot[0]) / 1000.0
+    gcs_rate = _frames_bytes(frames, GCS_TYPES) / seconds
+    values_rate = _frames_bytes(frames, ("NAMED_VALUE_FLOAT",)) / seconds
+    total_rate = (_frames_bytes(frames, {f.msg.get_type() for f in frames})
+                  + _frames_bytes(frames, {f.msg.get_type() for f in frames}, ours=False)
+                  ) / seconds
+    print(f"ground-station messages {gcs_rate:.1f} B/s (NAMED_VALUE_FLOAT {values_rate:.1f} "
+          f"B/s), the whole link {total_rate:.0f} B/s both ways, over {seconds:.1f} s")
+    assert values_rate < 70.0 and gcs_rate < 100.0  # < 2 % of a 57600-baud radio
+
+
+@pytest.mark.e2e
+def test_no_stored_mission_is_one_line_exit_2_and_the_board_is_left_as_it_was(tmp_path):
+    laid = with_buoys(load_mission(PENDING), BUOYS)
+    port = free_udp_port()
+    with sitl_for(laid, port, lockstep=True, tcp=True, origin=laid.origin) as sitl:
+        proc = subprocess.run(companion_cmd(PENDING, port, tmp_path, origin=laid.origin),
+                              capture_output=True, text=True, timeout=120, cwd=ROOT)
+        c = Client(sitl.tcp, sysid=250)
+        try:  # a lockstep SITL stands still: a new client is greeted with one of each
+            c.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            servo = c.wait("SERVO_OUTPUT_RAW")
+            hb = c.wait("HEARTBEAT", lambda m: m.get_srcComponent() == 1)
+        finally:
+            c.close()
+    line = _one_line(proc)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert line.startswith("slalom run: the autopilot has no stored mission")
+    assert "wp load" in line
+    # still disarmed in MANUAL (the run has --arm), nothing overridden
+    assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED and hb.custom_mode == 0
+    assert servo.servo1_raw == 1500
+    frames = read_tlog(tmp_path / "run.tlog")
+    sent = {f.msg.get_type() for f in frames if f.ours}
+    assert not sent & {"RC_CHANNELS_OVERRIDE", "COMMAND_LONG", "SET_MODE"}, sent
+    assert any("SRC=1/191:slalom: refused: the autopilot has no stored" in line
+               for line in sitl.lines)
+
+
+@pytest.mark.e2e
+def test_commands_that_need_the_gates_refuse_a_pending_mission_in_one_line():
+    check = subprocess.run([sys.executable, "-m", "companion.app.cli", "check", "buoys-autopilot"],
+                           capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert check.returncode == 0 and "gates from the autopilot's stored mission" in check.stdout
+    for cmd in ("sim", "demo"):
+        proc = subprocess.run([sys.executable, "-m", "companion.app.cli", cmd, str(PENDING)],
+                              capture_output=True, text=True, timeout=60, cwd=ROOT)
+        assert proc.returncode == 2 and "stored mission" in _one_line(proc), (cmd, proc.stderr)
+
+
+@pytest.mark.e2e
+def test_demo_buoys_passes_every_gate_over_mavlink(tmp_path):
+    """``slalom demo missions/buoys.yaml`` (lockstep): the SITL and the companion as two
+    processes, the six GPS buoys over MAVLink."""
+    proc = subprocess.run([sys.executable, "-m", "companion.app.cli", "demo",
+                           str(MISSIONS / "buoys.yaml"), "--lockstep", "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
+    assert "gates passed      6/6" in proc.stdout
+    assert (tmp_path / "run.png").exists()
