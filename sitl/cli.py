@@ -19,6 +19,7 @@ from companion.argtypes import check_lat_lon, floats, number, one_line_errors
 from companion.core.geo import DEFAULT_ORIGIN
 from companion.link.signing import SigningKeyError, read_key
 from companion.sim.models import make_model
+from sitl.net.corruption import KINDS, Corruption
 from sitl.net.server import LinkSpec, SitlConfig, SitlServer, parse_link
 from sitl.vehicle.ardupilot import ParamTable, Profile
 from sitl.vehicle.world import Home
@@ -49,6 +50,19 @@ def _link(text: str) -> LinkSpec:
 
 def _positive_second(v: list[float]) -> str | None:
     return None if v[1] > 0 and v[0] >= 0 else "expected a time >= 0 and a duration > 0"
+
+
+def _corruption(text: str) -> Corruption:
+    kind, _, times = text.partition(",")
+    if kind not in KINDS:
+        raise argparse.ArgumentTypeError(f"expected KIND,START,DURATION with KIND one of "
+                                         f"{', '.join(KINDS)}, got {text!r}")
+    try:
+        start, duration = floats(2, "KIND,START,DURATION", _positive_second)(times)
+    except argparse.ArgumentTypeError as exc:  # said of the whole option, not its tail
+        raise argparse.ArgumentTypeError(f"{str(exc).rsplit(', got ', 1)[0]}, got "
+                                         f"{text!r}") from None
+    return Corruption(kind, start, duration)
 
 
 def _wind_check(v: list[float]) -> str | None:
@@ -106,6 +120,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--gps-dropout", type=floats(2, "START,DURATION", _positive_second),
         metavar="START,DURATION", help="no GPS fix for DURATION sim seconds from START",
+    )  # fmt: skip
+    p.add_argument(
+        "--corrupt", action="append", type=_corruption, default=[],
+        metavar="KIND,START,DURATION",
+        help=f"corrupt the telemetry for DURATION sim seconds from START, repeatable; KIND: "
+        f"{', '.join(KINDS)}",
     )  # fmt: skip
     p.add_argument(
         "--wind-shift", type=floats(2, "T,NEW_FROM_DEG"), metavar="T,NEW_FROM_DEG",
@@ -191,6 +211,7 @@ def build_config(args: argparse.Namespace) -> SitlConfig:
         silence_after=args.silence_after,
         duration=args.duration,
         signing_key=key,
+        corrupt=tuple(args.corrupt),
     )
 
 

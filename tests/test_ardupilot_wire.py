@@ -174,6 +174,8 @@ def test_stream_requests_name_only_what_the_link_uses():
         mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 4e4,  # 25 Hz
         mavlink.MAVLINK_MSG_ID_ATTITUDE: 4e4,
         mavlink.MAVLINK_MSG_ID_WIND: 1e6,  # 1 Hz
+        mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 5e5,  # 2 Hz: the autopilot's word on its
+        mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 5e5,  # position, the GPS fix
     }
     assert not [m for m, _ in board.sent if m == "request_data_stream_send"]  # no group raised
 

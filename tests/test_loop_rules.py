@@ -89,6 +89,9 @@ class FakeClock:
     def age(self, tel) -> float:
         return self.t - tel.sampled_at
 
+    def since(self, at: float) -> float:
+        return self.t - at
+
     def wait_until(self, t: float, link, stop: threading.Event, **_fresh) -> None:
         self.waits += 1
         self.t = max(self.t, t) + self.stalls.get(self.waits, 0.0)
@@ -259,7 +262,10 @@ def test_stale_telemetry_safe_commands_said_once_per_episode_then_steering_again
         assert safe[-1] == first_cycle_after(back - PERIOD)
         steered = [t for t in r.link.when("send") if t > safe[-1]]
         assert steered[0] == first_cycle_after(back)  # dead reckoning before, steering again
-        assert not [row for row in r.rows if safe[0] <= row["t_s"] <= safe[-1]]  # no row either
+        # the stale cycles' rows: why, and the safe command, but no state and no gate passed
+        stale = [row for row in r.rows if safe[0] <= row["t_s"] <= safe[-1]]
+        assert len(stale) == len(safe) and all(row["stale"] == 1 for row in stale)
+        assert all(math.isnan(row["x1_m"]) and row["rudder_out"] == 0.0 for row in stale)
     said = [e for e in r.events if "rudder centred, sail eased" in e]
     assert len(said) == 2 and all(e.startswith("telemetry 1.") for e in said)
     assert len([e for e in r.events if "steering again" in e]) == 2

@@ -11,7 +11,13 @@ rules below still run every period when it is late. Safety rules, in order, ever
 1. the pilot switched away from the steering mode -> stop commanding at once, send nothing
    more (the autopilot is in charge);
 2. telemetry older than ``stale_after`` -> rudder centred, sail eased;
-   older than ``stale_after + release_after`` -> release every override and hand back;
+   older than ``stale_after + release_after`` -> release every override and hand back.
+   Telemetry that is recent but not to be trusted counts as stale too (a :class:`Doubt`): at
+   once when the link refused its newest position or heading (implausible: see
+   :mod:`companion.link.plausibility`), after ``health_grace`` when the autopilot says its
+   own position is not good (EKF status, GPS fix); released ``release_after`` later. A stale
+   cycle computes nothing from the telemetry: its record row has no state, only the safe
+   command and why (``stale``), and the gates and metrics never see it;
 3. a stop request (Ctrl-C, SIGTERM) or the mission's end -> release every override and switch
    to the end mode.
 """
@@ -47,7 +53,8 @@ from companion.link.telemetry import Telemetry, estimate, telemetry_wind
 from companion.mission import CompanionSpec, Mission
 from companion.sim.simulate import corridor_for, tacking_for
 
-__all__ = ["FlightResult", "LockstepClock", "LoopSettings", "Staleness", "WallClock", "fly"]
+__all__ = ["STALE_HEALTH", "STALE_OLD", "STALE_REFUSED", "Doubt", "FlightResult",
+           "LockstepClock", "LoopSettings", "Staleness", "WallClock", "doubt_of", "fly"]
 
 STOP_POLL = 0.05  # [s] wall: how often a wait on the telemetry looks at the stop request
 
@@ -58,9 +65,44 @@ class LoopSettings:
     release_after: float = CompanionSpec.release_after  # [s] more -> release and hand back
     end_mode: str = "HOLD"
     wind_source: str = "auto"  # auto: the autopilot's WIND when present, else the mission's
+    health_grace: float = CompanionSpec.health_grace  # [s] autopilot position bad -> stale
 
     def staleness(self, on_event: Callable[[str], None] = print) -> Staleness:
         return Staleness(self.stale_after, self.release_after, on_event)
+
+
+# The record's ``stale`` column: why a cycle did not steer (0: it steered)
+STALE_OLD, STALE_REFUSED, STALE_HEALTH = 1, 2, 3
+
+
+@dataclass(frozen=True)
+class Doubt:
+    """Why recent telemetry still counts as stale, and for how long it has [s, as ages]."""
+
+    why: str
+    stale_for: float
+    code: int  # STALE_REFUSED or STALE_HEALTH
+
+
+def doubt_of(tel: Telemetry, since: Callable[[float], float], health_grace: float
+             ) -> Doubt | None:
+    """The :class:`Doubt` on ``tel``, or None: a refused sample counts at once (``since``
+    gives the clock's seconds since a time of the link's clock), the autopilot's word that its
+    position is not good once it has held ``health_grace`` seconds of the autopilot's time.
+
+    >>> doubt_of(Telemetry(distrust="position sample refused: x", distrust_at=1.0),
+    ...          lambda at: 2.5 - at, 0.5)
+    Doubt(why='position sample refused: x', stale_for=1.5, code=2)
+    >>> bad = Telemetry(unhealthy="GPS 2D fix", unhealthy_since=10.0, boot_time=10.5)
+    >>> doubt_of(bad, lambda at: 0.0, 0.5) is None, doubt_of(bad, lambda at: 0.0, 0.25)
+    (True, Doubt(why='autopilot: GPS 2D fix', stale_for=0.25, code=3))
+    """
+    if tel.distrust:
+        return Doubt(tel.distrust, max(0.0, since(tel.distrust_at)), STALE_REFUSED)
+    bad_for = tel.unhealthy_for
+    if tel.unhealthy and bad_for > health_grace:
+        return Doubt(f"autopilot: {tel.unhealthy}", bad_for - health_grace, STALE_HEALTH)
+    return None
 
 
 class Staleness:
@@ -83,29 +125,47 @@ class Staleness:
     >>> Staleness(1.0, 2.0).check(3.5, Board())  # a stalled cycle jumped the safe stage
     safe
     'lost'
+    >>> rule = Staleness(1.0, 2.0, on_event=print)  # recent, but not to be trusted
+    >>> rule.check(0.1, Board(), Doubt("position sample refused: null island", 0.0, 2))
+    position sample refused: null island: rudder centred, sail eased
+    safe
+    'safe'
+    >>> rule.check(0.2, Board(), Doubt("position sample refused: null island", 2.1, 2))
+    'lost'
     """
 
     def __init__(self, stale_after: float, release_after: float,
                  on_event: Callable[[str], None] = print):
         self.stale_after, self.release_after, self._on_event = stale_after, release_after, on_event
         self.stale = False  # inside a stale episode: said once, the safe command sent
+        self.doubted = False  # the episode began with a Doubt, not with old telemetry
+        self.episodes = 0  # stale episodes so far
+        self.sent: Actuation | None = None  # the last safe command
 
-    def check(self, age: float, link: Link) -> Literal["fresh", "safe", "lost"]:
-        """Apply the rule to telemetry ``age`` seconds old. "safe": the safe command went out
-        (its failure raises LinkError); "lost": the caller must release and hand back."""
-        if age > self.stale_after + self.release_after:
+    def check(self, age: float, link: Link, doubt: Doubt | None = None
+              ) -> Literal["fresh", "safe", "lost"]:
+        """Apply the rule to telemetry ``age`` seconds old (and ``doubt``ed, if given: stale
+        however recent, lost once it has been for ``release_after``). "safe": the safe command
+        went out (its failure raises LinkError); "lost": the caller must release and hand
+        back."""
+        if age > self.stale_after + self.release_after or (
+                doubt is not None and doubt.stale_for > self.release_after):
             if not self.stale:  # a stalled cycle jumped the safe stage: the board still gets it
                 with contextlib.suppress(LinkError, OSError):
                     link.send_safe()
             return "lost"
-        if age > self.stale_after:
+        if age > self.stale_after or doubt is not None:
             if not self.stale:
-                self._on_event(f"telemetry {age:.1f} s old: rudder centred, sail eased")
+                self.episodes += 1
+                self.doubted = age <= self.stale_after
+                self._on_event(f"{doubt.why}: rudder centred, sail eased" if self.doubted
+                               else f"telemetry {age:.1f} s old: rudder centred, sail eased")
             self.stale = True
-            link.send_safe()
+            self.sent = link.send_safe()
             return "safe"
         if self.stale:
-            self._on_event(f"telemetry back ({age:.2f} s old): steering again")
+            self._on_event("telemetry trusted again: steering again" if self.doubted
+                           else f"telemetry back ({age:.2f} s old): steering again")
         self.stale = False
         return "fresh"
 
@@ -124,7 +184,11 @@ class WallClock:
         return (tel.position_at - self._t0) * self.scale
 
     def age(self, tel: Telemetry) -> float:
-        return (self._monotonic() - tel.sampled_at) * self.scale
+        return self.since(tel.sampled_at)
+
+    def since(self, at: float) -> float:
+        """Seconds (scaled like mission time) since ``at`` on the link's clock."""
+        return (self._monotonic() - at) * self.scale
 
     def wait_until(self, t: float, link: Link, stop: threading.Event,
                    fresh_after: Telemetry | None = None, opens: float = -math.inf) -> None:
@@ -169,14 +233,22 @@ class LockstepClock:
 
     def age(self, tel: Telemetry) -> float:
         # staleness in wall seconds: a lockstep peer that stops answering is stale
-        return (self._monotonic() - tel.sampled_at) * self.scale
+        return self.since(tel.sampled_at)
+
+    def since(self, at: float) -> float:
+        return (self._monotonic() - at) * self.scale
 
     def wait_until(self, t: float, link: Link, stop: threading.Event,
                    fresh_after: Telemetry | None = None, opens: float = -math.inf) -> None:
-        # the SITL's time reaches t only once served: its telemetry for t is the fresh one
+        # the SITL's time reaches t only once served: its telemetry for t is the fresh one;
+        # a refused sample is the SITL's answer too (its time never reaches the box)
         deadline = self._monotonic() + 0.15  # then re-send: a lost packet
+        refused_at = fresh_after.refused_at if fresh_after is not None else math.inf
+        poll = 0.005 if fresh_after is not None and fresh_after.distrust else 0.05
         while not stop.is_set() and self.now() < t - 1e-6 and self._monotonic() < deadline:
-            link.wait_telemetry(t - 1e-6 + (self._t0 or 0.0), 0.05)
+            if link.telemetry().refused_at > refused_at:
+                return
+            link.wait_telemetry(t - 1e-6 + (self._t0 or 0.0), poll)
 
 
 @dataclass
@@ -190,10 +262,16 @@ class FlightResult:
     # cycle, without the time the scheduler gave to other processes (which wall time counts)
     compute: list[float] = field(default_factory=list)
     wind_source: str = ""
+    refused: int = 0  # telemetry samples the link refused (implausible)
+    stale_episodes: int = 0  # stale stages entered (old, refused or the autopilot's word)
 
     @property
     def completed(self) -> bool:
         return self.reason == "mission complete"
+
+    def trust_lines(self) -> list[str]:
+        return [f"samples refused   {self.refused}",
+                f"stale episodes    {self.stale_episodes}"]
 
     def timing_lines(self) -> list[str]:
         """Wall-clock figures; jitter is the spread of the period about its mean, which holds
@@ -223,6 +301,7 @@ class _Flight:
     end_at: float  # [s] mission time: the duration, brought forward after the last gate
     staleness: Staleness
     wind_said: str = ""
+    health_said: str = ""  # the autopilot's word on its position last said ("" good)
     used: Telemetry | None = None  # what the last cycle acted on: the next waits for newer
     last_pos: tuple[float, float] | None = None
     wall_prev: float | None = None
@@ -290,8 +369,14 @@ def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: WallClock | Lo
     if tel.mode != link.manual_mode:
         _yield_to_pilot(link, tel, flight.result, on_event)
         return "pilot", now
-    freshness = _staleness_stage(link, clock.age(tel), flight)
+    _say_health(tel, flight, now, on_event)
+    doubt = doubt_of(tel, lambda at: clock.since(at), settings.health_grace)
+    freshness = _staleness_stage(link, clock.age(tel), flight, doubt)
+    flight.result.refused = tel.refused
+    flight.result.stale_episodes = flight.staleness.episodes
     if freshness != "fresh":
+        if freshness == "safe" and on_row is not None:
+            on_row(_stale_row(flight, now, STALE_OLD if doubt is None else doubt.code))
         return freshness, now
     state = estimate(tel, frame, now - clock.sample_time(tel))
     wind = _choose_wind(tel, frame, clock, settings, flight, on_event)
@@ -321,17 +406,50 @@ def _yield_to_pilot(link: Link, tel: Telemetry, result: FlightResult,
     on_event(f"{result.reason}: {link.released}; the companion stops commanding")
 
 
-def _staleness_stage(link: Link, age: float, flight: _Flight) -> Literal["fresh", "safe", "over"]:
+def _staleness_stage(link: Link, age: float, flight: _Flight, doubt: Doubt | None = None
+                     ) -> Literal["fresh", "safe", "over"]:
     """"fresh": steer; "safe": the safe command went out; "over": hand back (reason set)."""
     try:
-        verdict = flight.staleness.check(age, link)
+        verdict = flight.staleness.check(age, link, doubt)
     except LinkError as exc:
         flight.result.reason = f"link failed: {exc}"
         return "over"
     if verdict == "lost":
-        flight.result.reason = f"telemetry lost ({age:.1f} s old)"
+        rule = flight.staleness
+        if doubt is not None and age <= rule.stale_after + rule.release_after:
+            flight.result.reason = (f"telemetry not trusted for {doubt.stale_for:.1f} s "
+                                    f"({doubt.why})")
+        else:
+            flight.result.reason = f"telemetry lost ({age:.1f} s old)"
         return "over"
     return verdict
+
+
+def _say_health(tel: Telemetry, flight: _Flight, now: float,
+                on_event: Callable[[str], None]) -> None:
+    """The autopilot's word on its position, said as it changes (not every cycle)."""
+    if tel.unhealthy == flight.health_said:
+        return
+    if tel.unhealthy:
+        on_event(f"autopilot at t = {now:.1f} s: {tel.unhealthy}")
+    else:
+        on_event(f"autopilot at t = {now:.1f} s: its position is good again")
+    flight.health_said = tel.unhealthy
+
+
+def _stale_row(flight: _Flight, now: float, code: int) -> dict:
+    """The record row of a stale cycle: no state (NaN: nothing was computed from the
+    telemetry), the safe command that went out, and why (``stale``)."""
+    out, nan = flight.staleness.sent, math.nan
+    return {"t_s": now, "x1_m": nan, "x2_m": nan, "heading_rad": nan, "speed_mps": nan,
+            "wind_speed_mps": nan, "wind_toward_rad": nan, "omega_hat_radps": nan,
+            "cross_track_m": nan, "mode": None, "tack": None,
+            "rudder_rad": 0.0, "sail_rad": math.pi / 2,
+            "rudder_out": None if out is None else out.rudder,
+            "sail_out": None if out is None else out.sail,
+            "rudder_pwm": None if out is None else out.rudder_pwm,
+            "sail_pwm": None if out is None else out.sail_pwm,
+            "next_gate": int(flight.tracker.next_gate[0]), "stale": code}
 
 
 def _choose_wind(tel: Telemetry, frame: LocalFrame, clock: WallClock | LockstepClock,
@@ -419,6 +537,7 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
         "cross_track_m": float(mission.field.cross_track(state.x1, state.x2)),
         "mode": None if flight.tack is None else int(flight.tack.mode),
         "tack": None if flight.tack is None else int(flight.tack.tack),
+        "stale": 0,
     }
 
 

@@ -29,8 +29,15 @@ def plot_run(
 ) -> None:
     """Draw one boat's run of ``mission`` to the PNG ``out``; ``mode`` and ``tack`` (the
     guidance's, per sample; None or all NaN for a boat that does not tack) mark the beats,
-    the tacks and the recoveries from irons."""
+    the tacks and the recoveries from irons. Samples without a position (a live record's
+    stale cycles) are left out."""
     import matplotlib
+
+    known = np.isfinite(np.asarray(x1, float)) & np.isfinite(np.asarray(x2, float))
+    if not known.all():
+        t, x1, x2 = np.asarray(t)[known], np.asarray(x1)[known], np.asarray(x2)[known]
+        mode = None if mode is None else np.asarray(mode)[known]
+        tack = None if tack is None else np.asarray(tack)[known]
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -10,6 +10,13 @@ Records written before ``rudder_out`` existed are read into these same columns (
 A boat that tacks also records the guidance's ``mode`` (0 follow, 1 beat, 2 recover from
 irons, 3 return to the path: :data:`companion.core.tacking.MODES`) and ``tack`` (+1 starboard,
 the heading counter-clockwise of the wind's eye; -1 port); blank for one that does not.
+
+A live run also writes a row for each stale cycle (the loop's rule 2): ``stale`` says why it
+did not steer, 1 the telemetry was older than ``stale_after``, 2 the link refused the newest
+position or heading as implausible, 3 the autopilot said its position was not good (EKF
+status, GPS fix); 0 on a steered row, blank offline. A stale row has no state (position,
+heading, speed, cross-track blank: nothing was computed from the telemetry), only the safe
+command that went out and the next gate.
 """
 
 from __future__ import annotations
@@ -30,7 +37,7 @@ __all__ = ["COLUMNS", "Record", "RecordWriter", "read_record", "write_record"]
 COLUMNS = (
     "t_s", "x1_m", "x2_m", "heading_rad", "speed_mps", "wind_speed_mps", "wind_toward_rad",
     "omega_hat_radps", "rudder_rad", "sail_rad", "rudder_out", "sail_out", "rudder_pwm",
-    "sail_pwm", "next_gate", "cross_track_m", "mode", "tack",
+    "sail_pwm", "next_gate", "cross_track_m", "mode", "tack", "stale",
 )
 _HEADER = "# slalom-companion record; mission: "
 

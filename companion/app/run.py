@@ -132,17 +132,22 @@ def signing_key(args) -> bytes | None:
 def open_link(args, mission: Mission, tlog: str | None, key: bytes | None = None) -> Link:
     if key is not None:
         say("MAVLink 2 signing on: everything sent is signed, only signed messages are used")
+    from companion.link.plausibility import Bounds
+
+    spec = mission.companion
+    bounds = Bounds(max_speed=spec.max_speed, max_turn_rate=spec.max_turn_rate)
     if args.autopilot == "px4":
         from companion.link.px4 import Px4Link
 
-        link = Px4Link(args.connect, tlog=tlog, log=say, signing_key=key)
+        link = Px4Link(args.connect, tlog=tlog, log=say, signing_key=key, bounds=bounds)
         link.open(args.timeout)
         return link
     from companion.link.ardupilot import ArduPilotLink
 
     url = check_pymavlink_url(args.connect)
     sysid = mission.companion.gcs_sysid if args.gcs_sysid is None else args.gcs_sysid
-    link = ArduPilotLink(url, gcs_sysid=sysid, tlog=tlog, log=say, signing_key=key)
+    link = ArduPilotLink(url, gcs_sysid=sysid, tlog=tlog, log=say, signing_key=key,
+                         bounds=bounds)
     link.open(args.timeout)
     link.pwm = board_pwm_map(link, mission)
     r, s = link.pwm.rudder, link.pwm.sail
@@ -166,13 +171,14 @@ def preflight(link: Link, arm: bool, timeout: float, lockstep: bool = False,
     deadline = time.monotonic() + timeout
     while True:
         tel = link.telemetry()
-        if tel.position_ready and tel.has_position:
+        if tel.position_ready and tel.has_position and not tel.unhealthy:
             break
         if stop.is_set():
             raise Stopped()
         if time.monotonic() > deadline:
+            why = f": {tel.unhealthy}" if tel.unhealthy else ""
             raise LinkError("the autopilot's position estimate is not ready (no fix or EKF "
-                            f"still settling after {timeout:g} s); wait and try again")
+                            f"still settling after {timeout:g} s{why}); wait and try again")
         if lockstep:
             link.send(0.0, 0.0)
         time.sleep(0.02)
@@ -230,7 +236,7 @@ def _write_outputs(out: Path, mission: Mission, result: FlightResult, plot: bool
     lines = [f"{mission.name}: {result.reason}"]
     if result.summary is not None:
         lines += result.summary.lines()
-    lines += result.timing_lines()
+    lines += result.trust_lines() + result.timing_lines()
     (out / "summary.txt").write_text("\n".join(lines) + "\n")
     for line in lines:
         print(f"  {line}")
@@ -286,7 +292,8 @@ def cmd_run(args) -> int:
     settings = LoopSettings(stale_after=mission.companion.stale_after,
                             release_after=mission.companion.release_after,
                             end_mode=args.end_mode or mission.companion.end_mode,
-                            wind_source=args.wind)
+                            wind_source=args.wind,
+                            health_grace=mission.companion.health_grace)
     with _Signals(stop):
         try:
             link = open_link(args, mission, str(out / "run.tlog"), key)

@@ -2,10 +2,16 @@
 
 A sample is judged against the last one that was accepted: a position may not move further
 than the boat could have sailed since (its speed bound, plus the GPS's own noise), a heading
-may not turn faster than the boat can turn, and the autopilot's time may not run backwards.
+may not turn faster than the boat can turn (over one second at most: headings wrap, and a
+reach that grew on would soon admit a yaw flipped half round), and the autopilot's time may
+not run backwards.
 NaN or infinite fields, and latitude = longitude = 0 (what ArduPilot sends while it has no
 position, "null island"), are refused outright. A refused sample is not the new reference: the
 next one is judged against the last good one, so one bad sample cannot let others through.
+
+The autopilot's own word on its position is judged here too: :func:`ekf_position_fault`
+(EKF_STATUS_REPORT, ArduPilot Rover's rule) and :func:`gps_fix_fault` (below a 3D fix).
+:class:`Doubts` keeps what is wrong by source, and since when, for the link to publish.
 
 Pure functions; the link's receive thread calls :class:`SampleGuard` and drops what it refuses.
 
@@ -28,10 +34,16 @@ from dataclasses import dataclass
 
 from companion.core.frames import wrap_pi
 
-__all__ = ["AttitudeFix", "Bounds", "PositionFix", "SampleGuard", "attitude_fault",
-           "position_fault"]
+__all__ = ["EKF_VARIANCE_LIMIT", "AttitudeFix", "Bounds", "Doubts", "PositionFix", "SampleGuard",
+           "attitude_fault", "ekf_position_fault", "gps_fix_fault", "position_fault"]
 
 EARTH_RADIUS = 6_371_008.8  # [m] mean; the bounds are metres of slack, not survey accuracy
+HEADING_HORIZON = 1.0  # [s]: past this since the last good heading the loop is stale anyway
+# EKF_STATUS_FLAGS (MAVLink common/ardupilotmega) the horizontal position rule reads
+EKF_POS_HORIZ_ABS, EKF_CONST_POS_MODE, EKF_PRED_POS_HORIZ_ABS = 16, 128, 512
+EKF_VARIANCE_LIMIT = 0.8  # ArduPilot's FS_EKF_THRESH default: a variance this large is bad
+GPS_FIX_3D = 3  # GPS_FIX_TYPE_3D_FIX; DGPS (4) and RTK (5, 6) are better still
+_FIX_NAMES = {0: "no GPS", 1: "no fix", 2: "2D fix"}
 
 
 @dataclass(frozen=True)
@@ -39,7 +51,7 @@ class Bounds:
     """What the boat can do, with slack for sensor noise; SI units."""
 
     max_speed: float = 5.0  # [m/s] over ground, the fastest the boat can sail
-    max_turn_rate: float = math.radians(180.0)  # [rad/s] the fastest it can turn
+    max_turn_rate: float = math.radians(120.0)  # [rad/s] the fastest it can turn
     position_slack: float = 5.0  # [m] GPS noise: a jump this small is always plausible
     heading_slack: float = math.radians(20.0)  # [rad] compass noise
 
@@ -107,7 +119,9 @@ def attitude_fault(last: AttitudeFix | None, new: AttitudeFix, bounds: Bounds) -
         return why
     dt = new.boot_time - last.boot_time
     turned = abs(float(wrap_pi(new.yaw_ned - last.yaw_ned)))
-    reach = bounds.max_turn_rate * dt + bounds.heading_slack
+    # headings wrap: a reach growing without end would soon admit any heading (a yaw flipped
+    # half round among them), so it grows for HEADING_HORIZON at most
+    reach = bounds.max_turn_rate * min(dt, HEADING_HORIZON) + bounds.heading_slack
     if turned > reach:
         return (f"heading jumped {math.degrees(turned):.0f} deg in {dt:.2f} s "
                 f"(at most {math.degrees(reach):.0f} deg)")
@@ -140,3 +154,85 @@ class SampleGuard:
         else:
             self.rejected += 1
         return why
+
+
+class Doubts:
+    """What is wrong now, by source ("position", "heading"; "ekf", "gps"), and since when
+    something has been: one episode lasts while any source is wrong. Pure bookkeeping for one
+    receiving thread.
+
+    >>> d = Doubts()
+    >>> d.note("position", "null island", at=3.0), d.text, d.since
+    (True, 'null island', 3.0)
+    >>> d.note("heading", "NaN", at=3.5), d.since  # the same episode goes on
+    (True, 3.0)
+    >>> d.note("position", None, at=4.0), d.text
+    (True, 'NaN')
+    >>> d.note("heading", None, at=4.1), d.text, d.since
+    (True, '', nan)
+    """
+
+    def __init__(self) -> None:
+        self.reasons: dict[str, str] = {}
+        self.since = math.nan  # when the episode began (the caller's clock); NaN: none
+
+    def note(self, source: str, why: str | None, at: float) -> bool:
+        """Record the newest verdict of ``source`` (None: good); whether anything changed."""
+        if why is None:
+            if self.reasons.pop(source, None) is None:
+                return False
+            if not self.reasons:
+                self.since = math.nan
+            return True
+        if not self.reasons:
+            self.since = at
+        changed = self.reasons.get(source) != why
+        self.reasons[source] = why
+        return changed
+
+    @property
+    def text(self) -> str:
+        """Every current reason, "" when nothing is wrong."""
+        return "; ".join(self.reasons.values())
+
+
+def ekf_position_fault(flags: int, velocity_variance: float, pos_horiz_variance: float,
+                       compass_variance: float, armed: bool) -> str | None:
+    """Why an EKF_STATUS_REPORT says the horizontal position is not good, or None.
+
+    ArduPilot Rover's own rule (``Rover::ekf_position_ok``, ``Rover/ekf_check.cpp``): armed,
+    the absolute horizontal position must be good (EKF_POS_HORIZ_ABS) and the filter not in
+    constant-position mode (EKF_CONST_POS_MODE, no aiding at all); disarmed a predicted one
+    (EKF_PRED_POS_HORIZ_ABS) will do. Its EKF failsafe also trips when two of the compass,
+    velocity and position variances reach FS_EKF_THRESH (0.8), the "EKF variance" message.
+
+    >>> ekf_position_fault(0x33F, 0.1, 0.1, 0.1, armed=True) is None
+    True
+    >>> ekf_position_fault(0x3A7, 0.1, 0.1, 0.1, armed=True)
+    'EKF horizontal position not good (EKF_STATUS_REPORT flags 0x3a7)'
+    >>> ekf_position_fault(0x33F, 0.9, 1.2, 0.1, armed=True)
+    'EKF variance (velocity 0.90, position 1.20, compass 0.10)'
+    """
+    if armed:
+        good = bool(flags & EKF_POS_HORIZ_ABS) and not flags & EKF_CONST_POS_MODE
+    else:
+        good = bool(flags & (EKF_POS_HORIZ_ABS | EKF_PRED_POS_HORIZ_ABS))
+    if not good:
+        return f"EKF horizontal position not good (EKF_STATUS_REPORT flags 0x{flags:x})"
+    variances = (velocity_variance, pos_horiz_variance, compass_variance)
+    if sum(not v < EKF_VARIANCE_LIMIT for v in variances) >= 2:  # NaN counts as too large
+        return ("EKF variance (velocity {:.2f}, position {:.2f}, compass {:.2f})"
+                .format(*variances))
+    return None
+
+
+def gps_fix_fault(fix_type: int) -> str | None:
+    """Why a GPS fix type (GPS_RAW_INT.fix_type, MAVSDK's FixType: the same numbers) is not
+    good enough, or None: anything below a 3D fix.
+
+    >>> gps_fix_fault(3) is None, gps_fix_fault(6) is None, gps_fix_fault(2)
+    (True, True, 'GPS 2D fix (fix type 2, below 3D)')
+    """
+    if fix_type >= GPS_FIX_3D:
+        return None
+    return f"GPS {_FIX_NAMES.get(fix_type, 'fix')} (fix type {fix_type}, below 3D)"

@@ -36,10 +36,27 @@ class Telemetry:
     wind_at: float = -math.inf
     wind_speed: float = math.nan  # [m/s]
     wind_from_compass_deg: float = math.nan  # the direction the true wind comes FROM
+    # plausibility (companion.link.plausibility): refused samples never reach the fields above
+    refused: int = 0  # samples refused so far
+    refused_at: float = -math.inf  # when the newest refused sample arrived
+    distrust: str = ""  # why the newest position or heading was refused; "" once a good one came
+    distrust_at: float = -math.inf  # when the refusals began (the episode's first)
+    # the autopilot's own word on its position (EKF_STATUS_REPORT, GPS fix; PX4's health)
+    unhealthy: str = ""  # what it says is wrong; "" when its position is good
+    unhealthy_since: float = math.nan  # the autopilot's time [s] (as boot_time) it began
 
     @property
     def has_position(self) -> bool:
         return math.isfinite(self.position_at) and math.isfinite(self.latitude_deg)
+
+    @property
+    def unhealthy_for(self) -> float:
+        """How long [s of the autopilot's time] it has said its position is not good; 0 when
+        it is good."""
+        if not self.unhealthy:
+            return 0.0
+        return max(0.0, self.boot_time - self.unhealthy_since) if math.isfinite(
+            self.unhealthy_since) else math.inf
 
     @property
     def sampled_at(self) -> float:

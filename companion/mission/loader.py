@@ -366,6 +366,12 @@ def _companion(doc: _Located | None) -> CompanionSpec:
         rudder=_channel(doc.section("rudder", required=False)),
         sail=_channel(doc.section("sail", required=False)),
         deadzone_us=doc.integer("deadzone_us", 30, low=0),
+        max_speed=doc.number("max_speed_mps", CompanionSpec.max_speed, positive=True),
+        max_turn_rate=math.radians(doc.number("max_turn_rate_deg_s",
+                                              math.degrees(CompanionSpec.max_turn_rate),
+                                              positive=True)),
+        health_grace=doc.number("health_grace_s", CompanionSpec.health_grace, low=0.0,
+                                high=10.0),
     )
     if spec.gcs_sysid > 255:
         raise doc.error("gcs_sysid", f"must be a system id 1..255, got {spec.gcs_sysid}")

@@ -6,6 +6,7 @@ only the result, so the simulator, the links and the loop can share it without Y
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -62,6 +63,10 @@ class CompanionSpec:
     rudder: Channel | None = None  # None: read RCMAP_ROLL and its SERVOn_* from the board
     sail: Channel | None = None  # None: the throttle channel or the RCn_OPTION 207 one
     deadzone_us: int = 30
+    # plausibility of telemetry (companion.link.plausibility): what the boat can do
+    max_speed: float = 5.0  # [m/s] over ground: a position further than this allows is refused
+    max_turn_rate: float = math.radians(120.0)  # [rad/s]: a heading turning faster is refused
+    health_grace: float = 0.5  # [s] the autopilot's position not good this long -> stale
 
 
 @dataclass(frozen=True)

@@ -39,6 +39,7 @@ from companion.core.geo import DEFAULT_ORIGIN
 from companion.link.signing import ACCEPTED_UNSIGNED, Signer, Verdict, Verifier
 from companion.link.urls import Endpoint, parse_endpoint
 from companion.sim.models import BoatModel, PaperSailboat
+from sitl.net.corruption import Corruption, corrupt
 from sitl.vehicle.ardupilot import (
     ARM_FORCE_MAGIC,
     COMPID,
@@ -127,6 +128,7 @@ class SitlConfig:
     silence_after: float | None = None  # [s sim]: stop sending anything after this
     duration: float | None = None  # [s sim]: stop the run after this
     signing_key: bytes | None = None  # MAVLink 2 signing: sign all, ignore unsigned
+    corrupt: tuple[Corruption, ...] = ()  # telemetry corrupted for an interval (corruption.py)
 
 
 class Peer:
@@ -253,6 +255,9 @@ class SitlServer:
         if self.verifier is not None:
             self.log("SITL: MAVLink 2 signing on: everything sent is signed, unsigned or "
                      "badly signed messages are ignored")
+        for c in self.cfg.corrupt:
+            self.log(f"SITL: telemetry corrupted ({c.kind}) from t={c.start:g} s for "
+                     f"{c.duration:g} s")
         for spec in self.cfg.links:
             self.bound.append(self._open(spec))
         return self.bound
@@ -411,9 +416,14 @@ class SitlServer:
             for msg_id in peer.scheduler.due(self.world.t):
                 if msg_id not in cache:
                     view = view or self.view()
-                    cache[msg_id] = build_message(msg_id, self.vehicle, view, self.rx_bad)
+                    cache[msg_id] = self._build(msg_id, view)
                 for msg in cache[msg_id]:
                     self.send(peer, msg)
+
+    def _build(self, msg_id: int, view) -> list:
+        """The telemetry message(s) of ``msg_id`` now, through the corruptions in force."""
+        msgs = build_message(msg_id, self.vehicle, view, self.rx_bad)
+        return corrupt(self.cfg.corrupt, view.t, msg_id, msgs) if self.cfg.corrupt else msgs
 
     def _greet(self, peer: Peer) -> None:
         """Lockstep: a new client gets one of every streamed message at once, so that an
@@ -423,7 +433,7 @@ class SitlServer:
             return
         view = self.view()
         for msg_id in STREAMED:
-            for msg in build_message(msg_id, self.vehicle, view, self.rx_bad):
+            for msg in self._build(msg_id, view):
                 self.send(peer, msg)
 
     def lockstep_advance(self) -> None:
@@ -666,7 +676,7 @@ class SitlServer:
         if msg_id == m.MAVLINK_MSG_ID_HEARTBEAT:
             return CommandResult(m.MAV_RESULT_ACCEPTED), [self.vehicle.heartbeat()]
         if msg_id in STREAMED:
-            out = build_message(msg_id, self.vehicle, self.view(), self.rx_bad)
+            out = self._build(msg_id, self.view())
             if out:
                 return CommandResult(m.MAV_RESULT_ACCEPTED), out
             return CommandResult(m.MAV_RESULT_FAILED), []

@@ -729,6 +729,7 @@ STREAM_GROUPS: dict[int, tuple[int, ...]] = {
         mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT,
         mavlink.MAVLINK_MSG_ID_HOME_POSITION,
         mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
+        mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT,
     ),
 }
 STREAMED = tuple(m for group in STREAM_GROUPS.values() for m in group)
@@ -930,6 +931,28 @@ def _system_time(_vehicle: Vehicle, view: BoatView, _comm_errors: int) -> list:
     return [mavlink.MAVLink_system_time_message(int(view.unix_time_s * 1e6), _boot_ms(view.t))]
 
 
+# EKF_STATUS_REPORT flags as ArduPilot's EKF3 sets them on a boat (AP_NavEKF3_Outputs.cpp,
+# send_status_report): with a position, everything but the terrain and constant-position
+# bits; without one (settling, no GPS) attitude and height only, in constant-position mode
+EKF_GOOD = (mavlink.EKF_ATTITUDE | mavlink.EKF_VELOCITY_HORIZ | mavlink.EKF_VELOCITY_VERT
+            | mavlink.EKF_POS_HORIZ_REL | mavlink.EKF_POS_HORIZ_ABS | mavlink.EKF_POS_VERT_ABS
+            | mavlink.EKF_PRED_POS_HORIZ_REL | mavlink.EKF_PRED_POS_HORIZ_ABS)
+EKF_NO_POSITION = (mavlink.EKF_ATTITUDE | mavlink.EKF_VELOCITY_VERT | mavlink.EKF_POS_VERT_ABS
+                   | mavlink.EKF_CONST_POS_MODE)
+
+
+def ekf_status_report(good: bool) -> mavlink.MAVLink_ekf_status_report_message:
+    """Good: small variances; not: no horizontal position and the velocity and position
+    variances over FS_EKF_THRESH (0.8), ArduPilot's "EKF variance"."""
+    if good:
+        return mavlink.MAVLink_ekf_status_report_message(EKF_GOOD, 0.05, 0.04, 0.02, 0.03, 0.0)
+    return mavlink.MAVLink_ekf_status_report_message(EKF_NO_POSITION, 0.9, 1.2, 0.1, 0.03, 0.0)
+
+
+def _ekf_status(vehicle: Vehicle, view: BoatView, _comm_errors: int) -> list:
+    return [ekf_status_report(vehicle.position_ready(view.t) and view.gps_ok)]
+
+
 def _autopilot_version(_vehicle: Vehicle, _view: BoatView, _comm_errors: int) -> list:
     return [autopilot_version()]
 
@@ -947,6 +970,7 @@ BUILDERS: dict[int, _Builder] = {
     mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: _named_value_float,
     mavlink.MAVLINK_MSG_ID_HOME_POSITION: _home_position,
     mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: _system_time,
+    mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: _ekf_status,
     mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: _autopilot_version,
 }
 
