@@ -68,8 +68,11 @@ def wrap_two_pi(angle: ArrayLike) -> np.ndarray:
 
 
 def compass_to_heading(yaw_ned: ArrayLike, x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG):
-    """Compass/NED yaw (rad, clockwise from north) -> mission heading (rad, CCW from +x1)."""
-    return wrap_pi(math.radians(x1_bearing_deg) - np.asarray(yaw_ned, dtype=float))
+    """Compass/NED yaw (rad, clockwise from north) -> mission heading (rad, CCW from +x1); a
+    float stays a float (every live cycle converts one), anything else becomes an array."""
+    if not isinstance(yaw_ned, float):
+        yaw_ned = np.asarray(yaw_ned, dtype=float)
+    return wrap_pi(math.radians(x1_bearing_deg) - yaw_ned)
 
 
 def heading_to_compass(heading: ArrayLike, x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG):
