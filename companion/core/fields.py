@@ -101,6 +101,7 @@ class SineSlalomField:
         big_a, big_l = self.amplitude, self.wavelength
         span = min(abs(big_a), math.pi * big_l)
         best = m.abs(self.error(p1, p2))
+        scalar = isinstance(p1, float)
         for offset in (-span, 0.0, span):
             s = p1 + offset
             for _ in range(12):
@@ -108,7 +109,10 @@ class SineSlalomField:
                 ddy = -(big_a / big_l**2) * m.sin(s / big_l)
                 g = (s - p1) + (y - p2) * dy  # d/ds of |(s, y(s)) - p|^2 / 2
                 h = 1.0 + dy * dy + (y - p2) * ddy  # and its derivative
-                s = s - g / m.where(m.abs(h) > 1e-9, h, 1e-9)
+                step = g / m.where(m.abs(h) > 1e-9, h, 1e-9)
+                s = s - step
+                if scalar and abs(step) < 1e-12:  # converged: one boat need not run all 12
+                    break
             best = m.minimum(best, m.hypot(s - p1, self.path_x2(s) - p2))
         return best
 
