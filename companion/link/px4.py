@@ -810,22 +810,16 @@ class Px4Link:
         return self.send(0.0, math.pi / 2)
 
     def release(self) -> None:
-        """Hand back, and leave rudder centred and sail eased.
+        """Hand back: one safe setpoint (rudder centred, sail eased), then the stream stops.
 
-        Offboard: one safe setpoint, then the stream stops. Out of Offboard (the pilot took
-        over) PX4 ignores it, and nothing follows it; in Offboard the end-mode switch that
-        follows leaves Offboard, and if it does not come, PX4 does after COM_OF_LOSS_T (to
-        COM_OBL_RC_ACT). If the companion dies without this (SIGKILL, a crash, power), PX4's
+        Out of Offboard (the pilot took over) PX4 ignores it, and nothing follows it; in
+        Offboard the end-mode switch that follows leaves Offboard, and if it does not come,
+        PX4 does after COM_OF_LOSS_T (to COM_OBL_RC_ACT). Nothing is sent if the companion
+        never streamed. If the companion dies without this (SIGKILL, a crash, power), PX4's
         failsafe takes the boat COM_OF_LOSS_T after the last setpoint.
-
-        Actuator: PX4 has no override to hand back and keeps a DO_SET_ACTUATOR value until the
-        next one, so the safe values are queued (sent even after a failure :meth:`send`
-        reported); the hand-back proper is the end-mode switch that follows. If the companion
-        dies without this, PX4 keeps the last values it received, in every mode, until the
-        boat is disarmed. Either way nothing is sent if the companion never commanded.
         """
-        if self._output is not None and not self._closing:
-            self._output.release()
+        if self._setpoints is not None and not self._closing:
+            self._setpoints.stop(last=SAFE)
 
     # --- the autopilot's stored mission, and what ground stations show ----------------
     def download_mission(self, timeout: float = 10.0) -> list[Waypoint]:
