@@ -97,6 +97,10 @@ def test_run_refuses_bad_input_in_one_line(tmp_path):
                       "--gcs-sysid: expected 1..255, got 300")
     _one_line_refusal(slalom(*base, "--connect", "udpin:127.0.0.1:9", "--end-mode", "FLY"),
                       "--end-mode: invalid choice: 'FLY'")
+    _one_line_refusal(slalom(*base, "--connect", "udpin:127.0.0.1:9", "--px4-output", "actuator"),
+                      "--px4-output actuator: only with --autopilot px4")
+    _one_line_refusal(slalom(*base, "--connect", "udpin:127.0.0.1:9", "--autopilot", "px4",
+                             "--px4-output", "servo"), "--px4-output: invalid choice: 'servo'")
     afile = tmp_path / "a-file"
     afile.write_text("x")
     _one_line_refusal(slalom("run", paper, "--connect", "udpin:127.0.0.1:9", "--origin",

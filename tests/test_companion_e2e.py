@@ -83,26 +83,43 @@ def test_paper_slalom_every_gate_and_a_tlog_pymavlink_reads(paper_flight, tmp_pa
     assert (tmp_path / "run.png").read_bytes()[:4] == b"\x89PNG"
 
 
-@pytest.mark.parametrize(("mission", "autopilot"), [
-    ("slalom-westward.yaml", "ardupilot"),
-    ("paper-slalom.yaml", "px4"),
-    ("slalom-westward.yaml", "px4"),
+def _commands(frames, command: int) -> list:
+    return [f.msg for f in frames if f.ours and f.msg.get_type() == "COMMAND_LONG"
+            and f.msg.command == command]
+
+
+@pytest.mark.parametrize(("mission", "autopilot", "px4_output"), [
+    ("slalom-westward.yaml", "ardupilot", None),
+    ("paper-slalom.yaml", "px4", "offboard"),
+    ("slalom-westward.yaml", "px4", "actuator"),
 ])
-def test_every_gate_in_both_profiles_and_another_wind(tmp_path, mission, autopilot):
-    flight = fly(mission, tmp_path, autopilot=autopilot)
+def test_every_gate_in_both_profiles_and_another_wind(tmp_path, mission, autopilot, px4_output):
+    extra = ["--px4-output", px4_output] if px4_output else []
+    if px4_output == "actuator":
+        extra.append("--set-mode")  # the PX4 profile boots in Offboard; this one steers in MANUAL
+    flight = fly(mission, tmp_path, autopilot=autopilot, companion_extra=extra)
     assert flight.returncode == 0, flight.stdout
     passed, total = flight.gates()
     assert passed == total == len(load_mission(MISSIONS / mission).gates)
     assert flight.rms() < 0.5
     frames = read_tlog(tmp_path / "run.tlog")
-    if autopilot == "px4":  # Offboard setpoints; no RC override, no DO_SET_ACTUATOR at all
-        assert len([f for f in frames if f.ours
-                    and f.msg.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]) > 100
-        assert not [f for f in frames if f.ours and f.msg.get_type() == "COMMAND_LONG"
-                    and f.msg.command == mavlink.MAV_CMD_DO_SET_ACTUATOR]
+    setpoints = [f.msg for f in frames if f.ours
+                 and f.msg.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]
+    actuators = _commands(frames, mavlink.MAV_CMD_DO_SET_ACTUATOR)
+    if autopilot == "px4":  # no RC override; each output puts only its own on the wire
         assert not _overrides(frames)
         assert any(f.msg.get_type() == "HEARTBEAT" and f.msg.autopilot ==
                    mavlink.MAV_AUTOPILOT_PX4 for f in frames if not f.ours)
+    if px4_output == "offboard":  # Offboard setpoints, never a DO_SET_ACTUATOR (it persists)
+        assert len(setpoints) > 100 and not actuators
+    elif px4_output == "actuator":  # DO_SET_ACTUATOR, rudder and sail in one command, no stream
+        assert len(actuators) > 100 and not setpoints
+        assert all(-1.0 <= m.param1 <= 1.0 and -1.0 <= m.param2 <= 1.0 and m.param7 == 0.0
+                   for m in actuators)
+        assert (actuators[-1].param1, actuators[-1].param2) == (0.0, 1.0)  # left safe last
+        assert "PX4 does not time out" in flight.stdout
+        modes = [(m.param2, m.param3) for m in _commands(frames, mavlink.MAV_CMD_DO_SET_MODE)]
+        assert modes[0] == (1, 0) and modes[-1] == (4, 3)  # into MANUAL, then HOLD at the end
 
 
 def test_a_rotated_mission_frame_flies_the_same(tmp_path):

@@ -1,8 +1,10 @@
 """Px4Link (MAVSDK 4) against the real SITL in its PX4 profile, over loopback UDP and TCP:
-steering in Offboard with a setpoint stream, and PX4's offboard-loss failsafe when it stops."""
+steering in Offboard with a setpoint stream, and PX4's offboard-loss failsafe when it stops;
+the actuator output (DO_SET_ACTUATOR in MANUAL), its command queue and its flight."""
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
@@ -11,18 +13,30 @@ import subprocess
 import sys
 import time
 from itertools import pairwise
+from types import SimpleNamespace
 
 import pytest
 
 pytest.importorskip("mavsdk")
 
+from mavsdk.plugins.mavlink_direct import MavlinkDirectResult
 from pymavlink import mavutil
 
 from companion.app.records import read_record
 from companion.core.frames import heading_to_compass
 from companion.core.geo import LocalFrame
 from companion.link.base import Actuation, LinkError
-from companion.link.px4 import KEEPALIVE, OFFBOARD_RUDDER, OFFBOARD_SAIL, Px4Link, parse_url
+from companion.link.px4 import (
+    FAIL_AFTER,
+    KEEPALIVE,
+    OFFBOARD_RUDDER,
+    OFFBOARD_SAIL,
+    ActuatorOutput,
+    OffboardOutput,
+    Px4Link,
+    _Actuators,
+    parse_url,
+)
 from companion.mission import Origin, load_mission
 from sitl.vehicle.ardupilot import ParamTable, Profile, RoverMode, Vehicle
 from tests.e2e import (
@@ -521,3 +535,179 @@ def test_px4_sigkill_mid_run_px4_failsafe_within_com_of_loss_t(tmp_path):
     at, last = map(float, re.search(r"at t=([\d.]+) s \(last setpoint: ([\d.]+) s", lost).groups())
     assert COM_OF_LOSS_T < at - last <= COM_OF_LOSS_T + 0.02  # one 100 Hz physics step
     assert at - killed_at <= COM_OF_LOSS_T + 0.02 and "failsafe Hold" in lost  # out of Offboard
+
+
+# --- the actuator output (PX4 v1.14+): DO_SET_ACTUATOR in MANUAL ---------------------------
+def test_the_output_sets_the_steering_mode_and_what_a_release_leaves():
+    offboard, actuator = Px4Link("udpin://127.0.0.1:14540"), Px4Link(
+        "udpin://127.0.0.1:14540", output="actuator")
+    assert (offboard.output, offboard.manual_mode) == ("offboard", "OFFBOARD")
+    assert (actuator.output, actuator.manual_mode) == ("actuator", "MANUAL")
+    assert "stopped after a safe one" in offboard.released
+    assert actuator.released == "actuators left safe (rudder centred, sail eased)"
+    assert OffboardOutput.note is None and "does not time out" in ActuatorOutput.note
+    with pytest.raises(LinkError, match="unknown PX4 output 'servo': one of offboard, actuator"):
+        Px4Link("udpin://127.0.0.1:14540", output="servo")
+
+
+def test_a_board_refusing_offboard_is_told_of_the_actuator_output_and_its_cost():
+    """PX4 v1.14+ never sees the setpoints: it refuses Offboard, and the refusal says what to
+    do instead and what that costs."""
+    link = Px4Link("udpin://127.0.0.1:14540")
+    link._system = SimpleNamespace(get_system_id=lambda: 1)
+    rejected = json.dumps({"result": mavlink.MAV_RESULT_TEMPORARILY_REJECTED})
+    link._direct = SimpleNamespace(send_command=lambda _m: SimpleNamespace(fields_json=rejected))
+    link._output = OffboardOutput(link._direct, 1, time.monotonic, lambda _line: None)
+    with pytest.raises(LinkError) as refused:
+        link._set_main_mode(6, "OFFBOARD")
+    text = str(refused.value)
+    assert text.startswith("the autopilot refused to switch to OFFBOARD "
+                           "(MAV_RESULT_TEMPORARILY_REJECTED), although the setpoints have "
+                           "streamed for 1 s: PX4 v1.14 and later")
+    assert "--px4-output actuator" in text and "until the boat is disarmed" in text
+    with pytest.raises(LinkError, match=r"refused to switch to MANUAL: MAV_RESULT_TEMP"):
+        link._set_main_mode(1, "MANUAL")  # no advice where it would not help
+
+
+class _Direct:
+    """MavlinkDirect's send_command_async, answered by the test."""
+
+    def __init__(self):
+        self.sent: list[tuple[dict, object, object]] = []
+        self._callbacks: list = []  # as the wrapper keeps its ctypes callbacks
+
+    def send_command_async(self, message, callback, user_data=None):
+        self.sent.append((json.loads(message.fields_json), callback, user_data))
+        self._callbacks.append(object())
+
+    def values(self) -> list[tuple[float, float]]:
+        return [(f["param1"], f["param2"]) for f, _, _ in self.sent]
+
+    def answer(self, i: int = -1, result=MavlinkDirectResult.SUCCESS,
+               mav_result: int = mavlink.MAV_RESULT_ACCEPTED) -> None:
+        _, callback, user_data = self.sent[i]
+        ack = json.dumps({"command": DO_SET_ACTUATOR, "result": mav_result}) \
+            if result == MavlinkDirectResult.SUCCESS else ""
+        callback(result, SimpleNamespace(fields_json=ack), user_data)
+
+
+def test_actuator_commands_one_in_flight_both_values_in_it_the_newest_waits():
+    direct, now = _Direct(), [0.0]
+    a = _Actuators(direct, 1, lambda: now[0])
+    a.set(0.1, -1.0)
+    fields = direct.sent[0][0]
+    assert fields["command"] == DO_SET_ACTUATOR and fields["target_system"] == 1
+    assert (fields["param1"], fields["param2"], fields["param7"]) == (0.1, -1.0, 0.0)
+    assert [fields[f"param{i}"] for i in range(3, 7)] == [0.0] * 4  # MavlinkDirect: no NaN
+    a.set(0.2, -1.0)
+    a.set(0.3, -0.5)
+    assert direct.values() == [(0.1, -1.0)]  # one in flight; the others wait
+    direct.answer()
+    assert direct.values() == [(0.1, -1.0), (0.3, -0.5)]  # only the newest went
+    direct.answer(result=MavlinkDirectResult.TIMEOUT)  # lost: the same values again
+    assert direct.values()[-1] == (0.3, -0.5) and len(direct.sent) == 3
+    a.set(0.4, 0.0)
+    direct.answer(result=MavlinkDirectResult.TIMEOUT)  # lost, but newer values wait: those
+    assert direct.values()[-1] == (0.4, 0.0) and len(direct.sent) == 4
+    a.check()  # failing, but not for long
+    now[0] = FAIL_AFTER + 0.5
+    with pytest.raises(LinkError, match=r"no actuator command acknowledged for 2\.5 s "
+                                        r"\(TIMEOUT\): is the autopilot still there\?"):
+        a.check()
+    direct.answer()
+    a.check()  # acknowledged again
+    assert len(direct._callbacks) <= 3  # the answered commands' callbacks are let go
+
+
+def test_an_actuator_refusal_is_a_link_error_at_the_next_send_and_the_release_still_goes():
+    direct = _Direct()
+    out = ActuatorOutput(direct, 1, lambda: 0.0, lambda _line: None)
+    out.release()
+    assert not direct.sent  # never commanded: nothing to leave safe
+    out.send(0.5, -1.0)
+    direct.answer(mav_result=mavlink.MAV_RESULT_DENIED)
+    with pytest.raises(LinkError, match=r"the autopilot refused to set the rudder and sail "
+                                        r"\(DO_SET_ACTUATOR\): MAV_RESULT_DENIED"):
+        out.send(0.5, -1.0)
+    out.release()  # sent even after the refusal
+    assert direct.values() == [(0.5, -1.0), (0.0, 1.0)]
+    direct.answer()
+    out.close()  # nothing in flight: at once
+    out.release()
+    assert len(direct.sent) == 2  # closed: nothing more goes out
+
+
+def test_sitl_px4_profile_takes_do_set_actuator_in_manual():
+    """The actuator output's contract with the SITL's PX4 profile: in MANUAL, armed,
+    DO_SET_ACTUATOR param1 steers and param2 sets the sail, and the values stay (PX4 keeps
+    them) in whatever mode follows."""
+    v = _offboard_boat()
+    assert v.set_mode(RoverMode.MANUAL).ok and v.arm(1.0).ok
+    assert v.do_set_actuator([0.5, 1.0, 0.0, 0.0, 0.0, 0.0]).ok
+    v.tick(1.1)
+    assert v.servo_outputs(1.1)[0] == 1750 and v.servo_outputs(1.1)[3] == 2000
+    assert v.do_set_actuator([-1.0, -1.0, 0.0, 0.0, 0.0, 0.0]).ok
+    assert v.servo_outputs(1.2)[0] == 1000 and v.servo_outputs(1.2)[3] == 1000
+    assert v.set_mode(RoverMode.HOLD).ok
+    assert v.servo_outputs(1.3)[0] == 1000  # no timeout, no mode takes them back
+    assert not v.do_set_actuator([2.0, 0.0, 0.0, 0.0, 0.0, 0.0]).ok  # out of -1..1: refused
+
+
+@pytest.mark.e2e
+def test_px4_actuator_output_flies_the_gates_and_hands_back(tmp_path):
+    """--px4-output actuator in lockstep, the short slalom: the board switched to MANUAL,
+    DO_SET_ACTUATOR commands (both values in each, every one acknowledged), no setpoint, then
+    the safe values and HOLD; the run said once, at start, that PX4 keeps the values."""
+    flight = fly(short_mission(tmp_path), tmp_path, autopilot="px4",
+                 companion_extra=["--px4-output", "actuator", "--set-mode"])
+    assert flight.returncode == 0, flight.stdout[-3000:]
+    passed, total = flight.gates()
+    assert passed == total == 4
+    assert flight.rms() < 0.5
+    out = flight.stdout
+    assert out.count("which PX4 does not time out") == 1
+    assert out.index("does not time out") < out.index("position ready")
+    assert "mission complete: actuators left safe (rudder centred, sail eased)" in out
+    frames = read_tlog(tmp_path / "run.tlog")
+    assert not _setpoints(frames)
+    commands = _commands(frames, DO_SET_ACTUATOR)
+    assert len(commands) > 100
+    assert all(math.isfinite(c.msg.param1) and math.isfinite(c.msg.param2)
+               and c.msg.param7 == 0.0 for c in commands)
+    assert {round(c.msg.param1, 3) for c in commands} - {0.0}, "the rudder never moved"
+    acks = [f.msg for f in frames if not f.ours and f.msg.get_type() == "COMMAND_ACK"
+            and f.msg.command == DO_SET_ACTUATOR]
+    assert len(acks) == len(commands)
+    assert all(a.result == mavlink.MAV_RESULT_ACCEPTED for a in acks)
+    last = commands[-1]
+    assert (last.msg.param1, last.msg.param2) == (0.0, 1.0)  # left safe, last (queued behind
+    # the command in flight, so maybe just after the HOLD switch: PX4 keeps it in any mode)
+    assert acks[-1].result == mavlink.MAV_RESULT_ACCEPTED  # and the board has it
+    modes = _commands(frames, mavlink.MAV_CMD_DO_SET_MODE)
+    assert (modes[0].msg.param2, modes[0].msg.param3) == (1, 0)  # into MANUAL first
+    # steered only then: before it, only the lockstep pre-flight's sticks-neutral values (that
+    # SITL's clock moves only when served), rudder centred, sheet tight
+    assert {(c.msg.param1, c.msg.param2) for c in commands if c.t < modes[0].t} <= {(0.0, -1.0)}
+    hand_back = modes[-1]
+    assert (hand_back.msg.param2, hand_back.msg.param3) == (4, 3)
+    assert any(_main_mode(f.msg) == 4 and f.t > hand_back.t for f in _px4_heartbeats(frames))
+
+
+@pytest.mark.e2e
+def test_px4_actuator_output_refused_is_a_link_error_at_the_next_send():
+    """The ArduPilot profile has no DO_SET_ACTUATOR (UNSUPPORTED): refused, not lost, so the
+    next send raises."""
+    port = free_udp_port()
+    with SitlProcess(["--speedup", "4", "--ekf-settle", "1"], (f"udpout:127.0.0.1:{port}",)):
+        link = Px4Link(f"udpin://127.0.0.1:{port}", output="actuator")
+        link.open(10.0)
+        try:
+            link.send(0.1, 0.2)  # returns at once: the answer comes later
+            deadline = time.monotonic() + 10.0  # a failure bound, not a figure
+            with pytest.raises(LinkError, match=r"refused to set the rudder and sail "
+                                                r"\(DO_SET_ACTUATOR\): MAV_RESULT_UNSUPPORTED"):
+                while time.monotonic() < deadline:
+                    link.send(0.1, 0.2)
+                    time.sleep(0.01)
+        finally:
+            link.close()

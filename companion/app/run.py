@@ -139,9 +139,12 @@ def open_link(args, mission: Mission, tlog: str | None, key: bytes | None = None
     if args.autopilot == "px4":
         from companion.link.px4 import Px4Link
 
-        link = Px4Link(args.connect, tlog=tlog, log=say, signing_key=key, bounds=bounds)
+        link = Px4Link(args.connect, output=args.px4_output or "offboard",
+                       tlog=tlog, log=say, signing_key=key, bounds=bounds)
         link.open(args.timeout)
         return link
+    if args.px4_output:
+        raise InputError(f"--px4-output {args.px4_output}: only with --autopilot px4")
     from companion.link.ardupilot import ArduPilotLink
 
     url = check_pymavlink_url(args.connect)
@@ -467,7 +470,7 @@ def cmd_demo(args) -> int:
             mode_policy="set",
             speedup=args.speedup, lockstep=args.lockstep, wind="auto", end_mode=None,
             no_anticipation=args.no_anticipation, rudder_effectiveness=None,
-            signing_key=args.signing_key)
+            signing_key=args.signing_key, px4_output=args.px4_output)
         return cmd_run(run_args)
     finally:
         sitl.terminate()
@@ -554,8 +557,10 @@ class _CalibrationMission:
 
 def _link_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
-                   help="ArduPilot Rover (RC override in MANUAL, pymavlink) or PX4 (MAVSDK "
-                        "actuator commands); default ardupilot")
+                   help="ArduPilot Rover (RC override in MANUAL, pymavlink) or PX4 (MAVSDK: "
+                        "Offboard setpoints, or DO_SET_ACTUATOR in MANUAL, see --px4-output); "
+                        "default ardupilot")
+    _px4_output_option(p)
     p.add_argument("--gcs-sysid", type=whole(low=1, high=255), metavar="ID",
                    help="system id to send as; must equal the board's MAV_GCS_SYSID "
                         "(default: the mission's, else 255)")
@@ -563,12 +568,23 @@ def _link_options(p: argparse.ArgumentParser) -> None:
                    help="seconds to wait for the autopilot and its position (default 15)")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--set-mode", dest="mode_policy", action="store_const", const="set",
-                       help="switch the board to MANUAL (default: refuse unless it is)")
+                       help="switch the board to the steering mode, MANUAL (PX4: OFFBOARD, or "
+                            "MANUAL with --px4-output actuator); default: refuse unless it is")
     group.add_argument("--wait-manual", dest="mode_policy", action="store_const", const="wait",
                        help="wait for the pilot to switch into MANUAL, then fly (for a service "
                             "started at boot)")
     p.set_defaults(mode_policy="check")
     _signing_option(p)
+
+
+def _px4_output_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--px4-output", choices=("offboard", "actuator"),
+                   help="PX4 only, how the rudder and sail reach the board. offboard (default; "
+                        "PX4 v1.13): SET_ACTUATOR_CONTROL_TARGET setpoints in OFFBOARD, which "
+                        "PX4 times out (COM_OF_LOSS_T, then COM_OBL_RC_ACT) if the companion "
+                        "dies. actuator (PX4 v1.14 and later): DO_SET_ACTUATOR in MANUAL, which "
+                        "PX4 never times out: after a crash the rudder and sail stay where they "
+                        "were until the boat is disarmed")
 
 
 def _signing_option(p: argparse.ArgumentParser, whose: str = "the one given to MAVProxy's "
@@ -611,6 +627,7 @@ def register(sub) -> None:
     p.add_argument("mission", nargs="?", default=DEMO_MISSION,
                    help="mission YAML (default: the paper's slalom)")
     p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
+    _px4_output_option(p)
     p.add_argument("--speedup", type=_positive, default=5.0,
                    help="simulated time runs this much faster than real time (default 5)")
     p.add_argument("--lockstep", action="store_true",

@@ -9,8 +9,9 @@ ArduPilot Rover sailboat (4.6), as its own SITL measures:
   so trim + dead zone and below is the sheet tight, max fully eased.
 
 The full rudder angle is the law's bound pi/4 (eq. 29); the boat's own rudder effectiveness
-lives in the controller gains, not here. PX4 (DO_SET_ACTUATOR): rudder -1..1 = -pi/4..pi/4,
-sail -1..1 = 0..pi/2.
+lives in the controller gains, not here. PX4, either output (an Offboard setpoint's controls 2
+and 3, or DO_SET_ACTUATOR's param1 and param2): rudder -1..1 = -pi/4..pi/4, sail -1..1 =
+0..pi/2.
 
 >>> import math
 >>> m = PwmMap()

@@ -1,8 +1,8 @@
 """The link to the autopilot: one small interface, so the loop does not know which it drives.
 
-:class:`ArduPilotLink` (pymavlink, RC override in MANUAL) and :class:`Px4Link` (MAVSDK,
-actuator commands) implement :class:`Link`. Every method either works or raises
-:class:`LinkError` with a sentence a person can act on.
+:class:`ArduPilotLink` (pymavlink, RC override in MANUAL) and :class:`Px4Link` (MAVSDK:
+Offboard setpoints, or DO_SET_ACTUATOR in MANUAL, ``--px4-output``) implement :class:`Link`.
+Every method either works or raises :class:`LinkError` with a sentence a person can act on.
 """
 
 from __future__ import annotations
@@ -45,8 +45,9 @@ class Actuation:
     """What one command asked of the actuators, in the same terms for every autopilot.
 
     ``rudder`` -1..1 of full rudder, positive turns clockwise; ``sail`` -1 sheet tight .. 1
-    fully eased (what PX4's DO_SET_ACTUATOR carries). The PWM values are what an RC override
-    carried [us], None where the autopilot takes no PWM (PX4).
+    fully eased (what PX4 gets, as an Offboard setpoint's control or a DO_SET_ACTUATOR
+    param). The PWM values are what an RC override carried [us], None where the autopilot
+    takes no PWM (PX4).
     """
 
     rudder: float

@@ -1,18 +1,20 @@
-"""The PX4 link: MAVSDK 4 (the in-process native binding), steering in Offboard.
+"""The PX4 link: MAVSDK 4 (the in-process native binding), with one of two outputs.
 
 The companion speaks as MAVSDK's COMPANION_COMPUTER (system 1, component 195). Telemetry comes
 from MAVSDK's subscriptions, whose callbacks run on MAVSDK's one callback thread and only copy
 values into a :class:`~companion.link.TelemetryBox`: a blocking MAVSDK call from a callback
 would deadlock that thread for good.
 
-**Steering through something PX4 times out.** A DO_SET_ACTUATOR value never expires on PX4
-(``src/lib/mixer_module/functions/FunctionActuatorSet.hpp`` keeps it until the next one), so a
-companion that dies leaves the rudder where it was. The companion therefore steers only in
-PX4's **Offboard** mode, with a stream of SET_ACTUATOR_CONTROL_TARGET setpoints (group 0:
-control 2, yaw, the rudder -1..1; control 3, throttle, the sail -1 tight .. +1 eased; the
-others 0), sent through MAVSDK's MavlinkDirect at every control cycle and at least every
-``KEEPALIVE`` seconds between them (:class:`_Setpoints`). PX4 takes each one as the proof of
-life its offboard check wants (``commander/HealthAndArmingChecks/checks/offboardCheck.cpp``):
+How the rudder and sail reach PX4 is the link's *output* (``Px4Link(output=...)``,
+``--px4-output``), a small piece of its own: :class:`OffboardOutput` or
+:class:`ActuatorOutput`. Everything else (connection, telemetry, modes, arming) is shared.
+
+**offboard** (the default; PX4 v1.13): steering through something PX4 times out. The companion
+steers only in PX4's **Offboard** mode, with a stream of SET_ACTUATOR_CONTROL_TARGET setpoints
+(group 0: control 2, yaw, the rudder -1..1; control 3, throttle, the sail -1 tight .. +1
+eased; the others 0), sent through MAVSDK's MavlinkDirect at every control cycle and at least
+every ``KEEPALIVE`` seconds between them (:class:`_Setpoints`). PX4 takes each one as the proof
+of life its offboard check wants (``commander/HealthAndArmingChecks/checks/offboardCheck.cpp``):
 with none for ``COM_OF_LOSS_T`` (default 1 s) it leaves Offboard at once for the
 ``COM_OBL_RC_ACT`` action (``commander/failsafe/failsafe.cpp``, ``checkModeFallback``; set 5,
 Hold, for a boat), and its own controller drives the outputs again. SIGKILL, a crash or a
@@ -27,12 +29,24 @@ has called the link for ``SILENT_AFTER`` seconds (a hung loop in a live process)
 PX4's failsafe acts then too. MAVSDK's Offboard plugin is not used: it resends the last
 setpoint at 20 Hz from its own thread for as long as the process lives, a hung loop included.
 
-**Which PX4.** SET_ACTUATOR_CONTROL_TARGET in Offboard drives the outputs on PX4 v1.13
+SET_ACTUATOR_CONTROL_TARGET in Offboard drives the outputs on PX4 v1.13 only
 (``mavlink_receiver.cpp``, offboard_control_mode.actuator). PX4 v1.14 and later dropped the
 message with the control-allocation rework; direct actuators in Offboard are there only
 through ROS 2 / uXRCE-DDS (OffboardControlMode.direct_actuator with ActuatorServos), which this
 link does not speak. Such a board never sees the stream, so it refuses the switch to Offboard
-(armed) and the companion says so; it is never steered unprotected.
+or arming in it, and the refusal names ``--px4-output actuator`` and its cost.
+
+**actuator** (PX4 v1.14 and later): MAV_CMD_DO_SET_ACTUATOR in PX4's **MANUAL** mode, the
+rudder as param1 and the sail as param2 (-1 tight .. +1 eased) of one command, for outputs
+given the functions "Peripheral via Actuator Set 1" and "2" (:class:`_Actuators`). PX4 does
+not time these values out (``src/lib/mixer_module/functions/FunctionActuatorSet.hpp`` keeps
+them until the next command, in every mode): a companion that dies leaves the rudder and the
+sail where it last put them until the boat is disarmed (the outputs' disarmed values) or the
+kill switch is used. The run says so when the link opens. Both values go in one command
+because PX4 sets all six actuator-set outputs from every DO_SET_ACTUATOR, a NaN as the
+output's disarmed value: MAVSDK's ``Action.set_actuator`` (one value, NaN in the others) would
+put the other servo to its disarmed value after each command. MavlinkDirect cannot send NaN,
+so params 3..6 go as 0 (actuator sets 3..6 belong to this link).
 
 With a ``tlog`` or a signing key, this module owns the socket: MAVSDK gets a ``raw://``
 connection, every received datagram goes to ``Mavsdk.pass_received_raw_bytes`` and every byte
@@ -45,6 +59,7 @@ sends is signed on its way out, and only frames signed with the key reach MAVSDK
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import math
 import socket
@@ -54,7 +69,12 @@ from collections.abc import Callable
 
 from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
 from mavsdk.plugins.action import Action, ActionError
-from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkDirectError, MavlinkMessage
+from mavsdk.plugins.mavlink_direct import (
+    MavlinkDirect,
+    MavlinkDirectError,
+    MavlinkDirectResult,
+    MavlinkMessage,
+)
 from mavsdk.plugins.telemetry import FlightMode, Telemetry, TelemetryError
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -80,7 +100,8 @@ from companion.link.signing import Signer, Verdict, Verifier
 from companion.link.telemetry import Telemetry as Snapshot
 from companion.link.tlog import TlogWriter
 
-__all__ = ["OFFBOARD_RUDDER", "OFFBOARD_SAIL", "Endpoint", "Px4Link", "parse_url"]
+__all__ = ["OFFBOARD_RUDDER", "OFFBOARD_SAIL", "PX4_OUTPUTS", "ActuatorOutput", "Endpoint",
+           "OffboardOutput", "Px4Link", "parse_url"]
 
 OFFBOARD_RUDDER, OFFBOARD_SAIL = 2, 3  # SET_ACTUATOR_CONTROL_TARGET group 0: yaw, throttle
 SAFE = (0.0, 1.0)  # rudder centred, sail fully eased (-1..1 each)
@@ -90,7 +111,11 @@ SILENT_AFTER = 3.0  # [s] nothing called the link this long: the stream stops (P
 OFFBOARD_LEAD = 1.0  # [s] setpoints streamed before asking for Offboard or arming in it
 MAX_STREAM_HZ = 25.0
 CLOSE_WAIT = 3.0  # [s] longer than MAVSDK's command timeout (4 tries x 0.5 s)
+FAIL_AFTER = 2.0  # [s] every actuator command failing this long (none acked) -> LinkError
 PX4_MAIN_MODE_MANUAL, PX4_MAIN_MODE_OFFBOARD = 1, 6  # px4_custom_mode.h main modes
+# MavlinkDirect results that say nothing about the autopilot's will: the command or its ack lost
+_TRANSIENT = frozenset({MavlinkDirectResult.TIMEOUT, MavlinkDirectResult.NO_SYSTEM,
+                        MavlinkDirectResult.CONNECTION_ERROR})
 _RECV_POLL = 0.1  # [s] how often the receiving thread looks at the stop flag
 _RAW_SCHEMES = ("udpin", "udpout", "tcpout")  # what this module can own the socket of
 
@@ -403,38 +428,279 @@ class _Setpoints:
                 self._send()
 
 
+class _Actuators:
+    """MAV_CMD_DO_SET_ACTUATOR through ``MavlinkDirect.send_command_async``: the rudder
+    (param1) and the sail (param2) in one command, at most one in flight, and only the newest
+    values wait for it.
+
+    A TIMEOUT (MAVSDK's retries lost) sends those values again unless newer ones wait. With
+    one command in flight, its acknowledgement is its own (MAVSDK matches an ack to a command
+    by the command id alone). Results come on MAVSDK's callback thread, never blocked here:
+    the lock is only held to copy values, and ``send_command_async`` only queues.
+    """
+
+    def __init__(self, direct: MavlinkDirect, target_system: int, clock: Callable[[], float]):
+        self._direct, self._target, self._clock = direct, target_system, clock
+        # reentrant: a result delivered inside send_command_async would find it held
+        self._cond = threading.Condition(threading.RLock())
+        self._waiting: tuple[float, float] | None = None  # the newest values to send
+        self._in_flight = False
+        self._tokens = itertools.count()
+        self._trampolines: dict[int, object] = {}  # token -> its ctypes callback, in flight
+        self._answered: list = []  # ctypes callbacks of answered commands, oldest first
+        self._failing_since: float | None = None  # first failure since the last success
+        self._failure = ""
+        self._refusal: str | None = None  # for the next check()
+        self._stopped = False
+        self.commanded = False  # anything asked for since open
+        self.sent = 0
+
+    def set(self, rudder: float, sail: float) -> None:
+        with self._cond:
+            self.commanded = True
+            self._waiting = (rudder, sail)
+            self._pump()
+
+    def check(self) -> None:
+        """Raise :class:`LinkError` for a refusal since the last call, or for every command
+        failing (none acknowledged) for more than ``FAIL_AFTER`` seconds."""
+        with self._cond:
+            if self._refusal is not None:
+                refusal, self._refusal = self._refusal, None
+                raise LinkError(refusal)
+            if self._failing_since is not None:
+                failing = self._clock() - self._failing_since
+                if failing > FAIL_AFTER:
+                    raise LinkError(f"no actuator command acknowledged for {failing:.1f} s "
+                                    f"({self._failure}): is the autopilot still there?")
+
+    def drain(self, timeout: float) -> None:
+        """Wait (at most ``timeout``) for what is waiting or in flight, then send nothing."""
+        with self._cond:
+            self._cond.wait_for(lambda: not self._in_flight and self._waiting is None, timeout)
+            self._stopped = True
+
+    def _pump(self) -> None:
+        if self._stopped or self._in_flight or self._waiting is None:
+            return
+        values, self._waiting = self._waiting, None
+        self._dispatch(values)
+
+    def _dispatch(self, values: tuple[float, float]) -> None:
+        self._in_flight = True
+        token = next(self._tokens)
+        rudder, sail = values
+        fields = {"target_system": self._target,
+                  "target_component": mavlink.MAV_COMP_ID_AUTOPILOT1,
+                  "command": mavlink.MAV_CMD_DO_SET_ACTUATOR, "confirmation": 0,
+                  "param1": rudder, "param2": sail, "param3": 0.0, "param4": 0.0,
+                  "param5": 0.0, "param6": 0.0, "param7": 0.0}  # param7: actuator set 0
+        kept = getattr(self._direct, "_callbacks", None)
+        before = {id(c) for c in kept} if isinstance(kept, list) else None
+        self.sent += 1
+        self._direct.send_command_async(
+            MavlinkMessage("COMMAND_LONG", target_system_id=self._target,
+                           target_component_id=mavlink.MAV_COMP_ID_AUTOPILOT1,
+                           fields_json=json.dumps(fields)),
+            self._result, (values, token))
+        # the wrapper keeps every ctypes callback for good (about 1 kB each, 10 a second at
+        # 10 Hz): note ours, to let it go once it has surely returned (see _forget)
+        if before is not None:
+            new = [c for c in kept if id(c) not in before]
+            if len(new) == 1:
+                self._trampolines[token] = new[0]
+
+    def _result(self, result: MavlinkDirectResult, ack: MavlinkMessage,
+                user_data: tuple[tuple[float, float], int]) -> None:
+        values, token = user_data
+        with self._cond:
+            self._forget(token)
+            if result == MavlinkDirectResult.SUCCESS:
+                code = json.loads(ack.fields_json or "{}").get("result")
+                if code == mavlink.MAV_RESULT_ACCEPTED:
+                    self._failing_since = None
+                elif self._refusal is None:
+                    enum = mavlink.enums["MAV_RESULT"].get(code)
+                    self._refusal = ("the autopilot refused to set the rudder and sail "
+                                     f"(DO_SET_ACTUATOR): {enum.name if enum else code}")
+            elif result in _TRANSIENT:
+                if self._failing_since is None:
+                    self._failing_since, self._failure = self._clock(), result.name
+                if result == MavlinkDirectResult.TIMEOUT and self._waiting is None:
+                    self._waiting = values  # lost: again, unless newer values wait
+            elif self._refusal is None:
+                self._refusal = f"MAVSDK could not send the actuator command: {result.name}"
+            self._in_flight = False
+            self._pump()
+            self._cond.notify_all()
+
+    def _forget(self, token: int) -> None:
+        """Drop the ctypes callbacks of commands answered two or more results ago: MAVSDK
+        calls each once, and its one callback thread has returned from those since."""
+        trampoline = self._trampolines.pop(token, None)
+        if trampoline is None:
+            return
+        self._answered.append(trampoline)
+        kept = getattr(self._direct, "_callbacks", None)
+        while len(self._answered) > 2:
+            old = self._answered.pop(0)
+            if isinstance(kept, list):
+                with contextlib.suppress(ValueError):
+                    kept.remove(old)
+
+
+OFFBOARD_REFUSED = (
+    "PX4 v1.14 and later no longer take SET_ACTUATOR_CONTROL_TARGET: on such a board run with "
+    "--px4-output actuator (DO_SET_ACTUATOR in MANUAL), which PX4 never times out, so after a "
+    "companion crash the rudder and sail stay where they were until the boat is disarmed (see "
+    "the README, PX4)")
+
+
+class OffboardOutput:
+    """``--px4-output offboard`` (PX4 v1.13): Offboard setpoints that PX4 times out.
+
+    The steering mode is OFFBOARD; :class:`_Setpoints` streams the values, and when the stream
+    stops PX4's offboard-loss failsafe takes the boat after COM_OF_LOSS_T.
+    """
+
+    name = "offboard"
+    steering_mode = "OFFBOARD"
+    main_mode = PX4_MAIN_MODE_OFFBOARD
+    released = "Offboard setpoints stopped after a safe one (rudder centred, sail eased)"
+    note: str | None = None  # nothing to warn of: PX4 times the setpoints out
+
+    def __init__(self, direct: MavlinkDirect, target_system: int,
+                 clock: Callable[[], float], log: Callable[[str], None]):
+        self._setpoints = _Setpoints(direct, target_system, clock, log)
+
+    def send(self, rudder: float, sail: float) -> None:
+        self._setpoints.stream(rudder, sail, safe=(rudder, sail) == SAFE)
+
+    def release(self) -> None:
+        """One safe setpoint, then the stream stops (nothing if it never streamed)."""
+        self._setpoints.stop(last=SAFE)
+
+    def lead(self) -> None:
+        """Before switching to Offboard or arming in it: safe setpoints for ``OFFBOARD_LEAD``
+        (unless already streaming), as PX4 takes neither before the signal."""
+        if not self._setpoints.streaming:
+            self._setpoints.stream(*SAFE, safe=True)
+            time.sleep(OFFBOARD_LEAD)
+
+    def stop(self) -> None:
+        """Out of Offboard (or refused it): no stream left behind."""
+        self._setpoints.stop()
+
+    def refused(self, text: str) -> str:
+        return f"{text}, although the setpoints have streamed for {OFFBOARD_LEAD:g} s: " \
+               f"{OFFBOARD_REFUSED}"
+
+    def alive(self) -> None:
+        self._setpoints.alive()
+
+    def busy(self):
+        return self._setpoints.busy()
+
+    def close(self) -> None:
+        self._setpoints.close()
+
+
+class ActuatorOutput:
+    """``--px4-output actuator`` (PX4 v1.14 and later): DO_SET_ACTUATOR in MANUAL.
+
+    The values never expire on PX4, so this output has nothing to keep alive: :meth:`send`
+    queues one command (see :class:`_Actuators`) and raises :class:`LinkError` for a refusal
+    (DENIED, UNSUPPORTED, FAILED ...) since the last call, or once every command has failed
+    for ``FAIL_AFTER`` seconds; :meth:`release` leaves the actuators safe (rudder centred,
+    sail eased), the end-mode switch that follows being the hand-back proper.
+    """
+
+    name = "actuator"
+    steering_mode = "MANUAL"
+    main_mode = PX4_MAIN_MODE_MANUAL
+    released = "actuators left safe (rudder centred, sail eased)"
+    note = ("--px4-output actuator: the rudder and sail are DO_SET_ACTUATOR values, which PX4 "
+            "does not time out. If the companion dies (crash, SIGKILL, power) they stay where it "
+            "last put them, in every mode, until the boat is disarmed (the outputs' disarmed "
+            "values) or the kill switch is used: the person at the radio is then the only "
+            "protection. While it runs, stale telemetry still centres the rudder and eases the "
+            "sail, and every hand-back leaves them so")
+
+    def __init__(self, direct: MavlinkDirect, target_system: int,
+                 clock: Callable[[], float], log: Callable[[str], None]):
+        self._actuators = _Actuators(direct, target_system, clock)
+
+    def send(self, rudder: float, sail: float) -> None:
+        self._actuators.check()
+        self._actuators.set(rudder, sail)
+
+    def release(self) -> None:
+        """The safe values, queued and never waited for (a lost command is resent until
+        :meth:`close`, which waits at most ``CLOSE_WAIT`` for it), even after a failure
+        :meth:`send` reported; nothing if the companion never commanded the actuators."""
+        if self._actuators.commanded:
+            self._actuators.set(*SAFE)
+
+    def lead(self) -> None:
+        """MANUAL needs nothing first."""
+
+    def stop(self) -> None:
+        """Nothing streams."""
+
+    def refused(self, text: str) -> str:
+        return text
+
+    def alive(self) -> None:
+        pass
+
+    def busy(self):
+        return contextlib.nullcontext()
+
+    def close(self) -> None:
+        """Let the commands in flight end (the hand-back's safe values among them)."""
+        self._actuators.drain(CLOSE_WAIT)
+
+
+PX4_OUTPUTS = {"offboard": OffboardOutput, "actuator": ActuatorOutput}
+
+
 class Px4Link:
     """:class:`~companion.link.Link` to a PX4 autopilot through MAVSDK 4.
 
-    The companion steers only in ``OFFBOARD`` (PX4's main mode 6), with a stream of setpoints
-    (see the module and :class:`_Setpoints`): the pilot switching away from it, or PX4's own
-    offboard-loss failsafe, stops the loop. :meth:`send` never waits (a setpoint has no
-    acknowledgement; the loop's staleness rule acts on a silent autopilot). ``position_ready``
-    needs a position and MAVSDK's health ``is_global_position_ok`` (SYS_STATUS), as PX4
-    refuses to arm before that.
+    ``output`` (:data:`PX4_OUTPUTS`) is how the rudder and sail reach PX4, and so the one mode
+    the companion steers in: "offboard" (:class:`OffboardOutput`, OFFBOARD, PX4's main mode 6,
+    a stream of setpoints PX4 times out) or "actuator" (:class:`ActuatorOutput`, MANUAL, main
+    mode 1, DO_SET_ACTUATOR values PX4 keeps). The pilot switching away from that mode, or
+    PX4's own offboard-loss failsafe, stops the loop. :meth:`send` never waits for the
+    autopilot (the loop's staleness rule acts on a silent one). ``position_ready`` needs a
+    position and MAVSDK's health ``is_global_position_ok`` (SYS_STATUS), as PX4 refuses to
+    arm before that.
     """
 
     autopilot = "px4"
-    manual_mode = "OFFBOARD"
     end_modes = ("MANUAL", "HOLD", "RTL", "RETURN_TO_LAUNCH")  # what set_mode can hand back in
-    released = "Offboard setpoints stopped after a safe one (rudder centred, sail eased)"
 
     def __init__(
         self,
         url: str,
+        output: str = "offboard",
         tlog: str | None = None,
         clock: Callable[[], float] = time.monotonic,
         log: Callable[[str], None] = lambda _line: None,
         signing_key: bytes | None = None,
         bounds: Bounds | None = None,
     ):
+        if output not in PX4_OUTPUTS:
+            raise LinkError(f"unknown PX4 output {output!r}: one of {', '.join(PX4_OUTPUTS)}")
+        self.output = output
+        self._output_kind = PX4_OUTPUTS[output]
         self.endpoint = parse_url(url)
         self._signing_key = signing_key
         self.url = self.endpoint.url
         self._tlog_path, self._clock, self._log = tlog, clock, log
         self._box = TelemetryBox()
         self._cmd_lock = threading.Lock()  # one blocking MAVSDK call at a time, none at close
-        self._setpoints: _Setpoints | None = None
+        self._output: OffboardOutput | ActuatorOutput | None = None  # made by open()
         self._closing = False  # no new command: close() is under way
         self._closed = False
         self._have_attitude = False
@@ -449,6 +715,15 @@ class Px4Link:
         self._tel: Telemetry | None = None
         self._action: Action | None = None
         self._direct: MavlinkDirect | None = None
+
+    @property
+    def manual_mode(self) -> str:
+        """The one mode the companion steers in: OFFBOARD, or MANUAL with the actuator output."""
+        return self._output_kind.steering_mode
+
+    @property
+    def released(self) -> str:
+        return self._output_kind.released
 
     # --- connection -------------------------------------------------------------------
     def open(self, timeout: float = 10.0) -> None:
@@ -469,8 +744,8 @@ class Px4Link:
             self._system = system
             self._tel, self._action = Telemetry(system), Action(system)
             self._direct = MavlinkDirect(system)
-            self._setpoints = _Setpoints(self._direct, system.get_system_id(), self._clock,
-                                         self._log)
+            self._output = self._output_kind(self._direct, system.get_system_id(),
+                                             self._clock, self._log)
             self._subscribe()
             if not self._box.wait_for(lambda tel: tel.mode != "UNKNOWN",
                                       max(0.0, deadline - self._clock())):
@@ -480,8 +755,11 @@ class Px4Link:
         except BaseException:
             self.close()
             raise
-        self._log(f"PX4 link on {self.url}: system {system.get_system_id()}, mode {mode}"
+        self._log(f"PX4 link on {self.url}: system {system.get_system_id()}, mode {mode}, "
+                  f"output {self.output} (steering in {self.manual_mode})"
                   + (f", .tlog {self._tlog_path}" if self._tlog else ""))
+        if self._output.note:
+            self._log(self._output.note)
 
     def _connect(self) -> None:
         e = self.endpoint
@@ -538,7 +816,6 @@ class Px4Link:
                 changes["boot_time"] = boot
             box.update(**changes)
 
-
         def on_rates(w, _ud) -> None:
             if math.isfinite(w.yaw_rad_s):
                 box.update(yaw_rate_ned=w.yaw_rad_s)  # body z ~ down for a boat
@@ -557,7 +834,6 @@ class Px4Link:
 
         def on_gps_info(g, _ud) -> None:
             self._health_report("gps", gps_fix_fault(int(g.fix_type)))
-
 
         def on_armed(armed, _ud) -> None:
             box.update(armed=bool(armed))
@@ -612,13 +888,14 @@ class Px4Link:
             self._box.update(unhealthy=self._health.text, unhealthy_since=self._health.since)
 
     def close(self) -> None:
-        """Stop the setpoint stream (PX4 leaves Offboard after COM_OF_LOSS_T if nothing handed
-        back before), stop receiving, then destroy MAVSDK: never with a blocking call in
-        flight, which would stay blocked for good (the instance is then left to the
+        """Close the output (Offboard: the stream stops, and PX4 leaves Offboard after
+        COM_OF_LOSS_T if nothing handed back before; actuator: the commands in flight end, at
+        most ``CLOSE_WAIT``), stop receiving, then destroy MAVSDK: never with a blocking call
+        in flight, which would stay blocked for good (the instance is then left to the
         interpreter's exit, and the socket and .tlog are closed all the same)."""
         self._closing = True
-        if self._setpoints is not None:
-            self._setpoints.close()
+        if self._output is not None:
+            self._output.close()
         got = self._cmd_lock.acquire(timeout=CLOSE_WAIT)
         self._closed = True
         try:
@@ -649,12 +926,12 @@ class Px4Link:
 
     def _busy(self):
         """A call that may block: the setpoint stream knows the companion is alive."""
-        return self._setpoints.busy() if self._setpoints is not None else contextlib.nullcontext()
+        return self._output.busy() if self._output is not None else contextlib.nullcontext()
 
     # --- the Link interface -----------------------------------------------------------
     def telemetry(self) -> Snapshot:
-        if self._setpoints is not None:
-            self._setpoints.alive()
+        if self._output is not None:
+            self._output.alive()
         return self._box.get()
 
     def wait_telemetry(self, after_boot_time: float, timeout: float) -> Snapshot:
@@ -717,10 +994,11 @@ class Px4Link:
 
 
     def set_mode(self, mode: str, timeout: float = 3.0) -> None:
-        """OFFBOARD (the steering mode: safe setpoints streamed for ``OFFBOARD_LEAD`` first,
-        as PX4 wants) and MANUAL by DO_SET_MODE with PX4's custom main mode, through MAVSDK's
-        MavlinkDirect; :attr:`end_modes` HOLD and RETURN_TO_LAUNCH (or RTL) through its
-        Action. Leaving Offboard by any of them ends the stream once the board says so."""
+        """The steering mode (:attr:`manual_mode`: OFFBOARD, safe setpoints streamed for
+        ``OFFBOARD_LEAD`` first as PX4 wants; or MANUAL with the actuator output) and MANUAL by
+        DO_SET_MODE with PX4's custom main mode, through MAVSDK's MavlinkDirect;
+        :attr:`end_modes` HOLD and RETURN_TO_LAUNCH (or RTL) through its Action. Leaving
+        Offboard by any of them ends the stream once the board says so."""
         target = "RETURN_TO_LAUNCH" if mode == "RTL" else mode
         if target == self._box.get().mode:
             return
@@ -729,12 +1007,13 @@ class Px4Link:
                             f"{', '.join(self.end_modes)}); switch it from the radio")
         with self._busy():
             if target == self.manual_mode:
-                self._lead()
+                output = self._open_output()
+                output.lead()
                 try:
-                    self._call("switch to OFFBOARD",
-                               lambda: self._set_main_mode(PX4_MAIN_MODE_OFFBOARD, "OFFBOARD"))
+                    self._call(f"switch to {target}",
+                               lambda: self._set_main_mode(output.main_mode, target))
                 except LinkError:
-                    self._setpoints.stop()  # no stream left behind a refusal
+                    output.stop()  # no stream left behind a refusal
                     raise
             elif target == "MANUAL":
                 self._call("switch to MANUAL",
@@ -746,18 +1025,13 @@ class Px4Link:
             if not self._box.wait_for(lambda tel: tel.mode == target, timeout):
                 raise LinkError(f"the autopilot accepted {mode} but still reports "
                                 f"{self._box.get().mode}")
-        if target != self.manual_mode and self._setpoints is not None:
-            self._setpoints.stop()
+        if target != self.manual_mode and self._output is not None:
+            self._output.stop()
 
-    def _lead(self) -> None:
-        """Stream safe setpoints for ``OFFBOARD_LEAD`` (unless already streaming): PX4 takes
-        Offboard, or arming in it, only once they come."""
-        if self._setpoints is None or self._closing:
-            raise LinkError("cannot stream setpoints: the PX4 link is not open")
-        if self._setpoints.streaming:
-            return
-        self._setpoints.stream(*SAFE, safe=True)
-        time.sleep(OFFBOARD_LEAD)
+    def _open_output(self) -> OffboardOutput | ActuatorOutput:
+        if self._output is None or self._closing:
+            raise LinkError("cannot set the actuators: the PX4 link is not open")
+        return self._output
 
     def _set_main_mode(self, main: int, name: str) -> None:
         """MAV_CMD_DO_SET_MODE: param1 custom mode enabled, param2 PX4's main mode, param3 no
@@ -776,11 +1050,9 @@ class Px4Link:
             return
         enum = mavlink.enums["MAV_RESULT"].get(result)
         why = enum.name if enum else result
-        if main == PX4_MAIN_MODE_OFFBOARD:
-            raise LinkError(f"the autopilot refused to switch to OFFBOARD ({why}) although the "
-                            f"setpoints have streamed for {OFFBOARD_LEAD:g} s: PX4 v1.14 and "
-                            "later no longer take SET_ACTUATOR_CONTROL_TARGET (see the README, "
-                            "PX4); or switch to Offboard from the radio")
+        if main == PX4_MAIN_MODE_OFFBOARD and self._output is not None:
+            raise LinkError(self._output.refused(f"the autopilot refused to switch to OFFBOARD "
+                                                 f"({why})"))
         raise LinkError(f"the autopilot refused to switch to {name}: {why}")
 
     def arm(self, timeout: float = 5.0) -> None:
@@ -789,37 +1061,50 @@ class Px4Link:
         if self._system is None:
             raise LinkError("cannot arm: the PX4 link is not open")
         with self._busy():
-            if self._box.get().mode == self.manual_mode:
-                self._lead()
-            self._call("arm", lambda: self._action.arm())
+            in_steering = self._box.get().mode == self.manual_mode
+            if in_steering:
+                self._open_output().lead()
+            try:
+                self._call("arm", lambda: self._action.arm())
+            except LinkError as exc:
+                if in_steering and self._output is not None:
+                    raise LinkError(self._output.refused(str(exc))) from None
+                raise
             if not self._box.wait_for(lambda tel: tel.armed, timeout):
                 raise LinkError("the autopilot accepted arming but still reports disarmed")
 
     def send(self, rudder: float, sail: float) -> Actuation:
-        """Rudder -1..1 (-pi/4..pi/4, positive turns clockwise) and sail -1..1 (0..pi/2) as one
-        Offboard setpoint, sent now and then streamed (see :class:`_Setpoints`). Raises
-        :class:`LinkError` if the link is closed or MAVSDK could not send the last one."""
+        """Rudder -1..1 (-pi/4..pi/4, positive turns clockwise) and sail -1..1 (0..pi/2)
+        through the output: one Offboard setpoint, sent now and then streamed (see
+        :class:`_Setpoints`), or one DO_SET_ACTUATOR queued (see :class:`_Actuators`); never
+        waits. Raises :class:`LinkError` if the link is closed, MAVSDK could not send the last
+        setpoint, or (actuator) the autopilot refused a command since the last call or none
+        has been acknowledged for ``FAIL_AFTER`` seconds."""
         r = normalized_rudder(rudder)
         s = 2.0 * normalized_sail(sail) - 1.0
-        if self._closing or self._setpoints is None:
-            raise LinkError("cannot set the actuators: the PX4 link is not open")
-        self._setpoints.stream(r, s, safe=(r, s) == SAFE)
+        self._open_output().send(r, s)
         return Actuation(r, s)
 
     def send_safe(self) -> Actuation:
         return self.send(0.0, math.pi / 2)
 
     def release(self) -> None:
-        """Hand back: one safe setpoint (rudder centred, sail eased), then the stream stops.
+        """Hand back, and leave rudder centred and sail eased.
 
-        Out of Offboard (the pilot took over) PX4 ignores it, and nothing follows it; in
-        Offboard the end-mode switch that follows leaves Offboard, and if it does not come,
-        PX4 does after COM_OF_LOSS_T (to COM_OBL_RC_ACT). Nothing is sent if the companion
-        never streamed. If the companion dies without this (SIGKILL, a crash, power), PX4's
+        Offboard: one safe setpoint, then the stream stops. Out of Offboard (the pilot took
+        over) PX4 ignores it, and nothing follows it; in Offboard the end-mode switch that
+        follows leaves Offboard, and if it does not come, PX4 does after COM_OF_LOSS_T (to
+        COM_OBL_RC_ACT). If the companion dies without this (SIGKILL, a crash, power), PX4's
         failsafe takes the boat COM_OF_LOSS_T after the last setpoint.
+
+        Actuator: PX4 has no override to hand back and keeps a DO_SET_ACTUATOR value until the
+        next one, so the safe values are queued (sent even after a failure :meth:`send`
+        reported); the hand-back proper is the end-mode switch that follows. If the companion
+        dies without this, PX4 keeps the last values it received, in every mode, until the
+        boat is disarmed. Either way nothing is sent if the companion never commanded.
         """
-        if self._setpoints is not None and not self._closing:
-            self._setpoints.stop(last=SAFE)
+        if self._output is not None and not self._closing:
+            self._output.release()
 
     # --- the autopilot's stored mission, and what ground stations show ----------------
     def download_mission(self, timeout: float = 10.0) -> list[Waypoint]:
