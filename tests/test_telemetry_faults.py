@@ -27,19 +27,22 @@ FAULTS = [
     ("null-island", 24.0, STALE_REFUSED,
      "position sample refused: latitude and longitude both 0 (no position)"),
     ("jump", 29.0, STALE_REFUSED, "position sample refused: position jumped 1000 m"),
-    ("time-back", 42.0, STALE_REFUSED, "position sample refused: time went backwards"),
-    ("ekf", 47.0, STALE_HEALTH, "autopilot: EKF horizontal position not good"),
+    ("time-back", 42.0, STALE_REFUSED, "sample refused: time went backwards"),
+    ("ekf", 47.0, STALE_HEALTH, "autopilot: "),  # EKF (ArduPilot), global position (PX4)
     ("yaw-jump", 60.0, STALE_REFUSED, "heading sample refused: heading jumped 1"),
     ("gps-2d", 78.0, STALE_HEALTH, "autopilot: GPS 2D fix (fix type 2, below 3D)"),
 ]
 DURATION = 1.0
 
 
-@pytest.fixture(scope="module")
-def flight(tmp_path_factory):
+@pytest.fixture(scope="module", params=["ardupilot", "px4"])
+def flight(request, tmp_path_factory):
+    """One flight per autopilot. PX4: the same SITL corruptions, read through MAVSDK (its
+    health's is_global_position_ok from SYS_STATUS for the EKF, gps_info for the fix)."""
     corrupt = [a for kind, start, *_ in FAULTS
                for a in ("--corrupt", f"{kind},{start:g},{DURATION:g}")]
-    return fly("realistic-slalom.yaml", tmp_path_factory.mktemp("faults"), sitl_extra=corrupt)
+    out = tmp_path_factory.mktemp(f"faults-{request.param}")
+    return fly("realistic-slalom.yaml", out, autopilot=request.param, sitl_extra=corrupt)
 
 
 def _episodes(stale: np.ndarray) -> list[tuple[int, int]]:
@@ -73,10 +76,11 @@ def test_each_fault_is_a_stale_stage_entered_and_left_and_said_once(flight):
         assert np.isnan(columns["x1_m"][rows]).all()  # nothing computed from the telemetry
         assert (columns["rudder_out"][rows] == 0.0).all()  # rudder centred
         assert (columns["sail_out"][rows] == 1.0).all()  # sail eased
+    lines = [x for x in flight.stdout.splitlines() if x.endswith("rudder centred, sail eased")]
+    assert len(lines) == len(FAULTS), lines
+    for line, (kind, _, _, why) in zip(lines, FAULTS, strict=True):
+        assert why in line, (kind, line)
     lines = flight.stdout.splitlines()
-    for _, _, _, why in FAULTS:
-        entered = [x for x in lines if why in x and x.endswith("rudder centred, sail eased")]
-        assert len(entered) == 1, (why, entered)
     assert sum("steering again" in x for x in lines) == len(FAULTS)
 
 
@@ -111,6 +115,7 @@ def test_the_corrupted_samples_reached_the_companion(flight):
     assert min(np.diff(times)) <= -(TIME_BACK_S * 1000 - 200)  # time going back
     assert any(not m.flags & mavlink.EKF_POS_HORIZ_ABS for m in ekf[len(ekf) // 4:])
     assert any(m.fix_type == mavlink.GPS_FIX_TYPE_2D_FIX for m in gps)
-    # the link asked for the autopilot's word at 2 Hz: about two a second over the run
-    span = (gpi[-1].time_boot_ms - gpi[0].time_boot_ms) / 1000
-    assert 1.5 * span < len(ekf) < 2.5 * span
+    if "PX4 link" not in flight.stdout:
+        # the link asked for the autopilot's word at 2 Hz: about two a second over the run
+        span = (gpi[-1].time_boot_ms - gpi[0].time_boot_ms) / 1000
+        assert 1.5 * span < len(ekf) < 2.5 * span

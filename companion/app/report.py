@@ -17,6 +17,7 @@ this module's own sends them through the link from a small queue, and what does 
 from __future__ import annotations
 
 import contextlib
+import math
 import queue
 import threading
 from collections.abc import Callable
@@ -97,7 +98,9 @@ class GroundReport:
         self._next_at = t + self.period
         next_gate = int(row["next_gate"])  # 0-based; the number of gates once all are passed
         done = self.gates is not None and next_gate >= self.gates
-        self._put(("value", XTRACK, float(row["cross_track_m"])))
+        xtrack = float(row["cross_track_m"])
+        if math.isfinite(xtrack):  # a stale cycle's row has no state: nothing to show
+            self._put(("value", XTRACK, xtrack))
         self._put(("value", NEXT_GATE, 0.0 if done else float(next_gate + 1)))
 
     def close(self, timeout: float = 2.0) -> None:

@@ -805,8 +805,10 @@ class Px4Link:
         def on_attitude(a, _ud) -> None:
             now = clock()
             # ATTITUDE.time_boot_ms: the autopilot's clock, in the same MAVLink cycle as the
-            # position just before it
-            boot = a.timestamp_us * 1e-6 if a.timestamp_us > 0 else now
+            # position just before it; none (MAVSDK's 0): judged as at the last good one's
+            last = self._guard.attitude
+            boot = (a.timestamp_us * 1e-6 if a.timestamp_us > 0
+                    else last.boot_time if last is not None else 0.0)
             fix = AttitudeFix(boot, math.radians(a.yaw_deg) % (2 * math.pi))
             if not self._trust("heading", self._guard.accept_attitude(fix), now):
                 return
