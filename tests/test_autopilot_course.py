@@ -377,6 +377,31 @@ def test_no_stored_mission_is_one_line_exit_2_and_the_board_is_left_as_it_was(tm
 
 
 @pytest.mark.e2e
+def test_a_pre_flight_refusal_reaches_the_ground_station_as_statustext(tmp_path):
+    mission = load_mission(MISSIONS / "buoys.yaml")
+    port = free_udp_port()
+    cmd = [a for a in companion_cmd(MISSIONS / "buoys.yaml", port, tmp_path,
+                                    origin=mission.origin) if a != "--arm"]
+    with sitl_for(mission, port, lockstep=True, tcp=True, origin=mission.origin) as sitl:
+        watcher = Watcher(sitl.tcp)
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
+            deadline = time.monotonic() + 5
+            while not watcher.texts() and time.monotonic() < deadline:
+                time.sleep(0.05)
+        finally:
+            watcher.stop()
+    assert proc.returncode == 3 and "the vehicle is disarmed" in _one_line(proc)
+    chunks = [m for _, m in watcher.got]  # MAVLink 2 chunks of one text: one id, in order
+    assert len(chunks) > 1 and len({m.id for m in chunks}) == 1 and chunks[0].id != 0
+    assert [m.chunk_seq for m in chunks] == list(range(len(chunks)))
+    assert {m.severity for m in chunks} == {mavlink.MAV_SEVERITY_ERROR}
+    text = "".join(m.text for m in chunks)
+    said = _one_line(proc).removeprefix("slalom run: ")
+    assert text == "slalom: refused: " + said or (len(text) == 199 and text.endswith("..."))
+
+
+@pytest.mark.e2e
 def test_commands_that_need_the_gates_refuse_a_pending_mission_in_one_line():
     check = subprocess.run([sys.executable, "-m", "companion.app.cli", "check", "buoys-autopilot"],
                            capture_output=True, text=True, timeout=60, cwd=ROOT)
