@@ -164,6 +164,8 @@ def test_lockstep_advances_one_period_per_override_and_repeats():
         (["--model-param", "nope=1"], "--model-param"),
         (["--param", "NO_SUCH_PARAM=1"], "--param"),
         (["--gps-dropout", "5"], "--gps-dropout"),
+        (["--corrupt", "bogus,1,1"], "--corrupt"),
+        (["--corrupt", "jump,1"], "--corrupt"),
     ],
 )
 def test_bad_cli_input_is_one_line_and_exit_2(args, option):
