@@ -349,14 +349,7 @@ class SitlServer:
             return
         data = peer.encode(msg)
         self.tx_messages += 1
-        if self.cfg.loss_pct > 0 and self.rng.random() * 100.0 < self.cfg.loss_pct:
-            return
-        if self.cfg.latency_ms > 0:
-            self._delayed_seq += 1
-            due = self.clock() + self.cfg.latency_ms / 1000.0
-            heapq.heappush(self._delayed, (due, self._delayed_seq, peer, data))
-            return
-        peer.write(data)
+        self._through_faults(peer, data)
 
     def broadcast(self, msg) -> None:
         for peer in list(self.peers):
@@ -553,6 +546,11 @@ class SitlServer:
         if self.silenced() or peer.closed:
             return
         self.forwarded += 1
+        self._through_faults(peer, data)
+
+    def _through_faults(self, peer: Peer, data: bytes) -> None:
+        """The injected loss and latency, then the wire: what the board says and what it
+        relays cross the same faulty link."""
         if self.cfg.loss_pct > 0 and self.rng.random() * 100.0 < self.cfg.loss_pct:
             return
         if self.cfg.latency_ms > 0:
