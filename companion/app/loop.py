@@ -170,7 +170,22 @@ class Staleness:
         return "fresh"
 
 
-class WallClock:
+class _LinkAges:
+    """Ages on the link's monotonic clock, scaled like mission time: a peer that stops
+    answering ages in wall seconds whatever clock runs the mission."""
+
+    scale: float
+    _monotonic: Callable[[], float]
+
+    def age(self, tel: Telemetry) -> float:
+        return self.since(tel.sampled_at)
+
+    def since(self, at: float) -> float:
+        """Seconds (scaled like mission time) since ``at`` on the link's clock."""
+        return (self._monotonic() - at) * self.scale
+
+
+class WallClock(_LinkAges):
     """Mission time from the monotonic clock, ``scale`` times faster (a SITL's speed-up)."""
 
     def __init__(self, scale: float = 1.0, monotonic: Callable[[], float] = time.monotonic):
@@ -182,13 +197,6 @@ class WallClock:
 
     def sample_time(self, tel: Telemetry) -> float:
         return (tel.position_at - self._t0) * self.scale
-
-    def age(self, tel: Telemetry) -> float:
-        return self.since(tel.sampled_at)
-
-    def since(self, at: float) -> float:
-        """Seconds (scaled like mission time) since ``at`` on the link's clock."""
-        return (self._monotonic() - at) * self.scale
 
     def wait_until(self, t: float, link: Link, stop: threading.Event,
                    fresh_after: Telemetry | None = None, opens: float = -math.inf) -> None:
@@ -212,8 +220,9 @@ class WallClock:
             stop.wait(delay)
 
 
-class LockstepClock:
-    """Mission time is the autopilot's time of its newest position (a lockstep SITL)."""
+class LockstepClock(_LinkAges):
+    """Mission time is the autopilot's time of its newest position (a lockstep SITL); ages
+    stay in wall seconds, so a lockstep peer that stops answering is stale."""
 
     def __init__(self, link: Link, monotonic: Callable[[], float] = time.monotonic,
                  scale: float = 1.0):
@@ -230,13 +239,6 @@ class LockstepClock:
 
     def sample_time(self, tel: Telemetry) -> float:
         return self._boot(tel)
-
-    def age(self, tel: Telemetry) -> float:
-        # staleness in wall seconds: a lockstep peer that stops answering is stale
-        return self.since(tel.sampled_at)
-
-    def since(self, at: float) -> float:
-        return (self._monotonic() - at) * self.scale
 
     def wait_until(self, t: float, link: Link, stop: threading.Event,
                    fresh_after: Telemetry | None = None, opens: float = -math.inf) -> None:
