@@ -23,6 +23,7 @@ and 3, or DO_SET_ACTUATOR's param1 and param2): rudder -1..1 = -pi/4..pi/4, sail
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from companion.core.law import RUDDER_MAX, SAIL_MAX
@@ -43,13 +44,21 @@ def _clamp(v: float, lo: float, hi: float) -> float:
 
 
 def normalized_rudder(rudder: float) -> float:
-    """u1 [rad, positive turns clockwise] -> -1..1, positive = right."""
-    return _clamp(float(rudder) / RUDDER_MAX, -1.0, 1.0)
+    """u1 [rad, positive turns clockwise] -> -1..1, positive = right; NaN -> 0 (centred, the
+    safe value, never whatever a NaN would fall through to)."""
+    rudder = float(rudder)
+    if math.isnan(rudder):
+        return 0.0
+    return _clamp(rudder / RUDDER_MAX, -1.0, 1.0)
 
 
 def normalized_sail(sail: float) -> float:
-    """u2 [rad, 0 tight .. pi/2 eased] -> 0..1."""
-    return _clamp(float(sail) / SAIL_MAX, 0.0, 1.0)
+    """u2 [rad, 0 tight .. pi/2 eased] -> 0..1; NaN -> 1 (fully eased, the safe value: a NaN
+    would otherwise become trim, the sheet tight)."""
+    sail = float(sail)
+    if math.isnan(sail):
+        return 1.0
+    return _clamp(sail / SAIL_MAX, 0.0, 1.0)
 
 
 def _past_deadzone(fraction: float, ch: Channel, deadzone: int) -> int:

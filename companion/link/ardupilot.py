@@ -453,6 +453,8 @@ class ArduPilotLink:
             self._pending["position_ready"] = True  # ArduPilot sends it once the EKF is ready
 
     def _on_wind(self, msg, now: float) -> None:
+        if not (math.isfinite(msg.speed) and math.isfinite(msg.direction)):
+            return  # refused: a NaN wind would reach the sail
         self._pending.update(wind_at=now, wind_speed=msg.speed,
                              wind_from_compass_deg=msg.direction % 360.0)
 

@@ -69,9 +69,11 @@ class Telemetry:
 
 
 def telemetry_wind(tel: Telemetry, frame: LocalFrame, now: float, max_age: float) -> Wind | None:
-    """The autopilot's wind in the mission frame, if it reported one lately and it is usable."""
+    """The autopilot's wind in the mission frame, if it reported one lately and it is usable
+    (a finite speed above 0.05 m/s and a finite direction: a NaN one would make a NaN sail)."""
     fresh = now - tel.wind_at <= max_age
-    if fresh and math.isfinite(tel.wind_speed) and tel.wind_speed > 0.05:
+    if (fresh and math.isfinite(tel.wind_speed) and tel.wind_speed > 0.05
+            and math.isfinite(tel.wind_from_compass_deg)):
         return Wind.from_compass(tel.wind_speed, tel.wind_from_compass_deg, frame.x1_bearing_deg)
     return None
 

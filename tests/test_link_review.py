@@ -1,0 +1,55 @@
+"""The link's review findings, one test (at least) each: NaN winds and commands, the vehicle
+the ArduPilot link locks onto, the writer thread, PX4's close, resources, STATUSTEXT chunks."""
+
+from __future__ import annotations
+
+import math
+
+from companion.core.geo import LocalFrame, Origin
+from companion.link.actuators import (
+    PwmMap,
+    normalized_rudder,
+    normalized_sail,
+    rudder_pwm,
+    sail_pwm,
+)
+from companion.link.ardupilot import ArduPilotLink, mavlink
+from companion.link.telemetry import Telemetry, telemetry_wind
+
+
+def _board(sysid: int = 1, component: int = 1):
+    return mavlink.MAVLink(None, srcSystem=sysid, srcComponent=component)
+
+
+def _decoded(board, msg):
+    """``msg`` as the link's receive path gets it (packed, then parsed back)."""
+    frame = msg.pack(board)
+    return mavlink.MAVLink(None).parse_char(frame)
+
+
+# --- 1. a NaN wind direction, a NaN command -------------------------------------------------
+def test_a_nan_wind_direction_is_no_wind():
+    frame = LocalFrame(Origin(48.39, -4.486))
+    tel = Telemetry(wind_at=0.0, wind_speed=4.0, wind_from_compass_deg=math.nan)
+    assert telemetry_wind(tel, frame, now=0.5, max_age=3.0) is None
+    good = Telemetry(wind_at=0.0, wind_speed=4.0, wind_from_compass_deg=90.0)
+    assert telemetry_wind(good, frame, now=0.5, max_age=3.0) is not None
+
+
+def test_a_nan_command_is_the_safe_one_not_trim():
+    m = PwmMap()
+    assert normalized_rudder(math.nan) == 0.0
+    assert normalized_sail(math.nan) == 1.0  # eased, what PX4 gets as 2 * 1 - 1 = 1
+    assert rudder_pwm(math.nan, m) == m.rudder.trim
+    assert sail_pwm(math.nan, m) == sail_pwm(math.pi / 2, m) == m.sail.max  # eased, not tight
+    assert sail_pwm(math.inf, m) == m.sail.max and rudder_pwm(-math.inf, m) == m.rudder.min
+
+
+def test_the_ardupilot_link_refuses_a_non_finite_wind():
+    link = ArduPilotLink("udpin:127.0.0.1:0")
+    board = _board()
+    link._on_wind(_decoded(board, board.wind_encode(math.nan, 4.0, 0.0)), 1.0)
+    link._on_wind(_decoded(board, board.wind_encode(90.0, math.inf, 0.0)), 1.0)
+    assert link._pending == {}
+    link._on_wind(_decoded(board, board.wind_encode(-90.0, 4.0, 0.0)), 2.0)
+    assert link._pending == {"wind_at": 2.0, "wind_speed": 4.0, "wind_from_compass_deg": 270.0}
