@@ -53,3 +53,32 @@ def test_the_ardupilot_link_refuses_a_non_finite_wind():
     assert link._pending == {}
     link._on_wind(_decoded(board, board.wind_encode(-90.0, 4.0, 0.0)), 2.0)
     assert link._pending == {"wind_at": 2.0, "wind_speed": 4.0, "wind_from_compass_deg": 270.0}
+
+
+# --- 2. the vehicle the ArduPilot link serves ------------------------------------------------
+def _heartbeat(sysid: int, custom_mode: int = 0, component: int = 1):
+    board = _board(sysid, component)
+    return _decoded(board, board.heartbeat_encode(
+        mavlink.MAV_TYPE_SURFACE_BOAT, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, custom_mode, 4, 3))
+
+
+def test_the_link_locks_onto_the_first_autopilot_and_ignores_another_vehicle():
+    lines: list[str] = []
+    link = ArduPilotLink("udpin:127.0.0.1:0", log=lines.append)
+    link._on_heartbeat(_heartbeat(3, component=191), 1.0)  # a companion: not an autopilot
+    assert link._pending == {}
+    link._on_heartbeat(_heartbeat(3), 1.0)
+    assert link.target_system == 3 and link._pending["mode"] == "MANUAL"
+    link._pending.clear()
+    link._on_heartbeat(_heartbeat(7, custom_mode=4), 2.0)  # HOLD, from another boat
+    link._on_heartbeat(_heartbeat(7, custom_mode=4), 3.0)
+    assert link.target_system == 3 and link._pending == {}
+    assert len(lines) == 1 and "system 7" in lines[0] and "system 3" in lines[0]
+
+
+def test_a_configured_system_id_is_kept_from_the_start():
+    link = ArduPilotLink("udpin:127.0.0.1:0", target_system=5)
+    link._on_heartbeat(_heartbeat(1), 1.0)
+    assert link.target_system == 5 and link._pending == {}
+    link._on_heartbeat(_heartbeat(5), 1.0)
+    assert link._pending["heartbeat_at"] == 1.0

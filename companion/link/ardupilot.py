@@ -170,6 +170,7 @@ class ArduPilotLink:
         log: Callable[[str], None] = lambda _line: None,
         signing_key: bytes | None = None,
         bounds: Bounds | None = None,
+        target_system: int | None = None,
     ):
         self.url, self.pwm, self.gcs_sysid = url, pwm or PwmMap(), gcs_sysid
         self._signing_key = signing_key  # MAVLink 2 signing: sign all, decode only signed
@@ -188,7 +189,11 @@ class ArduPilotLink:
         self._text_ids = 0  # the last STATUSTEXT id given to a chunked text
         self._opened_at = clock()
         self.statustext: list[str] = []
-        self.target_system, self.target_component = 1, 1
+        self.target_system, self.target_component = target_system or 1, 1
+        # the vehicle the link serves: the given system id, else the first autopilot heard;
+        # another vehicle on the same router is never followed, only logged once
+        self._locked = target_system is not None
+        self._others: set[int] = set()
         self.conn = None
         self.bad_frames = 0
         self._handlers = {msg_id: getattr(self, name) for msg_id, name in _HANDLERS.items()}
@@ -383,7 +388,15 @@ class ArduPilotLink:
     def _on_heartbeat(self, msg, now: float) -> None:
         if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID or msg.get_srcComponent() != 1:
             return  # ground stations, companions, other components
-        self.target_system = msg.get_srcSystem()
+        sysid = msg.get_srcSystem()
+        if not self._locked:
+            self.target_system, self._locked = sysid, True
+        elif sysid != self.target_system:
+            if sysid not in self._others:
+                self._others.add(sysid)
+                self._log(f"another vehicle (system {sysid}) is on {self.url}: ignored, this "
+                          f"link serves system {self.target_system}")
+            return
         mode = mavutil.mode_mapping_rover.get(msg.custom_mode, f"MODE{msg.custom_mode}")
         armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         self._pending.update(heartbeat_at=now, mode=mode, armed=armed)
