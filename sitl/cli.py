@@ -105,8 +105,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     p.add_argument(
         "--lockstep-period", type=number(positive=True), default=0.1, metavar="SECONDS",
-        help="sim time per RC_CHANNELS_OVERRIDE (or DO_SET_ACTUATOR of actuator 1) in "
-        "lockstep (0.1)",
+        help="sim time per RC_CHANNELS_OVERRIDE (PX4: per DO_SET_ACTUATOR or Offboard setpoint) "
+        "in lockstep (0.1)",
     )  # fmt: skip
     p.add_argument("--physics-hz", type=number(positive=True), default=100.0, metavar="HZ")
     p.add_argument(

@@ -60,7 +60,7 @@ class CompanionSpec:
     end_mode: str = "HOLD"  # the mode to hand back in at the end
     stale_after: float = 1.0  # [s] telemetry older than this: rudder centred, sail eased
     release_after: float = 2.0  # [s] more: release the overrides and hand back
-    rudder: Channel | None = None  # None: read RCMAP_ROLL and its SERVOn_* from the board
+    rudder: Channel | None = None  # None: read RCMAP_ROLL and its RCn_* from the board
     sail: Channel | None = None  # None: the throttle channel or the RCn_OPTION 207 one
     deadzone_us: int = 30
     # plausibility of telemetry (companion.link.plausibility): what the boat can do

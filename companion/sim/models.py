@@ -132,7 +132,7 @@ def make_model(model: str, params: dict[str, float] | None = None) -> BoatModel:
     if model == "dubins":
         return DubinsCar(**params)
     if model == "realistic":
-        from companion.sim.realistic import RealisticSailboat  # the SITL's own, heavier module
+        from companion.sim.realistic import RealisticSailboat  # heavier: load it when asked
 
         return RealisticSailboat(**params)
     if model == "ardupilot":

@@ -662,8 +662,8 @@ class SitlServer:
         self._ack(peer, msg, command, result)
         for out in after:
             self.send(peer, out)
-        # one control cycle sets the rudder (actuator 1) and the sail (2) in two commands:
-        # time advances on the rudder's, once per cycle
+        # one control cycle sends one DO_SET_ACTUATOR (rudder and sail together): time
+        # advances on it, once per cycle
         if actuator_set and result.ok and self.cfg.lockstep:
             self.lockstep_advance()
 

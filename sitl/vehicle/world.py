@@ -1,7 +1,7 @@
 """The simulated world of the SITL: one boat model at a fixed physics step, the wind with its
 scripted faults, and the geodetic view the vehicle's sensors report. No sockets, no clock.
 
-Frames (decided with the core, see ``companion/frames.py``): the world is the mission frame
+Frames (decided with the core, see ``companion/core/frames.py``): the world is the mission frame
 with its origin at home, x1 = east, x2 = north (``X1_BEARING_DEG`` = 90); latitude/longitude
 come from its NED components by pymap3d's ENU conversion; yaw is reported NED (clockwise from
 north). Every change of convention goes through ``companion.core.frames``.
