@@ -581,3 +581,26 @@ def test_an_old_offline_record_gains_only_blank_columns(tmp_path):
     c = read_record(path).columns
     assert set(COLUMNS) <= set(c)
     assert all(np.isnan(c[k][0]) for k in ("rudder_out", "sail_out", "rudder_pwm", "sail_pwm"))
+
+
+# --- a stop request after a takeover the loop has not seen yet ----------------------------------
+
+def test_a_stop_after_an_unseen_takeover_releases_and_leaves_the_pilots_mode():
+    # stop set at the cycle of t = 1.0; the pilot switches before the next cycle looks
+    r = run(Boat(takeover_at=1.0 + 0.5 * PERIOD), mission=short(duration=10), stop_at=1.0)
+    assert r.result.reason == "stopped" and not r.result.handed_back
+    assert blocks(r.link.kinds()) == ["send", "release"]  # no switch to the end mode
+    assert r.events[-1] == ("stopped: overrides released; the pilot switched to ACRO: the "
+                            "mode is left as it is")
+
+
+def test_calibrates_hand_back_is_the_loops_and_leaves_the_pilots_mode(capsys):
+    from companion.app.run import _hand_back_quietly
+
+    link = FakeLink()
+    link.box.update(mode="ACRO")
+    _hand_back_quietly(link, "HOLD")
+    assert link.kinds() == ["release"]
+    link = FakeLink()
+    _hand_back_quietly(link, "HOLD")
+    assert link.sent == HAND_BACK

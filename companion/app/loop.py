@@ -54,7 +54,8 @@ from companion.mission import CompanionSpec, Mission
 from companion.sim.simulate import corridor_for, tacking_for
 
 __all__ = ["STALE_HEALTH", "STALE_OLD", "STALE_REFUSED", "Doubt", "FlightResult",
-           "LockstepClock", "LoopSettings", "Staleness", "WallClock", "doubt_of", "fly"]
+           "LockstepClock", "LoopSettings", "Staleness", "WallClock", "doubt_of", "fly",
+           "hand_back"]
 
 STOP_POLL = 0.05  # [s] wall: how often a wait on the telemetry looks at the stop request
 
@@ -553,16 +554,31 @@ def _mission_over(flight: _Flight, now: float) -> bool:
 
 def _hand_back(link: Link, settings: LoopSettings, result: FlightResult,
                on_event: Callable[[str], None]) -> None:
-    """Release every override, then ask for the end mode; never raise: this is the exit."""
+    result.handed_back = hand_back(link, settings.end_mode, result.reason, on_event)
+
+
+def hand_back(link: Link, end_mode: str, reason: str, on_event: Callable[[str], None] = print
+              ) -> bool:
+    """Release every override, then ask for ``end_mode``, unless the pilot has switched
+    away from the steering mode meanwhile (a takeover the last cycle did not see): then the
+    release alone, and the pilot's mode stands. True once released in the steering mode (the
+    end mode asked for, even if that request fails: said); never raises: this is the exit."""
+    released = False
     try:
         link.release()
-        result.handed_back = True
-        on_event(f"{result.reason}: {link.released}")
-        if link.telemetry().mode != settings.end_mode:
-            link.set_mode(settings.end_mode, timeout=2.0)
-            on_event(f"switched to {settings.end_mode}")
+        mode = link.telemetry().mode  # read again: the pilot may have switched since
+        if mode != link.manual_mode:
+            on_event(f"{reason}: {link.released}; the pilot switched to {mode}: the mode "
+                     "is left as it is")
+            return False
+        released = True
+        on_event(f"{reason}: {link.released}")
+        if mode != end_mode:
+            link.set_mode(end_mode, timeout=2.0)
+            on_event(f"switched to {end_mode}")
     except (LinkError, OSError) as exc:
         on_event(f"hand-back incomplete: {exc}")
+    return released
 
 
 def _finish(flight: _Flight) -> FlightResult:

@@ -16,7 +16,14 @@ from dataclasses import replace
 from pathlib import Path
 
 from companion.app.exits import EXIT_INPUT, EXIT_LINK, EXIT_MISSED, EXIT_OK
-from companion.app.loop import FlightResult, LockstepClock, LoopSettings, WallClock, fly
+from companion.app.loop import (
+    FlightResult,
+    LockstepClock,
+    LoopSettings,
+    WallClock,
+    fly,
+    hand_back,
+)
 from companion.app.records import RecordWriter
 from companion.app.report import GroundReport
 from companion.argtypes import InputError, check_lat_lon, floats, number, whole
@@ -405,11 +412,11 @@ def _release_quietly(link: Link) -> None:
         link.release()
 
 
-def _hand_back_quietly(link: Link, end_mode: str) -> None:
+def _hand_back_quietly(link: Link, end_mode: str, reason: str = "calibration over") -> None:
+    """The loop's hand-back (no mode change if the pilot switched away meanwhile), whatever
+    the link raises."""
     with contextlib.suppress(Exception):
-        link.release()
-        link.set_mode(end_mode, timeout=2.0)
-        say(f"{link.released}; mode {end_mode}")
+        hand_back(link, end_mode, reason, say)
 
 
 
@@ -523,7 +530,8 @@ def cmd_calibrate(args) -> int:
             print(f"slalom calibrate: {exc}", file=sys.stderr)
             return EXIT_LINK
         except (Stopped, LinkError) as exc:
-            _hand_back_quietly(link, end_mode)
+            _hand_back_quietly(link, end_mode, "calibration stopped" if isinstance(exc, Stopped)
+                               else f"calibration failed: {exc}")
             link.close()
             if isinstance(exc, Stopped):
                 say("calibration interrupted: handed back")
