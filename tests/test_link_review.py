@@ -82,3 +82,38 @@ def test_a_configured_system_id_is_kept_from_the_start():
     assert link.target_system == 5 and link._pending == {}
     link._on_heartbeat(_heartbeat(5), 1.0)
     assert link._pending["heartbeat_at"] == 1.0
+
+
+# --- 3. a render that raises ------------------------------------------------------------------
+def _wait(ready, seconds: float) -> bool:
+    import time
+
+    deadline = time.monotonic() + seconds
+    while not ready() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return ready()
+
+
+def test_a_render_that_raises_stops_its_file_only_and_close_reports_it(tmp_path):
+    import pytest
+
+    from companion.link import writer
+    from companion.link.writer import QueuedFile
+
+    def broken(items):
+        raise KeyError("a render bug")
+
+    bad = QueuedFile(tmp_path / "bad.bin", broken)
+    good = QueuedFile(tmp_path / "good.bin", b"".join)
+    try:
+        bad.put(b"x")
+        good.put(b"a")
+        seconds = 4 * writer.PERIOD + 2.0
+        assert _wait(lambda: bad.error is not None, seconds)
+        good.put(b"b")  # after the failure: the thread still serves the other file
+        assert _wait(lambda: (tmp_path / "good.bin").read_bytes() == b"ab", seconds)
+    finally:
+        good.close()
+        with pytest.raises(OSError, match="KeyError"):
+            bad.close()
+    assert (tmp_path / "good.bin").read_bytes() == b"ab"

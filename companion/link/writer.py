@@ -72,8 +72,9 @@ class QueuedFile:
     """A file the background writer fills with ``render(items)``, batch by batch.
 
     ``header`` is written at once, before the first item. Items must not change after
-    :meth:`put`. A failed write (disk full) is kept in :attr:`error`, stops further writes
-    and is raised by :meth:`close`.
+    :meth:`put`. A failed write (disk full), or any exception from ``render``, is kept in
+    :attr:`error`, stops further writes to this file (never the other files') and is raised
+    by :meth:`close`.
     """
 
     def __init__(self, path: str | Path, render: Callable[[Sequence[Any]], bytes | str],
@@ -109,8 +110,10 @@ class QueuedFile:
             try:
                 self._file.write(self._render(batch))
                 self._file.flush()
-            except (OSError, ValueError) as exc:
-                self.error = exc if isinstance(exc, OSError) else OSError(str(exc))
+            except Exception as exc:  # a render's bug must not kill the thread
+                # that serves every other open file: kept, raised by close()
+                self.error = exc if isinstance(exc, OSError) else OSError(
+                    f"{type(exc).__name__}: {exc}")
 
     def close(self, raise_error: bool = True) -> None:
         """Write what is queued, close the file; raise a write that failed on the way."""
