@@ -117,3 +117,38 @@ def test_a_render_that_raises_stops_its_file_only_and_close_reports_it(tmp_path)
         with pytest.raises(OSError, match="KeyError"):
             bad.close()
     assert (tmp_path / "good.bin").read_bytes() == b"ab"
+
+
+# --- 4. PX4: a ground-station message against close() -----------------------------------------
+def test_px4_close_never_destroys_mavsdk_inside_a_ground_station_message():
+    import threading
+
+    from companion.link.px4 import Px4Link
+
+    inside, leave, events = threading.Event(), threading.Event(), []
+
+    class Direct:
+        def send_message(self, msg):
+            events.append("send")
+            inside.set()
+            leave.wait(2.0)
+            events.append("sent")
+
+    class Sdk:
+        def destroy(self):
+            events.append("destroy")
+
+    link = Px4Link("udpin://0.0.0.0:14540")
+    link._direct, link._sdk = Direct(), Sdk()
+    sender = threading.Thread(target=link.status, args=("gate 1/6 passed",))
+    sender.start()
+    assert inside.wait(2.0)
+    closer = threading.Thread(target=link.close)
+    closer.start()
+    closer.join(0.3)  # close() is waiting for the message, not destroying under it
+    leave.set()
+    sender.join(2.0)
+    closer.join(2.0)
+    assert events == ["send", "sent", "destroy"]
+    link.status("after close")  # nothing more reaches MAVSDK
+    assert events == ["send", "sent", "destroy"]

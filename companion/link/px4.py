@@ -700,6 +700,9 @@ class Px4Link:
         self._tlog_path, self._clock, self._log = tlog, clock, log
         self._box = TelemetryBox()
         self._cmd_lock = threading.Lock()  # one blocking MAVSDK call at a time, none at close
+        # a ground-station message (status, named_value: any thread, never blocking for long)
+        # against close()'s destroy: none is inside MAVSDK when it goes
+        self._send_lock = threading.Lock()
         self._output: OffboardOutput | ActuatorOutput | None = None  # made by open()
         self._closing = False  # no new command: close() is under way
         self._closed = False
@@ -905,7 +908,8 @@ class Px4Link:
                 self._raw.stop()
             if self._sdk is not None:
                 if got:
-                    self._sdk.destroy()
+                    with self._send_lock:  # no _broadcast inside send_message
+                        self._sdk.destroy()
                 else:
                     self._log("a MAVSDK call is still in flight: MAVSDK is not destroyed")
             if self._raw is not None:
@@ -1150,9 +1154,10 @@ class Px4Link:
                                               "value": float(value)})
 
     def _broadcast(self, name: str, fields: dict) -> None:
-        if self._direct is None or self._closing:
-            return
-        try:
-            self._direct.send_message(MavlinkMessage(name, 0, 0, 0, 0, json.dumps(fields)))
-        except MavlinkDirectError as exc:
-            self._log(f"could not send {name} for the ground station: {exc.result.name}")
+        with self._send_lock:  # close() destroys MAVSDK under it: never mid-message
+            if self._direct is None or self._closing:
+                return
+            try:
+                self._direct.send_message(MavlinkMessage(name, 0, 0, 0, 0, json.dumps(fields)))
+            except MavlinkDirectError as exc:
+                self._log(f"could not send {name} for the ground station: {exc.result.name}")
