@@ -152,3 +152,52 @@ def test_px4_close_never_destroys_mavsdk_inside_a_ground_station_message():
     assert events == ["send", "sent", "destroy"]
     link.status("after close")  # nothing more reaches MAVSDK
     assert events == ["send", "sent", "destroy"]
+
+
+# --- 5. resources closed on a failure ---------------------------------------------------------
+def test_the_px4_raw_socket_is_closed_when_bind_fails(monkeypatch):
+    import socket
+
+    import pytest
+
+    from companion.link.base import LinkError
+    from companion.link.px4 import _RawTransport, parse_url
+
+    made = []
+
+    class Tracked(socket.socket):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            made.append(self)
+
+    taken = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    taken.bind(("127.0.0.1", 0))
+    try:
+        monkeypatch.setattr(socket, "socket", Tracked)
+        with pytest.raises(LinkError, match="cannot open"):
+            _RawTransport(parse_url(f"udpin://127.0.0.1:{taken.getsockname()[1]}"), None,
+                          lambda _line: None)
+    finally:
+        taken.close()
+    assert len(made) == 1 and made[0].fileno() == -1  # closed
+
+
+def test_a_queued_file_is_closed_when_its_header_cannot_be_written(tmp_path, monkeypatch):
+    import builtins
+
+    import pytest
+
+    from companion.link import writer
+
+    opened = []
+
+    def tracking(*args, **kwargs):
+        f = builtins.open(*args, **kwargs)  # noqa: SIM115 - the writer closes it
+        opened.append(f)
+        return f
+
+    monkeypatch.setattr(writer, "open", tracking, raising=False)
+    with pytest.raises(TypeError):
+        writer.QueuedFile(tmp_path / "x.bin", b"".join, header="text into a binary file")
+    assert len(opened) == 1 and opened[0].closed
+    assert all(f._file is not opened[0] for f in writer._WRITER.open_files())

@@ -177,18 +177,22 @@ class _RawTransport:
         self._thread: threading.Thread | None = None
         self.bad_frames = 0
         e = endpoint
+        sock = None
         try:
             if e.scheme == "tcpout":
-                self._sock = socket.create_connection((e.host, e.port), timeout=2.0)
+                sock = socket.create_connection((e.host, e.port), timeout=2.0)
             else:
-                self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
                 if e.scheme == "udpin":
-                    self._sock.bind((e.host, e.port))
+                    sock.bind((e.host, e.port))
                 else:
                     self._peer = (socket.gethostbyname(e.host), e.port)
-            self._sock.settimeout(_RECV_POLL)
+            sock.settimeout(_RECV_POLL)
         except OSError as exc:
+            if sock is not None:  # made, then bind or the name lookup failed: not leaked
+                sock.close()
             raise LinkError(f"cannot open {e.url}: {exc}") from None
+        self._sock = sock
 
     def start(self, sdk: Mavsdk) -> None:
         self._thread = threading.Thread(target=self._receive, args=(sdk,), name="px4-rx",

@@ -84,8 +84,12 @@ class QueuedFile:
         else:
             self._file = open(path, "wb")  # noqa: SIM115 - closed by close()
         if header:
-            self._file.write(header)
-            self._file.flush()
+            try:
+                self._file.write(header)
+                self._file.flush()
+            except BaseException:
+                self._file.close()  # not left open behind a failed header (disk full)
+                raise
         self._render = render
         self._queue: deque = deque()
         self._lock = threading.Lock()  # the writer's batch against close()'s last one
