@@ -304,13 +304,16 @@ def cmd_run(args) -> int:
                             end_mode=args.end_mode or mission.companion.end_mode,
                             wind_source=args.wind,
                             health_grace=mission.companion.health_grace)
-    with _Signals(stop):
+    result: FlightResult | None = None  # once set, the flight has handed back (or yielded)
+    with _Signals(stop), contextlib.ExitStack() as closing:
         try:
             link = open_link(args, mission, str(out / "run.tlog"), key)
         except LinkError as exc:
             print(f"slalom run: {exc}", file=sys.stderr)
             return EXIT_LINK
+        closing.callback(link.close)  # whatever happens from here on, last
         report = GroundReport(link, say, gates=len(mission.gates))
+        closing.callback(report.close)
         if mission.gates_pending:  # before anything that could change the board
             try:
                 mission = _autopilot_gates(link, mission, args.timeout)
@@ -318,8 +321,6 @@ def cmd_run(args) -> int:
             except (InputError, MissionError, LinkError) as exc:
                 print(f"slalom run: {exc}", file=sys.stderr)
                 report.refusal(str(exc))
-                report.close()
-                link.close()
                 return EXIT_LINK if isinstance(exc, LinkError) else EXIT_INPUT
         try:
             if settings.end_mode not in link.end_modes:
@@ -341,14 +342,13 @@ def cmd_run(args) -> int:
         except LinkError as exc:
             print(f"slalom run: {exc}", file=sys.stderr)
             report.refusal(str(exc))
-            _release_quietly(link)
+            if result is None:  # after the flight: it handed back, or the pilot has it
+                _release_quietly(link)
             return EXIT_LINK
         except BaseException:
-            _release_quietly(link)  # whatever went wrong, the board gets its channels back
+            if result is None:  # whatever went wrong, the board gets its channels back
+                _release_quietly(link)
             raise
-        finally:
-            report.close()
-            link.close()
     _write_outputs(out, mission, result, args.plot)
     if result.completed:
         return EXIT_OK if result.summary and result.summary.all_gates else EXIT_MISSED

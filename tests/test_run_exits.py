@@ -1,0 +1,71 @@
+"""``slalom run`` on its way out, fast: the fake link of tests/test_loop_rules.py behind
+cmd_run, the flight itself stood in for, so what is checked is what the run sends after it."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+import companion.app.run as run_module
+from companion.app.loop import FlightResult, hand_back
+from tests.test_loop_rules import FakeLink
+
+
+class Closing(FakeLink):
+    closed: int = 0
+
+    def close(self) -> None:
+        self.closed += 1
+
+    def status(self, text: str, severity: int = 6) -> None: ...
+
+    def named_value(self, name: str, value: float) -> None: ...
+
+
+def _args(tmp_path, **more) -> argparse.Namespace:
+    options = dict(mission="paper-slalom", connect="udpin:127.0.0.1:9", autopilot="ardupilot",
+                   gcs_sysid=None, timeout=1.0, arm=False, origin=None, out=str(tmp_path),
+                   plot=False, mode_policy="check", speedup=1.0, lockstep=False, wind="auto",
+                   end_mode=None, no_anticipation=False, rudder_effectiveness=None,
+                   signing_key=None, px4_output=None)
+    return argparse.Namespace(**{**options, **more})
+
+
+@pytest.fixture
+def fake_run(monkeypatch):
+    """cmd_run against a fake link whose flight hands back at once; the link returned."""
+    link = Closing()
+    monkeypatch.setattr(run_module, "open_link", lambda *a, **k: link)
+    monkeypatch.setattr(run_module, "preflight", lambda *a, **k: None)
+    monkeypatch.setattr(run_module, "_start_fresh", lambda *a, **k: None)
+    monkeypatch.setattr(run_module, "_frame", lambda mission: None)
+
+    def fly(mission, link, frame, clock, settings, stop, on_event, on_row):
+        result = FlightResult(reason="stopped", handed_back=False, summary=None)
+        result.handed_back = hand_back(link, settings.end_mode, result.reason, on_event)
+        return result
+
+    monkeypatch.setattr(run_module, "fly", fly)
+    return link
+
+
+class FailingRecord:
+    def __init__(self, *a):
+        pass
+
+    def __enter__(self):
+        return self
+
+    def write(self, row) -> None: ...
+
+    def __exit__(self, *exc) -> None:
+        raise OSError(28, "No space left on device")
+
+
+def test_a_failure_after_the_hand_back_sends_no_second_release(tmp_path, monkeypatch, fake_run):
+    monkeypatch.setattr(run_module, "RecordWriter", FailingRecord)
+    with pytest.raises(OSError, match="No space left"):
+        run_module.cmd_run(_args(tmp_path))
+    assert fake_run.sent == [("release",), ("mode", "HOLD")]  # one release, the hand-back's
+    assert fake_run.closed == 1
