@@ -45,6 +45,8 @@ class Boat:
     silent: object = staticmethod(lambda t: False)
     takeover_at: float = math.inf
     reports: list[float] = field(default_factory=lambda: [-math.inf])
+    beats: object = staticmethod(lambda t: True)  # a HEARTBEAT with each call, unless silent
+
 
     def position(self, t: float) -> tuple[float, float, float]:
         x1 = self.x1 + self.speed * t
@@ -55,6 +57,8 @@ class Boat:
         """The boat at mission time ``t``, arrived at ``arrived`` on the link's clock."""
         if t >= self.takeover_at and box.get().mode == "MANUAL":
             box.update(mode="ACRO")
+        if self.beats(t) and not self.silent(t):
+            box.update(heartbeat_at=t if arrived is None else arrived)
         if self.silent(t) or t - self.reports[-1] < self.every - 1e-9:
             return
         self.reports.append(t)
@@ -604,3 +608,20 @@ def test_calibrates_hand_back_is_the_loops_and_leaves_the_pilots_mode(capsys):
     link = FakeLink()
     _hand_back_quietly(link, "HOLD")
     assert link.sent == HAND_BACK
+
+
+# --- the autopilot's heartbeat -------------------------------------------------------------------
+
+def test_heartbeats_stopping_while_positions_come_hand_back_with_the_reason():
+    r = run(Boat(beats=lambda t: t < 1.0), mission=short(duration=10))
+    assert r.result.reason.startswith("autopilot heartbeat lost (3.")
+    assert r.result.reason.endswith("s since the last): its mode is unknown")
+    assert blocks(r.link.kinds()) == ["send", "safe", "release", "mode"]
+    assert r.link.when("release")[0] == pytest.approx(r.last_report_before(1.0) + 3.0,
+                                                      abs=PERIOD + EPS)
+
+
+def test_the_heartbeat_bound_is_the_release_limit_when_longer():
+    r = run(Boat(beats=lambda t: t < 1.0), mission=short(duration=10),
+            settings=LoopSettings(stale_after=2.0, release_after=2.0))
+    assert r.result.reason.startswith("autopilot heartbeat lost (4.")

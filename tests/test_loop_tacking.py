@@ -62,7 +62,7 @@ class ModelClock:
             position_at=self.t, boot_time=self.t, latitude_deg=lat, longitude_deg=lon,
             velocity_north=float(north), velocity_east=float(east), attitude_at=self.t,
             yaw_ned=float(heading_to_compass(theta, FRAME.x1_bearing_deg)),
-            yaw_rate_ned=-float(rate), position_ready=True, **extra)
+            yaw_rate_ned=-float(rate), position_ready=True, heartbeat_at=self.t, **extra)
 
     def _command(self) -> tuple[float, float]:
         sends = [s for s in self.link.sent if s[0] in ("send", "safe")]
@@ -74,8 +74,13 @@ class ModelClock:
     def sample_time(self, tel) -> float:
         return tel.position_at
 
+    scale = 1.0
+
     def age(self, tel) -> float:
         return self.t - tel.sampled_at
+
+    def since(self, at: float) -> float:
+        return self.t - at
 
     def wait_until(self, t: float, link, stop: threading.Event, **_fresh) -> None:
         u, dt = self._command(), self.mission.step

@@ -11,7 +11,9 @@ rules below still run every period when it is late. Safety rules, in order, ever
 1. the pilot switched away from the steering mode -> stop commanding at once, send nothing
    more (the autopilot is in charge);
 2. telemetry older than ``stale_after`` -> rudder centred, sail eased;
-   older than ``stale_after + release_after`` -> release every override and hand back.
+   older than ``stale_after + release_after`` -> release every override and hand back; so
+   too an autopilot HEARTBEAT older than that (wall seconds, at least :data:`HEARTBEAT_LOST`)
+   while positions still come: the mode seen is stale, a takeover would go unseen.
    Telemetry that is recent but not to be trusted counts as stale too (a :class:`Doubt`): at
    once when the link refused its newest position or heading (implausible: see
    :mod:`companion.link.plausibility`), after ``health_grace`` when the autopilot says its
@@ -58,6 +60,10 @@ __all__ = ["STALE_HEALTH", "STALE_OLD", "STALE_REFUSED", "Doubt", "FlightResult"
            "hand_back"]
 
 STOP_POLL = 0.05  # [s] wall: how often a wait on the telemetry looks at the stop request
+# [s] wall: the autopilot's HEARTBEAT (1 Hz from ArduPilot and PX4, on the wall clock even in
+# a sped-up SITL) older than this, or than stale_after + release_after if longer, is lost:
+# the mode the loop sees is then stale and a takeover would go unseen
+HEARTBEAT_LOST = 3.0
 
 
 @dataclass(frozen=True)
@@ -375,6 +381,8 @@ def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: WallClock | Lo
     _say_health(tel, flight, now, on_event)
     doubt = doubt_of(tel, lambda at: clock.since(at), settings.health_grace)
     freshness = _staleness_stage(link, clock.age(tel), flight, doubt)
+    if freshness != "over" and _heartbeat_lost(link, tel, clock, settings, flight):
+        freshness = "over"
     flight.result.refused = tel.refused
     flight.result.stale_episodes = flight.staleness.episodes
     if freshness != "fresh":
@@ -426,6 +434,21 @@ def _staleness_stage(link: Link, age: float, flight: _Flight, doubt: Doubt | Non
             flight.result.reason = f"telemetry lost ({age:.1f} s old)"
         return "over"
     return verdict
+
+
+def _heartbeat_lost(link: Link, tel: Telemetry, clock: WallClock | LockstepClock,
+                    settings: LoopSettings, flight: _Flight) -> bool:
+    """No HEARTBEAT for longer than the release limit (wall seconds, at least
+    :data:`HEARTBEAT_LOST`): the safe command, then the caller hands back (reason set)."""
+    silent = clock.since(tel.heartbeat_at) / clock.scale
+    if silent <= max(settings.stale_after + settings.release_after, HEARTBEAT_LOST):
+        return False
+    if not flight.staleness.stale:  # as for lost telemetry: the board gets the safe command
+        with contextlib.suppress(LinkError, OSError):
+            link.send_safe()
+    flight.result.reason = (f"autopilot heartbeat lost ({silent:.1f} s since the last): its "
+                            "mode is unknown")
+    return True
 
 
 def _say_health(tel: Telemetry, flight: _Flight, now: float,
