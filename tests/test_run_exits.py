@@ -69,3 +69,27 @@ def test_a_failure_after_the_hand_back_sends_no_second_release(tmp_path, monkeyp
         run_module.cmd_run(_args(tmp_path))
     assert fake_run.sent == [("release",), ("mode", "HOLD")]  # one release, the hand-back's
     assert fake_run.closed == 1
+
+
+def test_the_signal_handler_only_sets_the_stop_and_the_main_flow_says_it(monkeypatch):
+    import signal
+    import threading
+
+    said: list[str] = []
+
+    def say(text: str) -> None:  # a print interrupted by the signal: "reentrant call"
+        if said and said[-1] == "<printing>":
+            raise RuntimeError("reentrant call inside <_io.BufferedWriter name='<stdout>'>")
+        said.append(text)
+
+    monkeypatch.setattr(run_module, "say", say)
+    stop = threading.Event()
+    signals = run_module._Signals(stop)
+    said.append("<printing>")
+    signals._handle(signal.SIGTERM, None)
+    signals._handle(signal.SIGINT, None)
+    assert stop.is_set() and said == ["<printing>"]
+    said.clear()
+    signals.announce()
+    signals.announce()
+    assert said == ["SIGTERM received: stopped"]  # the first signal, once

@@ -265,6 +265,8 @@ class _Signals:
 
     def __init__(self, stop: threading.Event):
         self.stop, self._old = stop, {}
+        self.received: int | None = None  # the first signal that came
+        self._announced = False
 
     def __enter__(self):
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -272,8 +274,16 @@ class _Signals:
         return self
 
     def _handle(self, signum, frame) -> None:
-        say(f"{signal.Signals(signum).name}: stopping, handing back")
+        # nothing else: a print here, landing during one of the main flow's, raises
+        # "reentrant call"; the main flow says it (announce)
+        self.received = self.received or signum
         self.stop.set()
+
+    def announce(self) -> None:
+        """Say which signal stopped the run, once, from the main flow."""
+        if self.received and not self._announced:
+            self._announced = True
+            say(f"{signal.Signals(self.received).name} received: stopped")
 
     def __exit__(self, *exc) -> None:
         for sig, old in self._old.items():
@@ -305,7 +315,7 @@ def cmd_run(args) -> int:
                             wind_source=args.wind,
                             health_grace=mission.companion.health_grace)
     result: FlightResult | None = None  # once set, the flight has handed back (or yielded)
-    with _Signals(stop), contextlib.ExitStack() as closing:
+    with _Signals(stop) as signals, contextlib.ExitStack() as closing:
         try:
             link = open_link(args, mission, str(out / "run.tlog"), key)
         except LinkError as exc:
@@ -337,6 +347,7 @@ def cmd_run(args) -> int:
                              on_event=report.event,
                              on_row=lambda row: (record.write(row), report.row(row)))
         except Stopped:
+            signals.announce()
             say("stopped before the flight began")
             return EXIT_OK
         except LinkError as exc:
@@ -349,6 +360,7 @@ def cmd_run(args) -> int:
             if result is None:  # whatever went wrong, the board gets its channels back
                 _release_quietly(link)
             raise
+        signals.announce()
     _write_outputs(out, mission, result, args.plot)
     if result.completed:
         return EXIT_OK if result.summary and result.summary.all_gates else EXIT_MISSED
@@ -502,7 +514,7 @@ def cmd_calibrate(args) -> int:
     settings = LoopSettings(stale_after=args.stale_after or spec.stale_after,
                             release_after=args.release_after or spec.release_after,
                             end_mode=args.end_mode or spec.end_mode)
-    with _Signals(stop):
+    with _Signals(stop) as signals:
         try:
             link = open_link(args, mission, args.tlog, key)
         except LinkError as exc:
@@ -513,6 +525,7 @@ def cmd_calibrate(args) -> int:
         except (Stopped, LinkError) as exc:  # refused: the board is left exactly as it was
             link.close()
             if isinstance(exc, Stopped):
+                signals.announce()
                 return EXIT_OK
             print(f"slalom calibrate: {exc}", file=sys.stderr)
             return EXIT_LINK
@@ -534,6 +547,7 @@ def cmd_calibrate(args) -> int:
                                else f"calibration failed: {exc}")
             link.close()
             if isinstance(exc, Stopped):
+                signals.announce()
                 say("calibration interrupted: handed back")
                 return EXIT_OK
             print(f"slalom calibrate: {exc}", file=sys.stderr)
