@@ -93,3 +93,36 @@ def test_the_signal_handler_only_sets_the_stop_and_the_main_flow_says_it(monkeyp
     signals.announce()
     signals.announce()
     assert said == ["SIGTERM received: stopped"]  # the first signal, once
+
+
+def test_a_board_map_refused_closes_the_link_it_opened(tmp_path, monkeypatch):
+    import companion.link.ardupilot as ardupilot
+    from companion.link.base import LinkError
+    from companion.mission import load_mission
+
+    link = Closing()  # no parameters: RCMAP_ROLL cannot be read
+    monkeypatch.setattr(ardupilot, "ArduPilotLink", lambda *a, **k: link)
+    with pytest.raises(LinkError, match="could not read RCMAP_ROLL"):
+        run_module.open_link(_args(tmp_path), load_mission("paper-slalom"), None)
+    assert link.closed == 1
+
+
+def test_an_unexpected_error_laying_the_autopilots_gates_still_closes_the_link(
+        tmp_path, monkeypatch, fake_run):
+    from companion.mission import load_mission
+
+    class Pending:  # the mission, its gates to come from the autopilot
+        gates_pending = True
+
+        def __getattr__(self, name):
+            return getattr(load_mission("paper-slalom"), name)
+
+    monkeypatch.setattr(run_module, "load_mission", lambda path: Pending())
+
+    def broken(*a):
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(run_module, "_autopilot_gates", broken)
+    with pytest.raises(RuntimeError, match="a bug"):
+        run_module.cmd_run(_args(tmp_path))
+    assert fake_run.closed == 1 and fake_run.sent == []

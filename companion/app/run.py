@@ -159,7 +159,11 @@ def open_link(args, mission: Mission, tlog: str | None, key: bytes | None = None
     link = ArduPilotLink(url, gcs_sysid=sysid, tlog=tlog, log=say, signing_key=key,
                          bounds=bounds)
     link.open(args.timeout)
-    link.pwm = board_pwm_map(link, mission)
+    try:
+        link.pwm = board_pwm_map(link, mission)
+    except BaseException:  # refused (or interrupted): the caller never gets the link to close
+        link.close()
+        raise
     r, s = link.pwm.rudder, link.pwm.sail
     say(f"steering on RC{r.number} ({r.min}/{r.trim}/{r.max}{' reversed' if r.reversed else ''}), "
         f"mainsail on RC{s.number} ({s.min}/{s.trim}/{s.max}{' reversed' if s.reversed else ''})"
@@ -514,16 +518,16 @@ def cmd_calibrate(args) -> int:
     settings = LoopSettings(stale_after=args.stale_after or spec.stale_after,
                             release_after=args.release_after or spec.release_after,
                             end_mode=args.end_mode or spec.end_mode)
-    with _Signals(stop) as signals:
+    with _Signals(stop) as signals, contextlib.ExitStack() as closing:
         try:
             link = open_link(args, mission, args.tlog, key)
         except LinkError as exc:
             print(f"slalom calibrate: {exc}", file=sys.stderr)
             return EXIT_LINK
+        closing.callback(link.close)  # on every way out, unexpected ones too
         try:
             preflight(link, args.arm, args.timeout, args.lockstep, args.mode_policy, stop)
         except (Stopped, LinkError) as exc:  # refused: the board is left exactly as it was
-            link.close()
             if isinstance(exc, Stopped):
                 signals.announce()
                 return EXIT_OK
@@ -539,13 +543,11 @@ def cmd_calibrate(args) -> int:
             cal = fit_rudder(samples)
         except TakenOver as exc:  # the pilot has it: give the sticks back, touch no mode
             _release_quietly(link)
-            link.close()
             print(f"slalom calibrate: {exc}", file=sys.stderr)
             return EXIT_LINK
         except (Stopped, LinkError) as exc:
             _hand_back_quietly(link, end_mode, "calibration stopped" if isinstance(exc, Stopped)
                                else f"calibration failed: {exc}")
-            link.close()
             if isinstance(exc, Stopped):
                 signals.announce()
                 say("calibration interrupted: handed back")
@@ -554,10 +556,8 @@ def cmd_calibrate(args) -> int:
             return EXIT_LINK
         except BaseException:
             _release_quietly(link)
-            link.close()
             raise
         _hand_back_quietly(link, end_mode)
-        link.close()
     channel = getattr(getattr(link, "pwm", None), "rudder", Channel(1)).number
     print(f"rudder effectiveness {cal.effectiveness:.3f} rad/m "
           f"({cal.samples} samples, fit residual {cal.residual:.3f} rad/s)"
