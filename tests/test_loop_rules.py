@@ -625,3 +625,35 @@ def test_the_heartbeat_bound_is_the_release_limit_when_longer():
     r = run(Boat(beats=lambda t: t < 1.0), mission=short(duration=10),
             settings=LoopSettings(stale_after=2.0, release_after=2.0))
     assert r.result.reason.startswith("autopilot heartbeat lost (4.")
+
+
+# --- one channel for the rudder and the sail, a mainsail past 8 -----------------------------------
+
+def test_the_rudder_and_the_sail_on_one_board_channel_are_refused_in_one_line():
+    with pytest.raises(LinkError) as err:
+        board_pwm_map(FakeLink(params={**BOARD, "RCMAP_THROTTLE": 1}), MISSION)
+    assert str(err.value).startswith("the rudder and the mainsail are both on channel 1: ")
+    assert "\n" not in str(err.value)
+
+
+def test_a_mainsail_option_past_eight_is_refused_not_passed_over_for_the_throttle():
+    with pytest.raises(LinkError) as err:
+        board_pwm_map(FakeLink(params={**BOARD, "RC9_OPTION": 207}), MISSION)
+    assert str(err.value).startswith("RC9_OPTION = 207 (MainSail): an RC override reaches "
+                                     "channels 1..8 only; ")
+    pwm = board_pwm_map(FakeLink(params={**BOARD, "RC3_OPTION": 207}), MISSION)
+    assert pwm.sail.number == 3
+
+
+def test_a_mission_with_the_rudder_and_the_sail_on_one_channel_is_refused(tmp_path):
+    import yaml
+
+    from companion.mission import MissionError
+    from companion.mission.shipped import find_shipped
+
+    doc = yaml.safe_load(find_shipped("paper-slalom").read_text())
+    doc["companion"] = {"rudder": {"channel": 2}, "sail": {"channel": 2}}
+    path = tmp_path / "shared.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(MissionError, match=r"companion\.sail: channel 2 is the rudder's too"):
+        load_mission(path)

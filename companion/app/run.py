@@ -48,6 +48,7 @@ __all__ = ["open_link", "preflight", "register"]
 
 MAINSAIL_OPTION = 207  # RCn_OPTION of a dedicated mainsail channel
 OVERRIDE_CHANNELS = 8  # the RC override the ArduPilot link sends carries channels 1..8
+MAX_RC_CHANNELS = 16  # ArduPilot's RC1..RC16
 
 
 def say(text: str) -> None:
@@ -75,7 +76,8 @@ def board_pwm_map(link, mission: Mission) -> PwmMap:
     """The steering and mainsail channels: the mission's, else read from the board.
 
     Channels: RCMAP_ROLL for steering; the one with RCn_OPTION 207 (MainSail), else
-    RCMAP_THROTTLE, for the sail. Ranges: RCn_MIN/TRIM/MAX/REVERSED and the steering
+    RCMAP_THROTTLE, for the sail; a MainSail past channel 8 and one channel for both are
+    refused. Ranges: RCn_MIN/TRIM/MAX/REVERSED and the steering
     channel's RCn_DZ, the input calibration an override goes through (SERVOn_* shape the
     outputs to the servos, after it). A value the board does not give is a refusal, never a
     guess: a reversed rudder flown un-reversed steers the wrong way.
@@ -104,12 +106,32 @@ def board_pwm_map(link, mission: Mission) -> PwmMap:
     rudder = spec.rudder or channel(mapped("RCMAP_ROLL", "rudder", "steering"), "rudder")
     sail = spec.sail
     if sail is None:
-        options = [n for n in range(1, OVERRIDE_CHANNELS + 1)
-                   if link.read_param(f"RC{n}_OPTION") == MAINSAIL_OPTION]
-        sail = channel(options[0] if options else
-                       mapped("RCMAP_THROTTLE", "sail", "the mainsail"), "sail")
+        mainsail = _mainsail_channel(link)
+        if mainsail is not None and mainsail > OVERRIDE_CHANNELS:
+            raise LinkError(f"RC{mainsail}_OPTION = {MAINSAIL_OPTION} (MainSail): an RC override "
+                            f"reaches channels 1..{OVERRIDE_CHANNELS} only; move the mainsail "
+                            f"to 1..{OVERRIDE_CHANNELS}, or give companion.sail in the mission")
+        sail = channel(mainsail or mapped("RCMAP_THROTTLE", "sail", "the mainsail"), "sail")
+    if rudder.number == sail.number:
+        raise LinkError(f"the rudder and the mainsail are both on channel {rudder.number}: "
+                        "map them to two channels (RCMAP_ROLL, RCn_OPTION 207 or "
+                        "RCMAP_THROTTLE; or companion.rudder and companion.sail)")
     deadzone = spec.deadzone_us if spec.rudder else int(param(f"RC{rudder.number}_DZ", "rudder"))
     return PwmMap(rudder=rudder, sail=sail, deadzone=deadzone)
+
+
+def _mainsail_channel(link) -> int | None:
+    """The first channel with RCn_OPTION 207 (MainSail), looked for on every channel the
+    board has (ArduPilot: 16), not only the 8 an override reaches: one past them is refused,
+    not passed over. The first channel past 8 whose option the board does not give ends the
+    scan (a board with fewer channels)."""
+    for n in range(1, MAX_RC_CHANNELS + 1):
+        option = link.read_param(f"RC{n}_OPTION")
+        if option == MAINSAIL_OPTION:
+            return n
+        if option is None and n > OVERRIDE_CHANNELS:
+            return None
+    return None
 
 
 def check_pymavlink_url(url: str) -> str:

@@ -375,6 +375,10 @@ def _companion(doc: _Located | None) -> CompanionSpec:
     )
     if spec.gcs_sysid > 255:
         raise doc.error("gcs_sysid", f"must be a system id 1..255, got {spec.gcs_sysid}")
+    if spec.rudder is not None and spec.sail is not None and \
+            spec.rudder.number == spec.sail.number:
+        raise doc.error("sail", f"channel {spec.sail.number} is the rudder's too: the rudder "
+                                "and the sail need two channels")
     doc.finish()
     return spec
 
