@@ -96,3 +96,25 @@ def test_calibrate_refused_leaves_the_board_as_it_was(tmp_path):
                 and f.msg.command == mavlink.MAV_CMD_DO_SET_MODE]
     assert not [f for f in frames if f.ours and f.msg.get_type() == "RC_CHANNELS_OVERRIDE"
                 and f.msg.chan1_raw not in (0, 65535, 1500)]
+
+
+def test_calibrate_counts_a_refused_sample_stale_at_once_as_the_loop_does():
+    """The loop's doubt, not only the age: refused from t = 1 s, the safe command goes out on
+    the first cycle that sees it, and after release_after the calibration stops saying why."""
+    import threading
+
+    from companion.app.calibrate import manoeuvre
+    from companion.core.frames import Wind
+    from companion.link.base import LinkError
+    from tests.test_loop_rules import FRAME, FakeClock, FakeLink
+    from tests.test_loop_trust import REFUSED, DoubtedBoat
+
+    boat, link = DoubtedBoat(refused=lambda t: t > 1.0), FakeLink()
+    clock = link.clock = FakeClock(boat, link)
+    events: list[str] = []
+    with pytest.raises(LinkError) as err:
+        manoeuvre(link, FRAME, Wind(2.0, 0.0), clock, threading.Event(), on_event=events.append)
+    assert re.fullmatch(rf"telemetry not trusted during calibration for 2\.[01] s "
+                        rf"\({re.escape(REFUSED)}\)", str(err.value)), err.value
+    assert link.when("safe")[0] == pytest.approx(1.1)
+    assert f"{REFUSED}: rudder centred, sail eased" in events

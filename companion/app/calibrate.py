@@ -20,7 +20,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from companion.app.loop import Staleness
+from companion.app.loop import Staleness, doubt_of
 from companion.core.frames import Wind
 from companion.core.geo import LocalFrame
 from companion.core.law import RUDDER_MAX, sail_opening
@@ -77,11 +77,14 @@ def fit_rudder(samples: list[Sample]) -> Calibration:
 def manoeuvre(link: Link, frame: LocalFrame, fallback_wind: Wind | None,
               clock, stop: threading.Event, rate_hz: float = 10.0,
               on_event: Callable[[str], None] = print,
-              staleness: Staleness | None = None) -> list[Sample]:
+              staleness: Staleness | None = None,
+              health_grace: float = CompanionSpec.health_grace) -> list[Sample]:
     """Fly :data:`PHASES`, the sail trimmed by the sail law, and return the settled samples.
 
     ``staleness``: the loop's rule, with the limits the command was given (default: the
-    mission defaults); lost telemetry raises :class:`LinkError` after the safe command.
+    mission defaults), with the loop's doubt (a refused sample, the autopilot's word on its
+    position after ``health_grace``); lost telemetry raises :class:`LinkError` after the safe
+    command.
     """
     staleness = staleness or Staleness(CompanionSpec.stale_after, CompanionSpec.release_after,
                                        on_event)
@@ -100,8 +103,12 @@ def manoeuvre(link: Link, frame: LocalFrame, fallback_wind: Wind | None,
             if tel.mode != link.manual_mode:
                 raise TakenOver(f"the pilot switched to {tel.mode}: calibration abandoned")
             age = clock.age(tel)
-            verdict = staleness.check(age, link)
+            doubt = doubt_of(tel, clock.since, health_grace)
+            verdict = staleness.check(age, link, doubt)
             if verdict == "lost":
+                if doubt is not None and age <= staleness.stale_after + staleness.release_after:
+                    raise LinkError(f"telemetry not trusted during calibration for "
+                                    f"{doubt.stale_for:.1f} s ({doubt.why})")
                 raise LinkError(f"telemetry lost during calibration ({age:.1f} s old)")
             now = clock.now()
             t_next += period

@@ -539,7 +539,8 @@ def cmd_calibrate(args) -> int:
     spec = mission.companion  # the limits and end mode a mission would give, by default
     settings = LoopSettings(stale_after=args.stale_after or spec.stale_after,
                             release_after=args.release_after or spec.release_after,
-                            end_mode=args.end_mode or spec.end_mode)
+                            end_mode=args.end_mode or spec.end_mode,
+                            health_grace=spec.health_grace)
     with _Signals(stop) as signals, contextlib.ExitStack() as closing:
         try:
             link = open_link(args, mission, args.tlog, key)
@@ -561,7 +562,8 @@ def cmd_calibrate(args) -> int:
             clock = LockstepClock(link) if args.lockstep else WallClock(args.speedup)
             _start_fresh(link, clock, settings.stale_after / 2, args.lockstep)
             samples = manoeuvre(link, frame, wind, clock, stop, on_event=say,
-                                staleness=settings.staleness(say))
+                                staleness=settings.staleness(say),
+                                health_grace=settings.health_grace)
             cal = fit_rudder(samples)
         except TakenOver as exc:  # the pilot has it: give the sticks back, touch no mode
             _release_quietly(link)
