@@ -201,3 +201,42 @@ def test_a_queued_file_is_closed_when_its_header_cannot_be_written(tmp_path, mon
         writer.QueuedFile(tmp_path / "x.bin", b"".join, header="text into a binary file")
     assert len(opened) == 1 and opened[0].closed
     assert all(f._file is not opened[0] for f in writer._WRITER.open_files())
+
+
+# --- 6. PX4: an empty acknowledgement, the calls through one helper ----------------------------
+def test_an_empty_mode_acknowledgement_is_a_link_error_not_an_internal_one():
+    import pytest
+
+    from companion.link.base import LinkError
+    from companion.link.px4 import PX4_MAIN_MODE_MANUAL, Px4Link
+
+    class Ack:
+        fields_json = ""
+
+    class Direct:
+        def send_command(self, msg):
+            return Ack()
+
+    class System:
+        def get_system_id(self):
+            return 1
+
+    link = Px4Link("udpin://0.0.0.0:14540")
+    link._direct, link._system, link._action = Direct(), System(), object()
+    with pytest.raises(LinkError, match="refused to switch to MANUAL: an acknowledgement"):
+        link._call("switch to MANUAL",
+                   lambda: link._set_main_mode(PX4_MAIN_MODE_MANUAL, "MANUAL"))
+
+
+def test_px4_calls_on_a_link_not_open_are_link_errors():
+    import pytest
+
+    from companion.link.base import LinkError
+    from companion.link.px4 import Px4Link
+
+    link = Px4Link("udpin://0.0.0.0:14540")
+    with pytest.raises(LinkError, match="cannot request rates: the PX4 link is not open"):
+        link.request_rates(10.0)
+    link._system = object()
+    with pytest.raises(LinkError, match="cannot download the mission: the PX4 link is not"):
+        link.download_mission()

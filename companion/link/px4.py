@@ -957,14 +957,15 @@ class Px4Link:
         """SET_MESSAGE_INTERVAL through MAVSDK: GLOBAL_POSITION_INT and ATTITUDE at the
         control rate (at most 25 Hz); a refusal only costs resolution, so it is logged."""
         rate = min(MAX_STREAM_HZ, hz)
+        def set_rate(name: str) -> None:
+            try:
+                getattr(self._tel, f"set_rate_{name}")(rate)
+            except TelemetryError as exc:
+                self._log(f"the autopilot kept its rate for {name} ({exc.result.name})")
+
         for name in ("position", "velocity_ned", "attitude_euler"):
-            with self._busy(), self._cmd_lock:
-                if self._closed or self._tel is None:
-                    raise LinkError("cannot request rates: the PX4 link is not open")
-                try:
-                    getattr(self._tel, f"set_rate_{name}")(rate)
-                except TelemetryError as exc:
-                    self._log(f"the autopilot kept its rate for {name} ({exc.result.name})")
+            with self._busy():
+                self._call("request rates", lambda name=name: set_rate(name))
 
     def read_param(self, name: str, timeout: float = 0.3, tries: int = 10) -> float | None:
         """The board's value of ``name`` (PX4's parameters are typed: the float one, else the
@@ -1055,11 +1056,12 @@ class Px4Link:
         ack = self._direct.send_command(MavlinkMessage(
             "COMMAND_LONG", target_system_id=fields["target_system"],
             target_component_id=fields["target_component"], fields_json=json.dumps(fields)))
-        result = json.loads(ack.fields_json).get("result")
+        result = json.loads(ack.fields_json or "{}").get("result")  # empty: no result
         if result == mavlink.MAV_RESULT_ACCEPTED:
             return
         enum = mavlink.enums["MAV_RESULT"].get(result)
-        why = enum.name if enum else result
+        why = enum.name if enum else "an acknowledgement without a result" if result is None \
+            else result
         if main == PX4_MAIN_MODE_OFFBOARD and self._output is not None:
             raise LinkError(self._output.refused(f"the autopilot refused to switch to OFFBOARD "
                                                  f"({why})"))
@@ -1126,16 +1128,18 @@ class Px4Link:
 
         if self._system is None:
             raise LinkError("cannot download the mission: the PX4 link is not open")
-        with self._busy(), self._cmd_lock:
-            if self._closed:
-                raise LinkError("cannot download the mission: the PX4 link is not open")
+
+        def download() -> list:
             try:
-                items = MissionRaw(self._system).download_mission()
+                return MissionRaw(self._system).download_mission()
             except MissionRawError as exc:
                 if exc.result == MissionRawResult.NO_MISSION_AVAILABLE:
                     return []
                 raise LinkError(f"the autopilot did not send its mission: "
                                 f"{exc.result.name}") from None
+
+        with self._busy():
+            items = self._call("download the mission", download)
         return [Waypoint(i.seq, i.x * 1e-7, i.y * 1e-7, i.frame) for i in items
                 if i.command == mavlink.MAV_CMD_NAV_WAYPOINT]
 
