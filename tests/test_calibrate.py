@@ -118,3 +118,32 @@ def test_calibrate_counts_a_refused_sample_stale_at_once_as_the_loop_does():
                         rf"\({re.escape(REFUSED)}\)", str(err.value)), err.value
     assert link.when("safe")[0] == pytest.approx(1.1)
     assert f"{REFUSED}: rudder centred, sail eased" in events
+
+
+def test_a_reversed_rudder_on_ardupilot_gives_the_boards_whole_channel_to_paste():
+    import yaml
+
+    from companion.app.calibrate import Calibration
+    from companion.link.actuators import Channel, PwmMap
+
+    board = PwmMap(rudder=Channel(2, 1100, 1490, 1900, reversed=False),
+                   sail=Channel(3), deadzone=25)
+    lines = Calibration(0.5, True, 0.01, 40).mission_lines(board)
+    pasted = yaml.safe_load("\n".join(lines))
+    assert pasted["companion"] == {"rudder": {"channel": 2, "min_us": 1100, "trim_us": 1490,
+                                              "max_us": 1900, "reversed": True},
+                                   "deadzone_us": 25}
+    flipped = PwmMap(rudder=Channel(2, 1100, 1490, 1900, reversed=True), sail=Channel(3))
+    pasted = yaml.safe_load("\n".join(Calibration(0.5, True, 0.01, 40).mission_lines(flipped)))
+    assert pasted["companion"]["rudder"]["reversed"] is False  # the board's, undone
+
+
+def test_a_reversed_rudder_on_px4_is_reversed_in_px4s_parameters_not_the_mission():
+    import yaml
+
+    from companion.app.calibrate import Calibration
+
+    lines = Calibration(0.5, True, 0.01, 40).mission_lines(None)
+    assert "companion" not in yaml.safe_load("\n".join(lines))  # nothing Px4Link would ignore
+    text = "\n".join(lines)
+    assert "PWM_MAIN_REV" in text and "PWM_AUX_REV" in text

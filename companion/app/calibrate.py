@@ -24,6 +24,7 @@ from companion.app.loop import Staleness, doubt_of
 from companion.core.frames import Wind
 from companion.core.geo import LocalFrame
 from companion.core.law import RUDDER_MAX, sail_opening
+from companion.link.actuators import PwmMap
 from companion.link.base import Link, LinkError, Stopped, TakenOver
 from companion.link.telemetry import estimate, telemetry_wind
 from companion.mission import CompanionSpec
@@ -51,14 +52,33 @@ class Calibration:
     residual: float  # RMS of the fit [rad/s]
     samples: int
 
-    def mission_lines(self, channel: int) -> list[str]:
+    def mission_lines(self, pwm: PwmMap | None) -> list[str]:
+        """The lines to paste into the mission. ``pwm``: the board's map (ArduPilot), whose
+        rudder channel a reversed rudder is given again whole, its range and dead zone as
+        read from the board, since a mission's ``companion.rudder`` replaces what the board
+        says; None (PX4, which steers through its own outputs and reads no
+        ``companion.rudder``): the reversal is PX4's to make (:data:`PX4_REVERSE`)."""
         lines = ["controller:",
                  f"  rudder_effectiveness: {self.effectiveness:.3f}   # measured by slalom "
                  "calibrate [rad/m]"]
-        if self.reversed:
-            lines += ["companion:", "  rudder:", f"    channel: {channel}",
-                      "    reversed: true   # the boat turned against the command"]
-        return lines
+        if not self.reversed:
+            return lines
+        if pwm is None:
+            return [*lines, *(f"# {line}" for line in PX4_REVERSE)]
+        r = pwm.rudder
+        return [*lines, "companion:", "  rudder:", f"    channel: {r.number}",
+                f"    min_us: {r.min}", f"    trim_us: {r.trim}", f"    max_us: {r.max}",
+                f"    reversed: {'false' if r.reversed else 'true'}   # the boat turned "
+                "against the command",
+                f"  deadzone_us: {pwm.deadzone}   # the board's RC{r.number}_DZ"]
+
+
+# What a reversed rudder takes on PX4: the output reversed there, not in the mission
+PX4_REVERSE = (
+    "the rudder is reversed: reverse its output in PX4, not in the mission:",
+    "PX4 v1.14 and later: Actuators tab, Rev Range on the rudder's output (parameter "
+    "PWM_MAIN_REV or PWM_AUX_REV, a bitmask of the outputs);",
+    "PX4 v1.13 and earlier: PWM_MAIN_REVn or PWM_AUX_REVn = 1 for the rudder's output n")
 
 
 def fit_rudder(samples: list[Sample]) -> Calibration:

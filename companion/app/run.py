@@ -582,12 +582,12 @@ def cmd_calibrate(args) -> int:
             _release_quietly(link)
             raise
         _hand_back_quietly(link, end_mode)
-    channel = getattr(getattr(link, "pwm", None), "rudder", Channel(1)).number
     print(f"rudder effectiveness {cal.effectiveness:.3f} rad/m "
           f"({cal.samples} samples, fit residual {cal.residual:.3f} rad/s)"
           f"{'; the rudder is REVERSED' if cal.reversed else ''}")
     print("paste into the mission:")
-    for line in cal.mission_lines(channel):
+    for line in cal.mission_lines(getattr(link, "pwm", None) if args.autopilot != "px4"
+                                  else None):
         print(f"  {line}")
     return EXIT_OK
 
