@@ -240,3 +240,24 @@ def test_px4_calls_on_a_link_not_open_are_link_errors():
     link._system = object()
     with pytest.raises(LinkError, match="cannot download the mission: the PX4 link is not"):
         link.download_mission()
+
+
+# --- 7. one helper for the plausibility bookkeeping --------------------------------------------
+def test_vetting_owns_the_guard_and_the_doubts_for_both_links():
+    from companion.link.plausibility import PositionFix, Vetting
+    from companion.link.px4 import Px4Link
+
+    v = Vetting()
+    ok, changes = v.sample("velocity", "a field is NaN or infinite", now=2.0)
+    assert not ok and changes["refused"] == v.guard.rejected == 1
+    ok, changes = v.position(PositionFix(1.0, 48.39, -4.486), now=2.1)
+    assert ok and changes == {}  # the velocity is still in doubt: nothing changed
+    ok, changes = v.sample("velocity", None, now=2.2)
+    assert ok and changes == {"distrust": "", "distrust_at": -math.inf}
+    assert v.health("ekf", None, 3.0) == {}
+    assert v.health("ekf", "bad", 3.0) == {"unhealthy": "bad", "unhealthy_since": 3.0}
+
+    ardupilot = ArduPilotLink("udpin:127.0.0.1:0")
+    ardupilot._position(1000, 0, 0, 0, 0, 65535, now=4.0)  # null island: refused
+    assert ardupilot._pending["refused"] == 1 and "position" in ardupilot._pending["distrust"]
+    assert isinstance(Px4Link("udpin://0.0.0.0:14540")._vet, Vetting)

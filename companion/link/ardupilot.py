@@ -38,9 +38,8 @@ from companion.link.base import (
 from companion.link.plausibility import (
     AttitudeFix,
     Bounds,
-    Doubts,
     PositionFix,
-    SampleGuard,
+    Vetting,
     ekf_position_fault,
     gps_fix_fault,
 )
@@ -201,9 +200,7 @@ class ArduPilotLink:
         self._fast = False  # datagrams unpacked here (_FAST): UDP, no signing
         self._pending: dict = {}  # telemetry handled, not yet in the box (receive thread)
         # plausibility, owned by the receive thread: refused samples never reach the box
-        self._guard = SampleGuard(bounds or Bounds())
-        self._distrust = Doubts()  # by sample kind, since the link's clock
-        self._health = Doubts()  # by report (ekf, gps), since the autopilot's time
+        self._vet = Vetting(bounds or Bounds())
 
     # --- connection -------------------------------------------------------------------
     def open(self, timeout: float = 10.0) -> None:
@@ -408,7 +405,9 @@ class ArduPilotLink:
                   now: float) -> None:
         fix = PositionFix(time_boot_ms / 1000.0, _deg_e7(lat), _deg_e7(lon), vx / 100.0,
                           vy / 100.0)
-        if not self._trust("position", self._guard.accept_position(fix), now):
+        ok, changes = self._vet.position(fix, now)
+        self._pending.update(changes)
+        if not ok:
             return
         yaw = self._pending.get("yaw_ned")
         if yaw is None:
@@ -425,24 +424,11 @@ class ArduPilotLink:
 
     def _attitude(self, time_boot_ms: int, yaw: float, yawspeed: float, now: float) -> None:
         fix = AttitudeFix(time_boot_ms / 1000.0, yaw % (2 * math.pi), yawspeed)
-        if not self._trust("heading", self._guard.accept_attitude(fix), now):
+        ok, changes = self._vet.attitude(fix, now)
+        self._pending.update(changes)
+        if not ok:
             return
         self._pending.update(attitude_at=now, yaw_ned=fix.yaw_ned, yaw_rate_ned=yawspeed)
-
-    def _trust(self, kind: str, why: str | None, now: float) -> bool:
-        """Whether the sample of ``kind`` the guard judged (``why`` it refused it, or None) may
-        be used; a refusal, or the good sample that ends one, goes into the box."""
-        if why is not None:
-            self._distrust.note(kind, f"{kind} sample refused: {why}", now)
-            self._pending.update(refused=self._guard.rejected, refused_at=now,
-                                 distrust=self._distrust.text,
-                                 distrust_at=self._distrust.since)
-            return False
-        if self._distrust.note(kind, None, now):
-            self._pending.update(distrust=self._distrust.text,
-                                 distrust_at=self._distrust.since if self._distrust.reasons
-                                 else -math.inf)
-        return True
 
     def _on_ekf_status_report(self, msg, now: float) -> None:
         armed = self._pending.get("armed", self._box.get().armed)
@@ -454,12 +440,9 @@ class ArduPilotLink:
         self._health_report("gps", gps_fix_fault(msg.fix_type))
 
     def _health_report(self, source: str, why: str | None) -> None:
-        """The autopilot's word on its position, stamped with its own newest time (0 before
-        any position: bad since boot, as far as the link knows)."""
-        boot = self._pending.get("boot_time", self._box.get().boot_time)
-        if self._health.note(source, why, boot if math.isfinite(boot) else 0.0):
-            self._pending.update(unhealthy=self._health.text,
-                                 unhealthy_since=self._health.since)
+        """The autopilot's word on its position, stamped with its own newest time."""
+        self._pending.update(self._vet.health(
+            source, why, self._pending.get("boot_time", self._box.get().boot_time)))
 
     def _on_local_position_ned(self, msg, now: float) -> None:
         if not self._box.get().position_ready:  # once: the waiters want the change only

@@ -13,7 +13,8 @@ The autopilot's own word on its position is judged here too: :func:`ekf_position
 (EKF_STATUS_REPORT, ArduPilot Rover's rule) and :func:`gps_fix_fault` (below a 3D fix).
 :class:`Doubts` keeps what is wrong by source, and since when, for the link to publish.
 
-Pure functions; the link's receive thread calls :class:`SampleGuard` and drops what it refuses.
+Pure functions; the link's receive thread calls :class:`Vetting` (a :class:`SampleGuard` and
+the doubts), drops what it refuses and puts the changes it returns into its telemetry box.
 
 >>> b = Bounds(max_speed=5.0)
 >>> good = PositionFix(boot_time=10.0, latitude_deg=48.39, longitude_deg=-4.486)
@@ -35,7 +36,7 @@ from dataclasses import dataclass
 from companion.core.frames import wrap_pi
 
 __all__ = ["EKF_VARIANCE_LIMIT", "AttitudeFix", "Bounds", "Doubts", "PositionFix", "SampleGuard",
-           "attitude_fault", "ekf_position_fault", "gps_fix_fault", "position_fault"]
+           "Vetting", "attitude_fault", "ekf_position_fault", "gps_fix_fault", "position_fault"]
 
 EARTH_RADIUS = 6_371_008.8  # [m] mean; the bounds are metres of slack, not survey accuracy
 HEADING_HORIZON = 1.0  # [s]: past this since the last good heading the loop is stale anyway
@@ -194,6 +195,64 @@ class Doubts:
     def text(self) -> str:
         """Every current reason, "" when nothing is wrong."""
         return "; ".join(self.reasons.values())
+
+
+class Vetting:
+    """One link's judgement of its telemetry: the :class:`SampleGuard`, the doubts about its
+    samples (by kind, on the link's clock) and the autopilot's word on its position (by
+    report, on the autopilot's time). Each call returns the :class:`Telemetry` changes to put
+    into the box ({} for none); the sample calls also whether the sample may be used. Owned
+    by one receiving thread.
+
+    >>> v = Vetting()
+    >>> v.position(PositionFix(1.0, 0.0, 0.0), now=5.0)
+    (False, {'refused': 1, 'refused_at': 5.0, 'distrust': 'position sample refused: \
+latitude and longitude both 0 (no position)', 'distrust_at': 5.0})
+    >>> v.position(PositionFix(1.1, 48.39, -4.486), now=5.1)
+    (True, {'distrust': '', 'distrust_at': -inf})
+    >>> v.health("gps", gps_fix_fault(2), boot_time=math.nan)
+    {'unhealthy': 'GPS 2D fix (fix type 2, below 3D)', 'unhealthy_since': 0.0}
+    """
+
+    def __init__(self, bounds: Bounds = Bounds()):
+        self.guard = SampleGuard(bounds)
+        self.distrust = Doubts()  # by sample kind, since the link's clock
+        self.health_doubts = Doubts()  # by report (ekf, gps, estimator), the autopilot's time
+
+    def position(self, fix: PositionFix, now: float) -> tuple[bool, dict]:
+        return self.verdict("position", self.guard.accept_position(fix), now)
+
+    def attitude(self, fix: AttitudeFix, now: float) -> tuple[bool, dict]:
+        return self.verdict("heading", self.guard.accept_attitude(fix), now)
+
+    def sample(self, kind: str, why: str | None, now: float) -> tuple[bool, dict]:
+        """A sample the guard does not judge itself (PX4's velocity): ``why`` it is refused,
+        or None; a refusal is counted with the guard's."""
+        if why is not None:
+            self.guard.rejected += 1
+        return self.verdict(kind, why, now)
+
+    def verdict(self, kind: str, why: str | None, now: float) -> tuple[bool, dict]:
+        """Whether the sample of ``kind`` the guard judged (``why`` refused, or None) may be
+        used, and the changes: a refusal, or the good sample that ends one."""
+        if why is not None:
+            self.distrust.note(kind, f"{kind} sample refused: {why}", now)
+            return False, {"refused": self.guard.rejected, "refused_at": now,
+                           "distrust": self.distrust.text, "distrust_at": self.distrust.since}
+        if self.distrust.note(kind, None, now):
+            return True, {"distrust": self.distrust.text, "distrust_at": self.distrust.since
+                          if self.distrust.reasons else -math.inf}
+        return True, {}
+
+    def health(self, source: str, why: str | None, boot_time: float) -> dict:
+        """The autopilot's word on its position from ``source`` (``why`` it is not good, or
+        None), stamped with its own newest time (0 before any: bad since boot, as far as the
+        link knows)."""
+        at = boot_time if math.isfinite(boot_time) else 0.0
+        if self.health_doubts.note(source, why, at):
+            return {"unhealthy": self.health_doubts.text,
+                    "unhealthy_since": self.health_doubts.since}
+        return {}
 
 
 def ekf_position_fault(flags: int, velocity_variance: float, pos_horiz_variance: float,

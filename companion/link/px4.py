@@ -91,9 +91,8 @@ from companion.link.base import (
 from companion.link.plausibility import (
     AttitudeFix,
     Bounds,
-    Doubts,
     PositionFix,
-    SampleGuard,
+    Vetting,
     gps_fix_fault,
 )
 from companion.link.signing import Signer, Verdict, Verifier
@@ -713,8 +712,7 @@ class Px4Link:
         self._have_attitude = False
         self._global_position_ok = False
         # plausibility, owned by MAVSDK's callback thread: refused samples never reach the box
-        self._guard = SampleGuard(bounds or Bounds())
-        self._distrust, self._health = Doubts(), Doubts()
+        self._vet = Vetting(bounds or Bounds())
         self._tlog: TlogWriter | None = None
         self._raw: _RawTransport | None = None
         self._sdk: Mavsdk | None = None
@@ -797,27 +795,25 @@ class Px4Link:
             tel_now = box.get()
             fix = PositionFix(tel_now.boot_time if math.isfinite(tel_now.boot_time) else 0.0,
                               p.latitude_deg, p.longitude_deg)
-            if self._trust("position", self._guard.accept_position(fix), now):
+            if self._trust(*self._vet.position(fix, now)):
                 box.update(position_at=now, latitude_deg=p.latitude_deg,
                            longitude_deg=p.longitude_deg, position_ready=self._global_position_ok)
 
         def on_velocity(v, _ud) -> None:
             finite = math.isfinite(v.north_m_s) and math.isfinite(v.east_m_s)
-            if not finite:
-                self._guard.rejected += 1
-            if self._trust("velocity", None if finite else "a field is NaN or infinite",
-                           clock()):
+            if self._trust(*self._vet.sample(
+                    "velocity", None if finite else "a field is NaN or infinite", clock())):
                 box.update(velocity_north=v.north_m_s, velocity_east=v.east_m_s)
 
         def on_attitude(a, _ud) -> None:
             now = clock()
             # ATTITUDE.time_boot_ms: the autopilot's clock, in the same MAVLink cycle as the
             # position just before it; none (MAVSDK's 0): judged as at the last good one's
-            last = self._guard.attitude
+            last = self._vet.guard.attitude
             boot = (a.timestamp_us * 1e-6 if a.timestamp_us > 0
                     else last.boot_time if last is not None else 0.0)
             fix = AttitudeFix(boot, math.radians(a.yaw_deg) % (2 * math.pi))
-            if not self._trust("heading", self._guard.accept_attitude(fix), now):
+            if not self._trust(*self._vet.attitude(fix, now)):
                 return
             self._have_attitude = True
             changes = {"yaw_ned": fix.yaw_ned, "attitude_at": now}
@@ -876,25 +872,18 @@ class Px4Link:
         # the mode and arming state of the heartbeat that discovery already consumed
         box.update(mode=tel.flight_mode().name, armed=bool(tel.armed()))
 
-    def _trust(self, kind: str, why: str | None, now: float) -> bool:
-        """Whether a sample of ``kind`` may be used (``why`` the guard refused it, or None); a
-        refusal, or the good sample that ends one, goes into the box. MAVSDK's thread only."""
-        if why is not None:
-            self._distrust.note(kind, f"{kind} sample refused: {why}", now)
-            self._box.update(refused=self._guard.rejected, refused_at=now,
-                             distrust=self._distrust.text,
-                             distrust_at=self._distrust.since)
-            return False
-        if self._distrust.note(kind, None, now):
-            self._box.update(distrust=self._distrust.text, distrust_at=self._distrust.since
-                             if self._distrust.reasons else -math.inf)
-        return True
+    def _trust(self, ok: bool, changes: dict) -> bool:
+        """Whether a sample :class:`Vetting` judged may be used; its changes (a refusal, or
+        the good sample that ends one) go into the box. MAVSDK's thread only."""
+        if changes:
+            self._box.update(**changes)
+        return ok
 
     def _health_report(self, source: str, why: str | None) -> None:
         """The autopilot's word on its position, stamped with its newest time (as boot_time)."""
-        boot = self._box.get().boot_time
-        if self._health.note(source, why, boot if math.isfinite(boot) else 0.0):
-            self._box.update(unhealthy=self._health.text, unhealthy_since=self._health.since)
+        changes = self._vet.health(source, why, self._box.get().boot_time)
+        if changes:
+            self._box.update(**changes)
 
     def close(self) -> None:
         """Close the output (Offboard: the stream stops, and PX4 leaves Offboard after
