@@ -183,3 +183,19 @@ def test_the_estimate_sees_sternway():
     back = Telemetry(latitude_deg=48.38, longitude_deg=-4.49, velocity_north=-math.cos(yaw),
                      velocity_east=-math.sin(yaw), yaw_ned=yaw)
     assert estimate(back, FRAME, 0.0).speed == pytest.approx(-1.0)
+
+
+def test_the_loop_takes_the_missions_guidance_from_the_core_not_the_simulator():
+    import ast
+    from pathlib import Path
+
+    import companion.app.loop as loop
+    import companion.core.tacking as tacking
+    import companion.sim.simulate as simulate
+
+    tree = ast.parse(Path(loop.__file__).read_text(encoding="utf-8"))
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    assert not [m for m in imported if m and m.startswith("companion.sim")]
+    assert simulate.tacking_for is tacking.tacking_for  # one definition, the simulator's too
+    assert simulate.corridor_for is tacking.corridor_for

@@ -47,13 +47,14 @@ from companion.core.tacking import (
     Corridor,
     TackingParams,
     TackState,
+    corridor_for,
     guided_step,
     initial_tack_state,
+    tacking_for,
 )
 from companion.link.base import Actuation, Link, LinkError
 from companion.link.telemetry import Telemetry, estimate, telemetry_wind
 from companion.mission import CompanionSpec, Mission
-from companion.sim.simulate import corridor_for, tacking_for
 
 __all__ = ["STALE_HEALTH", "STALE_OLD", "STALE_REFUSED", "Doubt", "FlightResult",
            "LockstepClock", "LoopSettings", "Staleness", "WallClock", "doubt_of", "fly",

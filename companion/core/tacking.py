@@ -74,7 +74,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -103,10 +103,12 @@ __all__ = [
     "Corridor",
     "TackState",
     "TackingParams",
+    "corridor_for",
     "guided_step",
     "initial_tack_state",
     "path_frame",
     "sheet_trim",
+    "tacking_for",
 ]
 
 FOLLOW, BEAT, RECOVER, RETURN = 0, 1, 2, 3
@@ -273,6 +275,35 @@ class Corridor:
                      self.widest)
         return GateView(w, has & (w < self.widest), along, across, g, self.inner[kk],
                         self.half_gates[kk])
+
+
+class _Sailing(Protocol):
+    no_go: float | None  # [rad]
+    corridor: float | None  # [m]
+
+
+class _Sailed(Protocol):
+    """What the guidance takes from a mission (:class:`companion.mission.Mission` is one)."""
+
+    @property
+    def sailing(self) -> _Sailing: ...
+    @property
+    def wind(self) -> Wind | None: ...
+    @property
+    def gates(self) -> Sequence[Gate]: ...
+
+
+def tacking_for(mission: _Sailed) -> TackingParams | None:
+    """The guidance settings of the mission's ``sailing`` section; None: the boat does not
+    tack (no no-go angle, or no wind)."""
+    if mission.sailing.no_go is None or mission.wind is None:
+        return None
+    return TackingParams(no_go=mission.sailing.no_go)
+
+
+def corridor_for(mission: _Sailed) -> Corridor:
+    """The corridor around the mission's path, narrowing to each of its gates."""
+    return Corridor.from_gates(mission.gates, mission.sailing.corridor)
 
 
 def _crossing(view: GateView, heading: Any, m: Any) -> tuple[Any, Any]:

@@ -23,11 +23,12 @@ from companion.core.frames import Wind
 from companion.core.gates import GateTracker
 from companion.core.law import BoatState, ControlGains, control_step
 from companion.core.metrics import RunSummary, summarize
-from companion.core.tacking import (
-    Corridor,
+from companion.core.tacking import (  # the mission's guidance: the loop's too
     TackingParams,
+    corridor_for,
     guided_step,
     initial_tack_state,
+    tacking_for,
 )
 from companion.mission import Mission
 from companion.sim.models import BoatModel, make_model, rk4_step
@@ -72,19 +73,6 @@ def start_states(mission: Mission, boats: int = 1, spread: float = 0.0) -> np.nd
         jitter = rng.normal(size=(boats - 1, 3)) * [spread, spread, spread / 10.0]
         base[1:, :3] += jitter
     return base
-
-
-def tacking_for(mission: Mission) -> TackingParams | None:
-    """The guidance settings of the mission's ``sailing`` section; None: the boat does not
-    tack (no no-go angle, or no wind)."""
-    if mission.sailing.no_go is None or mission.wind is None:
-        return None
-    return TackingParams(no_go=mission.sailing.no_go)
-
-
-def corridor_for(mission: Mission) -> Corridor:
-    """The corridor around the mission's path, narrowing to each of its gates."""
-    return Corridor.from_gates(mission.gates, mission.sailing.corridor)
 
 
 def simulate(
