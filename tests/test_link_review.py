@@ -261,3 +261,16 @@ def test_vetting_owns_the_guard_and_the_doubts_for_both_links():
     ardupilot._position(1000, 0, 0, 0, 0, 65535, now=4.0)  # null island: refused
     assert ardupilot._pending["refused"] == 1 and "position" in ardupilot._pending["distrust"]
     assert isinstance(Px4Link("udpin://0.0.0.0:14540")._vet, Vetting)
+
+
+# --- 8. STATUSTEXT chunks ----------------------------------------------------------------------
+def test_a_text_never_takes_more_than_max_chunks():
+    from companion.link.base import MAX_CHUNKS, STATUSTEXT_LEN, statustext_chunks
+
+    for n in range(0, 260):
+        chunks = statustext_chunks("a" * n)
+        assert len(chunks) <= MAX_CHUNKS, n
+        if len(chunks) > 1:  # a receiver joins until a short chunk: the last one is short
+            assert len(chunks[-1][0]) < STATUSTEXT_LEN, n
+    assert statustext_chunks("a" * 199)[-1][0] == b"a" * 49  # fits: not cut
+    assert statustext_chunks("a" * 200)[-1][0].endswith(b"...")

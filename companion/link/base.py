@@ -85,9 +85,11 @@ def statustext_chunks(text: str, limit: int = STATUSTEXT_LEN,
     >>> cut = statustext_chunks("z" * 500)
     >>> [len(c) for c, _ in cut], cut[-1][0][-3:]
     ([50, 50, 50, 49], b'...')
+    >>> [len(c) for c, _ in statustext_chunks("v" * 200)]  # 4 full ones would need a 5th
+    [50, 50, 50, 49]
     """
     data = text.encode("ascii", "replace")
-    if len(data) > limit * max_chunks:
+    if len(data) >= limit * max_chunks:  # exactly full would need an empty chunk more
         data = data[:limit * max_chunks - 4] + b"..."
     chunks = [(data[i:i + limit], n) for n, i in enumerate(range(0, max(len(data), 1), limit))]
     if len(chunks) > 1 and len(chunks[-1][0]) == limit:  # a full last chunk: an empty one ends
