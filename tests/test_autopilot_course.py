@@ -422,3 +422,36 @@ def test_demo_buoys_passes_every_gate_over_mavlink(tmp_path):
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
     assert "gates passed      6/6" in proc.stdout
     assert (tmp_path / "run.png").exists()
+
+
+def test_the_loops_events_reach_the_ground_station_at_the_severity_they_carry():
+    """Not by their text: a refused sample and the autopilot's bad word are WARNINGs, their
+    end a NOTICE, a lost-telemetry hand-back a WARNING, the tacking lines not sent."""
+    import threading
+
+    from companion.app.loop import LoopSettings, fly
+    from tests.test_loop_rules import FRAME, FakeClock, FakeLink, short
+    from tests.test_loop_trust import REFUSED, DoubtedBoat
+
+    class Reporting(FakeLink):
+        def status(self, text: str, severity: int = 6) -> None:
+            self.statuses.append((text, severity))
+
+        def named_value(self, name: str, value: float) -> None: ...
+
+    boat = DoubtedBoat(refused=lambda t: 1.0 < t < 1.5, unhealthy=lambda t: 2.0 < t < 3.0,
+                       silent=lambda t: t > 4.0)
+    link = Reporting()
+    link.statuses = []
+    clock = link.clock = FakeClock(boat, link)
+    report = GroundReport(link, lambda text: None, gates=6)
+    fly(short(duration=10), link, FRAME, clock, LoopSettings(), threading.Event(),
+        on_event=report.event)
+    report.close(timeout=5.0)
+    sent = {text.removeprefix("slalom: "): level for text, level in link.statuses}
+    assert sent[f"{REFUSED}: rudder centred, sail eased"] == 4
+    assert sent["telemetry trusted again: steering again"] == 5
+    assert {level for text, level in sent.items() if "GPS 2D fix" in text} == {4}  # said, stale
+    assert [level for text, level in sent.items() if "position is good again" in text] == [5]
+    lost = [level for text, level in sent.items() if text.startswith("telemetry lost")]
+    assert lost == [4]

@@ -56,9 +56,32 @@ from companion.link.base import Actuation, Link, LinkError
 from companion.link.telemetry import Telemetry, estimate, telemetry_wind
 from companion.mission import CompanionSpec, Mission
 
-__all__ = ["STALE_HEALTH", "STALE_OLD", "STALE_REFUSED", "Doubt", "FlightResult",
+__all__ = ["INFO", "NOTICE", "STALE_HEALTH", "STALE_OLD", "STALE_REFUSED", "WARNING", "Doubt",
+           "Event", "FlightResult",
            "LockstepClock", "LoopSettings", "Staleness", "WallClock", "doubt_of", "fly",
            "hand_back"]
+
+# How a ground station is to get an event (MAV_SEVERITY), None: the terminal and log only
+INFO, NOTICE, WARNING = 6, 5, 4
+
+
+class Event(str):
+    """An event of the loop: its text (it prints and compares as the text, so ``print`` or a
+    list's ``append`` take it as one), and ``severity``, the MAV_SEVERITY a ground station
+    gets it with (None: not sent).
+
+    >>> e = Event("gate 1/6 passed at t = 3.0 s", INFO)
+    >>> e == "gate 1/6 passed at t = 3.0 s", e.severity
+    (True, 6)
+    """
+
+    severity: int | None
+
+    def __new__(cls, text: str, severity: int | None = None) -> Event:
+        event = super().__new__(cls, text)
+        event.severity = severity
+        return event
+
 
 STOP_POLL = 0.05  # [s] wall: how often a wait on the telemetry looks at the stop request
 # [s] wall: the autopilot's HEARTBEAT (1 Hz from ArduPilot and PX4, on the wall clock even in
@@ -166,14 +189,16 @@ class Staleness:
             if not self.stale:
                 self.episodes += 1
                 self.doubted = age <= self.stale_after
-                self._on_event(f"{doubt.why}: rudder centred, sail eased" if self.doubted
-                               else f"telemetry {age:.1f} s old: rudder centred, sail eased")
+                self._on_event(Event(f"{doubt.why}: rudder centred, sail eased" if self.doubted
+                                     else f"telemetry {age:.1f} s old: rudder centred, sail "
+                                     "eased", WARNING))
             self.stale = True
             self.sent = link.send_safe()
             return "safe"
         if self.stale:
-            self._on_event("telemetry trusted again: steering again" if self.doubted
-                           else f"telemetry back ({age:.2f} s old): steering again")
+            self._on_event(Event("telemetry trusted again: steering again" if self.doubted
+                                 else f"telemetry back ({age:.2f} s old): steering again",
+                                 NOTICE))
         self.stale = False
         return "fresh"
 
@@ -415,7 +440,8 @@ def _yield_to_pilot(link: Link, tel: Telemetry, result: FlightResult,
     result.reason = f"pilot took over (mode {tel.mode})"
     with contextlib.suppress(LinkError, OSError):
         link.release()
-    on_event(f"{result.reason}: {link.released}; the companion stops commanding")
+    on_event(Event(f"{result.reason}: {link.released}; the companion stops commanding",
+                   WARNING))
 
 
 def _staleness_stage(link: Link, age: float, flight: _Flight, doubt: Doubt | None = None
@@ -458,9 +484,9 @@ def _say_health(tel: Telemetry, flight: _Flight, now: float,
     if tel.unhealthy == flight.health_said:
         return
     if tel.unhealthy:
-        on_event(f"autopilot at t = {now:.1f} s: {tel.unhealthy}")
+        on_event(Event(f"autopilot at t = {now:.1f} s: {tel.unhealthy}", WARNING))
     else:
-        on_event(f"autopilot at t = {now:.1f} s: its position is good again")
+        on_event(Event(f"autopilot at t = {now:.1f} s: its position is good again", NOTICE))
     flight.health_said = tel.unhealthy
 
 
@@ -546,7 +572,8 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
     if flight.last_pos is not None:
         x1, x2 = flight.last_pos
         for _, g in tracker.update(x1, x2, state.x1, state.x2, now):
-            on_event(f"gate {g + 1}/{len(mission.gates)} passed at t = {now:.1f} s")
+            on_event(Event(f"gate {g + 1}/{len(mission.gates)} passed at t = {now:.1f} s",
+                           INFO))
     flight.last_pos = (state.x1, state.x2)
     flight.times.append(now)
     flight.x1s.append(state.x1)
@@ -578,11 +605,13 @@ def _mission_over(flight: _Flight, now: float) -> bool:
 
 def _hand_back(link: Link, settings: LoopSettings, result: FlightResult,
                on_event: Callable[[str], None]) -> None:
-    result.handed_back = hand_back(link, settings.end_mode, result.reason, on_event)
+    calm = result.reason in ("mission complete", "stopped")  # else: something went wrong
+    result.handed_back = hand_back(link, settings.end_mode, result.reason, on_event,
+                                   NOTICE if calm else WARNING)
 
 
-def hand_back(link: Link, end_mode: str, reason: str, on_event: Callable[[str], None] = print
-              ) -> bool:
+def hand_back(link: Link, end_mode: str, reason: str, on_event: Callable[[str], None] = print,
+              severity: int = NOTICE) -> bool:
     """Release every override, then ask for ``end_mode``, unless the pilot has switched
     away from the steering mode meanwhile (a takeover the last cycle did not see): then the
     release alone, and the pilot's mode stands. True once released in the steering mode (the
@@ -592,16 +621,16 @@ def hand_back(link: Link, end_mode: str, reason: str, on_event: Callable[[str], 
         link.release()
         mode = link.telemetry().mode  # read again: the pilot may have switched since
         if mode != link.manual_mode:
-            on_event(f"{reason}: {link.released}; the pilot switched to {mode}: the mode "
-                     "is left as it is")
+            on_event(Event(f"{reason}: {link.released}; the pilot switched to {mode}: the "
+                           "mode is left as it is", WARNING))
             return False
         released = True
-        on_event(f"{reason}: {link.released}")
+        on_event(Event(f"{reason}: {link.released}", severity))
         if mode != end_mode:
             link.set_mode(end_mode, timeout=2.0)
-            on_event(f"switched to {end_mode}")
+            on_event(Event(f"switched to {end_mode}", NOTICE))
     except (LinkError, OSError) as exc:
-        on_event(f"hand-back incomplete: {exc}")
+        on_event(Event(f"hand-back incomplete: {exc}", WARNING))
     return released
 
 

@@ -1,10 +1,14 @@
 """What the ground station sees of a run: the course watched in QGroundControl, Mission
 Planner or MAVProxy, through the autopilot (README, "Watching the course").
 
-* **STATUSTEXT** for each gate passed (INFO, as ArduPilot's own "Reached waypoint"), the
-  hand-back (NOTICE), the pilot taking over and stale telemetry (WARNING) and each refusal
-  (ERROR), prefixed ``slalom:``; a text longer than 50 characters goes as MAVLink 2 chunks.
-  The tacking and wind lines stay in the terminal and the log only.
+* **STATUSTEXT** at the severity each event of the loop carries (:class:`Event`): each gate
+  passed (INFO, as ArduPilot's own "Reached waypoint"), the hand-back at the end or on a stop
+  (NOTICE; WARNING when telemetry, the heartbeat or the link was lost), telemetry trusted
+  again and the autopilot's position good again (NOTICE), the pilot taking over, stale,
+  refused or doubted telemetry and the autopilot's word that its position is bad (WARNING),
+  and each refusal to fly (ERROR), prefixed ``slalom:``; a text longer than 50 characters
+  goes as MAVLink 2 chunks. The tacking and wind lines stay in the terminal and the log
+  only.
 * **NAMED_VALUE_FLOAT** ``xtrack`` (the cross-track error, metres from the path) and
   ``nextgate`` (the next gate's number, 1 for the first; 0 once the last is behind) every
   ``period`` seconds of mission time (1 s: 1 Hz on the water), from the loop's record rows.
@@ -22,6 +26,7 @@ import queue
 import threading
 from collections.abc import Callable
 
+from companion.app.loop import INFO, NOTICE, WARNING, Event
 from companion.link.base import Link
 
 __all__ = ["NEXT_GATE", "PREFIX", "REPORT_PERIOD_S", "XTRACK", "GroundReport",
@@ -30,13 +35,15 @@ __all__ = ["NEXT_GATE", "PREFIX", "REPORT_PERIOD_S", "XTRACK", "GroundReport",
 REPORT_PERIOD_S = 1.0  # [s] of mission time between two NAMED_VALUE_FLOAT pairs
 XTRACK, NEXT_GATE = "xtrack", "nextgate"  # NAMED_VALUE_FLOAT names (10 characters at most)
 PREFIX = "slalom: "
-INFO, NOTICE, WARNING, ERROR = 6, 5, 4, 3  # MAV_SEVERITY
+ERROR = 3  # MAV_SEVERITY; INFO, NOTICE and WARNING: the loop's (its events carry theirs)
 QUEUE_SIZE = 64
 _STOP = object()
 
 
 def severity_of(text: str, released: str) -> int | None:
     """The MAV_SEVERITY an event of the loop goes to the ground station with; None: not sent.
+    The loop's events carry their own (:class:`companion.app.loop.Event`): this guess from the
+    text is for plain text only.
 
     >>> released = "overrides released"
     >>> severity_of("gate 2/6 passed at t = 31.2 s", released)
@@ -82,7 +89,8 @@ class GroundReport:
     def event(self, text: str) -> None:
         """An event of the loop: said, and sent as STATUSTEXT if a ground station shows it."""
         self.say(text)
-        severity = severity_of(text, self.link.released)
+        severity = (text.severity if isinstance(text, Event)  # the loop's word on it
+                    else severity_of(text, self.link.released))
         if severity is not None:
             self._put(("status", PREFIX + text, severity))
 
