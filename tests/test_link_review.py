@@ -274,3 +274,17 @@ def test_a_text_never_takes_more_than_max_chunks():
             assert len(chunks[-1][0]) < STATUSTEXT_LEN, n
     assert statustext_chunks("a" * 199)[-1][0] == b"a" * 49  # fits: not cut
     assert statustext_chunks("a" * 200)[-1][0].endswith(b"...")
+
+
+# --- 9. a dead zone per channel ---------------------------------------------------------------
+def test_the_sail_has_its_own_dead_zone():
+    import dataclasses
+
+    m = PwmMap(rudder_deadzone=30, sail_deadzone=0)
+    assert sail_pwm(1e-9, m) == m.sail.trim  # RC3_DZ 0: nothing to step over
+    assert rudder_pwm(1e-9, m) == m.rudder.trim + 30
+    assert sail_pwm(1e-9, PwmMap()) == 1530 and rudder_pwm(1e-9, PwmMap()) == 1530
+    both = PwmMap(deadzone=25)  # the older single value: both channels
+    assert (both.rudder_deadzone, both.sail_deadzone, both.deadzone) == (25, 25, 25)
+    assert dataclasses.replace(m, sail_deadzone=10).sail_deadzone == 10
+    assert dataclasses.replace(m, sail_deadzone=10).rudder_deadzone == 30

@@ -24,7 +24,7 @@ and 3, or DO_SET_ACTUATOR's param1 and param2): rudder -1..1 = -pi/4..pi/4, sail
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from companion.core.law import RUDDER_MAX, SAIL_MAX
 from companion.mission.model import Channel
@@ -32,11 +32,37 @@ from companion.mission.model import Channel
 __all__ = ["Channel", "PwmMap", "normalized_rudder", "normalized_sail", "rudder_pwm", "sail_pwm"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class PwmMap:
-    rudder: Channel = field(default_factory=lambda: Channel(1))
-    sail: Channel = field(default_factory=lambda: Channel(3))
-    deadzone: int = 30  # [us] around trim, stepped over so small commands still act
+    """The two channels and each one's dead zone [us] around trim (its RCn_DZ), stepped over
+    so small commands still act.
+
+    ``deadzone`` is the older single value, for both channels where one is not given.
+
+    >>> m, old = PwmMap(rudder_deadzone=30, sail_deadzone=0), PwmMap(deadzone=25)
+    >>> m.sail_deadzone, (old.rudder_deadzone, old.sail_deadzone), m.deadzone
+    (0, (25, 25), 30)
+    """
+
+    rudder: Channel
+    sail: Channel
+    rudder_deadzone: int
+    sail_deadzone: int
+
+    def __init__(self, rudder: Channel | None = None, sail: Channel | None = None,
+                 rudder_deadzone: int | None = None, sail_deadzone: int | None = None, *,
+                 deadzone: int = 30):
+        for name, value in (("rudder", rudder or Channel(1)), ("sail", sail or Channel(3)),
+                            ("rudder_deadzone", deadzone if rudder_deadzone is None
+                             else rudder_deadzone),
+                            ("sail_deadzone", deadzone if sail_deadzone is None
+                             else sail_deadzone)):
+            object.__setattr__(self, name, value)
+
+    @property
+    def deadzone(self) -> int:
+        """The rudder's dead zone (the older single value)."""
+        return self.rudder_deadzone
 
 
 def _clamp(v: float, lo: float, hi: float) -> float:
@@ -73,9 +99,9 @@ def _past_deadzone(fraction: float, ch: Channel, deadzone: int) -> int:
 
 
 def rudder_pwm(rudder: float, pwm: PwmMap) -> int:
-    return _past_deadzone(normalized_rudder(rudder), pwm.rudder, pwm.deadzone)
+    return _past_deadzone(normalized_rudder(rudder), pwm.rudder, pwm.rudder_deadzone)
 
 
 def sail_pwm(sail: float, pwm: PwmMap) -> int:
     """Sheet tight (u2 = 0) is trim, inside the dead zone; fully eased (pi/2) is max."""
-    return _past_deadzone(normalized_sail(sail), pwm.sail, pwm.deadzone)
+    return _past_deadzone(normalized_sail(sail), pwm.sail, pwm.sail_deadzone)
