@@ -288,3 +288,33 @@ def test_the_sail_has_its_own_dead_zone():
     assert (both.rudder_deadzone, both.sail_deadzone, both.deadzone) == (25, 25, 25)
     assert dataclasses.replace(m, sail_deadzone=10).sail_deadzone == 10
     assert dataclasses.replace(m, sail_deadzone=10).rudder_deadzone == 30
+
+
+# --- 10. dead state ---------------------------------------------------------------------------
+def test_statustexts_are_bounded_and_corrupt_frames_are_said_on_close():
+    from companion.link.ardupilot import STATUSTEXT_KEPT
+
+    lines: list[str] = []
+    link = ArduPilotLink("udpin:127.0.0.1:0", log=lines.append)
+    board = _board()
+    for i in range(STATUSTEXT_KEPT + 20):
+        link._on_statustext(_decoded(board, board.statustext_encode(6, b"text %d" % i)), 1.0)
+    assert len(link.statustext) == STATUSTEXT_KEPT and link.statustext[-1] == "text 69"
+    lines.clear()
+    link.bad_frames = 3
+    link.close()
+    assert any("3 corrupt frames" in line for line in lines)
+
+
+def test_px4_raw_transport_says_its_corrupt_frames_on_close():
+    from companion.link.px4 import Px4Link, _RawTransport, parse_url
+    from companion.link.urls import free_udp_port
+
+    lines: list[str] = []
+    raw = _RawTransport(parse_url(f"udpin://127.0.0.1:{free_udp_port()}"), None, lines.append)
+    raw.bad_frames = 2
+    raw.close()
+    assert any("2 corrupt frames" in line for line in lines)
+    link = Px4Link("udpin://0.0.0.0:14540")
+    assert link._param is None and link._text_ids == 0  # made in __init__, not by getattr
+    assert not hasattr(link, "_have_attitude")  # the guard's attitude says it

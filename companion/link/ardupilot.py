@@ -15,6 +15,7 @@ import os
 import struct
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -114,6 +115,7 @@ _V2_HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, s
 _CRC = struct.Struct("<H")
 _RC_ID = mavlink.MAVLINK_MSG_ID_RC_CHANNELS_OVERRIDE
 _RC_CRC_EXTRA = bytes([mavlink.MAVLink_rc_channels_override_message.crc_extra])
+STATUSTEXT_KEPT = 50  # the autopilot's newest texts kept (a refusal's reason is the last)
 _PUBLISH_EVERY = 8  # messages: a receive thread that never runs dry still publishes
 # The two messages that come at the control rate, unpacked here from a UDP datagram holding
 # one unsigned MAVLink 2 frame (the usual case), without pymavlink's message objects:
@@ -187,14 +189,14 @@ class ArduPilotLink:
         self._gcs_mav = None  # packs what ground stations show (status, named_value)
         self._text_ids = 0  # the last STATUSTEXT id given to a chunked text
         self._opened_at = clock()
-        self.statustext: list[str] = []
+        self.statustext: deque[str] = deque(maxlen=STATUSTEXT_KEPT)
         self.target_system, self.target_component = target_system or 1, 1
         # the vehicle the link serves: the given system id, else the first autopilot heard;
         # another vehicle on the same router is never followed, only logged once
         self._locked = target_system is not None
         self._others: set[int] = set()
         self.conn = None
-        self.bad_frames = 0
+        self.bad_frames = 0  # corrupt frames, or junk between frames: said on close
         self._handlers = {msg_id: getattr(self, name) for msg_id, name in _HANDLERS.items()}
         self._decoding = None  # the pymavlink parser made selective
         self._fast = False  # datagrams unpacked here (_FAST): UDP, no signing
@@ -258,6 +260,9 @@ class ArduPilotLink:
             thread.join(timeout=2.0)
         if self.conn is not None:
             self.conn.close()
+        if self.bad_frames:
+            self._log(f"{self.bad_frames} corrupt frames from {self.url} were dropped (a noisy "
+                      "link: check the cable or the radio)")
         if self._tlog is not None:
             try:
                 self._tlog.close()

@@ -174,7 +174,7 @@ class _RawTransport:
         self._peer: tuple | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self.bad_frames = 0
+        self.bad_frames = 0  # corrupt frames (either way), said on close
         e = endpoint
         sock = None
         try:
@@ -297,6 +297,9 @@ class _RawTransport:
     def close(self) -> None:
         self.stop()
         self._sock.close()
+        if self.bad_frames:
+            self._log(f"{self.bad_frames} corrupt frames on {self.endpoint.url} were dropped (a "
+                      "noisy link: check the cable or the radio)")
         if self.unsignable:
             self._log(f"{self.unsignable} frames MAVSDK sent could not be signed (MAVLink 1, "
                       "or a message pymavlink does not know) and were not sent")
@@ -709,7 +712,6 @@ class Px4Link:
         self._output: OffboardOutput | ActuatorOutput | None = None  # made by open()
         self._closing = False  # no new command: close() is under way
         self._closed = False
-        self._have_attitude = False
         self._global_position_ok = False
         # plausibility, owned by MAVSDK's callback thread: refused samples never reach the box
         self._vet = Vetting(bounds or Bounds())
@@ -720,6 +722,8 @@ class Px4Link:
         self._tel: Telemetry | None = None
         self._action: Action | None = None
         self._direct: MavlinkDirect | None = None
+        self._param = None  # MAVSDK's Param plugin, made on the first read_param
+        self._text_ids = 0  # the last STATUSTEXT id given to a chunked text
 
     @property
     def manual_mode(self) -> str:
@@ -815,7 +819,6 @@ class Px4Link:
             fix = AttitudeFix(boot, math.radians(a.yaw_deg) % (2 * math.pi))
             if not self._trust(*self._vet.attitude(fix, now)):
                 return
-            self._have_attitude = True
             changes = {"yaw_ned": fix.yaw_ned, "attitude_at": now}
             if a.timestamp_us > 0:
                 changes["boot_time"] = boot
@@ -826,7 +829,7 @@ class Px4Link:
                 box.update(yaw_rate_ned=w.yaw_rad_s)  # body z ~ down for a boat
 
         def on_heading(h, _ud) -> None:
-            if not self._have_attitude and math.isfinite(h.heading_deg):
+            if self._vet.guard.attitude is None and math.isfinite(h.heading_deg):
                 box.update(yaw_ned=math.radians(h.heading_deg) % (2 * math.pi),
                            attitude_at=clock())
 
@@ -982,7 +985,7 @@ class Px4Link:
         if self._system is None:
             raise LinkError(f"cannot read {name}: the PX4 link is not open")
         # made on first use: nothing but a board map reads parameters
-        params = self._param = getattr(self, "_param", None) or Param(self._system)
+        params = self._param = self._param or Param(self._system)
         deadline = self._clock() + tries * timeout
         while True:
             with self._busy():
@@ -1139,7 +1142,7 @@ class Px4Link:
         chunks = statustext_chunks(text)
         text_id = 0
         if len(chunks) > 1:
-            self._text_ids = text_id = getattr(self, "_text_ids", 0) % 65535 + 1
+            self._text_ids = text_id = self._text_ids % 65535 + 1
         for chunk, seq in chunks:
             self._broadcast("STATUSTEXT", {"severity": severity, "text": chunk.decode("ascii"),
                                            "id": text_id, "chunk_seq": seq})
