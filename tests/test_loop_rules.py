@@ -657,3 +657,8 @@ def test_a_mission_with_the_rudder_and_the_sail_on_one_channel_is_refused(tmp_pa
     path.write_text(yaml.safe_dump(doc))
     with pytest.raises(MissionError, match=r"companion\.sail: channel 2 is the rudder's too"):
         load_mission(path)
+
+
+def test_everything_silent_is_telemetry_lost_not_the_heartbeat():
+    r = run(Boat(silent=lambda t: t > 1.05, beats=lambda t: t < 0.5), mission=short(duration=10))
+    assert r.result.reason.startswith("telemetry lost (3.")

@@ -92,7 +92,7 @@ def test_the_signal_handler_only_sets_the_stop_and_the_main_flow_says_it(monkeyp
     said.clear()
     signals.announce()
     signals.announce()
-    assert said == ["SIGTERM received: stopped"]  # the first signal, once
+    assert said == ["SIGTERM: stopping as asked"]  # the first signal, once
 
 
 def test_a_board_map_refused_closes_the_link_it_opened(tmp_path, monkeypatch):

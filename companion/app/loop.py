@@ -406,8 +406,11 @@ def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: WallClock | Lo
         return "pilot", now
     _say_health(tel, flight, now, on_event)
     doubt = doubt_of(tel, lambda at: clock.since(at), settings.health_grace)
-    freshness = _staleness_stage(link, clock.age(tel), flight, doubt)
-    if freshness != "over" and _heartbeat_lost(link, tel, clock, settings, flight):
+    age = clock.age(tel)
+    freshness = _staleness_stage(link, age, flight, doubt)
+    # positions still coming, heartbeats not (all silent: the rule above, "telemetry lost")
+    if (freshness != "over" and age <= settings.stale_after
+            and _heartbeat_lost(link, tel, clock, settings, flight)):
         freshness = "over"
     flight.result.refused = tel.refused
     flight.result.stale_episodes = flight.staleness.episodes

@@ -309,7 +309,7 @@ class _Signals:
         """Say which signal stopped the run, once, from the main flow."""
         if self.received and not self._announced:
             self._announced = True
-            say(f"{signal.Signals(self.received).name} received: stopped")
+            say(f"{signal.Signals(self.received).name}: stopping as asked")
 
     def __exit__(self, *exc) -> None:
         for sig, old in self._old.items():
