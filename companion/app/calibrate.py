@@ -70,7 +70,7 @@ class Calibration:
                 f"    min_us: {r.min}", f"    trim_us: {r.trim}", f"    max_us: {r.max}",
                 f"    reversed: {'false' if r.reversed else 'true'}   # the boat turned "
                 "against the command",
-                f"  deadzone_us: {pwm.deadzone}   # the board's RC{r.number}_DZ"]
+                f"  deadzone_us: {pwm.rudder_deadzone}   # the board's RC{r.number}_DZ"]
 
 
 # What a reversed rudder takes on PX4: the output reversed there, not in the mission
