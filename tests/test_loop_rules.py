@@ -514,7 +514,7 @@ def test_telemetry_faster_than_the_rate_still_one_cycle_a_period():
 
 # --- the board's channel map -----------------------------------------------------------------
 
-BOARD = {"RCMAP_ROLL": 1, "RCMAP_THROTTLE": 3, "RC1_DZ": 30, **{
+BOARD = {"RCMAP_ROLL": 1, "RCMAP_THROTTLE": 3, "RC1_DZ": 30, "RC3_DZ": 50, **{
     f"RC{n}_{k}": v for n in (1, 3, 9) for k, v in
     (("MIN", 1100), ("TRIM", 1500), ("MAX", 1900), ("REVERSED", 0), ("OPTION", 0))}}
 
@@ -522,7 +522,8 @@ BOARD = {"RCMAP_ROLL": 1, "RCMAP_THROTTLE": 3, "RC1_DZ": 30, **{
 def test_board_map_reads_the_steering_and_sail_channels():
     pwm = board_pwm_map(FakeLink(params={**BOARD, "RC1_REVERSED": 1}), MISSION)
     assert (pwm.rudder.number, pwm.rudder.min, pwm.rudder.reversed) == (1, 1100, True)
-    assert (pwm.sail.number, pwm.sail.max, pwm.deadzone) == (3, 1900, 30)
+    assert (pwm.sail.number, pwm.sail.max) == (3, 1900)
+    assert (pwm.rudder_deadzone, pwm.sail_deadzone) == (30, 50)  # each channel its own RCn_DZ
 
 
 @pytest.mark.parametrize(("name", "role"), [("RCMAP_ROLL", "steering"),

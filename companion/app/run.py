@@ -77,10 +77,10 @@ def board_pwm_map(link, mission: Mission) -> PwmMap:
 
     Channels: RCMAP_ROLL for steering; the one with RCn_OPTION 207 (MainSail), else
     RCMAP_THROTTLE, for the sail; a MainSail past channel 8 and one channel for both are
-    refused. Ranges: RCn_MIN/TRIM/MAX/REVERSED and the steering
-    channel's RCn_DZ, the input calibration an override goes through (SERVOn_* shape the
-    outputs to the servos, after it). A value the board does not give is a refusal, never a
-    guess: a reversed rudder flown un-reversed steers the wrong way.
+    refused. Ranges: RCn_MIN/TRIM/MAX/REVERSED/DZ of each channel, the input calibration an
+    override goes through (SERVOn_* shape the outputs to the servos, after it). A value the
+    board does not give is a refusal, never a guess: a reversed rudder flown un-reversed
+    steers the wrong way.
     """
     spec = mission.companion
 
@@ -116,8 +116,10 @@ def board_pwm_map(link, mission: Mission) -> PwmMap:
         raise LinkError(f"the rudder and the mainsail are both on channel {rudder.number}: "
                         "map them to two channels (RCMAP_ROLL, RCn_OPTION 207 or "
                         "RCMAP_THROTTLE; or companion.rudder and companion.sail)")
-    deadzone = spec.deadzone_us if spec.rudder else int(param(f"RC{rudder.number}_DZ", "rudder"))
-    return PwmMap(rudder=rudder, sail=sail, deadzone=deadzone)
+    # each channel steps over its own dead zone: the mission's when it gives the channel
+    rudder_dz = spec.deadzone_us if spec.rudder else int(param(f"RC{rudder.number}_DZ", "rudder"))
+    sail_dz = spec.deadzone_us if spec.sail else int(param(f"RC{sail.number}_DZ", "sail"))
+    return PwmMap(rudder=rudder, sail=sail, rudder_deadzone=rudder_dz, sail_deadzone=sail_dz)
 
 
 def _mainsail_channel(link) -> int | None:
