@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from companion.app.loop import Staleness, doubt_of
-from companion.core.frames import Wind
+from companion.core.frames import Wind, yaw_rate_to_heading_rate
 from companion.core.geo import LocalFrame
 from companion.core.law import RUDDER_MAX, sail_opening
 from companion.link.actuators import PwmMap
@@ -141,5 +141,6 @@ def manoeuvre(link: Link, frame: LocalFrame, fallback_wind: Wind | None,
                                 "--wind SPEED,FROM_DEG")
             link.send(rudder, float(sail_opening(state.heading, wind.toward)))
             if now - start >= SETTLE and age <= 0.5:
-                samples.append(Sample(now - t0, rudder, state.speed, -tel.yaw_rate_ned))
+                samples.append(Sample(now - t0, rudder, state.speed,
+                                      float(yaw_rate_to_heading_rate(tel.yaw_rate_ned))))
     return samples

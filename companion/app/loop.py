@@ -296,7 +296,6 @@ class FlightResult:
     # [s] of this thread's CPU from reading the telemetry to link.send returning: the work of a
     # cycle, without the time the scheduler gave to other processes (which wall time counts)
     compute: list[float] = field(default_factory=list)
-    wind_source: str = ""
     refused: int = 0  # telemetry samples the link refused (implausible)
     stale_episodes: int = 0  # stale stages entered (old, refused or the autopilot's word)
 
@@ -389,7 +388,6 @@ def fly(
             t_next += period
             if t_next < now:  # late: skip the missed cycles rather than burst
                 t_next = now + period
-    flight.result.wind_source = flight.wind_said
     _hand_back(link, settings, flight.result, on_event)
     return _finish(flight)
 

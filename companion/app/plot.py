@@ -10,11 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
+from companion.core.tacking import BEAT, RECOVER  # the record's ``mode`` column
 from companion.mission import Mission
 
 __all__ = ["plot_run", "plot_sweep"]
 
-BEAT, RECOVER = 1, 2  # companion.core.tacking's modes (the record's ``mode`` column)
 
 
 def plot_run(

@@ -132,6 +132,16 @@ def heading_rate_to_yaw_rate(heading_rate: ArrayLike) -> ArrayLike:
     return -np.asarray(heading_rate, dtype=float)
 
 
+def yaw_rate_to_heading_rate(yaw_rate_ned: ArrayLike) -> ArrayLike:
+    """NED yaw rate (rad/s, clockwise positive) -> mission heading rate (rad/s, CCW positive);
+    the inverse of :func:`heading_rate_to_yaw_rate`.
+
+    >>> yaw_rate_to_heading_rate(0.25)
+    -0.25
+    """
+    return heading_rate_to_yaw_rate(yaw_rate_ned)  # the same sign flip, read the other way
+
+
 def ned_direction(north: ArrayLike, east: ArrayLike):
     """The compass direction a vector (north, east) points to: NED radians clockwise from
     north, in (-pi, pi] (e.g. a velocity's course over ground).
