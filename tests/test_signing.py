@@ -4,6 +4,7 @@ a wrong key refused in one line."""
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import shutil
@@ -138,6 +139,25 @@ def test_the_verifier_refuses_unsigned_forged_replayed_and_stale_frames():
     assert verifier.counts == {Verdict.SIGNED: 2, Verdict.UNSIGNED: 1, Verdict.BAD: 5}
 
 
+@contextlib.contextmanager
+def _mavproxy(master: str, state: Path, modules: str, commands: str):
+    """MAVProxy headless on ``master`` running ``commands``; stopped (killed if it must) after."""
+    proc = subprocess.Popen(
+        [sys.executable, MAVPROXY, "--master", master, "--non-interactive",
+         "--state-basedir", str(state), "--default-modules", modules, "--cmd", commands],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=state,
+        env=dict(os.environ, MAVLINK20="1"),
+    )  # fmt: skip
+    try:
+        yield proc
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
 # --- against the SITL -----------------------------------------------------------------------
 
 @pytest.mark.e2e
@@ -148,14 +168,8 @@ def test_mavproxy_with_the_same_passphrase_talks_to_the_signed_sitl(tmp_path, ke
         try:
             watcher.conn.wait_heartbeat(timeout=15)
             assert watcher.wait("HEARTBEAT").custom_mode == 0  # MANUAL
-            proc = subprocess.Popen(
-                [sys.executable, MAVPROXY, "--master", sitl.tcp, "--non-interactive",
-                 "--state-basedir", str(tmp_path), "--default-modules", "signing,param,mode",
-                 "--cmd", f"signing key {PASSPHRASE}; mode 4"],
-                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path,
-                env=dict(os.environ, MAVLINK20="1"),
-            )  # fmt: skip
-            try:
+            with _mavproxy(sitl.tcp, tmp_path, "signing,param,mode",
+                           f"signing key {PASSPHRASE}; mode 4") as proc:
                 # its signed mode change is obeyed, its parameter download answered
                 watcher.wait("HEARTBEAT", lambda m: m.custom_mode == 4, timeout=30)
                 lines = []
@@ -166,12 +180,6 @@ def test_mavproxy_with_the_same_passphrase_talks_to_the_signed_sitl(tmp_path, ke
                         break
                 assert "Detected vehicle 1:1" in "".join(lines), "".join(lines)
                 assert (tmp_path / "mav.parm").exists(), "".join(lines)
-            finally:
-                proc.terminate()
-                try:
-                    proc.wait(10)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
         finally:
             watcher.close()
 
@@ -182,21 +190,11 @@ def test_mavproxy_signing_setup_turns_signing_on_in_the_sitl(tmp_path, key_file)
     """The README's set-up: MAVProxy's 'signing setup PASSPHRASE' on a board without a key;
     from then on the key file's holder is obeyed and an unsigned client is not."""
     with SitlProcess(FAST) as sitl:
-        proc = subprocess.Popen(
-            [sys.executable, MAVPROXY, "--master", sitl.tcp, "--non-interactive",
-             "--state-basedir", str(tmp_path), "--default-modules", "signing",
-             "--cmd", f"signing setup {PASSPHRASE}"],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path,
-            env=dict(os.environ, MAVLINK20="1"),
-        )  # fmt: skip
-        try:
+        with _mavproxy(sitl.tcp, tmp_path, "signing", f"signing setup {PASSPHRASE}"):
             deadline = time.monotonic() + 20
             while not any("signing on" in line for line in sitl.lines):
                 assert time.monotonic() < deadline, sitl.lines
                 time.sleep(0.1)
-        finally:
-            proc.terminate()
-            proc.wait(10)
         signed = _signed_client(sitl.tcp, sysid=250, key=read_key(key_file))
         plain = Client(sitl.tcp, sysid=251)
         try:
