@@ -191,3 +191,75 @@ def test_a_refused_interval_falls_back_to_the_group_and_turns_the_rest_down():
     assert turned_down[mavlink.MAVLINK_MSG_ID_AHRS2] == 1e6
     assert turned_down[mavlink.MAVLINK_MSG_ID_SIMSTATE] == 1e6
     assert mavlink.MAVLINK_MSG_ID_ATTITUDE not in turned_down
+
+
+class _LiveBoard:
+    """A board over real UDP (pymavlink): heartbeats at 20 Hz in its mode, COMMAND_LONGs
+    acknowledged (DO_SET_MODE switches it), and a position plus an attitude on ``report()``."""
+
+    def __init__(self, port: int):
+        import threading
+
+        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
+                                               source_component=1, dialect="ardupilotmega")
+        self.mode, self.stop = 0, threading.Event()  # 0: MANUAL
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while not self.stop.is_set():
+            self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_SURFACE_BOAT,
+                                         mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                         mavlink.MAV_MODE_FLAG_SAFETY_ARMED, self.mode, 4)
+            msg = self.conn.recv_match(type="COMMAND_LONG", blocking=True, timeout=0.05)
+            if msg is not None:
+                if msg.command == mavlink.MAV_CMD_DO_SET_MODE:
+                    self.mode = int(msg.param2)
+                self.conn.mav.command_ack_send(msg.command, mavlink.MAV_RESULT_ACCEPTED)
+
+    def report(self, ms: int) -> None:
+        self.conn.mav.global_position_int_send(ms, 483904000, -44861000, 0, 0, 120, -50, 0,
+                                               9000)
+        self.conn.mav.attitude_send(ms, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(timeout=2.0)
+        self.conn.close()
+
+
+def test_the_waiting_thread_receives_and_the_receive_thread_takes_over_after():
+    """wait_fresh handles the position and attitude in the calling thread (one wake-up, not a
+    hand-over between threads), and returns False on time when none come; afterwards the
+    receive thread takes the socket back, so a mode change is still acknowledged."""
+    import threading
+    import time
+
+    from companion.link.urls import free_udp_port
+
+    port = free_udp_port()
+    link = ArduPilotLink(f"udpin:127.0.0.1:{port}")
+    board = _LiveBoard(port)
+    handled_in: list[str] = []
+    position = link._position
+
+    def spy(*args):
+        handled_in.append(threading.current_thread().name)
+        position(*args)
+
+    link._position = spy
+    try:
+        link.open(timeout=5.0)
+        before = link.telemetry()
+        t0 = time.monotonic()
+        assert not link.wait_fresh(before.position_at, before.attitude_at, 0.2)
+        assert 0.19 <= time.monotonic() - t0 < 1.0
+        board.report(2000)
+        assert link.wait_fresh(before.position_at, before.attitude_at, 2.0)
+        assert handled_in[-1] == threading.current_thread().name  # not "mavlink-rx"
+        assert link.telemetry().boot_time == 2.0
+        link.set_mode("HOLD", timeout=3.0)  # the ack and the heartbeat, by the receive thread
+        assert link.telemetry().mode == "HOLD"
+    finally:
+        link.close()
+        board.close()

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import select
 import struct
 import threading
 import time
@@ -117,6 +118,11 @@ _RC_ID = mavlink.MAVLINK_MSG_ID_RC_CHANNELS_OVERRIDE
 _RC_CRC_EXTRA = bytes([mavlink.MAVLink_rc_channels_override_message.crc_extra])
 STATUSTEXT_KEPT = 50  # the autopilot's newest texts kept (a refusal's reason is the last)
 _PUBLISH_EVERY = 8  # messages: a receive thread that never runs dry still publishes
+# [s] the receive thread stays parked this long after a wait_fresh ends, for the next: the
+# loop's thread receives while it waits, and another thread on the socket would only add its
+# wake-ups. Anything else that waits on the receiving (an ack, a parameter, a mission item)
+# is served at most this much later.
+LOOP_RECEIVES_FOR = 0.25
 # The two messages that come at the control rate, unpacked here from a UDP datagram holding
 # one unsigned MAVLink 2 frame (the usual case), without pymavlink's message objects:
 # id -> (payload struct in wire order, CRC extra byte, the fields the link reads)
@@ -201,6 +207,11 @@ class ArduPilotLink:
         self._decoding = None  # the pymavlink parser made selective
         self._fast = False  # datagrams unpacked here (_FAST): UDP, no signing
         self._pending: dict = {}  # telemetry handled, not yet in the box (receive thread)
+        # whoever drains the connection holds this: the receive thread, or the loop's thread
+        # inside wait_fresh (until the monotonic time below, the receive thread leaves it)
+        self._receiving = threading.Lock()
+        self._loop_receives_until = -math.inf
+        self._wake: tuple[int, int] | None = None  # a pipe: gets the receive thread out of select
         # plausibility, owned by the receive thread: refused samples never reach the box
         self._vet = Vetting(bounds or Bounds())
 
@@ -219,6 +230,9 @@ class ArduPilotLink:
             self._tlog = TlogWriter(self._tlog_path)
             self.conn.mav.set_send_callback(lambda msg: self._tlog.write(msg.get_msgbuf()))
         self._selective_parser()
+        self._wake = os.pipe()
+        for fd in self._wake:
+            os.set_blocking(fd, False)
         self._spawn(self._receive, "mavlink-rx")
         self._spawn(self._heartbeat, "mavlink-heartbeat")
         if not self._box.wait_for(lambda tel: math.isfinite(tel.heartbeat_at), timeout):
@@ -260,6 +274,10 @@ class ArduPilotLink:
             thread.join(timeout=2.0)
         if self.conn is not None:
             self.conn.close()
+        if self._wake is not None:
+            for fd in self._wake:
+                os.close(fd)
+            self._wake = None
         if self.bad_frames:
             self._log(f"{self.bad_frames} corrupt frames from {self.url} were dropped (a noisy "
                       "link: check the cable or the radio)")
@@ -287,11 +305,27 @@ class ArduPilotLink:
     # --- receiving --------------------------------------------------------------------
     def _receive(self) -> None:
         while not self._stop.is_set():
+            parked = self._loop_receives_until - time.monotonic()
+            if parked > 0:  # the loop receives in wait_fresh
+                self._stop.wait(parked)
+                continue
             try:
-                if not self._drain():
-                    self.conn.select(0.25)  # a close() is noticed within this
+                with self._receiving:
+                    if not self._drain():  # a close() or a wait_fresh is noticed within this
+                        self._wait_readable(0.25, wake=self._wake[0])
             except (OSError, ValueError):
                 time.sleep(0.05)
+
+    def _wait_readable(self, timeout: float, wake: int | None = None) -> None:
+        """Until the connection has data, ``wake`` is written to, or ``timeout`` [s]."""
+        fd = self.conn.fd
+        if fd is None:  # a port select cannot watch (pymavlink sleeps too)
+            time.sleep(min(timeout, 0.01))
+            return
+        ready, _, _ = select.select([fd] if wake is None else [fd, wake], [], [], timeout)
+        if wake is not None and wake in ready:
+            with contextlib.suppress(OSError):
+                os.read(wake, 64)
 
     def _selective_parser(self):
         mav = self.conn.mav
@@ -482,7 +516,39 @@ class ArduPilotLink:
 
     def wait_fresh(self, after_position_at: float, after_attitude_at: float,
                    timeout: float) -> bool:
-        return self._box.wait_fresh(after_position_at, after_attitude_at, timeout)
+        """As :meth:`TelemetryBox.wait_fresh`, with the calling thread doing the receiving
+        while it waits (the receive thread parks meanwhile and for LOOP_RECEIVES_FOR after):
+        the datagrams that complete a state are handled and acted on in one wake-up of one
+        thread, not handed across threads (each wake-up costs more than the law)."""
+        def fresh() -> bool:
+            tel = self._box.get()
+            return tel.position_at > after_position_at and tel.attitude_at > after_attitude_at
+
+        if self._wake is None or self.conn.fd is None:
+            return self._box.wait_fresh(after_position_at, after_attitude_at, timeout)
+        deadline = time.monotonic() + timeout
+        self._loop_receives_until = deadline + LOOP_RECEIVES_FOR
+        if not self._receiving.acquire(blocking=False):
+            with contextlib.suppress(OSError):  # a full pipe has woken it already
+                os.write(self._wake[1], b"\0")
+            if not self._receiving.acquire(timeout=max(timeout, 1e-3)):
+                return fresh()
+        try:
+            while True:
+                self._drain()
+                if fresh():
+                    return True
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self._wait_readable(remaining)
+        except (OSError, ValueError):  # the receive thread takes over, with its retries
+            self._loop_receives_until = -math.inf
+            return fresh()
+        finally:
+            self._loop_receives_until = min(self._loop_receives_until,
+                                            time.monotonic() + LOOP_RECEIVES_FOR)
+            self._receiving.release()
 
     def request_rates(self, hz: float) -> None:
         """SET_MESSAGE_INTERVAL for each message the link uses (ArduPilot streams at 1 Hz
