@@ -6,6 +6,7 @@ and the next gate as NAMED_VALUE_FLOAT, forwarded by the SITL to its other clien
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import subprocess
@@ -197,6 +198,21 @@ def test_the_report_never_makes_the_loop_wait_and_sends_what_a_gcs_shows():
                         ("status", "slalom: mission complete: overrides released", 5)]
     assert [v[2] for v in link.sent if v[1] == "nextgate"] == [1.0, 1.0, 1.0, 0.0]
     assert [v[2] for v in link.sent if v[1] == "xtrack"] == [0.25] * 4
+
+
+def test_the_report_works_out_the_cross_track_of_a_row_without_it():
+    """The live loop's rows carry the position, not the distance: the report computes it with
+    the field, once per period, and sends nothing for a row with no position (stale)."""
+    link = _SlowLink()
+    report = GroundReport(link, lambda text: None, period=1.0, gates=2,
+                          cross_track=lambda x1, x2: abs(x2 - 1.0))
+    report.row({"t_s": 0.0, "x1_m": 5.0, "x2_m": 3.5, "next_gate": 0})
+    report.row({"t_s": 0.5, "x1_m": 5.0, "x2_m": 9.0, "next_gate": 0})  # inside the period
+    report.row({"t_s": 1.0, "x1_m": math.nan, "x2_m": math.nan, "next_gate": 0, "stale": 1})
+    report.row({"t_s": 2.0, "x1_m": 6.0, "x2_m": 0.25, "next_gate": 1})
+    report.close(timeout=5.0)
+    assert [v[2] for v in link.sent if v[1] == "xtrack"] == [2.5, 0.75]
+    assert [v[2] for v in link.sent if v[1] == "nextgate"] == [1.0, 1.0, 2.0]
 
 
 # -- the SITL round-trips a mission ----------------------------------------------------------

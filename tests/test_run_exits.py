@@ -51,7 +51,7 @@ def fake_run(monkeypatch):
 
 
 class FailingRecord:
-    def __init__(self, *a):
+    def __init__(self, *a, **k):
         pass
 
     def __enter__(self):

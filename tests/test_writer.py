@@ -3,6 +3,7 @@ SIGTERM'd process (which closes its files, as the app does) loses nothing."""
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -108,6 +109,28 @@ record.close()
 tlog.close()
 print(i, flush=True)
 """
+
+
+def test_the_writer_works_out_the_cross_track_the_loop_leaves_out(tmp_path):
+    """Rows without ``cross_track_m`` (the live loop's) get the field's distance for their
+    position, computed in the writer; a row that has one keeps it; a stale row (no position)
+    stays blank."""
+    from companion.mission import load_mission
+
+    field = load_mission("paper-slalom").field
+    rows = [{"t_s": 0.0, "x1_m": 3.0, "x2_m": 7.0},
+            {"t_s": 0.1, "x1_m": 4.0, "x2_m": -2.0, "cross_track_m": 0.5},
+            {"t_s": 0.2, "x1_m": math.nan, "x2_m": math.nan, "stale": 1},
+            {"t_s": 0.3, "x1_m": 12.0, "x2_m": 1.0}]
+    with RecordWriter(tmp_path / "run.csv", "m.yaml", cross_track=field.cross_track) as record:
+        for row in rows:
+            record.write(row)
+    xte = read_record(tmp_path / "run.csv").columns["cross_track_m"]
+    assert xte[0] == pytest.approx(float(field.cross_track(3.0, 7.0)), rel=1e-5)
+    assert xte[3] == pytest.approx(float(field.cross_track(12.0, 1.0)), rel=1e-5)
+    assert xte[1] == 0.5 and math.isnan(xte[2])
+    assert xte[0] > 0.1 and xte[3] > 0.1  # off the path: a distance, not a zero
+    assert "cross_track_m" not in rows[0]  # the caller's row is left as it was
 
 
 def test_sigterm_loses_no_row_and_no_frame(tmp_path):

@@ -235,16 +235,19 @@ class WallClock(_LinkAges):
                    fresh_after: Telemetry | None = None, opens: float = -math.inf) -> None:
         """Until mission time ``t``; with ``fresh_after`` (what the last cycle used), sooner:
         once a position and an attitude newer than its have both arrived, but never before
-        mission time ``opens``."""
-        self._sleep_until(min(opens, t), stop)
+        mission time ``opens``. The wait on the telemetry begins at once, not at ``opens``:
+        telemetry slower than the loop then costs one wake-up per cycle, not two."""
         if fresh_after is None:
             self._sleep_until(t, stop)
             return
         while not stop.is_set():
             delay = (t - self.now()) / self.scale
+            if delay <= 0:
+                return
             # in slices: the stop request (a signal) does not wake a wait on the telemetry
-            if delay <= 0 or link.wait_fresh(fresh_after.position_at, fresh_after.attitude_at,
-                                             min(delay, STOP_POLL)):
+            if link.wait_fresh(fresh_after.position_at, fresh_after.attitude_at,
+                               min(delay, STOP_POLL)):
+                self._sleep_until(min(opens, t), stop)  # early: one cycle per period
                 return
 
     def _sleep_until(self, t: float, stop: threading.Event) -> None:
@@ -568,7 +571,9 @@ def _time_cycle(flight: _Flight, wall: float, cpu: float) -> None:
 
 def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cmd: Command,
                    out: Actuation, on_event: Callable[[str], None]) -> dict:
-    """Advance the gates along the move since the last cycle; the cycle's record row."""
+    """Advance the gates along the move since the last cycle; the cycle's record row, without
+    the cross-track distance (Newton on the foot point, dearer than the law): the record's
+    writer and the ground report work it out from the position, off the cycle."""
     mission, tracker = flight.mission, flight.tracker
     if flight.last_pos is not None:
         x1, x2 = flight.last_pos
@@ -589,7 +594,6 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
         "rudder_out": out.rudder, "sail_out": out.sail,
         "rudder_pwm": out.rudder_pwm, "sail_pwm": out.sail_pwm,
         "next_gate": int(tracker.next_gate[0]),
-        "cross_track_m": float(mission.field.cross_track(state.x1, state.x2)),
         "mode": None if flight.tack is None else int(flight.tack.mode),
         "tack": None if flight.tack is None else int(flight.tack.tack),
         "stale": 0,

@@ -24,8 +24,9 @@ from __future__ import annotations
 import csv
 import io
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -54,8 +55,14 @@ class RecordWriter:
     rest, so a run stopped by SIGTERM keeps every row and one killed outright all but its
     last half second."""
 
-    def __init__(self, path: str | Path, mission_path: str):
-        self._out = QueuedFile(path, _render_rows, text=True,
+    def __init__(self, path: str | Path, mission_path: str,
+                 cross_track: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None):
+        """``cross_track`` (the mission field's) fills in ``cross_track_m`` for the rows that
+        come without it, a batch at a time in the writer thread: the live loop leaves it out,
+        as the distance to the path costs a cycle more than the law does."""
+        render = _render_rows if cross_track is None else partial(_render_rows,
+                                                                  cross_track=cross_track)
+        self._out = QueuedFile(path, render, text=True,
                                header=f"{_HEADER}{mission_path}\n{_csv_lines([COLUMNS])}")
         self.rows = 0
 
@@ -87,8 +94,26 @@ def _csv_lines(rows: Iterable[Iterable[str]]) -> str:
     return out.getvalue()
 
 
-def _render_rows(rows: Iterable[Mapping[str, float]]) -> str:
+def _render_rows(rows: Sequence[dict], cross_track=None) -> str:
+    if cross_track is not None:
+        _fill_cross_track(rows, cross_track)
     return _csv_lines([_fmt(row.get(k)) for k in COLUMNS] for row in rows)
+
+
+def _fill_cross_track(rows: Sequence[dict], cross_track) -> None:
+    """``cross_track_m`` for the rows that lack it, in one call for all: NaN (blank) where a
+    row has no position (a stale cycle's)."""
+    todo = [row for row in rows if "cross_track_m" not in row]
+    if not todo:
+        return
+    x1 = np.array([row.get("x1_m", math.nan) for row in todo], dtype=float)
+    x2 = np.array([row.get("x2_m", math.nan) for row in todo], dtype=float)
+    xte = np.full(len(todo), np.nan)
+    known = np.isfinite(x1) & np.isfinite(x2)
+    if known.any():
+        xte[known] = cross_track(x1[known], x2[known])
+    for row, value in zip(todo, xte.tolist(), strict=True):
+        row["cross_track_m"] = value
 
 
 def _fmt(value: float | None) -> str:

@@ -74,9 +74,11 @@ class GroundReport:
     """
 
     def __init__(self, link: Link, say: Callable[[str], None] = print,
-                 period: float = REPORT_PERIOD_S, gates: int | None = None):
+                 period: float = REPORT_PERIOD_S, gates: int | None = None,
+                 cross_track: Callable[[float, float], float] | None = None):
         self.link, self.say, self.period = link, say, period
         self.gates = gates  # how many: ``nextgate`` is 0 once the last is behind
+        self.cross_track = cross_track  # the mission field's, for a row without the distance
         self.dropped = 0  # messages that did not fit in the queue
         self.failed = 0  # messages the link could not send
         self._next_at: float | None = None
@@ -106,7 +108,11 @@ class GroundReport:
         self._next_at = t + self.period
         next_gate = int(row["next_gate"])  # 0-based; the number of gates once all are passed
         done = self.gates is not None and next_gate >= self.gates
-        xtrack = float(row["cross_track_m"])
+        xtrack = row.get("cross_track_m")
+        if xtrack is None:  # the live loop's rows: worked out here, once per period
+            x1, x2 = row.get("x1_m", math.nan), row.get("x2_m", math.nan)
+            known = self.cross_track is not None and math.isfinite(x1) and math.isfinite(x2)
+            xtrack = float(self.cross_track(x1, x2)) if known else math.nan
         if math.isfinite(xtrack):  # a stale cycle's row has no state: nothing to show
             self._put(("value", XTRACK, xtrack))
         self._put(("value", NEXT_GATE, 0.0 if done else float(next_gate + 1)))

@@ -350,12 +350,14 @@ def cmd_run(args) -> int:
             print(f"slalom run: {exc}", file=sys.stderr)
             return EXIT_LINK
         closing.callback(link.close)  # whatever happens from here on, last
-        report = GroundReport(link, say, gates=len(mission.gates))
+        report = GroundReport(link, say, gates=len(mission.gates),
+                              cross_track=_cross_track(mission))
         closing.callback(report.close)
         if mission.gates_pending:  # before anything that could change the board
             try:
                 mission = _autopilot_gates(link, mission, args.timeout)
-                frame, report.gates = _frame(mission), len(mission.gates)
+                frame = _frame(mission)
+                report.gates, report.cross_track = len(mission.gates), _cross_track(mission)
             except (InputError, MissionError, LinkError) as exc:
                 print(f"slalom run: {exc}", file=sys.stderr)
                 report.refusal(str(exc))
@@ -370,7 +372,8 @@ def cmd_run(args) -> int:
             _start_fresh(link, clock, settings.stale_after / 2, args.lockstep)
             say(f"flying {mission.name}: {len(mission.gates)} gates, {mission.rate_hz:g} Hz, "
                 f"{'lockstep' if args.lockstep else f'x{args.speedup:g} clock'}")
-            with RecordWriter(out / "run.csv", mission.source) as record:
+            with RecordWriter(out / "run.csv", mission.source,
+                              cross_track=_cross_track(mission)) as record:
                 result = fly(mission, link, frame, clock, settings, stop,
                              on_event=report.event,
                              on_row=lambda row: (record.write(row), report.row(row)))
@@ -393,6 +396,12 @@ def cmd_run(args) -> int:
     if result.completed:
         return EXIT_OK if result.summary and result.summary.all_gates else EXIT_MISSED
     return EXIT_OK if result.reason == "stopped" else EXIT_LINK
+
+
+def _cross_track(mission: Mission):
+    """The mission field's distance to its path; None while the course is still the
+    autopilot's to give (no field yet)."""
+    return None if mission.field is None else mission.field.cross_track
 
 
 def _say_feasibility(mission: Mission) -> None:

@@ -199,7 +199,10 @@ def wind_vector_from(north: float, east: float) -> tuple[float, float]:
 def wind_from_to_toward(
     wind_from_compass_deg: ArrayLike, x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG
 ) -> np.ndarray:
-    """Wind direction FROM, compass degrees -> direction it blows TOWARD, mission radians."""
+    """Wind direction FROM, compass degrees -> direction it blows TOWARD, mission radians; a
+    float stays a float (the live loop converts the autopilot's WIND every cycle)."""
+    if isinstance(wind_from_compass_deg, float):
+        return compass_to_heading(math.radians(wind_from_compass_deg + 180.0), x1_bearing_deg)
     toward_compass = np.radians(np.asarray(wind_from_compass_deg, dtype=float) + 180.0)
     return compass_to_heading(toward_compass, x1_bearing_deg)
 

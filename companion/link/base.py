@@ -7,7 +7,6 @@ Every method either works or raises :class:`LinkError` with a sentence a person 
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import threading
 from collections.abc import Callable
@@ -174,8 +173,10 @@ class TelemetryBox:
         if unknown:
             raise TypeError(f"Telemetry has no field {sorted(unknown)[0]!r}")
         with self._cond:
-            new = copy.copy(self._tel)
-            new.__dict__.update(changes)  # a fresh frozen instance, filled before anyone sees it
+            new = object.__new__(Telemetry)  # a fresh frozen instance, filled before anyone
+            fields = new.__dict__  # sees it: the old one's values, then the changes
+            fields.update(self._tel.__dict__)
+            fields.update(changes)
             self._tel = new
             self._cond.notify_all()
 

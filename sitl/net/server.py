@@ -345,11 +345,18 @@ class SitlServer:
 
     def send(self, peer: Peer, msg) -> None:
         """Encode for this peer and push through the fault layer (loss, latency, silence)."""
-        if self.silenced() or peer.closed:
+        self.send_all(peer, [msg])
+
+    def send_all(self, peer: Peer, msgs: list) -> None:
+        """As :meth:`send`, every message encoded before the first goes out: what falls due
+        in one step leaves back to back, as a board's scheduler tick writes its messages in
+        microseconds (not one Python encode apart)."""
+        if self.silenced() or peer.closed or not msgs:
             return
-        data = peer.encode(msg)
-        self.tx_messages += 1
-        self._through_faults(peer, data)
+        frames = [peer.encode(msg) for msg in msgs]
+        self.tx_messages += len(frames)
+        for data in frames:
+            self._through_faults(peer, data)
 
     def broadcast(self, msg) -> None:
         for peer in list(self.peers):
@@ -406,12 +413,13 @@ class SitlServer:
         cache: dict[int, list] = {}
         view = None
         for peer in list(self.peers):
+            burst = []
             for msg_id in peer.scheduler.due(self.world.t):
                 if msg_id not in cache:
                     view = view or self.view()
                     cache[msg_id] = self._build(msg_id, view)
-                for msg in cache[msg_id]:
-                    self.send(peer, msg)
+                burst.extend(cache[msg_id])
+            self.send_all(peer, burst)
 
     def _build(self, msg_id: int, view) -> list:
         """The telemetry message(s) of ``msg_id`` now, through the corruptions in force."""
