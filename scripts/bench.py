@@ -2,7 +2,7 @@
 """Benchmarks: prints figures, asserts nothing. Run: ``python scripts/bench.py [--quick]``.
 
 * one control step (field, law, rudder eq. 29, sail) for one boat, microseconds;
-* the live cycle's pure work (estimate, law, cross-track) back to back and after sleeping 1 ms
+* the live cycle's pure work (estimate, wind, law) back to back and after sleeping 1 ms
   and 20 ms, in thread CPU time: what a 50 Hz loop pays for waking up cold on this machine;
 * the offline simulator in simulated seconds per wall second, one boat and a batch;
 * the wind sweep (``slalom sweep``): the realistic slalom in 24 directions x 3 wind speeds,
@@ -59,19 +59,20 @@ def bench_control_step(n: int) -> float:
 
 
 def bench_cycle_after_sleep(cycles: int, gaps_s=(0.0, 0.001, 0.02)) -> list[tuple[float, float]]:
-    """The live cycle's pure work (estimate, law, cross-track) in this thread's CPU time, run
-    back to back and after sleeping ``gap`` seconds as a 50 Hz loop does: how much of a live
-    cycle's cost is the machine waking up cold rather than the code."""
+    """The live cycle's pure work (estimate, the autopilot's wind, the law) in this thread's
+    CPU time, run back to back and after sleeping ``gap`` seconds as a 50 Hz loop does: how
+    much of a live cycle's cost is the machine waking up cold rather than the code."""
     import statistics
 
     from companion.core.geo import DEFAULT_ORIGIN, LocalFrame
-    from companion.link.telemetry import Telemetry, estimate
+    from companion.link.telemetry import Telemetry, estimate, telemetry_wind
 
     mission = load_mission(PAPER)
-    field, gains, toward = mission.field, mission.gains, mission.wind.toward
+    field, gains = mission.field, mission.gains
     frame = LocalFrame(DEFAULT_ORIGIN)
     tel = Telemetry(latitude_deg=48.3905, longitude_deg=-4.4861, velocity_north=1.0,
-                    velocity_east=1.0, yaw_ned=0.5, position_at=1.0, attitude_at=1.0)
+                    velocity_east=1.0, yaw_ned=0.5, position_at=1.0, attitude_at=1.0,
+                    wind_at=1.0, wind_speed=3.0, wind_from_compass_deg=40.0)
     medians = []
     for gap in gaps_s:
         cpu = []
@@ -80,8 +81,8 @@ def bench_cycle_after_sleep(cycles: int, gaps_s=(0.0, 0.001, 0.02)) -> list[tupl
                 time.sleep(gap)
             t0 = time.thread_time_ns()
             state = estimate(tel, frame, 0.01)
-            control_step(field, gains, state, toward)
-            field.cross_track(state.x1, state.x2)
+            wind = telemetry_wind(tel, frame, 1.0, 5.0)
+            control_step(field, gains, state, wind.toward)
             cpu.append(time.thread_time_ns() - t0)
         medians.append((gap, statistics.median(cpu) / 1e3))
     return medians
@@ -144,7 +145,7 @@ def main() -> int:
     cold = bench_cycle_after_sleep(100 if args.quick else 300)
     said = [f"{us:.0f} us " + (f"after {gap * 1e3:g} ms asleep" if gap else "back to back")
             for gap, us in cold]
-    print("live cycle's pure work (estimate + law + cross-track), thread CPU, median: "
+    print("live cycle's pure work (estimate + wind + law), thread CPU, median: "
           + ", ".join(said))
     rtf, wall = bench_simulator(1, repeat)
     print(f"offline simulator, one boat: {rtf:,.0f} x real time ({wall * 1e3:.0f} ms per run)")

@@ -12,6 +12,8 @@ is printed beside its target:
   telemetry read to the command sent, mean) at 50 Hz (target: 50 us or less);
 * CPU: the companion process's user+system time (/proc) from 1 s after it starts flying to
   1 s before the end, in % of one core, at 50 Hz (target: 1 % or less);
+* beside the CPU, this machine's floor for such a loop (scripts/io_floor.py): a program doing
+  only the same wake-ups and system calls, and no work;
 * bandwidth: the MAVLink bytes of the flight in the .tlog, each direction, per second, at
   10 Hz and at 50 Hz (target from the autopilot at 10 Hz: 1.5 kB/s or less).
 
@@ -35,8 +37,12 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
 os.environ.setdefault("MAVLINK20", "1")
 
+import io_floor  # noqa: E402  (scripts/, beside this file)
+
+from companion.link.ardupilot import MAX_STREAM_HZ  # noqa: E402
 from companion.mission import load_mission  # noqa: E402
 from tests.e2e import MISSIONS, companion_cmd, read_tlog, sitl_for  # noqa: E402
 from tests.sitl_process import free_udp_port  # noqa: E402
@@ -201,6 +207,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"companion process CPU at 50 Hz, start-up excluded: {cpu:.2f}% of a core "
               f"({cpu / 50 * 1e4:.0f} us per cycle; {of}) | target <= {TARGET_CPU_PCT:g}%: "
               f"{_mark(cpu <= TARGET_CPU_PCT)}")
+        floor = io_floor.measure(min(args.seconds, 10.0), 50.0, MAX_STREAM_HZ)
+        print(f"  this machine's floor for that loop (scripts/io_floor.py: the same wake-ups and "
+              f"system calls at 50 Hz, telemetry at {MAX_STREAM_HZ:g} Hz, no work): "
+              f"{floor.cpu_pct:.2f}% of a core ({floor.per_cycle_us:.0f} us per cycle)")
         slow = fly(10, max(10.0, args.seconds * 0.8), folder)
         print(f"link at 10 Hz: {slow.from_autopilot_bps / 1e3:.2f} kB/s from the autopilot, "
               f"{slow.to_autopilot_bps / 1e3:.2f} kB/s to it | target from the autopilot <= "

@@ -11,6 +11,7 @@ import argparse
 import contextlib
 import dataclasses
 import math
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -145,6 +146,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="exit after this much sim time",
     )  # fmt: skip
     p.add_argument(
+        "--exit-with-parent", action="store_true",
+        help="stop once the process that started it is gone (checked every second), so a "
+        "parent killed outright leaves no SITL behind",
+    )  # fmt: skip
+    p.add_argument(
         "--signing-key", metavar="FILE",
         help="MAVLink 2 signing with the key of the passphrase in FILE (as MAVProxy's 'signing "
         "setup PASSPHRASE'): everything sent is signed, unsigned messages are ignored",
@@ -212,6 +218,7 @@ def build_config(args: argparse.Namespace) -> SitlConfig:
         duration=args.duration,
         signing_key=key,
         corrupt=tuple(args.corrupt),
+        parent_pid=os.getppid() if args.exit_with_parent else None,
     )
 
 

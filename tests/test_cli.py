@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import subprocess
 import sys
 
@@ -121,3 +122,49 @@ def test_unwritable_outputs_and_empty_records_are_one_line(tmp_path):
     empty.write_text("# slalom-companion record; mission: " + paper + "\nt_s,x1_m,x2_m\n")
     _one_line_refusal(slalom("plot", str(empty)), "no samples")
     _one_line_refusal(slalom("plot", str(tmp_path)), "Is a directory")
+
+
+@pytest.mark.parametrize("lockstep", [False, True])
+def test_a_sitl_whose_parent_is_killed_stops_by_itself(lockstep):
+    """``--exit-with-parent`` (what ``slalom demo`` and the tests start it with): a parent
+    killed outright (no chance to stop its child) leaves no SITL running, lockstep or not;
+    one started without it keeps going."""
+    import os
+    import signal
+    import time
+
+    from tests.sitl_process import free_udp_port
+
+    code = ("import subprocess, sys, time\n"
+            "kids = [subprocess.Popen([sys.executable, '-m', 'sitl', '--link',\n"
+            f"    'udpout:127.0.0.1:{free_udp_port()}', *extra] + sys.argv[1:])\n"
+            "    for extra in (['--exit-with-parent'], [])]\n"
+            "print(*(k.pid for k in kids), flush=True)\n"
+            "time.sleep(60)\n")
+    parent = subprocess.Popen([sys.executable, "-c", code, *(["--lockstep"] if lockstep else [])],
+                              cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                              text=True)
+    watched, unwatched = (int(pid) for pid in parent.stdout.readline().split())
+    try:
+        time.sleep(1.5)
+        assert _alive(watched) and _alive(unwatched)  # both up and serving
+        parent.send_signal(signal.SIGKILL)
+        parent.wait(timeout=5)
+        deadline = time.monotonic() + 10.0
+        while _alive(watched) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not _alive(watched), "the SITL outlived its parent"
+        assert _alive(unwatched), "without the option the SITL is the user's to stop"
+    finally:
+        for pid in (watched, unwatched):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+
+
+def _alive(pid: int) -> bool:
+    """Running (not gone, nor a zombie waiting for its new parent to reap it)."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rpartition(")")[2].split()[0] != "Z"
+    except FileNotFoundError:
+        return False

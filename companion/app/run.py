@@ -508,6 +508,7 @@ def cmd_demo(args) -> int:
     out = _out_dir(args, mission)
     port = free_udp_port()
     argv = [sys.executable, "-m", "sitl", "--link", f"udpout:127.0.0.1:{port}",
+            "--exit-with-parent",
             *sitl_options(mission, origin, args.autopilot, args.speedup, args.lockstep)]
     if args.signing_key:
         argv += ["--signing-key", args.signing_key]

@@ -25,6 +25,7 @@ from __future__ import annotations
 import contextlib
 import heapq
 import math
+import os
 import random
 import selectors
 import socket
@@ -129,6 +130,7 @@ class SitlConfig:
     duration: float | None = None  # [s sim]: stop the run after this
     signing_key: bytes | None = None  # MAVLink 2 signing: sign all, ignore unsigned
     corrupt: tuple[Corruption, ...] = ()  # telemetry corrupted for an interval (corruption.py)
+    parent_pid: int | None = None  # stop once this process is no longer the parent
 
 
 class Peer:
@@ -879,12 +881,18 @@ class SitlServer:
         wall0 = self.clock()
         sim0 = self.world.t
         self._next_heartbeat = 0.0
-        next_hb_wall = wall0
+        next_hb_wall = next_parent_check = wall0
         try:
             while not self._stop:
                 now = self.clock()
                 if self._tcp_clients:
                     self._connect_out(now)
+                if cfg.parent_pid is not None and now >= next_parent_check:
+                    next_parent_check = now + 1.0
+                    if os.getppid() != cfg.parent_pid:  # orphaned: nobody will stop it
+                        self.log(f"SITL: the process that started it ({cfg.parent_pid}) is "
+                                 "gone: stopping")
+                        break
                 if cfg.lockstep:
                     if now >= next_hb_wall:
                         self._heartbeat()
