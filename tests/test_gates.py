@@ -61,7 +61,8 @@ def test_one_move_through_two_gates_passes_both():
 def test_batch_tracker_matches_one_boat_trackers():
     gates = (GATE, Gate((20.0, 0.0), 4.0, 0.0))
     rng = np.random.default_rng(6)
-    path = np.cumsum(rng.uniform(-0.5, 1.5, (60, 2, 8)), axis=0) + np.array([[[0.0], [-1.0]]])
+    steps = np.stack([rng.uniform(-0.5, 1.5, (60, 8)), rng.uniform(-0.25, 0.25, (60, 8))], 1)
+    path = np.cumsum(steps, axis=0) + np.array([[[0.0], [-1.0]]])  # along x, wandering in y
     batch = GateTracker(gates, n=8)
     ones = [GateTracker(gates) for _ in range(8)]
     for k in range(1, 60):
@@ -71,6 +72,21 @@ def test_batch_tracker_matches_one_boat_trackers():
                                             path[k, 1, i])), float(k))
     for i, tr in enumerate(ones):
         assert np.array_equal(tr.pass_time[0], batch.pass_time[i], equal_nan=True)
+        assert tr.next_of() == batch.next_of(i) == int(batch.next_gate[i])
+        assert tr.done_of() == batch.done_of(i) == bool(batch.done[i])
+    assert len({batch.next_of(i) for i in range(8)}) > 1, "every boat fared alike"
+
+
+def test_the_scalar_view_follows_the_arrays_gate_by_gate():
+    gates = (GATE, Gate((20.0, 0.0), 4.0, 0.0))
+    tr = GateTracker(gates)
+    seen = [(tr.next_of(), tr.done_of())]
+    tr.update(9.0, 0.0, 11.0, 0.0, 1.0)
+    seen.append((tr.next_of(), tr.done_of()))
+    tr.update(19.0, 0.0, 21.0, 0.0, 2.0)
+    seen.append((tr.next_of(), tr.done_of()))
+    assert seen == [(0, False), (1, False), (2, True)]
+    assert type(tr.next_of()) is int and tr.next_of() == int(tr.next_gate[0])
 
 
 @pytest.mark.parametrize("direction", [1, -1])

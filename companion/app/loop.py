@@ -506,7 +506,7 @@ def _stale_row(flight: _Flight, now: float, code: int) -> dict:
             "sail_out": None if out is None else out.sail,
             "rudder_pwm": None if out is None else out.rudder_pwm,
             "sail_pwm": None if out is None else out.sail_pwm,
-            "next_gate": int(flight.tracker.next_gate[0]), "stale": code}
+            "next_gate": flight.tracker.next_of(), "stale": code}
 
 
 def _choose_wind(tel: Telemetry, frame: LocalFrame, clock: WallClock | LockstepClock,
@@ -540,7 +540,7 @@ def _steer(link: Link, flight: _Flight, state: BoatState, wind: Wind, now: float
     dt = period if flight.steered_at is None else min(max(now - flight.steered_at, 0.0),
                                                        10.0 * period)
     cmd, after = guided_step(mission.field, mission.gains, flight.tacking, state, wind, before,
-                             flight.corridor, int(flight.tracker.next_gate[0]), dt)
+                             flight.corridor, flight.tracker.next_of(), dt)
     flight.tack, flight.steered_at = after, now
     _say_tacking(before, after, now, on_event)
     return cmd, link.send(float(cmd.rudder), float(cmd.sail))
@@ -593,7 +593,7 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
         "rudder_rad": float(cmd.rudder), "sail_rad": float(cmd.sail),
         "rudder_out": out.rudder, "sail_out": out.sail,
         "rudder_pwm": out.rudder_pwm, "sail_pwm": out.sail_pwm,
-        "next_gate": int(tracker.next_gate[0]),
+        "next_gate": tracker.next_of(),
         "mode": None if flight.tack is None else int(flight.tack.mode),
         "tack": None if flight.tack is None else int(flight.tack.tack),
         "stale": 0,
@@ -603,7 +603,7 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
 def _mission_over(flight: _Flight, now: float) -> bool:
     """The duration is up, or the last gate is ``linger`` seconds behind."""
     end = flight.mission.end
-    if end.after_last_gate and flight.tracker.done[0] and flight.end_at > now + end.linger:
+    if end.after_last_gate and flight.tracker.done_of() and flight.end_at > now + end.linger:
         flight.end_at = now + end.linger
     return now >= flight.end_at
 

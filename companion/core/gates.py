@@ -105,6 +105,17 @@ class GateTracker:
     def __post_init__(self) -> None:
         self.next_gate = np.zeros(self.n, dtype=int)
         self.pass_time = np.full((self.n, len(self.gates)), np.nan)
+        # next_gate as Python ints too: a live cycle reads it for its one boat, and a numpy
+        # scalar costs it several times the whole law once the caches have gone cold
+        self._next = [0] * self.n
+
+    def next_of(self, boat: int = 0) -> int:
+        """The gate ``boat`` expects next: its index, ``len(gates)`` once all are behind."""
+        return self._next[boat]
+
+    def done_of(self, boat: int = 0) -> bool:
+        """Whether the last gate is behind ``boat`` (passed or skipped past)."""
+        return self._next[boat] >= len(self.gates)
 
     def update(self, a1: Any, a2: Any, b1: Any, b2: Any, t: float) -> list[tuple[int, int]]:
         """Record the move a -> b ending at time t; return the (boat, gate) pairs it passed."""
@@ -121,7 +132,7 @@ class GateTracker:
     def _update_one(self, a1: float, a2: float, b1: float, b2: float, t: float):
         step = math.hypot(b1 - a1, b2 - a2)
         events = []
-        for g in range(int(self.next_gate[0]), len(self.gates)):
+        for g in range(self._next[0], len(self.gates)):
             gate = self.gates[g]
             near = math.hypot(b1 - gate.center[0], b2 - gate.center[1]) <= 0.5 * gate.width + step
             if near and crosses(gate, a1, a2, b1, b2):
@@ -131,7 +142,7 @@ class GateTracker:
 
     def _passed(self, boat: int, gate: int, t: float) -> None:
         self.pass_time[boat, gate] = t
-        self.next_gate[boat] = gate + 1
+        self.next_gate[boat] = self._next[boat] = gate + 1
 
     @property
     def passed(self) -> np.ndarray:

@@ -244,7 +244,7 @@ class Corridor:
         array of them): a gate whose line the boat is already past is skipped."""
         n = len(self.inner)
         if not isinstance(x1, np.ndarray) and not isinstance(x2, np.ndarray):
-            k = int(np.asarray(next_gate).reshape(-1)[0])
+            k = next_gate if type(next_gate) is int else int(np.asarray(next_gate).reshape(-1)[0])
             while k < n:
                 (cx, cy), g = self.centers[k], float(self.directions[k])
                 ux, uy = math.cos(g), math.sin(g)
