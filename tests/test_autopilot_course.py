@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 import yaml
 
+from companion.app.records import read_record
 from companion.app.report import GroundReport
 from companion.mission import load_mission
 from companion.mission.course import with_buoys
@@ -332,6 +333,18 @@ def test_slalom_run_flies_the_waypoints_uploaded_and_the_gcs_watches_it(tmp_path
     assert proc.returncode == 0, flight.stdout[-3000:]
     assert flight.gates() == (6, 6)
     assert "6 buoys from the autopilot's mission (items 1, 2, 3, 4, 5, 6)" in flight.stdout
+    # the course flown is kept with the run: the record names it, it plots and flies offline
+    flown = load_mission(tmp_path / "run" / "course.yaml")
+    assert np.allclose([g.center for g in flown.gates], [g.center for g in laid.gates],
+                       atol=0.05)  # the board keeps 1e-7 degree: about a centimetre
+    assert len(flown.gates) == 6
+    assert read_record(tmp_path / "run" / "run.csv").mission_path == str(
+        tmp_path / "run" / "course.yaml")
+    plot = subprocess.run([sys.executable, "-m", "companion.app.cli", "plot",
+                           str(tmp_path / "run" / "run.csv"), "-o", str(tmp_path / "again.png")],
+                          capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert plot.returncode == 0, plot.stderr
+    assert (tmp_path / "again.png").stat().st_size > 10_000
 
     texts = watcher.texts()
     gates = [t for t in texts if " passed at t = " in t]

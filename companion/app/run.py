@@ -41,7 +41,7 @@ from companion.mission import (
     load_mission,
     placed,
 )
-from companion.mission.course import CourseError, with_buoys
+from companion.mission.course import CourseError, course_file, with_buoys
 from companion.mission.shipped import DEMO_MISSION
 
 __all__ = ["open_link", "preflight", "register"]
@@ -285,7 +285,9 @@ def _write_outputs(out: Path, mission: Mission, result: FlightResult, plot: bool
         c = read_record(out / "run.csv").columns
         plot_run(mission, c["t_s"], c["x1_m"], c["x2_m"], out / "run.png",
                  title=f"{mission.name}: companion run", mode=c["mode"], tack=c["tack"])
-    print(f"  records in {out}/ (run.csv, run.tlog, summary.txt{', run.png' if plot else ''})")
+    files = ["run.csv", "run.tlog", "summary.txt", *(["course.yaml"] if (
+        out / "course.yaml").exists() else []), *(["run.png"] if plot else [])]
+    print(f"  records in {out}/ ({', '.join(files)})")
 
 
 class _Signals:
@@ -350,12 +352,15 @@ def cmd_run(args) -> int:
             print(f"slalom run: {exc}", file=sys.stderr)
             return EXIT_LINK
         closing.callback(link.close)  # whatever happens from here on, last
+        recorded_as = mission.source  # the mission file the record names
         report = GroundReport(link, say, gates=len(mission.gates),
                               cross_track=_cross_track(mission))
         closing.callback(report.close)
         if mission.gates_pending:  # before anything that could change the board
             try:
-                mission = _autopilot_gates(link, mission, args.timeout)
+                source = mission.source
+                mission, buoys = _autopilot_gates(link, mission, args.timeout)
+                recorded_as = _save_course(out, source, buoys, mission.course.width)
                 frame = _frame(mission)
                 report.gates, report.cross_track = len(mission.gates), _cross_track(mission)
             except (InputError, MissionError, LinkError) as exc:
@@ -372,7 +377,7 @@ def cmd_run(args) -> int:
             _start_fresh(link, clock, settings.stale_after / 2, args.lockstep)
             say(f"flying {mission.name}: {len(mission.gates)} gates, {mission.rate_hz:g} Hz, "
                 f"{'lockstep' if args.lockstep else f'x{args.speedup:g} clock'}")
-            with RecordWriter(out / "run.csv", mission.source,
+            with RecordWriter(out / "run.csv", recorded_as,
                               cross_track=_cross_track(mission)) as record:
                 result = fly(mission, link, frame, clock, settings, stop,
                              on_event=report.event,
@@ -411,10 +416,12 @@ def _say_feasibility(mission: Mission) -> None:
         say(line.strip())
 
 
-def _autopilot_gates(link: Link, mission: Mission, timeout: float) -> Mission:
+def _autopilot_gates(link: Link, mission: Mission, timeout: float
+                     ) -> tuple[Mission, list[tuple[float, float]]]:
     """``mission`` with its gates at the NAV_WAYPOINTs of the autopilot's stored mission,
-    downloaded now; InputError (bad input: exit 2) for none, or for waypoints no course can
-    be laid through, LinkError if the board does not send it. Nothing on the board changes."""
+    downloaded now, and those buoys (latitude, longitude); InputError (bad input: exit 2) for
+    none, or for waypoints no course can be laid through, LinkError if the board does not
+    send it. Nothing on the board changes."""
     say("downloading the autopilot's stored mission (its waypoints are the buoys)")
     waypoints = link.download_mission(timeout)
     if not waypoints:
@@ -428,16 +435,35 @@ def _autopilot_gates(link: Link, mission: Mission, timeout: float) -> Mission:
             raise InputError(f"the autopilot's mission item {w.seq} is a waypoint {where}, "
                              "not a buoy's latitude and longitude: plan each buoy as a waypoint "
                              "on the map")
+    buoys = [(w.latitude_deg, w.longitude_deg) for w in waypoints]
     try:
-        laid = with_buoys(mission, [(w.latitude_deg, w.longitude_deg) for w in waypoints],
-                          label=lambda i: f"mission item {waypoints[i].seq}")
+        laid = with_buoys(mission, buoys, label=lambda i: f"mission item {waypoints[i].seq}")
     except CourseError as exc:
         raise InputError(f"the autopilot's mission: {exc.message}") from None
     say(f"{len(waypoints)} buoys from the autopilot's mission (items "
         f"{', '.join(str(w.seq) for w in waypoints)}), gates {mission.course.width:g} m wide; "
         f"first buoy {waypoints[0].latitude_deg:.7f}, {waypoints[0].longitude_deg:.7f}")
     _say_feasibility(laid)
-    return laid
+    return laid, buoys
+
+
+def _save_course(out: Path, source: str, buoys: list[tuple[float, float]], width: float) -> str:
+    """The course flown, as a mission file in the run's folder (``course.yaml``: the mission
+    file with the downloaded buoys listed), so that the record plots and the course flies
+    offline after the stored mission has changed; the path the record names: that file, or
+    the mission file itself if it cannot be written (said)."""
+    path = out / "course.yaml"
+    note = (f"The course 'slalom run' flew: {source} with its gates at the {len(buoys)} "
+            f"waypoints of the\nautopilot's stored mission, downloaded "
+            f"{time.strftime('%Y-%m-%d %H:%M:%S')}.")
+    try:
+        path.write_text(course_file(Path(source).read_text(encoding="utf-8"), buoys, width,
+                                    note), encoding="utf-8")
+    except OSError as exc:
+        say(f"the course flown is not saved ({path}: {exc.strerror or exc}); the record names "
+            f"{source}")
+        return source
+    return str(path)
 
 
 def _start_fresh(link: Link, clock, max_age: float, lockstep: bool,

@@ -33,7 +33,7 @@ from companion.core.geo import LocalFrame, Origin
 from companion.mission.model import Mission, Start
 
 __all__ = ["START_BEHIND_M", "TURN_MARGIN", "Buoy", "CourseError", "PlanWaypoint",
-           "default_turn_radius", "lay_course", "origin_from_buoys", "place_buoys",
+           "course_file", "default_turn_radius", "lay_course", "origin_from_buoys", "place_buoys",
            "read_plan", "start_behind", "with_buoys"]
 
 # The path may turn at most 1/TURN_MARGIN as tight as the boat at full rudder (turn rate per
@@ -160,6 +160,34 @@ def with_buoys(mission: Mission, buoys: Sequence[tuple[float, float]],
     gates, field = lay_course(placed, course.min_turn_radius, course.gain, label)
     start = start_behind(field) if course.start_from_gates else mission.start
     return replace(mission, gates=gates, field=field, origin=origin, start=start)
+
+
+def course_file(mission_text: str, buoys: Sequence[tuple[float, float]], width: float,
+                note: str) -> str:
+    r"""The mission file ``mission_text`` with its gates listed at ``buoys`` ((latitude,
+    longitude) in degrees, in sailing order, each ``width`` metres wide) in place of where it
+    said they come from: what a run from the autopilot's stored mission flew, as a mission
+    file that plots, checks and flies offline alike. ``note`` heads it as a comment.
+
+    >>> text = "name: c\npath: {kind: through_gates}\ngates: {source: autopilot, width_m: 4}\n"
+    >>> print(course_file(text, [(48.39, -4.48)], 4.0, "flown"))
+    # flown
+    name: c
+    path:
+      kind: through_gates
+    gates:
+    - latitude_deg: 48.39
+      longitude_deg: -4.48
+      width_m: 4.0
+    <BLANKLINE>
+    """
+    import yaml
+
+    data = yaml.safe_load(mission_text)
+    data["gates"] = [{"latitude_deg": lat, "longitude_deg": lon, "width_m": width}
+                     for lat, lon in buoys]
+    header = "".join(f"# {line}\n" for line in note.splitlines())
+    return header + yaml.safe_dump(data, sort_keys=False)
 
 
 def read_plan(path: Path | str) -> list[PlanWaypoint]:
