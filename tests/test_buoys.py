@@ -324,3 +324,28 @@ def test_mutated_buoys_mission_never_crashes(data):
         parse_mission(yaml.safe_dump(doc), "fuzz.yaml")
     except MissionError as exc:
         assert "\n" not in str(exc) and str(exc).startswith("fuzz.yaml")
+
+
+def test_the_course_flown_is_kept_beside_the_record_or_said_when_it_cannot_be(tmp_path,
+                                                                             monkeypatch):
+    """What a run from the autopilot's stored mission writes as ``course.yaml``: the mission
+    file with the downloaded buoys listed, which loads with a gate at each buoy; a mission file
+    that can no longer be read is one line said, and the record names the mission file."""
+    from companion.app import run as run_module
+    from companion.mission import load_mission
+    from tests.conftest import MISSIONS
+
+    said: list[str] = []
+    monkeypatch.setattr(run_module, "say", said.append)
+    buoys = [(g["latitude_deg"], g["longitude_deg"])
+             for g in yaml.safe_load((MISSIONS / "buoys.yaml").read_text())["gates"]]
+    named = run_module._save_course(tmp_path, str(MISSIONS / "buoys-autopilot.yaml"), buoys, 4.0)
+    assert named == str(tmp_path / "course.yaml") and not said
+    flown = load_mission(named)
+    assert [g.width for g in flown.gates] == [4.0] * 6
+    assert flown.origin.latitude_deg == pytest.approx(buoys[0][0])
+    assert (tmp_path / "course.yaml").read_text().startswith("# The course 'slalom run' flew")
+
+    gone = str(tmp_path / "moved-away.yaml")
+    assert run_module._save_course(tmp_path / "x", gone, buoys, 4.0) == gone
+    assert len(said) == 1 and said[0].startswith("the course flown is not saved")

@@ -455,13 +455,13 @@ def _save_course(out: Path, source: str, buoys: list[tuple[float, float]], width
     path = out / "course.yaml"
     note = (f"The course 'slalom run' flew: {source} with its gates at the {len(buoys)} "
             f"waypoints of the\nautopilot's stored mission, downloaded "
-            f"{time.strftime('%Y-%m-%d %H:%M:%S')}.")
+            f"{time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())}.")
     try:
         path.write_text(course_file(Path(source).read_text(encoding="utf-8"), buoys, width,
                                     note), encoding="utf-8")
-    except OSError as exc:
-        say(f"the course flown is not saved ({path}: {exc.strerror or exc}); the record names "
-            f"{source}")
+    except (OSError, ValueError) as exc:  # not a file to read or write: the run goes on
+        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+        say(f"the course flown is not saved ({path}: {why}); the record names {source}")
         return source
     return str(path)
 

@@ -168,6 +168,7 @@ def course_file(mission_text: str, buoys: Sequence[tuple[float, float]], width: 
     longitude) in degrees, in sailing order, each ``width`` metres wide) in place of where it
     said they come from: what a run from the autopilot's stored mission flew, as a mission
     file that plots, checks and flies offline alike. ``note`` heads it as a comment.
+    ValueError if ``mission_text`` is not a mission file's YAML.
 
     >>> text = "name: c\npath: {kind: through_gates}\ngates: {source: autopilot, width_m: 4}\n"
     >>> print(course_file(text, [(48.39, -4.48)], 4.0, "flown"))
@@ -183,7 +184,12 @@ def course_file(mission_text: str, buoys: Sequence[tuple[float, float]], width: 
     """
     import yaml
 
-    data = yaml.safe_load(mission_text)
+    try:
+        data = yaml.safe_load(mission_text)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"not YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError("not a mission file (no mapping at the top)")
     data["gates"] = [{"latitude_deg": lat, "longitude_deg": lon, "width_m": width}
                      for lat, lon in buoys]
     header = "".join(f"# {line}\n" for line in note.splitlines())
