@@ -11,7 +11,7 @@ is printed beside its target:
 * compute per cycle: the run's own figure (summary.txt: the loop thread's CPU time from the
   telemetry read to the command sent, mean) at 50 Hz (target: 50 us or less);
 * CPU: the companion process's user+system time (/proc) from 1 s after it starts flying to
-  1 s before the end, in % of one core, at 50 Hz (target: 1 % or less);
+  1 s before the end, in % of one core, at 50 Hz (target: 1 % or less), and at 10 Hz;
 * beside the CPU, this machine's floor for such a loop (scripts/io_floor.py): a program doing
   only the same wake-ups and system calls, and no work;
 * bandwidth: the MAVLink bytes of the flight in the .tlog, each direction, per second, at
@@ -212,6 +212,9 @@ def main(argv: list[str] | None = None) -> int:
               f"system calls at 50 Hz, telemetry at {MAX_STREAM_HZ:g} Hz, no work): "
               f"{floor.cpu_pct:.2f}% of a core ({floor.per_cycle_us:.0f} us per cycle)")
         slow = fly(10, max(10.0, args.seconds * 0.8), folder)
+        print(f"companion process CPU at 10 Hz (the shipped missions' rate), start-up "
+              f"excluded: {slow.cpu_pct:.2f}% of a core ({slow.cpu_pct / 10 * 1e4:.0f} us per "
+              "cycle; one run)")
         print(f"link at 10 Hz: {slow.from_autopilot_bps / 1e3:.2f} kB/s from the autopilot, "
               f"{slow.to_autopilot_bps / 1e3:.2f} kB/s to it | target from the autopilot <= "
               f"{TARGET_FROM_AUTOPILOT_BPS / 1e3:g} kB/s: "

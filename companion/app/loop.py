@@ -83,7 +83,9 @@ class Event(str):
         return event
 
 
-STOP_POLL = 0.05  # [s] wall: how often a wait on the telemetry looks at the stop request
+# [s] wall: how often a wait on the telemetry looks at the stop request (a signal does not
+# end it); longer than a 10 Hz period, so that a wait for the next state is one wait, one wake-up
+STOP_POLL = 0.25
 # [s] wall: the autopilot's HEARTBEAT (1 Hz from ArduPilot and PX4, on the wall clock even in
 # a sped-up SITL) older than this, or than stale_after + release_after if longer, is lost:
 # the mode the loop sees is then stale and a takeover would go unseen

@@ -101,19 +101,14 @@ def _render_rows(rows: Sequence[dict], cross_track=None) -> str:
 
 
 def _fill_cross_track(rows: Sequence[dict], cross_track) -> None:
-    """``cross_track_m`` for the rows that lack it, in one call for all: NaN (blank) where a
-    row has no position (a stale cycle's)."""
-    todo = [row for row in rows if "cross_track_m" not in row]
-    if not todo:
-        return
-    x1 = np.array([row.get("x1_m", math.nan) for row in todo], dtype=float)
-    x2 = np.array([row.get("x2_m", math.nan) for row in todo], dtype=float)
-    xte = np.full(len(todo), np.nan)
-    known = np.isfinite(x1) & np.isfinite(x2)
-    if known.any():
-        xte[known] = cross_track(x1[known], x2[known])
-    for row, value in zip(todo, xte.tolist(), strict=True):
-        row["cross_track_m"] = value
+    """``cross_track_m`` for the rows that lack it, NaN (blank) where a row has no position (a
+    stale cycle's). Row by row in floats: for the 5 to 25 rows of a batch that is cheaper than
+    numpy's per-call cost."""
+    for row in rows:
+        if "cross_track_m" not in row:
+            x1, x2 = row.get("x1_m", math.nan), row.get("x2_m", math.nan)
+            row["cross_track_m"] = (float(cross_track(float(x1), float(x2)))
+                                    if math.isfinite(x1) and math.isfinite(x2) else math.nan)
 
 
 def _fmt(value: float | None) -> str:
