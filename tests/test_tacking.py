@@ -345,3 +345,27 @@ def test_sailing_needs_a_sailboat():
     text = (MISSIONS / "dubins-line.yaml").read_text(encoding="utf-8")
     with pytest.raises(MissionError, match="sailing: needs a sailboat"):
         parse_mission(text + "sailing:\n  no_go_deg: 45\n")
+
+
+@pytest.mark.parametrize("name", ["realistic-slalom", "buoys"])
+def test_one_boat_is_guided_in_plain_floats(name):
+    """The live cycle's contract, as for the law: floats in, floats out, with no numpy scalar
+    on the way (one would make every later operation numpy arithmetic, several times slower);
+    and the same numbers as the batch path gives for that boat."""
+    from companion.core.tacking import corridor_for, tacking_for
+
+    m = load_mission(name)
+    params, corridor = tacking_for(m), corridor_for(m)
+    state = BoatState(x1=5.0, x2=1.0, heading=0.3, speed=1.5)
+    before = initial_tack_state(state, m.wind.toward)
+    view = corridor.ahead(0, 5.0, 1.0)
+    assert all(type(getattr(view, f)) is float for f in ("half_width", "along", "across",
+                                                          "direction", "inner", "half_gate"))
+    cmd, after = guided_step(m.field, m.gains, params, state, m.wind, before, corridor, 0, 0.1)
+    assert all(type(v) is float for v in (cmd.omega_hat, cmd.rudder, cmd.sail, after.mode,
+                                           after.tack, after.timer))
+    batch = BoatState(*(np.array([v, v]) for v in (5.0, 1.0, 0.3, 1.5)))
+    both = initial_tack_state(batch, m.wind.toward)
+    cmd2, _ = guided_step(m.field, m.gains, params, batch, m.wind, both, corridor,
+                          np.zeros(2, dtype=int), 0.1)
+    assert cmd2.rudder == pytest.approx([cmd.rudder] * 2, abs=1e-12)

@@ -74,6 +74,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Protocol
 
 import numpy as np
@@ -239,21 +240,30 @@ class Corridor:
                    np.array(inner, dtype=float), np.array([0.5 * g.width for g in gates]),
                    opening, widest)
 
+    @cached_property
+    def _floats(self) -> tuple[tuple[float, float, float, float, float], ...]:
+        """(centre x1, centre x2, direction, inner, half gate) of each gate as Python floats:
+        one boat's view reads them every cycle, and numpy scalars would turn everything
+        computed from them into numpy arithmetic (several times slower)."""
+        return tuple(zip(self.centers[:, 0].tolist(), self.centers[:, 1].tolist(),
+                         self.directions.tolist(), self.inner.tolist(),
+                         self.half_gates.tolist(), strict=True))
+
     def ahead(self, next_gate: ArrayLike, x1: ArrayLike, x2: ArrayLike) -> GateView:
         """The view from (x1, x2) of a boat whose next gate is ``next_gate`` (an index, or an
         array of them): a gate whose line the boat is already past is skipped."""
         n = len(self.inner)
         if not isinstance(x1, np.ndarray) and not isinstance(x2, np.ndarray):
             k = next_gate if type(next_gate) is int else int(np.asarray(next_gate).reshape(-1)[0])
+            gates = self._floats
             while k < n:
-                (cx, cy), g = self.centers[k], float(self.directions[k])
+                cx, cy, g, inner, half = gates[k]
                 ux, uy = math.cos(g), math.sin(g)
                 along = (cx - x1) * ux + (cy - x2) * uy
                 if along >= 0.0:
                     across = -(x1 - cx) * uy + (x2 - cy) * ux
-                    w = min(float(self.inner[k]) + self.opening * along, self.widest)
-                    return GateView(w, w < self.widest, along, across, g,
-                                    float(self.inner[k]), float(self.half_gates[k]))
+                    w = min(inner + self.opening * along, self.widest)
+                    return GateView(w, w < self.widest, along, across, g, inner, half)
                 k += 1
             return GateView(self.widest, False, 0.0, 0.0, 0.0, 0.0, 0.0)
         x1, x2 = np.broadcast_arrays(np.asarray(x1, dtype=float), np.asarray(x2, dtype=float))
