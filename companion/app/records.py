@@ -56,7 +56,7 @@ class RecordWriter:
     last half second."""
 
     def __init__(self, path: str | Path, mission_path: str,
-                 cross_track: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None):
+                 cross_track: Callable[[float, float], float] | None = None):
         """``cross_track`` (the mission field's) fills in ``cross_track_m`` for the rows that
         come without it, a batch at a time in the writer thread: the live loop leaves it out,
         as the distance to the path costs a cycle more than the law does."""
