@@ -1,11 +1,14 @@
 """Helpers for tests that need a running SITL: start ``python -m sitl`` in a subprocess on
-free loopback ports, learn the ports it bound, stop it cleanly.
+free loopback ports, learn the ports it bound, stop it cleanly; and MAVProxy (the package,
+headless) as a ground station on it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
+import shutil
 import subprocess
 import sys
 import threading
@@ -15,9 +18,11 @@ from pathlib import Path
 
 from companion.link.urls import free_udp_port
 
-__all__ = ["SitlProcess", "free_udp_port"]
+__all__ = ["MAVPROXY", "SitlProcess", "free_udp_port", "mavproxy", "start_mavproxy",
+           "stop_process"]
 
 ROOT = Path(__file__).resolve().parents[1]
+MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).with_name("mavproxy.py"))
 _BOUND = re.compile(r"SITL: listening on (\w+):([\d.]+):(\d+)")
 
 
@@ -72,13 +77,7 @@ class SitlProcess:
     def stop(self, timeout: float = 10.0) -> int | None:
         if self.proc is None:
             return None
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        stop_process(self.proc, timeout)
         time.sleep(0.05)  # let the reader thread take the last lines
         return self.proc.returncode
 
@@ -87,3 +86,37 @@ class SitlProcess:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+def stop_process(proc: subprocess.Popen, timeout: float = 10.0) -> None:
+    """Terminate ``proc`` and wait for it; killed if it is still there after ``timeout``."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def start_mavproxy(master: str, state: Path, modules: str, commands: str,
+                   *options: str) -> subprocess.Popen[str]:
+    """MAVProxy headless on ``master`` with ``modules`` loaded, running ``commands``; its
+    state (parameters, tlog) in ``state``, its output on ``stdout``, line by line."""
+    return subprocess.Popen(
+        [sys.executable, MAVPROXY, "--master", master, "--non-interactive",
+         "--state-basedir", str(state), "--default-modules", modules, *options,
+         "--cmd", commands],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=state,
+        env=dict(os.environ, MAVLINK20="1", PYTHONUNBUFFERED="1"),
+    )  # fmt: skip
+
+
+@contextlib.contextmanager
+def mavproxy(master: str, state: Path, modules: str, commands: str, *options: str):
+    """:func:`start_mavproxy`, stopped (killed if it must) after."""
+    proc = start_mavproxy(master, state, modules, commands, *options)
+    try:
+        yield proc
+    finally:
+        stop_process(proc)

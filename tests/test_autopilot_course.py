@@ -7,8 +7,6 @@ and the next gate as NAMED_VALUE_FLOAT, forwarded by the SITL to its other clien
 from __future__ import annotations
 
 import math
-import os
-import shutil
 import subprocess
 import sys
 import threading
@@ -25,9 +23,15 @@ from companion.mission import load_mission
 from companion.mission.course import with_buoys
 from tests.e2e import MISSIONS, Flight, companion_cmd, read_tlog, sitl_for
 from tests.sitl_client import Client, mavlink
-from tests.sitl_process import ROOT, SitlProcess, free_udp_port
+from tests.sitl_process import (
+    MAVPROXY,
+    ROOT,
+    SitlProcess,
+    free_udp_port,
+    start_mavproxy,
+    stop_process,
+)
 
-MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).with_name("mavproxy.py"))
 PENDING = MISSIONS / "buoys-autopilot.yaml"
 BUOYS = [(g["latitude_deg"], g["longitude_deg"])
          for g in yaml.safe_load((MISSIONS / "buoys.yaml").read_text())["gates"]]
@@ -75,12 +79,8 @@ class MavProxy:
 
     def __init__(self, url: str, state: Path, cmds: str):
         self.lines: list[str] = []
-        self.proc = subprocess.Popen(
-            [sys.executable, MAVPROXY, "--master", url, "--non-interactive",
-             "--state-basedir", str(state), "--default-modules", "wp", "--target-system", "1",
-             "--target-component", "0", "--cmd", cmds],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=state,
-            env=dict(os.environ, MAVLINK20="1", PYTHONUNBUFFERED="1"))
+        self.proc = start_mavproxy(url, state, "wp", cmds, "--target-system", "1",
+                                   "--target-component", "0")
         self._got = threading.Condition()
         threading.Thread(target=self._read, daemon=True).start()
 
@@ -98,11 +98,7 @@ class MavProxy:
         return next(line for line in self.lines if text in line)
 
     def stop(self) -> None:
-        self.proc.terminate()
-        try:
-            self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
+        stop_process(self.proc)
 
 
 class Watcher:

@@ -4,10 +4,7 @@ a wrong key refused in one line."""
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
-import os
-import shutil
 import socket
 import subprocess
 import sys
@@ -27,12 +24,11 @@ from companion.link.signing import (
 )
 from tests.e2e import fly, read_tlog, short_mission
 from tests.sitl_client import Client, mavlink
-from tests.sitl_process import ROOT, SitlProcess, free_udp_port
+from tests.sitl_process import MAVPROXY, ROOT, SitlProcess, free_udp_port, mavproxy
 
 PASSPHRASE = "slalom-test-passphrase"
 KEY = hashlib.sha256(PASSPHRASE.encode()).digest()
 FAST = ["--speedup", "10", "--ekf-settle", "1", "--home", "48.39,-4.49,0,90"]
-MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).with_name("mavproxy.py"))
 
 
 @pytest.fixture
@@ -139,25 +135,6 @@ def test_the_verifier_refuses_unsigned_forged_replayed_and_stale_frames():
     assert verifier.counts == {Verdict.SIGNED: 2, Verdict.UNSIGNED: 1, Verdict.BAD: 5}
 
 
-@contextlib.contextmanager
-def _mavproxy(master: str, state: Path, modules: str, commands: str):
-    """MAVProxy headless on ``master`` running ``commands``; stopped (killed if it must) after."""
-    proc = subprocess.Popen(
-        [sys.executable, MAVPROXY, "--master", master, "--non-interactive",
-         "--state-basedir", str(state), "--default-modules", modules, "--cmd", commands],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=state,
-        env=dict(os.environ, MAVLINK20="1"),
-    )  # fmt: skip
-    try:
-        yield proc
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-
-
 # --- against the SITL -----------------------------------------------------------------------
 
 @pytest.mark.e2e
@@ -168,7 +145,7 @@ def test_mavproxy_with_the_same_passphrase_talks_to_the_signed_sitl(tmp_path, ke
         try:
             watcher.conn.wait_heartbeat(timeout=15)
             assert watcher.wait("HEARTBEAT").custom_mode == 0  # MANUAL
-            with _mavproxy(sitl.tcp, tmp_path, "signing,param,mode",
+            with mavproxy(sitl.tcp, tmp_path, "signing,param,mode",
                            f"signing key {PASSPHRASE}; mode 4") as proc:
                 # its signed mode change is obeyed, its parameter download answered
                 watcher.wait("HEARTBEAT", lambda m: m.custom_mode == 4, timeout=30)
@@ -190,7 +167,7 @@ def test_mavproxy_signing_setup_turns_signing_on_in_the_sitl(tmp_path, key_file)
     """The README's set-up: MAVProxy's 'signing setup PASSPHRASE' on a board without a key;
     from then on the key file's holder is obeyed and an unsigned client is not."""
     with SitlProcess(FAST) as sitl:
-        with _mavproxy(sitl.tcp, tmp_path, "signing", f"signing setup {PASSPHRASE}"):
+        with mavproxy(sitl.tcp, tmp_path, "signing", f"signing setup {PASSPHRASE}"):
             deadline = time.monotonic() + 20
             while not any("signing on" in line for line in sitl.lines):
                 assert time.monotonic() < deadline, sitl.lines

@@ -2,19 +2,14 @@
 
 from __future__ import annotations
 
-import os
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from sitl.vehicle.ardupilot import ParamTable
 from tests.sitl_client import Client, mavlink
-from tests.sitl_process import SitlProcess
+from tests.sitl_process import MAVPROXY, SitlProcess, start_mavproxy, stop_process
 
-MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).with_name("mavproxy.py"))
 pytestmark = [
     pytest.mark.e2e,
     pytest.mark.skipif(not Path(MAVPROXY).exists(), reason="MAVProxy is not installed"),
@@ -35,15 +30,7 @@ def test_mavproxy_downloads_parameters_and_changes_mode(tmp_path):
         watcher = Client(sitl.tcp, sysid=250)
         watcher.conn.wait_heartbeat(timeout=15)
         assert watcher.wait("HEARTBEAT").custom_mode == 0  # boots in MANUAL
-        proc = subprocess.Popen(
-            [
-                sys.executable, MAVPROXY, "--master", sitl.tcp, "--non-interactive",
-                "--state-basedir", str(tmp_path), "--default-modules", "param,mode,wp,rc,cmdlong",
-                "--cmd", "mode 4; wp list",
-            ],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path,
-            env=dict(os.environ, MAVLINK20="1"),
-        )  # fmt: skip
+        proc = start_mavproxy(sitl.tcp, tmp_path, "param,mode,wp,rc,cmdlong", "mode 4; wp list")
         try:
             # MAVProxy's "mode 4" is HOLD on a Rover; the SITL's heartbeat shows it
             hb = watcher.wait("HEARTBEAT", lambda m: m.custom_mode == 4, timeout=30)
@@ -63,11 +50,7 @@ def test_mavproxy_downloads_parameters_and_changes_mode(tmp_path):
             assert got["SERVO1_FUNCTION"] == 26 and got["SERVO4_FUNCTION"] == 89
             assert got["MAV_GCS_SYSID"] == 255
         finally:
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+            stop_process(proc)
             watcher.close()
     tlog = tmp_path / "mav.tlog"
     assert tlog.exists()
