@@ -521,8 +521,7 @@ class ArduPilotLink:
         the datagrams that complete a state are handled and acted on in one wake-up of one
         thread, not handed across threads (each wake-up costs more than the law)."""
         def fresh() -> bool:
-            tel = self._box.get()
-            return tel.position_at > after_position_at and tel.attitude_at > after_attitude_at
+            return self._box.fresh(after_position_at, after_attitude_at)
 
         if self._wake is None or self.conn.fd is None:
             return self._box.wait_fresh(after_position_at, after_attitude_at, timeout)

@@ -199,5 +199,13 @@ class TelemetryBox:
         >>> box.wait_fresh(0.5, 0.5, timeout=0.0), box.wait_fresh(1.0, 0.5, timeout=0.0)
         (True, False)
         """
-        return self.wait_for(lambda tel: tel.position_at > after_position_at
-                             and tel.attitude_at > after_attitude_at, timeout)
+        return self.wait_for(lambda tel: _fresh(tel, after_position_at, after_attitude_at),
+                             timeout)
+
+    def fresh(self, after_position_at: float, after_attitude_at: float) -> bool:
+        """Whether the box holds a position and an attitude that arrived after these times."""
+        return _fresh(self.get(), after_position_at, after_attitude_at)
+
+
+def _fresh(tel: Telemetry, after_position_at: float, after_attitude_at: float) -> bool:
+    return tel.position_at > after_position_at and tel.attitude_at > after_attitude_at
