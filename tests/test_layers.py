@@ -26,7 +26,7 @@ ALLOWED: dict[str, tuple[str, ...]] = {
     "companion.__main__": ("companion.app",),
     "companion": ("companion",),  # the package's own __init__ (the version)
     "sitl": ("companion.core", "companion.sim", "companion.mission", "companion.link.urls",
-             "companion.link.signing", "companion.argtypes", "sitl"),
+             "companion.link.signing", "companion.link.px4_modes", "companion.argtypes", "sitl"),
 }
 # The pure core does no I/O and knows no MAVLink: none of these, even lazily.
 IO_MODULES = ("asyncio", "csv", "io", "json", "mavsdk", "matplotlib", "os", "pathlib", "pymavlink",

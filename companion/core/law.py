@@ -30,6 +30,8 @@ from companion.core.frames import wrap_pi
 from companion.core.numeric import xp
 
 __all__ = [
+    "SAFE_RUDDER",
+    "SAFE_SAIL",
     "BoatState",
     "Command",
     "ControlGains",
@@ -42,6 +44,8 @@ __all__ = [
 
 RUDDER_MAX = math.pi / 4  # [rad]: |u1| <= pi/4 follows from eq. 29
 SAIL_MAX = math.pi / 2  # [rad]: sheet fully eased
+# [rad] the safe command: rudder centred, sail fully eased (stale telemetry, a hand-back)
+SAFE_RUDDER, SAFE_SAIL = 0.0, SAIL_MAX
 
 
 @dataclass(frozen=True)
