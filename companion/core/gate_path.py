@@ -161,11 +161,18 @@ class GatePathField:
     min_turn_radius: float  # [m]: the tightest the curve may turn
     gain: float = DEFAULT_GAIN  # g [1/m]
     controls: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 6, 2)))
+    # (first, last) segment the foot point is searched in (ints, or arrays of a batch); None:
+    # the whole curve. The lead-in ray belongs to segment 0, the lead-out to the last one.
+    window: tuple[Any, Any] | None = field(default=None, repr=False)
 
     @classmethod
     def through(cls, gates: Sequence[Gate], min_turn_radius: float,
-                gain: float = DEFAULT_GAIN) -> GatePathField:
-        """The curve through ``gates`` (each crossed along its ``direction``).
+                gain: float = DEFAULT_GAIN,
+                curvatures: Sequence[float | None] | None = None) -> GatePathField:
+        """The curve through ``gates`` (each crossed along its ``direction``). ``curvatures``
+        [1/m, positive turning left], one per gate or None: the curve's curvature there where
+        it is prescribed (a point on the arc around a mark), else the mean of the two circles
+        through the neighbours (0 at the ends, where the rays join).
 
         Raises :class:`CoincidentGates` for two successive gates at one place and
         :class:`TurnTooTight` for a segment that turns tighter than ``min_turn_radius``.
@@ -185,6 +192,9 @@ class GatePathField:
             p, t = gates[i].center, tangents[i]
             kappa[i] = 0.5 * (_circle_curvature(p, t, gates[i - 1].center, forward=False)
                               + _circle_curvature(p, t, gates[i + 1].center, forward=True))
+        for i, k in enumerate(curvatures or ()):
+            if k is not None:
+                kappa[i] = float(k)
         basis = _hermite(_CHECK_U)
         segments = []
         for i in range(len(gates) - 1):
@@ -219,7 +229,31 @@ class GatePathField:
         for name, v in derived.items():
             object.__setattr__(self, name, v)
 
+    def within(self, first: ArrayLike, last: ArrayLike) -> GatePathField:
+        """The same curve with its foot point searched only on segments ``first`` to ``last``
+        (segment i joins gate i to gate i + 1; ints, or arrays of a batch's boats): the field
+        of one part of a course that comes back near itself, so that a boat follows its own
+        leg and not another one that passes nearby. The rays count only where the window
+        reaches the curve's ends. Shares the curve's arrays: cheap to make.
+
+        >>> f = GatePathField.through([Gate((0.0, 0.0), 3.0, 0.0), Gate((10.0, 0.0), 3.0, 0.0),
+        ...                            Gate((10.0, 10.0), 3.0, math.pi)], 2.0)  # a U-turn
+        >>> p = (5.0, 8.0)  # 2 m from the way back, 8 m from the way out
+        >>> round(float(f.cross_track(*p)), 3), float(f.within(0, 0).cross_track(*p)) > 7.5
+        (2.0, True)
+        """
+        view = object.__new__(type(self))
+        view.__dict__.update(self.__dict__)
+        for name, value in (("window", (first, last)), ("_last", None), ("_last_batch", None)):
+            object.__setattr__(view, name, value)
+        return view
+
     # -- the curve -----------------------------------------------------------------------
+
+    def length(self) -> float:
+        """The curve's length [m] from the first gate to the last (rays excluded)."""
+        pts = self.points(per_segment=200)
+        return float(np.hypot(*np.diff(pts, axis=0).T).sum())
 
     def points(self, per_segment: int = 100, lead_m: float = 0.0) -> np.ndarray:
         """(n, 2) points along the curve from gate 0 to the last gate, with ``lead_m`` of the
@@ -284,11 +318,18 @@ class GatePathField:
             object.__setattr__(self, "_last_batch", (p1.copy(), p2.copy(), out))
         return out
 
+    def _bounds(self) -> tuple[Any, Any]:
+        """(first, last) segment of the search: the window, or the whole curve."""
+        return self.window if self.window is not None else (0, len(self.controls) - 1)
+
     def _foot_batch(self, p1: ArrayLike, p2: ArrayLike) -> tuple:
         q1, q2 = np.broadcast_arrays(np.asarray(p1, dtype=float), np.asarray(p2, dtype=float))
         shape, q1, q2 = q1.shape, q1.ravel(), q2.ravel()
+        lo, hi = (np.broadcast_to(np.asarray(b, dtype=int), shape).ravel() for b in self._bounds())
         parts = [self._foot(q1[i:i + _CHUNK], q2[i:i + _CHUNK],
-                            self._batch_start(q1[i:i + _CHUNK], q2[i:i + _CHUNK]))
+                            self._batch_start(q1[i:i + _CHUNK], q2[i:i + _CHUNK],
+                                              lo[i:i + _CHUNK], hi[i:i + _CHUNK]),
+                            (lo[i:i + _CHUNK], hi[i:i + _CHUNK]))
                  for i in range(0, len(q1), _CHUNK)]
         if not parts:
             return tuple(q1.reshape(shape) for _ in range(6))
@@ -296,11 +337,18 @@ class GatePathField:
                      for k in range(6))
 
     def _scalar_start(self, p1: float, p2: float) -> tuple[int, float]:
-        j = int(np.argmin((self._s1 - p1) ** 2 + (self._s2 - p2) ** 2))
+        lo, hi = self._bounds()
+        a, b = int(lo) * _SAMPLES, (int(hi) + 1) * _SAMPLES
+        j = a + int(np.argmin((self._s1[a:b] - p1) ** 2 + (self._s2[a:b] - p2) ** 2))
         return self._s_seg_rows[j], self._s_u_rows[j]
 
-    def _batch_start(self, p1: np.ndarray, p2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        j = np.argmin((p1[:, None] - self._s1) ** 2 + (p2[:, None] - self._s2) ** 2, axis=1)
+    def _batch_start(self, p1: np.ndarray, p2: np.ndarray, lo: np.ndarray, hi: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        d2 = (p1[:, None] - self._s1) ** 2 + (p2[:, None] - self._s2) ** 2
+        if self.window is not None:  # samples outside each boat's window are never nearest
+            seg = self._s_seg[None, :]
+            d2 = np.where((seg < lo[:, None]) | (seg > hi[:, None]), np.inf, d2)
+        j = np.argmin(d2, axis=1)
         return self._s_seg[j], self._s_u[j]
 
     def _coefficients(self, seg: Any) -> tuple[list, list]:
@@ -310,12 +358,15 @@ class GatePathField:
         row = self._power_rows[seg]
         return row[0], row[1]
 
-    def _foot(self, p1: Any, p2: Any, start: tuple[Any, Any]) -> tuple:
+    def _foot(self, p1: Any, p2: Any, start: tuple[Any, Any],
+              bounds: tuple[Any, Any] | None = None) -> tuple:
         """The foot point from a first guess (segment, u): Newton on the segment, once more on
-        a neighbour when it ends at a joint, then the two rays."""
+        a neighbour inside the window when it ends at a joint, then the two rays where the
+        window reaches them."""
         m = xp(p1, p2, start[1])
         seg, u = start
         last = len(self.controls) - 1
+        lo, hi = self._bounds() if bounds is None else bounds
         for rnd in range(2):
             a, b = self._coefficients(seg)
             for _ in range(_NEWTON):
@@ -329,8 +380,8 @@ class GatePathField:
                 u = new
                 if float(m.maximum(moved, 0.0) if m is SCALAR else moved.max()) < 1e-13:
                     break  # converged (quadratically, from the polyline's guess)
-            up = (u >= 1.0) & (seg < last)  # a foot at a joint may belong to the neighbour
-            down = (u <= 0.0) & (seg > 0)
+            up = (u >= 1.0) & (seg < hi)  # a foot at a joint may belong to the neighbour
+            down = (u <= 0.0) & (seg > lo)
             if rnd == 1 or not bool(up | down if m is SCALAR else (up | down).any()):
                 break
             seg = m.where(up, seg + 1, m.where(down, seg - 1, seg))
@@ -341,12 +392,13 @@ class GatePathField:
         t1, t2 = dx / speed, dy / speed
         k = (dx * ddy - dy * ddx) / (speed * speed * speed)
         d2 = (p1 - x) ** 2 + (p2 - y) ** 2
-        for (c, t), sign in ((self._lead_in, -1.0), (self._lead_out, 1.0)):
+        for (c, t), sign, reached in ((self._lead_in, -1.0, lo == 0),
+                                      (self._lead_out, 1.0, hi == last)):
             along = (p1 - c[0]) * t[0] + (p2 - c[1]) * t[1]
             along = m.minimum(along, 0.0) if sign < 0 else m.maximum(along, 0.0)
             rx, ry = c[0] + along * t[0], c[1] + along * t[1]
             rd2 = (p1 - rx) ** 2 + (p2 - ry) ** 2
-            ray = rd2 < d2
+            ray = (rd2 < d2) & reached
             x, y, d2 = m.where(ray, rx, x), m.where(ray, ry, y), m.where(ray, rd2, d2)
             t1, t2 = m.where(ray, t[0], t1), m.where(ray, t[1], t2)
             k = m.where(ray, 0.0, k)

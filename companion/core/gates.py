@@ -101,6 +101,10 @@ class GateTracker:
 
     gates: tuple[Gate, ...]
     n: int = 1
+    # how many gates past the expected one a move may pass (the ones between are missed);
+    # None: any. A course that comes back near itself looks one ahead: its later passages of
+    # the same place are not this one
+    lookahead: int | None = None
 
     def __post_init__(self) -> None:
         self.next_gate = np.zeros(self.n, dtype=int)
@@ -124,6 +128,8 @@ class GateTracker:
         events = []
         for g, gate in enumerate(self.gates):
             hit = crosses(gate, a1, a2, b1, b2) & (self.next_gate <= g)
+            if self.lookahead is not None:
+                hit &= g <= self.next_gate + self.lookahead
             for boat in np.flatnonzero(hit):
                 self._passed(int(boat), g, t)
                 events.append((int(boat), g))
@@ -132,13 +138,24 @@ class GateTracker:
     def _update_one(self, a1: float, a2: float, b1: float, b2: float, t: float):
         step = math.hypot(b1 - a1, b2 - a2)
         events = []
-        for g in range(self._next[0], len(self.gates)):
+        last = len(self.gates) if self.lookahead is None else min(
+            len(self.gates), self._next[0] + self.lookahead + 1)
+        g = self._next[0]
+        while g < last:
             gate = self.gates[g]
             near = math.hypot(b1 - gate.center[0], b2 - gate.center[1]) <= 0.5 * gate.width + step
             if near and crosses(gate, a1, a2, b1, b2):
                 self._passed(0, g, t)
                 events.append((0, g))
+                if self.lookahead is not None:  # the window moves on with the boat
+                    last = min(len(self.gates), g + self.lookahead + 2)
+            g += 1
         return events
+
+    def skip(self, boat: int = 0) -> None:
+        """The gate ``boat`` expects is behind it, not passed: expect the next one."""
+        if self._next[boat] < len(self.gates):
+            self.next_gate[boat] = self._next[boat] = self._next[boat] + 1
 
     def _passed(self, boat: int, gate: int, t: float) -> None:
         self.pass_time[boat, gate] = t

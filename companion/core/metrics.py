@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from companion.core.fields import VectorField
+from companion.core.race import RaceCourse
 
 __all__ = ["RunSummary", "summarize"]
 
@@ -46,17 +47,21 @@ class RunSummary:
 
 
 def summarize(
-    field: VectorField,
+    field: VectorField | RaceCourse,
     t: np.ndarray,
     x1: np.ndarray,
     x2: np.ndarray,
     speed: np.ndarray,
     pass_time: np.ndarray,
+    next_gate: np.ndarray | None = None,
 ) -> RunSummary:
     """Summarise one boat's run: samples at times t, gate pass times (NaN = not passed).
 
     Cross-track error is measured from the first gate passed to the last one (or to the end
     of the run if the last gate was not passed); with no gates passed, over the whole run.
+    ``next_gate``, the gate expected at each sample, is given for a course that comes back
+    near itself (``field`` is then a :class:`~companion.core.race.RaceCourse`): each sample's
+    distance is to the part of the path the boat was following.
     """
     passed = ~np.isnan(pass_time)
     n = len(pass_time)
@@ -66,7 +71,10 @@ def summarize(
     window = (t >= first) & (t <= stop)
     if not window.any():
         window = np.ones_like(t, dtype=bool)
-    xte = field.cross_track(x1[window], x2[window])
+    if next_gate is None:
+        xte = field.cross_track(x1[window], x2[window])
+    else:
+        xte = field.cross_track(x1[window], x2[window], next_gate[window])
     return RunSummary(
         gates_total=n,
         gates_passed=tuple(int(i) for i in np.flatnonzero(passed)),

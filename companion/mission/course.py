@@ -1,14 +1,16 @@
-"""Courses laid by buoys: gates at geographic positions and the path through them.
+"""Courses laid by buoys: gates and marks at geographic positions and the path through them.
 
 Every source of a course ends in the same steps. Buoys, (latitude, longitude) in degrees in the
 order they are sailed, are placed in the mission frame (:func:`place_buoys`, the frame's origin
-by default at the first buoy: :func:`origin_from_buoys`); the gates there become a
-:class:`~companion.core.gate_path.GatePathField` through them (:func:`lay_course`). A mission
-file lists the buoys (``latitude_deg``/``longitude_deg``) or names a ground station's plan file
-(:func:`read_plan`); a gate list that arrives later, from the autopilot's stored mission, is
-laid into a loaded mission by :func:`with_buoys`.
+by default at the first buoy: :func:`origin_from_buoys`) as the course's items, gates or marks;
+the course through them, lap after lap, is laid by :func:`lay_course`
+(:class:`~companion.core.race.RaceCourse`: its path, a
+:class:`~companion.core.gate_path.GatePathField`, and the line that counts each item). A
+mission file lists the buoys (``latitude_deg``/``longitude_deg``) or names a ground station's
+plan file (:func:`read_plan`); a list that arrives later, from the autopilot's stored mission,
+is laid into a loaded mission by :func:`with_buoys`.
 
-Problems are :class:`CourseError`: which gate (its index) and what is wrong, in one line; the
+Problems are :class:`CourseError`: which item (its index) and what is wrong, in one line; the
 loader adds the file and the YAML line.
 """
 
@@ -21,25 +23,23 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from companion.core.frames import DEFAULT_X1_BEARING_DEG, compass_to_heading
-from companion.core.gate_path import (
-    SAME_PLACE_M,
-    CoincidentGates,
-    GatePathField,
-    TurnTooTight,
-    default_directions,
-)
-from companion.core.gates import Gate
+from companion.core.gate_path import GatePathField
 from companion.core.geo import LocalFrame, Origin
+from companion.core.marks import Mark
+from companion.core.race import CourseItemError, GateSpec, RaceCourse, lay_race
 from companion.mission.model import Mission, Start
 
-__all__ = ["START_BEHIND_M", "TURN_MARGIN", "Buoy", "CourseError", "PlanWaypoint",
-           "course_file", "default_turn_radius", "lay_course", "origin_from_buoys", "place_buoys",
-           "read_plan", "start_behind", "with_buoys"]
+__all__ = ["DEFAULT_CLEARANCE_M", "MAX_CLEARANCE_M", "START_BEHIND_M", "TURN_MARGIN", "Buoy",
+           "CourseError", "PlanWaypoint", "clearance_for", "course_file", "default_turn_radius",
+           "lay_course", "origin_from_buoys", "place_buoys", "read_plan", "start_behind",
+           "with_buoys"]
 
 # The path may turn at most 1/TURN_MARGIN as tight as the boat at full rudder (turn rate per
 # metre sailed = the controller's rudder effectiveness), leaving the law room to correct.
 TURN_MARGIN = 2.0
 START_BEHIND_M = 15.0  # [m]: a start taken from the gates is this far behind the first one
+DEFAULT_CLEARANCE_M = 5.0  # [m]: a mark's clearance when none is given (or the boat's turn)
+MAX_CLEARANCE_M = 100.0  # [m]: a clearance larger than this is a mistake (a mark is a buoy)
 NAV_WAYPOINT = 16  # MAV_CMD_NAV_WAYPOINT
 
 
@@ -53,12 +53,15 @@ class CourseError(ValueError):
 
 @dataclass(frozen=True)
 class Buoy:
-    """One gate by geographic position."""
+    """One course item by geographic position: a gate (``width_m``) or, with ``side``, a
+    mark (+1 port, -1 starboard: :mod:`companion.core.marks`) kept ``clearance_m`` off."""
 
     latitude_deg: float
     longitude_deg: float
-    width_m: float
+    width_m: float | None
     bearing_deg: float | None = None  # compass direction to cross it in; None: from the course
+    side: int | None = None  # a mark: the side it is left on
+    clearance_m: float | None = None  # a mark: None, the default (clearance_for)
 
 
 @dataclass(frozen=True)
@@ -78,58 +81,62 @@ def default_turn_radius(rudder_effectiveness: float) -> float:
     return TURN_MARGIN / rudder_effectiveness
 
 
+def clearance_for(min_turn_radius: float, given: float | None = None) -> float:
+    """A mark's clearance [m]: the one given, else :data:`DEFAULT_CLEARANCE_M` or the boat's
+    turn radius if that is wider (the arc round the mark is one the boat can sail).
+
+    >>> clearance_for(2.0), clearance_for(10.0), clearance_for(2.0, 8.0)
+    (5.0, 10.0, 8.0)
+    """
+    return max(DEFAULT_CLEARANCE_M, min_turn_radius) if given is None else given
+
+
 def origin_from_buoys(buoys: Sequence[tuple[float, float]]) -> Origin:
     """The mission frame's origin when the mission gives none: at the first buoy, +x1 east."""
     lat, lon = buoys[0]
     return Origin(float(lat), float(lon), DEFAULT_X1_BEARING_DEG)
 
 
-def place_buoys(buoys: Sequence[Buoy], origin: Origin
-                ) -> list[tuple[tuple[float, float], float, float | None]]:
-    """Each buoy in the mission frame: (centre [m], width [m], direction [rad] or None)."""
+def place_buoys(buoys: Sequence[Buoy], origin: Origin, min_turn_radius: float = 2.0
+                ) -> list[GateSpec | Mark]:
+    """Each buoy in the mission frame, as the course item it is."""
     frame = LocalFrame(origin)
-    placed = []
+    placed: list[GateSpec | Mark] = []
     for b in buoys:
+        center = frame.to_local(b.latitude_deg, b.longitude_deg)
+        if b.side is not None:
+            placed.append(Mark(center, b.side, clearance_for(min_turn_radius, b.clearance_m)))
+            continue
         direction = (None if b.bearing_deg is None else
                      float(compass_to_heading(math.radians(b.bearing_deg),
                                               origin.x1_bearing_deg)))
-        placed.append((frame.to_local(b.latitude_deg, b.longitude_deg), b.width_m, direction))
+        placed.append(GateSpec(center, float(b.width_m or 0.0), direction))
     return placed
 
 
 def lay_course(
-    gates: Sequence[tuple[tuple[float, float], float, float | None]],
+    items: Sequence[GateSpec | Mark],
     min_turn_radius: float,
     gain: float,
     label: Callable[[int], str] = lambda i: f"gates[{i}]",
     radius_key: str = "path.min_turn_radius_m",
-) -> tuple[tuple[Gate, ...], GatePathField]:
-    """The gates (centre, width, direction or None: crossed along the course there) and the
-    path through them. ``label`` names a gate in messages, ``radius_key`` the setting of the
-    boat's turn."""
-    if len(gates) < 2:
-        raise CourseError(None, f"a path through gates needs at least 2 gates, got {len(gates)}")
-    centres = [c for c, _, _ in gates]
-    for j in range(len(centres)):
-        for i in range(j):
-            d = math.dist(centres[i], centres[j])
-            if d < SAME_PLACE_M:
-                raise CourseError(j, f"{label(j)} is at the same place as {label(i)} ({d:.2f} m "
-                                     f"apart, less than {SAME_PLACE_M:g} m)")
-    defaults = default_directions(centres)
-    made = tuple(Gate(c, w, defaults[i] if d is None else d)
-                 for i, (c, w, d) in enumerate(gates))
+    laps: int = 1,
+) -> RaceCourse:
+    """The course through ``items`` (one lap, in sailing order), ``laps`` times. ``label``
+    names an item in messages, ``radius_key`` the setting of the boat's turn. Raises
+    :class:`CourseError` naming the items."""
+    if len(items) < 2:
+        raise CourseError(None, f"a path through gates needs at least 2 gates, got {len(items)}")
     try:
-        field = GatePathField.through(made, min_turn_radius, gain)
-    except CoincidentGates as exc:  # pragma: no cover - caught above, whatever SAME_PLACE_M is
-        raise CourseError(exc.second, f"{label(exc.second)} is at the same place as "
-                                      f"{label(exc.first)}") from None
-    except TurnTooTight as exc:
-        raise CourseError(exc.first, f"the turn from {label(exc.first)} to {label(exc.second)} "
-                                     f"needs a radius of {exc.needed:.2f} m, tighter than the "
-                                     f"boat's {exc.allowed:g} m ({radius_key}): move the buoys "
-                                     f"apart or give their bearing_deg") from None
-    return made, field
+        return lay_race(items, laps, min_turn_radius, gain, label=label)
+    except CourseItemError as exc:
+        index = exc.items[0] if exc.items else None  # the turn's first, the place's second
+        if exc.kind == "turn":
+            hint = ("give the mark a larger clearance_m, or move the items apart"
+                    if any(isinstance(items[i], Mark) for i in exc.items)
+                    else "move the buoys apart or give their bearing_deg")
+            raise CourseError(index, f"{exc.message} ({radius_key}): {hint}") from None
+        raise CourseError(index, exc.message) from None
 
 
 def start_behind(field: GatePathField, distance: float = START_BEHIND_M) -> Start:
@@ -141,25 +148,36 @@ def start_behind(field: GatePathField, distance: float = START_BEHIND_M) -> Star
 
 
 def with_buoys(mission: Mission, buoys: Sequence[tuple[float, float]],
-               label: Callable[[int], str] = lambda i: f"waypoint {i + 1}") -> Mission:
-    """``mission`` with its gates laid at ``buoys`` ((latitude, longitude) in degrees, in
-    sailing order), each as wide as the mission's ``course.width``: the way a gate list from
-    another source (the autopilot's stored mission) joins a loaded mission. The origin and
-    the start follow the buoys when the mission took them from its gates. Raises
-    :class:`CourseError`."""
+               label: Callable[[int], str] = lambda i: f"waypoint {i + 1}",
+               items: Sequence[int] | None = None) -> Mission:
+    """``mission`` with its course laid at ``buoys`` ((latitude, longitude) in degrees, in
+    sailing order), each a gate as wide as the mission's ``course.width`` or, where the
+    mission's ``course.marks`` names its item number (``items``: each buoy's number as the
+    ground station shows it; default 1, 2, ...), a mark: the way a list from another source
+    (the autopilot's stored mission) joins a loaded mission. The origin and the start follow
+    the buoys when the mission took them from its gates. Raises :class:`CourseError`."""
     course = mission.course
     if course is None or course.width is None:
         raise CourseError(None, "the mission's path is not through_gates with a width_m for "
                                 "its gates")
     if not buoys:
         raise CourseError(None, "no buoys: the mission has no waypoints")
+    numbers = list(items) if items is not None else list(range(1, len(buoys) + 1))
+    unknown = sorted(set(course.marks) - set(numbers))
+    if unknown:
+        raise CourseError(None, f"marks names item {unknown[0]}, which is not among the "
+                                f"waypoints (items {', '.join(map(str, numbers))})")
     origin = origin_from_buoys(buoys) if course.origin_from_gates else mission.origin
     if origin is None:
         raise CourseError(None, "buoys by latitude/longitude need the mission's origin")
-    placed = place_buoys([Buoy(lat, lon, course.width) for lat, lon in buoys], origin)
-    gates, field = lay_course(placed, course.min_turn_radius, course.gain, label)
-    start = start_behind(field) if course.start_from_gates else mission.start
-    return replace(mission, gates=gates, field=field, origin=origin, start=start)
+    listed = [Buoy(lat, lon, course.width, side=course.marks.get(n),
+                   clearance_m=course.clearance) for (lat, lon), n in zip(buoys, numbers,
+                                                                           strict=True)]
+    race = lay_course(place_buoys(listed, origin, course.min_turn_radius),
+                      course.min_turn_radius, course.gain, label, laps=course.laps)
+    start = start_behind(race.field) if course.start_from_gates else mission.start
+    return replace(mission, gates=race.judges, field=race.field, race=race, origin=origin,
+                   start=start)
 
 
 def course_file(mission_text: str, buoys: Sequence[tuple[float, float]], width: float,

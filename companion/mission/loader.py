@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import difflib
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import replace
 from importlib.resources.abc import Traversable
 from pathlib import Path
@@ -23,9 +23,13 @@ from companion.core.frames import DEFAULT_X1_BEARING_DEG, Wind
 from companion.core.gate_path import DEFAULT_GAIN
 from companion.core.gates import GATE_PLACES, Gate, sine_gates
 from companion.core.law import ControlGains
+from companion.core.marks import SIDES, Mark
+from companion.core.race import GateSpec, RaceCourse
 from companion.mission.course import (
+    MAX_CLEARANCE_M,
     Buoy,
     CourseError,
+    clearance_for,
     default_turn_radius,
     lay_course,
     origin_from_buoys,
@@ -229,9 +233,12 @@ def placed(mission: Mission, origin: Origin) -> Mission:
     return replace(mission, origin=origin, wind=wind, course=course)
 
 
-def load_mission(path: str | Path) -> Mission:
+def load_mission(path: str | Path | Traversable,
+                 rudder_effectiveness: float | None = None) -> Mission:
     """Read and validate a mission file, or the shipped mission of that name when no such
-    file exists (``slalom missions`` lists them); raises :class:`MissionError`."""
+    file exists (``slalom missions`` lists them); raises :class:`MissionError`.
+    ``rudder_effectiveness`` [rad/m], given, replaces the file's everywhere it is used (the
+    course's default turn radius included), as ``--rudder-effectiveness`` does."""
     source = str(path)
     file: Path | Traversable = Path(path)
     if not file.exists() and (shipped := find_shipped(source)) is not None:
@@ -247,10 +254,11 @@ def load_mission(path: str | Path) -> Mission:
         raise MissionError(source, "", f"cannot read the file ({exc.strerror})") from None
     except UnicodeDecodeError:
         raise MissionError(source, "", "is not UTF-8 text") from None
-    return parse_mission(text, source)
+    return parse_mission(text, source, rudder_effectiveness)
 
 
-def parse_mission(text: str, source: str = "<mission>") -> Mission:
+def parse_mission(text: str, source: str = "<mission>",
+                  rudder_effectiveness: float | None = None) -> Mission:
     """Validate a mission given as YAML text; raises :class:`MissionError`."""
     try:
         data = yaml.safe_load(text)
@@ -264,10 +272,23 @@ def parse_mission(text: str, source: str = "<mission>") -> Mission:
     lines: dict[str, int] = {}
     if node is not None:
         _key_lines(node, "", lines)
-    return _build(_Located(source, data, "", lines))
+    return _build(_Located(source, data, "", lines), rudder_effectiveness)
 
 
-def _build(doc: _Located) -> Mission:
+def _model_effectiveness(boat: BoatSpec) -> float:
+    """[rad/m] the turn per metre sailed at full rudder of the mission's boat model, the
+    controller's rudder effectiveness when the file gives none: the paper's rho2, the
+    realistic boat's k_r, the ArduPilot-like boat's 2 / turning_circle (its defaults are the
+    models' own, companion/sim: tested to agree)."""
+    params = boat.params
+    if boat.model == "realistic":
+        return params.get("turn_rate_per_speed", 1.0)
+    if boat.model == "ardupilot":
+        return 2.0 / params.get("turning_circle", 1.8)
+    return params.get("rho2", 0.2)
+
+
+def _build(doc: _Located, rudder_effectiveness: float | None = None) -> Mission:
     name = doc.text("name", Path(doc.source).stem)
     description = doc.text("description", "")
     path = doc.section("path")
@@ -292,29 +313,28 @@ def _build(doc: _Located) -> Mission:
     ctl = doc.section("controller", required=False) or _Located(doc.source, {}, "controller",
                                                                  doc.lines)
     rate = ctl.number("rate_hz", 10.0, low=RATE_RANGE_HZ[0], high=RATE_RANGE_HZ[1])
+    effectiveness = ctl.number("rudder_effectiveness", _model_effectiveness(boat),
+                               positive=True)
     gains = ControlGains(
         anticipation=ctl.boolean("anticipation", True),
-        rudder_effectiveness=ctl.number("rudder_effectiveness", boat.params.get("rho2", 0.2),
-                                        positive=True),
+        rudder_effectiveness=rudder_effectiveness or effectiveness,
         speed_floor=ctl.number("speed_floor_mps", 0.5, positive=True),
         sail_exponent=ctl.number("sail_exponent", 1.0, positive=True),
     )
     ctl.finish()
 
-    course = None
+    course, race = None, None
     if through is None:
         gates = _gates(doc, field_, kind)
     else:  # the path is laid through the gates: they come first, and may place the frame
-        gates, field_, laid_origin, width = _course(doc, through, origin, gains)
-        if field_ is None:  # from the autopilot's stored mission, laid once downloaded
-            gain, radius = through
-            course = CourseSpec(min_turn_radius=radius or default_turn_radius(
-                gains.rudder_effectiveness), gain=gain, width=width,
-                origin_from_gates=origin is None, source="autopilot")
+        race, laid_origin, course = _course(doc, through, origin, gains)
+        if race is None:  # from the autopilot's stored mission, laid once downloaded
+            gates = ()
+            course = replace(course, origin_from_gates=origin is None, source="autopilot")
         else:
-            course = CourseSpec(min_turn_radius=field_.min_turn_radius, gain=field_.gain,
-                                width=width, origin_from_gates=origin is None
-                                and laid_origin is not None)  # geographic gates placed it
+            gates, field_ = race.judges, race.field
+            course = replace(course, origin_from_gates=origin is None
+                             and laid_origin is not None)  # geographic gates placed it
         origin = laid_origin
 
     st = doc.section("start", required=course is None)
@@ -352,7 +372,7 @@ def _build(doc: _Located) -> Mission:
     return Mission(name=name, source=doc.source, path_kind=kind, field=field_, gates=gates,
                    wind=wind, boat=boat, gains=gains, rate_hz=rate, start=start, end=end,
                    step=step, seed=seed, origin=origin, companion=companion,
-                   sailing=sailing, description=description, course=course)
+                   sailing=sailing, description=description, course=course, race=race)
 
 
 def _companion(doc: _Located | None) -> CompanionSpec:
@@ -421,105 +441,194 @@ def _path(doc: _Located) -> tuple[str, VectorField | None]:
     return kind, VanDerPolField(mu=doc.number("mu", 0.01, positive=True))
 
 
-def _through_options(doc: _Located) -> tuple[float, float | None]:
-    """(gain, min_turn_radius_m or None for the default) of a through_gates path."""
+def _through_options(doc: _Located) -> tuple[float, float | None, int]:
+    """(gain, min_turn_radius_m or None for the default, laps) of a through_gates path."""
     return (doc.number("gain", DEFAULT_GAIN, positive=True),
-            doc.number("min_turn_radius_m", None, positive=True))
+            doc.number("min_turn_radius_m", None, positive=True),
+            doc.integer("laps", 1, low=1))
 
 
-def _course(doc: _Located, options: tuple[float, float | None],
+def _course(doc: _Located, options: tuple[float, float | None, int],
             origin: Origin | None, gains: ControlGains
-            ) -> tuple[tuple[Gate, ...], VectorField, Origin | None, float | None]:
-    """The gates of a through_gates path and the path through them: listed in the mission
-    frame (``center``) or by position (``latitude_deg``, ``longitude_deg``), or the waypoints
-    of a ground station's plan file. Returns (gates, field, origin, the common width or None);
-    the origin, when the mission gives none, is the first gate's position."""
-    gain, radius = options
+            ) -> tuple[RaceCourse | None, Origin | None, CourseSpec]:
+    """The course of a through_gates path, its gates and marks listed in the mission frame
+    (``center``) or by position (``latitude_deg``, ``longitude_deg``), or the waypoints of a
+    ground station's plan file, or to come from the autopilot (None). Returns (the course,
+    the origin, how it is laid); the origin, when the mission gives none, is the first
+    item's position."""
+    gain, radius, laps = options
     if radius is None:
         radius = default_turn_radius(gains.rudder_effectiveness)
         radius_key = ("path.min_turn_radius_m, by default 2 / controller.rudder_effectiveness "
                       f"= {radius:g} m")
     else:
         radius_key = "path.min_turn_radius_m"
+    spec = CourseSpec(min_turn_radius=radius, gain=gain, laps=laps)
     if not doc.has("gates"):
         raise doc.error("gates", "is required: a through_gates path is laid through them")
-    raw, width = doc.data["gates"], None
-    keys: list[tuple[_Located, str]] = []  # where each gate's problems are reported
+    raw = doc.data["gates"]
     if isinstance(raw, dict):
-        spec = doc.section("gates")
-        assert spec is not None
-        if spec.has("place"):
-            raise spec.error("place", "placing gates on the path needs a sine path; a "
-                                      "through_gates path is laid through listed gates")
-        source = spec.choice("source", ("plan", "autopilot"))
-        if source == "autopilot":  # the autopilot's stored mission: 'slalom run' lays them
-            width = spec.number("width_m", positive=True)
-            spec.finish()
-            return (), None, origin, width
-        name = spec.text("file")
-        width = spec.number("width_m", positive=True)
-        spec.finish()
-        try:
-            waypoints = read_plan(Path(doc.source).parent / name)
-        except CourseError as exc:
-            raise spec.error("file", exc.message) from None
-        buoys = [Buoy(w.latitude_deg, w.longitude_deg, width) for w in waypoints]
-        keys = [(spec, "file")] * len(buoys)
-
-        def label(i: int) -> str:
-            return f"{name} item {waypoints[i].item}"
-    elif isinstance(raw, list):
-        buoys, local = [], []
-        items = doc.items("gates")
-        first = None
-        for item in items:
-            geo = item.has("latitude_deg") or item.has("longitude_deg")
-            if geo and item.has("center"):
-                raise item.error("center", "a gate is given either in the mission frame "
-                                           "(center) or by position (latitude_deg, "
-                                           "longitude_deg), not both")
-            kind = "geographic" if geo else "local"
-            first = first or kind
-            if kind != first:
-                key = "latitude_deg" if geo else "center"
-                raise item.error(key, f"a {kind} gate among {first} ones (gates[0] is "
-                                      f"{first}): give every gate by latitude_deg/longitude_deg "
-                                      f"or every one by center, not a mix")
-            if geo:
-                buoys.append(Buoy(item.number("latitude_deg", low=-90.0, high=90.0),
-                                  item.number("longitude_deg", low=-180.0, high=180.0),
-                                  item.number("width_m", positive=True),
-                                  item.number("bearing_deg", None, low=-360.0, high=360.0)))
-            else:
-                center = item.point("center")
-                local_width = item.number("width_m", positive=True)
-                direction = (math.radians(item.number("direction_deg"))
-                             if item.has("direction_deg") else None)
-                local.append((center, local_width, direction))
-            item.finish()
-            keys.append((item, ""))
-
-        def label(i: int) -> str:
-            return f"gates[{i}]"
-
-        if local:
-            try:
-                gates, field_ = lay_course(local, radius, gain, label, radius_key)
-            except CourseError as exc:
-                raise _course_error(doc, keys, exc) from None
-            return gates, field_, origin, None
-    else:
+        section = doc.section("gates")
+        assert section is not None
+        return _course_from_source(doc, section, spec, origin, radius_key)
+    if not isinstance(raw, list):
         raise doc.error("gates", f"must be a list of gates or a mapping with source: plan "
                                  f"or autopilot, got {_kind(raw)}")
+    items = doc.items("gates")
+    listed, geo = [_course_item(item, spec, radius_key) for item in items], False
+    for item, (_, is_geo) in zip(items, listed, strict=True):
+        geo = geo or is_geo
+        if is_geo != listed[0][1]:
+            first = "geographic" if listed[0][1] else "local"
+            kind = "geographic" if is_geo else "local"
+            key = "latitude_deg" if is_geo else "center"
+            raise item.error(key, f"a {kind} gate among {first} ones (gates[0] is {first}): "
+                                  f"give every gate by latitude_deg/longitude_deg or every "
+                                  f"one by center, not a mix")
+    keys = [(item, "") for item in items]
+    if not listed:
+        raise doc.error("gates", "a through_gates path needs at least 2 gates, got none")
+    if geo:
+        buoys = [b for b, _ in listed]
+        assert all(isinstance(b, Buoy) for b in buoys)
+        return _lay_buoys(doc, buoys, origin, spec, radius_key, keys,  # type: ignore[arg-type]
+                          lambda i: f"gates[{i}]")
+    local = [it for it, _ in listed]
+    return _laid(doc, local, spec, radius_key, keys, lambda i: f"gates[{i}]"), origin, spec
+
+
+def _course_item(item: _Located, spec: CourseSpec, radius_key: str
+                 ) -> tuple[GateSpec | Mark | Buoy, bool]:
+    """One listed item: (a gate or mark in the mission frame, or a Buoy by position; whether
+    it is by position)."""
+    geo = item.has("latitude_deg") or item.has("longitude_deg")
+    if geo and item.has("center"):
+        raise item.error("center", "a gate is given either in the mission frame (center) or "
+                                   "by position (latitude_deg, longitude_deg), not both")
+    side = _side(item)
+    clearance = _clearance(item, spec, radius_key) if side is not None else None
+    if side is not None:
+        for key in ("width_m", "direction_deg", "bearing_deg"):
+            if item.has(key):
+                raise item.error(key, f"a mark (round: {item.data['round']}) is rounded, "
+                                      f"not passed through: it takes no {key}")
+    result: GateSpec | Mark | Buoy
+    if geo:
+        lat = item.number("latitude_deg", low=-90.0, high=90.0)
+        lon = item.number("longitude_deg", low=-180.0, high=180.0)
+        result = (Buoy(lat, lon, None, side=side, clearance_m=clearance) if side is not None
+                  else Buoy(lat, lon, item.number("width_m", positive=True),
+                            item.number("bearing_deg", None, low=-360.0, high=360.0)))
+    elif side is not None:
+        assert clearance is not None
+        result = Mark(item.point("center"), side, clearance)
+    else:
+        center = item.point("center")
+        width = item.number("width_m", positive=True)
+        direction = (math.radians(item.number("direction_deg"))
+                     if item.has("direction_deg") else None)
+        result = GateSpec(center, width, direction)
+    item.finish()
+    return result, geo
+
+
+def _side(item: _Located) -> int | None:
+    """A mark's side (``round``), or None for a gate."""
+    if not item.has("round"):
+        item.raw("round", None)
+        if item.has("clearance_m"):
+            raise item.error("clearance_m", "needs round: port or starboard (a gate has no "
+                                            "clearance; a mark is given by its round side)")
+        return None
+    return SIDES[item.choice("round", tuple(SIDES))]
+
+
+def _clearance(doc: _Located, spec: CourseSpec, radius_key: str) -> float:
+    """A mark's clearance [m]: given (positive, at most MAX_CLEARANCE_M, no tighter than the
+    boat turns), else the default."""
+    given = doc.number("clearance_m", None, positive=True)
+    if given is None:
+        return clearance_for(spec.min_turn_radius)
+    if given > MAX_CLEARANCE_M:
+        raise doc.error("clearance_m", f"must be at most {MAX_CLEARANCE_M:g} m (the path's "
+                                       f"distance from a buoy), got {given:g}")
+    if given < spec.min_turn_radius:
+        raise doc.error("clearance_m", f"must be at least the boat's turn radius "
+                                       f"{spec.min_turn_radius:g} m ({radius_key}): the path "
+                                       f"rounds the mark at it, got {given:g}")
+    return given
+
+
+def _course_from_source(doc: _Located, section: _Located, spec: CourseSpec,
+                        origin: Origin | None, radius_key: str
+                        ) -> tuple[RaceCourse | None, Origin | None, CourseSpec]:
+    """``gates: {source: plan | autopilot, width_m, marks, clearance_m}``."""
+    if section.has("place"):
+        raise section.error("place", "placing gates on the path needs a sine path; a "
+                                     "through_gates path is laid through listed gates")
+    source = section.choice("source", ("plan", "autopilot"))
+    name = section.text("file") if source == "plan" else ""
+    width = section.number("width_m", positive=True)
+    marks = _marks(section)
+    clearance = _clearance(section, spec, radius_key) if marks else None
+    spec = replace(spec, width=width, marks=marks, clearance=clearance)
+    section.finish()
+    if source == "autopilot":  # the autopilot's stored mission: 'slalom run' lays it
+        return None, origin, spec
+    try:
+        waypoints = read_plan(Path(doc.source).parent / name)
+    except CourseError as exc:
+        raise section.error("file", exc.message) from None
+    numbers = [w.item for w in waypoints]
+    unknown = sorted(set(marks) - set(numbers))
+    if unknown:
+        raise section.error("marks", f"names item {unknown[0]}, which is not a waypoint of "
+                                     f"{name} (its waypoints are items "
+                                     f"{', '.join(map(str, numbers))})")
+    buoys = [Buoy(w.latitude_deg, w.longitude_deg, width, side=marks.get(w.item),
+                  clearance_m=clearance) for w in waypoints]
+    return _lay_buoys(doc, buoys, origin, spec, radius_key, [(section, "file")] * len(buoys),
+                      lambda i: f"{name} item {waypoints[i].item}")
+
+
+def _marks(section: _Located) -> dict[int, int]:
+    """``marks: {ITEM: port | starboard, ...}``: which waypoints are marks, by number."""
+    raw = section.raw("marks", None)
+    if raw is None:
+        return {}
+    if not isinstance(raw, dict):
+        raise section.error("marks", f"must be a mapping of item numbers to port or "
+                                     f"starboard (marks: {{3: port}}), got {_kind(raw)}")
+    marks = {}
+    for number, side in raw.items():
+        if isinstance(number, bool) or not isinstance(number, int) or number < 1:
+            raise section.error("marks", f"keys are the items' numbers as the ground station "
+                                         f"shows them (1, 2, ...), got {number!r}")
+        if side not in SIDES:
+            raise section.error("marks", f"item {number}: round must be one of "
+                                         f"{', '.join(SIDES)}, got {side!r}")
+        marks[number] = SIDES[side]
+    return marks
+
+
+def _lay_buoys(doc: _Located, buoys: list[Buoy], origin: Origin | None, spec: CourseSpec,
+               radius_key: str, keys: list[tuple[_Located, str]],
+               label: Callable[[int], str]
+               ) -> tuple[RaceCourse, Origin | None, CourseSpec]:
     if not buoys:
         raise doc.error("gates", "a through_gates path needs at least 2 gates, got none")
     if origin is None:
         origin = origin_from_buoys([(b.latitude_deg, b.longitude_deg) for b in buoys])
+    items = place_buoys(buoys, origin, spec.min_turn_radius)
+    return _laid(doc, items, spec, radius_key, keys, label), origin, spec
+
+
+def _laid(doc: _Located, items: list[GateSpec | Mark], spec: CourseSpec, radius_key: str,
+          keys: list[tuple[_Located, str]], label: Callable[[int], str]) -> RaceCourse:
     try:
-        gates, field_ = lay_course(place_buoys(buoys, origin), radius, gain, label, radius_key)
+        return lay_course(items, spec.min_turn_radius, spec.gain, label, radius_key, spec.laps)
     except CourseError as exc:
         raise _course_error(doc, keys, exc) from None
-    return gates, field_, origin, width
 
 
 def _course_error(doc: _Located, keys: list[tuple[_Located, str]],

@@ -15,6 +15,7 @@ from companion.core.frames import Wind
 from companion.core.gates import Gate
 from companion.core.geo import Origin
 from companion.core.law import ControlGains
+from companion.core.race import RaceCourse
 
 __all__ = ["BoatSpec", "Channel", "CompanionSpec", "CourseSpec", "EndSpec", "Mission", "Origin",
            "Start"]
@@ -82,6 +83,11 @@ class CourseSpec:
     start_from_gates: bool = False  # the start is on the lead-in, behind the first gate
     source: str = "file"  # where the gates come from: "file" (listed, a plan file) or
     #                       "autopilot" (its stored mission, downloaded by 'slalom run')
+    laps: int = 1  # the list is sailed this many times
+    # the items of a plan file or the autopilot's mission that are marks: their number as the
+    # ground station shows it -> the side (+1 port, -1 starboard), and their clearance [m]
+    marks: Mapping[int, int] = field(default_factory=dict)
+    clearance: float | None = None
 
 
 @dataclass(frozen=True)
@@ -114,6 +120,9 @@ class Mission:
     description: str = ""
     sailing: SailingSpec = field(default_factory=SailingSpec)
     course: CourseSpec | None = None  # set for a ``through_gates`` path
+    # the course of gates and marks, laps and progress, for a ``through_gates`` path (its
+    # ``field`` is ``field``, its ``judges`` are ``gates``); None for the paper's fields
+    race: RaceCourse | None = None
 
     @property
     def gates_pending(self) -> bool:

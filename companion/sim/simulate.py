@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -23,7 +24,9 @@ from companion.core.frames import Wind
 from companion.core.gates import GateTracker
 from companion.core.law import BoatState, ControlGains, control_step
 from companion.core.metrics import RunSummary, summarize
+from companion.core.race import RaceCourse
 from companion.core.tacking import (  # the mission's guidance: the loop's too
+    Corridor,
     TackingParams,
     corridor_for,
     guided_step,
@@ -52,6 +55,7 @@ class Trajectory:
     pass_time: np.ndarray  # (boats, gates): time each gate was passed, NaN if not
     mode: np.ndarray | None = None  # (steps, boats): companion.core.tacking.MODES; None: no tacking
     tack: np.ndarray | None = None  # (steps, boats): +1 / -1
+    race: RaceCourse | None = None  # the course flown (its approach from the start included)
 
     @property
     def boats(self) -> int:
@@ -59,8 +63,11 @@ class Trajectory:
 
     def summary(self, boat: int = 0) -> RunSummary:
         x = self.state[:, :, boat]
-        return summarize(self.mission.field, self.t, x[:, 0], x[:, 1], x[:, 3],
-                         self.pass_time[boat])
+        if self.race is None:
+            return summarize(self.mission.field, self.t, x[:, 0], x[:, 1], x[:, 3],
+                             self.pass_time[boat])
+        return summarize(self.race, self.t, x[:, 0], x[:, 1], x[:, 3], self.pass_time[boat],
+                         self.next_gate[:, boat])
 
 
 def start_states(mission: Mission, boats: int = 1, spread: float = 0.0) -> np.ndarray:
@@ -109,11 +116,16 @@ def simulate(
     substeps = max(1, round(period / mission.step))
     dt = period / substeps
     cycles = int(np.ceil(mission.end.duration / period - 1e-9))
-    tracker = GateTracker(mission.gates, boats)
+    race = mission.race
+    if race is not None:  # the boat sails from where it starts: the approach begins there
+        race = race.approach_from(float(starts[0, 0]), float(starts[0, 1]))
+    tracker = (GateTracker(mission.gates, boats) if race is None
+               else GateTracker(race.judges, boats, lookahead=1))
     stop_at = math.inf
     params = tacking_for(mission) if tacking is True else (tacking or None)
     if params is not None:
-        corridor = corridor_for(mission)
+        corridor = (corridor_for(mission) if race is None
+                    else Corridor.from_gates(race.corridor_gates, mission.sailing.corridor))
         tack_state = initial_tack_state(BoatState(x[0], x[1], x[2], x[3]), wind.toward)
         modes, tacks = [tack_state.mode], [tack_state.tack]
 
@@ -122,11 +134,13 @@ def simulate(
         if cycle * period >= stop_at:
             break
         boat_state = BoatState(x[0], x[1], x[2], x[3])
+        expected = tracker.next_of() if boats == 1 else tracker.next_gate
+        field = mission.field if race is None else race.field_for(expected)
         if params is None:
-            cmd = control_step(mission.field, gains, boat_state, wind.toward)
+            cmd = control_step(field, gains, boat_state, wind.toward)
         else:
-            cmd, tack_state = guided_step(mission.field, gains, params, boat_state, wind,
-                                          tack_state, corridor, tracker.next_gate, period)
+            cmd, tack_state = guided_step(field, gains, params, boat_state, wind,
+                                          tack_state, corridor, expected, period)
             modes.extend([tack_state.mode] * substeps)
             tacks.extend([tack_state.tack] * substeps)
         u = model.inputs(cmd)
@@ -136,6 +150,8 @@ def simulate(
             states.append(x)
         # gates are checked on the move between control cycles, as the live loop samples
         tracker.update(start[0], start[1], x[0], x[1], (cycle + 1) * period)
+        if race is not None:
+            _skip_missed(race, tracker, x[0], x[1])
         cmds.extend([(cmd.omega_hat, cmd.rudder, cmd.sail)] * substeps)
         next_gate.extend([tracker.next_gate.copy()] * substeps)
         if mission.end.after_last_gate and stop_at == math.inf and tracker.done.all():
@@ -155,4 +171,14 @@ def simulate(
     return Trajectory(mission=mission, t=np.arange(steps) * dt, state=state_arr,
                       omega_hat=cmd_arr[:, 0], rudder=cmd_arr[:, 1], sail=cmd_arr[:, 2],
                       next_gate=np.array(next_gate), pass_time=tracker.pass_time.copy(),
-                      mode=mode_arr, tack=tack_arr)
+                      mode=mode_arr, tack=tack_arr, race=race)
+
+
+def _skip_missed(race: RaceCourse, tracker: GateTracker, x1: Any, x2: Any) -> None:
+    """Boats past the far end of their window without the item they expect: it is missed."""
+    if tracker.n == 1 and not isinstance(x1, np.ndarray):
+        if race.missed(tracker.next_of(), x1, x2):
+            tracker.skip()
+        return
+    for boat in np.flatnonzero(race.missed(tracker.next_gate, x1, x2)):
+        tracker.skip(int(boat))

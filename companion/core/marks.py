@@ -1,0 +1,107 @@
+"""Marks: buoys the boat must leave on one side, and the arc its path takes around one.
+
+A mark is its centre, the side it is left on and the clearance the boat keeps from it. Left to
+port (:data:`PORT`), the boat goes round it counter-clockwise seen from above, the mark on its
+left; to starboard (:data:`STARBOARD`), clockwise. Angles are the mission frame's (radians,
+counter-clockwise from +x1).
+
+**The arc.** The path reaches the circle of radius ``clearance`` round the mark along the
+tangent from where the boat comes from, follows the circle in the rounding sense, and leaves it
+along the tangent toward where it goes next: with d the distance from the point P before to
+the centre M, the way in is ``bearing(P -> M) - side asin(r / d)``, the way out
+``bearing(M -> Q) + side asin(r / d)``, and a point of the circle where the way is h lies at the
+polar angle ``h - side pi/2``. The arc is given as points on the circle no more than 60 deg
+apart with the circle's curvature ``side / r`` prescribed there (the path through gates then
+joins them with the same curvature continuity as anywhere else), its middle point the apex. A
+course that barely turns at the mark passes it at the apex alone.
+
+**When it counts** (the Racing Rules' string rule, as a judge sees one mark): the boat crosses,
+going the course's way, the ray from the mark outward through the apex, the direction that
+bisects the way in and the way out pointing away from the course. A boat that touches the ray
+from the wrong side, or turns back before reaching it, has not rounded: the crossing must be
+forward (:func:`companion.core.gates.crosses`). The ray is a gate of the tracker: the segment
+from the mark to ``reach`` metres out, crossed along the circle's tangent at the apex.
+
+>>> r = rounding(Mark((0.0, 0.0), PORT, 5.0), before=(0.0, -50.0), after=(-10.0, -50.0))
+>>> [round(math.degrees(g.direction)) % 360 for g in r.points]  # up the east side, round, down
+[84, 129, 174, 219, 264]
+>>> r.apex, [round(c, 2) for c in r.judge.center], round(math.degrees(r.judge.direction)) % 360
+(2, [1.24, 12.44], 174)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from companion.core.gates import Gate
+
+__all__ = ["MIN_ARC", "PORT", "SIDES", "STARBOARD", "Mark", "Rounding", "rounding"]
+
+PORT, STARBOARD = 1, -1  # the side the mark is left on: +1 counter-clockwise round it
+SIDES = {"port": PORT, "starboard": STARBOARD}
+MIN_ARC = math.radians(15.0)  # a turn smaller than this passes the mark at its apex alone
+_ARC_STEP = math.radians(60.0)  # the largest angle between two points of the arc
+_BACK_TURN = math.radians(30.0)  # a turn the other way up to this is a pass, not a loop
+
+
+@dataclass(frozen=True)
+class Mark:
+    """A buoy the boat leaves on ``side`` (PORT or STARBOARD), ``clearance`` metres off."""
+
+    center: tuple[float, float]  # [m], mission frame
+    side: int  # PORT (+1) or STARBOARD (-1)
+    clearance: float  # [m]: the radius of the path's arc round it
+
+    def __post_init__(self) -> None:
+        if self.side not in (PORT, STARBOARD):
+            raise ValueError(f"a mark's side is PORT (+1) or STARBOARD (-1), got {self.side}")
+        if not self.clearance > 0.0:
+            raise ValueError(f"a mark's clearance must be positive, got {self.clearance}")
+
+    @property
+    def side_name(self) -> str:
+        return "port" if self.side == PORT else "starboard"
+
+
+@dataclass(frozen=True)
+class Rounding:
+    """How the path goes round one mark, and the line that counts it."""
+
+    points: tuple[Gate, ...]  # on the arc, in order (width 0: points of the path)
+    apex: int  # the index in ``points`` of the apex
+    curvature: float | None  # [1/m] prescribed at each point; None: a pass at the apex alone
+    judge: Gate  # the outward ray: crossed forward, the mark is rounded
+    turn: float  # [rad] how far the course turns round the mark, in the rounding sense
+
+
+def rounding(mark: Mark, before: tuple[float, float], after: tuple[float, float],
+             reach: float | None = None) -> Rounding:
+    """The arc round ``mark`` for a boat coming from ``before`` and going on to ``after`` (the
+    points of the path on either side), and its judge: the ray from the mark out to ``reach``
+    metres (default: the clearance plus 20 m). ValueError when ``before`` or ``after`` is
+    within the clearance of the mark (no tangent)."""
+    (mx, my), r, side = mark.center, mark.clearance, mark.side
+    d_in, d_out = math.dist(before, mark.center), math.dist(mark.center, after)
+    if min(d_in, d_out) <= r:
+        raise ValueError(f"a point of the path is {min(d_in, d_out):.2f} m from the mark, "
+                         f"inside its clearance of {r:g} m")
+    way_in = math.atan2(my - before[1], mx - before[0]) - side * math.asin(r / d_in)
+    way_out = math.atan2(after[1] - my, after[0] - mx) + side * math.asin(r / d_out)
+    phi_in = way_in - side * 0.5 * math.pi
+    phi_out = way_out - side * 0.5 * math.pi
+    turn = (side * (phi_out - phi_in) + _BACK_TURN) % (2.0 * math.pi) - _BACK_TURN
+    phi_apex = phi_in + side * 0.5 * turn
+    if turn < MIN_ARC:
+        angles, apex, curvature = [phi_apex], 0, None
+    else:
+        n = 2 * math.ceil(turn / (2.0 * _ARC_STEP))
+        angles = [phi_in + side * turn * i / n for i in range(n + 1)]
+        apex, curvature = n // 2, side / r
+    points = tuple(Gate((mx + r * math.cos(a), my + r * math.sin(a)), 0.0,
+                        a + side * 0.5 * math.pi) for a in angles)
+    length = r + 20.0 if reach is None else reach
+    ux, uy = math.cos(phi_apex), math.sin(phi_apex)
+    judge = Gate((mx + 0.5 * length * ux, my + 0.5 * length * uy), length,
+                 phi_apex + side * 0.5 * math.pi)
+    return Rounding(points, apex, curvature, judge, turn)

@@ -1,0 +1,382 @@
+"""A course of gates and marks sailed in order, lap after lap, and the boat's progress along it.
+
+The course is a list of items, gates (:class:`GateSpec`: passed through, forward) and marks
+(:class:`~companion.core.marks.Mark`: left on a side), sailed ``laps`` times. Its path is the
+:class:`~companion.core.gate_path.GatePathField` through every item of every lap: a gate's
+centre crossed along its direction, a mark's arc (:func:`~companion.core.marks.rounding`).
+Each passage of an item is one *judge*, the line that counts it: a gate's own segment, a mark's
+outward ray; the tracker (:class:`~companion.core.gates.GateTracker`) takes them in order.
+
+**Progress.** The paper's field follows the nearest point of one curve. On a course that comes
+back near itself (a loop, a windward-leeward, legs that cross, a gate passed twice) the
+nearest point can lie on another leg, and the boat would follow that one. So the field the
+law follows is that of the part of the path between the last item passed and the next one
+(:meth:`RaceCourse.field_for`): while judge k is expected, the foot point is searched from the
+point where judge k - 1 was judged to one segment past judge k's own point (a mark's apex),
+never elsewhere; the lead-in ray only before the first item, the lead-out only from the last.
+The window moves as the tracker passes items, never backwards; inside it the field is the
+paper's, so eq. 13's anticipation term is unchanged. A boat that leaves the window by its far
+end without passing the item has missed it (:meth:`RaceCourse.missed`); the tracker then
+expects the next one, as the judge would.
+
+**The approach.** A live boat starts where it is, not at the mission's start:
+:meth:`RaceCourse.approach_from` lays the path from the boat's position to the first item.
+Behind the first gate within 27 deg of its axis, the lead-in ray is the approach (the course is
+unchanged); elsewhere behind it, the path goes from the boat to a point behind the gate on its
+axis; beside or ahead of it, round the gate's end on the boat's side first, so that it is
+crossed forward. A first item that is a mark is approached along the tangent from the boat.
+
+Pure: no I/O. Floats for one boat, arrays for a batch (the windows are per boat).
+
+>>> loop = [GateSpec((0.0, 0.0), 4.0), Mark((60.0, 30.0), PORT, 6.0), GateSpec((20.0, 40.0), 4.0)]
+>>> course = lay_race(loop, laps=2, min_turn_radius=2.0)
+>>> course.count, course.describe(4), course.verb(4), course.describe(5)
+(6, 'lap 2/2, mark 2/3 (port)', 'rounded', 'lap 2/2, gate 3/3')
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from companion.core.gate_path import (
+    DEFAULT_GAIN,
+    SAME_PLACE_M,
+    CoincidentGates,
+    GatePathField,
+    TurnTooTight,
+    default_directions,
+)
+from companion.core.gates import Gate
+from companion.core.marks import PORT, STARBOARD, Mark, rounding
+
+__all__ = ["APPROACH_BEHIND_M", "BEYOND_M", "PORT", "STARBOARD", "CourseItemError", "GateSpec",
+           "Mark", "RaceCourse", "lay_race"]
+
+APPROACH_BEHIND_M = 15.0  # [m] at least: the approach joins a gate's axis this far behind it
+BEYOND_M = 10.0  # [m]: this far past the end of its window, the boat has missed the item
+_CONE = 0.5  # behind the first gate within atan(0.5) = 27 deg of its axis: the lead-in will do
+_TRIES = 4  # an approach that turns too tight is laid again wider, this many times
+
+
+class CourseItemError(ValueError):
+    """A course that cannot be laid, in one line. ``kind``: "laps", "count", "same_place",
+    "turn", "clearance" (a gate inside a mark's) or "inside" (a neighbour inside a mark's
+    clearance); ``items``: the items it is about (indices within a lap); ``lap``: the lap
+    (0-based) where that matters."""
+
+    def __init__(self, kind: str, items: tuple[int, ...], message: str, lap: int = 0):
+        self.kind, self.items, self.message, self.lap = kind, items, message, lap
+        super().__init__(message)
+
+
+@dataclass(frozen=True)
+class GateSpec:
+    """A gate as the course lists it: its direction None is along the course there."""
+
+    center: tuple[float, float]  # [m], mission frame
+    width: float  # [m]
+    direction: float | None = None  # [rad] CCW from +x1; None: from its neighbours' chord
+
+
+Item = GateSpec | Mark
+
+
+@dataclass(frozen=True, eq=False)
+class RaceCourse:
+    """The laid course (build it with :func:`lay_race`); see the module docstring."""
+
+    items: tuple[Item, ...]  # one lap
+    laps: int
+    field: GatePathField  # the whole path, the approach (if any) included
+    judges: tuple[Gate, ...]  # one per item per lap, in sailing order
+    keys: tuple[int, ...]  # per judge: the index of the path's point where it is judged
+    corridor_gates: tuple[Gate, ...]  # per judge: what the tacking corridor narrows to
+    min_turn_radius: float
+    gain: float
+    approach: int = 0  # points of the path before the first item's
+    _views: dict[int, GatePathField] = field(default_factory=dict, repr=False)
+
+    @property
+    def count(self) -> int:
+        """Judges in all: items per lap times laps."""
+        return len(self.judges)
+
+    def window(self, next_item: int) -> tuple[int, int]:
+        """(first, last) segment of the path searched while judge ``next_item`` is expected
+        (``count`` once all are behind: from the last one to the end)."""
+        last_segment = len(self.field.controls) - 1
+        lo = 0 if next_item == 0 else min(self.keys[min(next_item, self.count) - 1],
+                                          last_segment)
+        if next_item >= self.count:
+            return lo, last_segment
+        hi = last_segment if next_item == self.count - 1 else min(self.keys[next_item],
+                                                                   last_segment)
+        return lo, hi
+
+    def field_for(self, next_item: ArrayLike) -> GatePathField:
+        """The field of the part of the course ahead of a boat that expects ``next_item`` (an
+        int, or an array of one per boat of a batch)."""
+        if type(next_item) is int:
+            view = self._views.get(next_item)
+            if view is None:
+                view = self._views[next_item] = self.field.within(*self.window(next_item))
+            return view
+        k = np.asarray(next_item, dtype=int)
+        bounds = np.array([self.window(j) for j in range(self.count + 1)])
+        return self.field.within(bounds[k, 0], bounds[k, 1])
+
+    def cross_track(self, x1: ArrayLike, x2: ArrayLike, next_item: ArrayLike) -> Any:
+        """The distance [m] to the part of the path a boat expecting ``next_item`` follows."""
+        return self.field_for(next_item).cross_track(x1, x2)
+
+    def missed(self, next_item: ArrayLike, x1: ArrayLike, x2: ArrayLike) -> Any:
+        """Whether a boat has left its window by the far end, :data:`BEYOND_M` past it,
+        without passing the item it expects (never for the last item: its window runs on to
+        the lead-out)."""
+        k = np.minimum(np.asarray(next_item, dtype=int), self.count)
+        ends = np.array([self.window(j)[1] + 1 for j in range(self.count + 1)])
+        end = ends[k]
+        pts, units = self._points()
+        e1, e2 = pts[end, 0], pts[end, 1]
+        t1, t2 = units[end, 0], units[end, 1]
+        c1, c2, *_ = self.field_for(next_item).foot(x1, x2)
+        at_end = np.hypot(c1 - e1, c2 - e2) < 1e-6
+        past = (np.asarray(x1) - e1) * t1 + (np.asarray(x2) - e2) * t2 > BEYOND_M
+        out = at_end & past & (k < self.count - 1)
+        return bool(out) if np.ndim(out) == 0 and type(next_item) is int else out
+
+    def _points(self) -> tuple[np.ndarray, np.ndarray]:
+        gates = self.field.gates
+        pts = np.array([g.center for g in gates], dtype=float)
+        return pts, np.array([g.unit for g in gates], dtype=float)
+
+    def describe(self, judge: int) -> str:
+        """How a person reads judge ``judge`` (0-based): 'gate 2/6', 'mark 1/3 (port)', with
+        its lap on a course of several ('lap 2/3, gate 1/3'); numbered from 1."""
+        n = len(self.items)
+        item = self.items[judge % n]
+        what = (f"gate {judge % n + 1}/{n}" if isinstance(item, GateSpec)
+                else f"mark {judge % n + 1}/{n} ({item.side_name})")
+        return what if self.laps == 1 else f"lap {judge // n + 1}/{self.laps}, {what}"
+
+    def verb(self, judge: int) -> str:
+        """'passed' for a gate, 'rounded' for a mark."""
+        return "passed" if isinstance(self.items[judge % len(self.items)], GateSpec) else \
+            "rounded"
+
+    def approach_from(self, x1: float, x2: float) -> RaceCourse:
+        """The course laid again from a boat at (x1, x2) [m]: see the module docstring."""
+        return lay_race(self.items, self.laps, self.min_turn_radius, self.gain, start=(x1, x2))
+
+    def length(self) -> float:
+        """[m] of path from the first item to the last (the approach and the rays excluded)."""
+        per = 200
+        pts = self.field.points(per_segment=per)[self.approach * per:]
+        return float(np.hypot(*np.diff(pts, axis=0).T).sum())
+
+
+def lay_race(items: Sequence[Item], laps: int = 1, min_turn_radius: float = 2.0,
+             gain: float = DEFAULT_GAIN, start: tuple[float, float] | None = None,
+             label: Callable[[int], str] | None = None) -> RaceCourse:
+    """Lay ``items`` (one lap, in sailing order) ``laps`` times, from ``start`` (the boat's
+    position: an approach is laid from there, see the module docstring) or, with None, from
+    the lead-in ray. ``label`` names an item (its index in the lap) in messages; default
+    'gate 2', 'mark 3'. Raises :class:`CourseItemError`."""
+    items = tuple(items)
+    name = _namer(items, label)
+    if laps < 1:
+        raise CourseItemError("laps", (), f"laps must be at least 1, got {laps}")
+    if len(items) * laps < 2:
+        raise CourseItemError("count", (), "a course needs at least 2 items to sail through, got "
+                                  f"{len(items) * laps}")
+    _check_places(items, name)
+    seq = items * laps
+    directions = _directions(items, laps)
+    plan = _Plan.of(seq, directions, name)
+    approach: list[Gate] = []
+    if start is not None:
+        approach = _approach(plan, start, min_turn_radius, gain)
+        plan = _Plan.of(seq, directions, name, before=approach[-1].center
+                        if approach else None)
+    points = (*approach, *plan.points)
+    curvatures = [None] * len(approach) + plan.curvatures
+    keys = tuple(len(approach) + k for k in plan.keys)
+    try:
+        path = GatePathField.through(points, min_turn_radius, gain, curvatures)
+    except CoincidentGates as exc:
+        a, b = (plan.owner(i - len(approach)) for i in (exc.first, exc.second))
+        raise CourseItemError("same_place", _in_lap(items, (b, a)),
+                              f"{name(b)} is at the same place as {name(a)} "
+                              f"({exc.distance:.2f} m apart, less than {SAME_PLACE_M:g} m)",
+                              b // len(items)) from None
+    except TurnTooTight as exc:
+        a, b = (plan.owner(i - len(approach)) for i in (exc.first, exc.second))
+        where = (f"the approach to {name(b)}" if a < 0
+                 else f"the turn from {name(a)} to {name(b)}" if a != b
+                 else f"the turn round {name(a)}")
+        raise CourseItemError("turn", _in_lap(items, (a, b)),
+                              f"{where} needs a radius of {exc.needed:.2f} m, tighter than the "
+                              f"boat's {exc.allowed:g} m", b // len(items)) from None
+    return RaceCourse(items, laps, path, tuple(plan.judges), keys, tuple(plan.corridor),
+                      float(min_turn_radius), float(gain), len(approach))
+
+
+def _namer(items: Sequence[Item], label: Callable[[int], str] | None
+           ) -> Callable[[int], str]:
+    """A judge's name in messages: its item's label, and its lap past the first."""
+    n = len(items)
+
+    def default(i: int) -> str:
+        return f"{'gate' if isinstance(items[i], GateSpec) else 'mark'} {i + 1}"
+
+    named = label or default
+    return lambda judge: named(judge % n) + (f" (lap {judge // n + 1})" if judge >= n else "")
+
+
+def _in_lap(items: Sequence[Item], judges: tuple[int, ...]) -> tuple[int, ...]:
+    """The judges' items (indices within a lap), in the order given, once each."""
+    return tuple(dict.fromkeys(j % len(items) for j in judges if j >= 0))
+
+
+def _check_places(items: Sequence[Item], name: Callable[[int], str]) -> None:
+    """A gate inside a mark's clearance (a mark and a gate at one place among them) cannot be
+    laid: the path would have to pass through the gate's centre and keep off the mark."""
+    for i, a in enumerate(items):
+        for j, b in enumerate(items):
+            if isinstance(a, Mark) and isinstance(b, GateSpec):
+                d = math.dist(a.center, b.center)
+                if d < max(a.clearance, SAME_PLACE_M):
+                    raise CourseItemError("clearance", tuple(sorted((i, j))),
+                                          f"{name(j)} is {d:.2f} m from the mark {name(i)}, "
+                                          f"inside its clearance of {a.clearance:g} m")
+
+
+def _directions(items: Sequence[Item], laps: int) -> list[float]:
+    """Each item's way through, the same in every lap: a gate's own, else the chord between
+    its neighbours; on a course of several laps the neighbours of the first and the last item
+    are each other (one lap leads into the next), on one lap the ends take their only chord."""
+    centers = [it.center for it in items]
+    if laps == 1:
+        defaults = default_directions(centers)
+    else:
+        n = len(centers)
+        defaults = [math.atan2(centers[(i + 1) % n][1] - centers[i - 1][1],
+                               centers[(i + 1) % n][0] - centers[i - 1][0]) for i in range(n)]
+    one_lap = [it.direction if isinstance(it, GateSpec) and it.direction is not None
+               else defaults[i] for i, it in enumerate(items)]
+    return one_lap * laps
+
+
+@dataclass
+class _Plan:
+    """The path's points for a sequence of items, and what each is."""
+
+    points: list[Gate]
+    curvatures: list[float | None]
+    keys: list[int]  # per judge: its point
+    judges: list[Gate]
+    corridor: list[Gate]
+    owners: list[int]  # per point: its judge
+
+    def owner(self, point: int) -> int:
+        """The judge a point belongs to (-1: the approach)."""
+        return -1 if point < 0 else self.owners[point]
+
+    @classmethod
+    def of(cls, seq: Sequence[Item], directions: Sequence[float], name: Callable[[int], str],
+           before: tuple[float, float] | None = None) -> _Plan:
+        ends = _mark_ends(seq, before)
+        plan = cls([], [], [], [], [], [])
+        for j, item in enumerate(seq):
+            if isinstance(item, GateSpec):
+                gate = Gate(item.center, item.width, directions[j])
+                plan._add(j, [gate], [None], 0, gate, gate)
+                continue
+            prev, nxt = ends[j]
+            try:
+                r = rounding(item, prev, nxt)
+            except ValueError as exc:
+                raise CourseItemError("inside", (j,), f"{name(j)}: {exc}") from None
+            apex = r.points[r.apex]
+            aim = Gate(apex.center, item.clearance, apex.direction)
+            plan._add(j, list(r.points), [r.curvature] * len(r.points), r.apex, r.judge, aim)
+        return plan
+
+    def _add(self, judge: int, points: list[Gate], curvatures: list[float | None], key: int,
+             line: Gate, aim: Gate) -> None:
+        self.keys.append(len(self.points) + key)
+        self.points += points
+        self.curvatures += curvatures
+        self.owners += [judge] * len(points)
+        self.judges.append(line)
+        self.corridor.append(aim)
+
+
+def _mark_ends(seq: Sequence[Item], before: tuple[float, float] | None
+               ) -> dict[int, tuple[tuple[float, float], tuple[float, float]]]:
+    """(the path's point before, after) each mark: the neighbours' centres, or where their
+    own arcs leave and join, found by a few rounds of fixed-point iteration."""
+    entry: dict[int, tuple[float, float]] = {j: it.center for j, it in enumerate(seq)}
+    exit_: dict[int, tuple[float, float]] = dict(entry)
+    ends: dict[int, tuple[tuple[float, float], tuple[float, float]]] = {}
+    for _ in range(3):
+        for j, item in enumerate(seq):
+            if not isinstance(item, Mark):
+                continue
+            prev = exit_[j - 1] if j > 0 else before
+            nxt = entry[j + 1] if j + 1 < len(seq) else None
+            (mx, my) = item.center
+            if prev is None:  # the course opens with this mark: come from opposite the next
+                prev = (2 * mx - nxt[0], 2 * my - nxt[1]) if nxt else (mx - 1e3, my)
+            if nxt is None:  # it closes the course: go on the way it came
+                nxt = (2 * mx - prev[0], 2 * my - prev[1])
+            ends[j] = (prev, nxt)
+            try:
+                r = rounding(item, prev, nxt)
+            except ValueError:
+                continue  # said when the plan is made
+            entry[j], exit_[j] = r.points[0].center, r.points[-1].center
+    return ends
+
+
+def _approach(plan: _Plan, start: tuple[float, float], radius: float, gain: float
+              ) -> list[Gate]:
+    """The points of the path from ``start`` to the first item (none: the lead-in will do)."""
+    first = plan.points[0]
+    if first.width == 0.0:  # a mark's arc: straight from the boat to its tangent
+        return [_toward(start, first.center)]
+    (cx, cy), (ux, uy) = first.center, first.unit
+    along = (start[0] - cx) * ux + (start[1] - cy) * uy
+    lat = -(start[0] - cx) * uy + (start[1] - cy) * ux
+    if along < 0.0 and abs(lat) <= _CONE * -along + 0.5 * first.width:
+        return []
+    behind = max(APPROACH_BEHIND_M, 4.0 * radius)
+    side_off = max(abs(lat), 0.5 * first.width + 2.5 * radius + 5.0)
+    side = 1.0 if lat >= 0.0 else -1.0
+    for _ in range(_TRIES):
+        b = Gate((cx - behind * ux, cy - behind * uy), 0.0, first.direction)
+        if along < -behind:  # behind the gate, off its axis: to its axis behind it
+            points = [_toward(start, b.center), b]
+        else:  # beside or ahead: round the gate's end on the boat's side first
+            ahead = max(along, 0.0)
+            w = Gate((cx + ahead * ux - side * side_off * uy, cy + ahead * uy + side * side_off
+                      * ux), 0.0, first.direction + math.pi)
+            points = [_toward(start, w.center), w, b]
+        try:
+            GatePathField.through([*points, first, *plan.points[1:2]], radius, gain)
+            return points
+        except (TurnTooTight, CoincidentGates):
+            behind, side_off = 1.5 * behind, 1.5 * side_off
+    return []
+
+
+def _toward(start: tuple[float, float], to: tuple[float, float]) -> Gate:
+    """The boat's position as the path's first point, heading for ``to``."""
+    return Gate((float(start[0]), float(start[1])), 0.0,
+                math.atan2(to[1] - start[1], to[0] - start[0]))
