@@ -223,18 +223,26 @@ class GatePathField:
             "_s_seg": seg, "_s_u": us, "_s_seg_rows": seg.tolist(), "_s_u_rows": us.tolist(),
             "_lead_in": (self.gates[0].center, self.gates[0].unit),
             "_lead_out": (self.gates[-1].center, self.gates[-1].unit),
+            "_hint": None,  # (segment, u) to start the search from (see within)
             "_last": None,  # one boat: the last foot point (value and jacobian share it)
             "_last_batch": None,  # a batch: the same
         }
         for name, v in derived.items():
             object.__setattr__(self, name, v)
 
-    def within(self, first: ArrayLike, last: ArrayLike) -> GatePathField:
+    def within(self, first: ArrayLike, last: ArrayLike,
+               hint: tuple[ArrayLike, ArrayLike] | None = None) -> GatePathField:
         """The same curve with its foot point searched only on segments ``first`` to ``last``
         (segment i joins gate i to gate i + 1; ints, or arrays of a batch's boats): the field
         of one part of a course that comes back near itself, so that a boat follows its own
         leg and not another one that passes nearby. The rays count only where the window
         reaches the curve's ends. Shares the curve's arrays: cheap to make.
+
+        ``hint``, the (segment, u) of the boat's foot point one cycle before
+        (:meth:`progress`), makes the foot point a continuation of that one: Newton starts
+        there instead of at the nearest sample, so where two parts of the window pass near
+        each other (the two legs of a U-turn) the foot stays on the part the boat follows
+        and moves along it as the boat does.
 
         >>> f = GatePathField.through([Gate((0.0, 0.0), 3.0, 0.0), Gate((10.0, 0.0), 3.0, 0.0),
         ...                            Gate((10.0, 10.0), 3.0, math.pi)], 2.0)  # a U-turn
@@ -244,9 +252,16 @@ class GatePathField:
         """
         view = object.__new__(type(self))
         view.__dict__.update(self.__dict__)
-        for name, value in (("window", (first, last)), ("_last", None), ("_last_batch", None)):
+        for name, value in (("window", (first, last)), ("_hint", hint), ("_last", None),
+                            ("_last_batch", None)):
             object.__setattr__(view, name, value)
         return view
+
+    def progress(self) -> tuple[Any, Any] | None:
+        """(segment, u) of the foot point found last (ints and floats for one boat, arrays for
+        a batch), None before any: what the next cycle's :meth:`within` takes as its hint."""
+        last = self._last if self._last is not None else self._last_batch
+        return None if last is None else (last[2][6], last[2][7])
 
     # -- the curve -----------------------------------------------------------------------
 
@@ -305,18 +320,18 @@ class GatePathField:
         if isinstance(p1, float | int) and isinstance(p2, float | int):
             last = self._last
             if last is not None and last[0] == p1 and last[1] == p2:
-                return last[2]
+                return last[2][:6]
             out = self._foot(float(p1), float(p2), self._scalar_start(float(p1), float(p2)))
             object.__setattr__(self, "_last", (p1, p2, out))
-            return out
+            return out[:6]
         last = self._last_batch  # a batch: value and jacobian of one control step share it
         if (last is not None and isinstance(p1, np.ndarray) and isinstance(p2, np.ndarray)
                 and np.array_equal(last[0], p1) and np.array_equal(last[1], p2)):
-            return last[2]
+            return last[2][:6]
         out = self._foot_batch(p1, p2)
         if isinstance(p1, np.ndarray) and isinstance(p2, np.ndarray):
             object.__setattr__(self, "_last_batch", (p1.copy(), p2.copy(), out))
-        return out
+        return out[:6]
 
     def _bounds(self) -> tuple[Any, Any]:
         """(first, last) segment of the search: the window, or the whole curve."""
@@ -326,18 +341,24 @@ class GatePathField:
         q1, q2 = np.broadcast_arrays(np.asarray(p1, dtype=float), np.asarray(p2, dtype=float))
         shape, q1, q2 = q1.shape, q1.ravel(), q2.ravel()
         lo, hi = (np.broadcast_to(np.asarray(b, dtype=int), shape).ravel() for b in self._bounds())
-        parts = [self._foot(q1[i:i + _CHUNK], q2[i:i + _CHUNK],
-                            self._batch_start(q1[i:i + _CHUNK], q2[i:i + _CHUNK],
-                                              lo[i:i + _CHUNK], hi[i:i + _CHUNK]),
-                            (lo[i:i + _CHUNK], hi[i:i + _CHUNK]))
-                 for i in range(0, len(q1), _CHUNK)]
+        hint = None if self._hint is None else tuple(
+            np.broadcast_to(np.asarray(h, dtype=dtype), shape).ravel()
+            for h, dtype in zip(self._hint, (int, float), strict=True))
+        parts = []
+        for i in range(0, len(q1), _CHUNK):
+            part = slice(i, i + _CHUNK)
+            start = (self._batch_start(q1[part], q2[part], lo[part], hi[part]) if hint is None
+                     else _clamped(hint[0][part], hint[1][part], lo[part], hi[part], np))
+            parts.append(self._foot(q1[part], q2[part], start, (lo[part], hi[part])))
         if not parts:
-            return tuple(q1.reshape(shape) for _ in range(6))
+            return tuple(q1.reshape(shape) for _ in range(8))
         return tuple(np.concatenate([np.atleast_1d(p[k]) for p in parts]).reshape(shape)
-                     for k in range(6))
+                     for k in range(8))
 
     def _scalar_start(self, p1: float, p2: float) -> tuple[int, float]:
         lo, hi = self._bounds()
+        if self._hint is not None:
+            return _clamped(int(self._hint[0]), float(self._hint[1]), int(lo), int(hi), SCALAR)
         a, b = int(lo) * _SAMPLES, (int(hi) + 1) * _SAMPLES
         j = a + int(np.argmin((self._s1[a:b] - p1) ** 2 + (self._s2[a:b] - p2) ** 2))
         return self._s_seg_rows[j], self._s_u_rows[j]
@@ -403,7 +424,15 @@ class GatePathField:
             t1, t2 = m.where(ray, t[0], t1), m.where(ray, t[1], t2)
             k = m.where(ray, 0.0, k)
         e = -(p1 - x) * t2 + (p2 - y) * t1
-        return x, y, t1, t2, k, e
+        return x, y, t1, t2, k, e, seg, u
+
+
+def _clamped(seg: Any, u: Any, lo: Any, hi: Any, m: Any) -> tuple[Any, Any]:
+    """A (segment, u) moved into the window lo..hi: to its first point if before it, its last
+    if after."""
+    before, after = seg < lo, seg > hi
+    return (m.where(before, lo, m.where(after, hi, seg)),
+            m.where(before, 0.0, m.where(after, 1.0, u)))
 
 
 def _horner(c: Sequence[Any], u: Any) -> tuple[Any, Any, Any]:

@@ -43,6 +43,7 @@ SIDES = {"port": PORT, "starboard": STARBOARD}
 MIN_ARC = math.radians(15.0)  # a turn smaller than this passes the mark at its apex alone
 _ARC_STEP = math.radians(60.0)  # the largest angle between two points of the arc
 _BACK_TURN = math.radians(30.0)  # a turn the other way up to this is a pass, not a loop
+_SPIRAL = 0.5  # [rad] turned by each spiral between a leg and the circle (at most)
 
 
 @dataclass(frozen=True)
@@ -70,7 +71,7 @@ class Rounding:
 
     points: tuple[Gate, ...]  # on the arc, in order (width 0: points of the path)
     apex: int  # the index in ``points`` of the apex
-    curvature: float | None  # [1/m] prescribed at each point; None: a pass at the apex alone
+    curvatures: tuple[float | None, ...]  # [1/m] prescribed at each point (None: not)
     judge: Gate  # the outward ray: crossed forward, the mark is rounded
     turn: float  # [rad] how far the course turns round the mark, in the rounding sense
 
@@ -93,15 +94,42 @@ def rounding(mark: Mark, before: tuple[float, float], after: tuple[float, float]
     turn = (side * (phi_out - phi_in) + _BACK_TURN) % (2.0 * math.pi) - _BACK_TURN
     phi_apex = phi_in + side * 0.5 * turn
     if turn < MIN_ARC:
-        angles, apex, curvature = [phi_apex], 0, None
+        points: tuple[Gate, ...] = (_on_circle(mark, phi_apex),)
+        apex, curvatures = 0, (None,)
     else:
-        n = 2 * math.ceil(turn / (2.0 * _ARC_STEP))
-        angles = [phi_in + side * turn * i / n for i in range(n + 1)]
-        apex, curvature = n // 2, side / r
-    points = tuple(Gate((mx + r * math.cos(a), my + r * math.sin(a)), 0.0,
-                        a + side * 0.5 * math.pi) for a in angles)
+        points, apex, curvatures = _arc(mark, phi_in, way_in, way_out, turn)
     length = r + 20.0 if reach is None else reach
     ux, uy = math.cos(phi_apex), math.sin(phi_apex)
     judge = Gate((mx + 0.5 * length * ux, my + 0.5 * length * uy), length,
                  phi_apex + side * 0.5 * math.pi)
-    return Rounding(points, apex, curvature, judge, turn)
+    return Rounding(points, apex, curvatures, judge, turn)
+
+
+def _on_circle(mark: Mark, phi: float) -> Gate:
+    """The point of the circle round ``mark`` at polar angle ``phi``, heading round it."""
+    (mx, my), r = mark.center, mark.clearance
+    return Gate((mx + r * math.cos(phi), my + r * math.sin(phi)), 0.0,
+                phi + mark.side * 0.5 * math.pi)
+
+
+def _arc(mark: Mark, phi_in: float, way_in: float, way_out: float, turn: float
+         ) -> tuple[tuple[Gate, ...], int, tuple[float | None, ...]]:
+    """The arc's points, its apex's index and the curvature prescribed at each: the circle
+    from ``phi_in`` through ``turn`` [rad], entered and left by a spiral (curvature 0 on the
+    legs, 1/r on the circle: a clothoid's way, so that a long leg stays straight) that turns
+    ``spiral`` radians over a length of about r, half of it on the leg before the tangent point
+    (the circle then lies r/24 inside the clearance, 4 %, a clothoid's shift)."""
+    side, r = mark.side, mark.clearance
+    spiral = min(_SPIRAL, turn / 3.0)
+    length = 2.0 * r * spiral  # a clothoid from curvature 0 to 1/r turns L / 2r
+    first, sweep = phi_in + side * spiral, turn - 2.0 * spiral
+    n = 2 * math.ceil(sweep / (2.0 * _ARC_STEP))
+    circle = [_on_circle(mark, first + side * sweep * i / n) for i in range(n + 1)]
+    tangent_in = _on_circle(mark, phi_in).center
+    tangent_out = _on_circle(mark, phi_in + side * turn).center
+    lead = Gate((tangent_in[0] - 0.5 * length * math.cos(way_in),
+                 tangent_in[1] - 0.5 * length * math.sin(way_in)), 0.0, way_in)
+    trail = Gate((tangent_out[0] + 0.5 * length * math.cos(way_out),
+                  tangent_out[1] + 0.5 * length * math.sin(way_out)), 0.0, way_out)
+    k = side / r
+    return ((lead, *circle, trail), 1 + n // 2, (0.0, *([k] * len(circle)), 0.0))

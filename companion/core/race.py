@@ -21,7 +21,7 @@ expects the next one, as the judge would.
 
 **The approach.** A live boat starts where it is, not at the mission's start:
 :meth:`RaceCourse.approach_from` lays the path from the boat's position to the first item.
-Behind the first gate within 27 deg of its axis, the lead-in ray is the approach (the course is
+Behind the first gate within 14 deg of its axis, the lead-in ray is the approach (the course is
 unchanged); elsewhere behind it, the path goes from the boat to a point behind the gate on its
 axis; beside or ahead of it, round the gate's end on the boat's side first, so that it is
 crossed forward. A first item that is a mark is approached along the tangent from the boat.
@@ -60,7 +60,10 @@ __all__ = ["APPROACH_BEHIND_M", "BEYOND_M", "PORT", "STARBOARD", "CourseItemErro
 
 APPROACH_BEHIND_M = 15.0  # [m] at least: the approach joins a gate's axis this far behind it
 BEYOND_M = 10.0  # [m]: this far past the end of its window, the boat has missed the item
-_CONE = 0.5  # behind the first gate within atan(0.5) = 27 deg of its axis: the lead-in will do
+# the tacking corridor aims at the middle of each gate: a beat that fetches the gate's end
+# on paper misses it on the water (a tack's course is not the heading's)
+AIM_FRACTION = 0.6
+_CONE = 0.25  # behind the first gate within atan(0.25) = 14 deg of its axis: the lead-in will do
 _TRIES = 4  # an approach that turns too tight is laid again wider, this many times
 
 
@@ -119,37 +122,49 @@ class RaceCourse:
                                                                    last_segment)
         return lo, hi
 
-    def field_for(self, next_item: ArrayLike) -> GatePathField:
+    def field_for(self, next_item: ArrayLike,
+                  hint: tuple[ArrayLike, ArrayLike] | None = None) -> GatePathField:
         """The field of the part of the course ahead of a boat that expects ``next_item`` (an
-        int, or an array of one per boat of a batch)."""
+        int, or an array of one per boat of a batch); ``hint``: the boat's foot point of the
+        cycle before (:meth:`GatePathField.progress`), which the foot point continues."""
         if type(next_item) is int:
+            if hint is not None:
+                return self.field.within(*self.window(next_item), hint=hint)
             view = self._views.get(next_item)
             if view is None:
                 view = self._views[next_item] = self.field.within(*self.window(next_item))
             return view
-        k = np.asarray(next_item, dtype=int)
-        bounds = np.array([self.window(j) for j in range(self.count + 1)])
-        return self.field.within(bounds[k, 0], bounds[k, 1])
+        k = np.minimum(np.asarray(next_item, dtype=int), self.count)
+        bounds = self._bounds_table()
+        return self.field.within(bounds[k, 0], bounds[k, 1], hint=hint)
+
+    def _bounds_table(self) -> np.ndarray:
+        """(count + 1, 2): the window of each judge expected, and of none left."""
+        table = self._views.get(-1)
+        if table is None:
+            table = np.array([self.window(j) for j in range(self.count + 1)], dtype=int)
+            self._views[-1] = table  # type: ignore[assignment]  # cached beside the views
+        return table  # type: ignore[return-value]
 
     def cross_track(self, x1: ArrayLike, x2: ArrayLike, next_item: ArrayLike) -> Any:
         """The distance [m] to the part of the path a boat expecting ``next_item`` follows."""
         return self.field_for(next_item).cross_track(x1, x2)
 
-    def missed(self, next_item: ArrayLike, x1: ArrayLike, x2: ArrayLike) -> Any:
+    def missed(self, next_item: ArrayLike, x1: ArrayLike, x2: ArrayLike,
+               hint: tuple[ArrayLike, ArrayLike] | None = None) -> Any:
         """Whether a boat has left its window by the far end, :data:`BEYOND_M` past it,
         without passing the item it expects (never for the last item: its window runs on to
         the lead-out)."""
         k = np.minimum(np.asarray(next_item, dtype=int), self.count)
-        ends = np.array([self.window(j)[1] + 1 for j in range(self.count + 1)])
-        end = ends[k]
+        end = self._bounds_table()[k, 1] + 1
         pts, units = self._points()
         e1, e2 = pts[end, 0], pts[end, 1]
         t1, t2 = units[end, 0], units[end, 1]
-        c1, c2, *_ = self.field_for(next_item).foot(x1, x2)
+        c1, c2, *_ = self.field_for(next_item, hint).foot(x1, x2)
         at_end = np.hypot(c1 - e1, c2 - e2) < 1e-6
         past = (np.asarray(x1) - e1) * t1 + (np.asarray(x2) - e2) * t2 > BEYOND_M
         out = at_end & past & (k < self.count - 1)
-        return bool(out) if np.ndim(out) == 0 and type(next_item) is int else out
+        return bool(out) if type(next_item) is int else out
 
     def _points(self) -> tuple[np.ndarray, np.ndarray]:
         gates = self.field.gates
@@ -198,11 +213,12 @@ def lay_race(items: Sequence[Item], laps: int = 1, min_turn_radius: float = 2.0,
     _check_places(items, name)
     seq = items * laps
     directions = _directions(items, laps)
-    plan = _Plan.of(seq, directions, name)
+    plan = _Plan.of(seq, directions, name, min_turn_radius, gain)
     approach: list[Gate] = []
     if start is not None:
         approach = _approach(plan, start, min_turn_radius, gain)
-        plan = _Plan.of(seq, directions, name, before=approach[-1].center
+        plan = _Plan.of(seq, directions, name, min_turn_radius, gain,
+                        before=approach[-1].center
                         if approach else None)
     points = (*approach, *plan.points)
     curvatures = [None] * len(approach) + plan.curvatures
@@ -290,13 +306,15 @@ class _Plan:
 
     @classmethod
     def of(cls, seq: Sequence[Item], directions: Sequence[float], name: Callable[[int], str],
-           before: tuple[float, float] | None = None) -> _Plan:
+           radius: float, gain: float, before: tuple[float, float] | None = None) -> _Plan:
         ends = _mark_ends(seq, before)
         plan = cls([], [], [], [], [], [])
         for j, item in enumerate(seq):
             if isinstance(item, GateSpec):
                 gate = Gate(item.center, item.width, directions[j])
-                plan._add(j, [gate], [None], 0, gate, gate)
+                entry = plan._entry(gate, radius, gain)
+                aim = Gate(gate.center, AIM_FRACTION * gate.width, gate.direction)
+                plan._add(j, [*entry, gate], [None] * (len(entry) + 1), len(entry), gate, aim)
                 continue
             prev, nxt = ends[j]
             try:
@@ -305,8 +323,20 @@ class _Plan:
                 raise CourseItemError("inside", (j,), f"{name(j)}: {exc}") from None
             apex = r.points[r.apex]
             aim = Gate(apex.center, item.clearance, apex.direction)
-            plan._add(j, list(r.points), [r.curvature] * len(r.points), r.apex, r.judge, aim)
+            plan._add(j, list(r.points), list(r.curvatures), r.apex, r.judge, aim)
         return plan
+
+    def _entry(self, gate: Gate, radius: float, gain: float) -> list[Gate]:
+        """Points before ``gate`` when the path comes to it from beyond its line (a U-turn
+        into it, as from a leeward gate back to the start line: :func:`_entry`); none
+        otherwise."""
+        if not self.points:
+            return []
+        before = self.points[-1]
+        along, _ = _gate_frame(gate, before.center)
+        if along <= 0.0 or math.dist(before.center, gate.center) < SAME_PLACE_M:
+            return []  # the path comes from behind the gate's line (or is refused as such)
+        return _entry(before, before.center, gate, radius, gain, ())
 
     def _add(self, judge: int, points: list[Gate], curvatures: list[float | None], key: int,
              line: Gate, aim: Gate) -> None:
@@ -351,25 +381,42 @@ def _approach(plan: _Plan, start: tuple[float, float], radius: float, gain: floa
     first = plan.points[0]
     if first.width == 0.0:  # a mark's arc: straight from the boat to its tangent
         return [_toward(start, first.center)]
-    (cx, cy), (ux, uy) = first.center, first.unit
-    along = (start[0] - cx) * ux + (start[1] - cy) * uy
-    lat = -(start[0] - cx) * uy + (start[1] - cy) * ux
+    along, lat = _gate_frame(first, start)
     if along < 0.0 and abs(lat) <= _CONE * -along + 0.5 * first.width:
         return []
+    entry = _entry(None, start, first, radius, gain, plan.points[1:2])
+    return [_toward(start, entry[0].center if entry else first.center), *entry]
+
+
+def _gate_frame(gate: Gate, p: tuple[float, float]) -> tuple[float, float]:
+    """(along, lat) [m] of ``p`` from the gate's centre: along its way through, and to the
+    left of it."""
+    (cx, cy), (ux, uy) = gate.center, gate.unit
+    return ((p[0] - cx) * ux + (p[1] - cy) * uy, -(p[0] - cx) * uy + (p[1] - cy) * ux)
+
+
+def _entry(before: Gate | None, at: tuple[float, float], gate: Gate, radius: float,
+           gain: float, after: Sequence[Gate]) -> list[Gate]:
+    """The points that bring a path from ``at`` (the point ``before``, or the boat where it
+    is) round to a gate it is beside or ahead of: a point behind the gate on its axis and,
+    if ``at`` is near the axis ahead of the gate, one abeam of the gate's end first, so that
+    the gate is crossed forward. Laid wider until the boat can turn it; none if it never can.
+    """
+    along, lat = _gate_frame(gate, at)
+    (cx, cy), (ux, uy) = gate.center, gate.unit
     behind = max(APPROACH_BEHIND_M, 4.0 * radius)
-    side_off = max(abs(lat), 0.5 * first.width + 2.5 * radius + 5.0)
+    side_off = 0.5 * gate.width + 2.5 * radius + 5.0
     side = 1.0 if lat >= 0.0 else -1.0
     for _ in range(_TRIES):
-        b = Gate((cx - behind * ux, cy - behind * uy), 0.0, first.direction)
-        if along < -behind:  # behind the gate, off its axis: to its axis behind it
-            points = [_toward(start, b.center), b]
-        else:  # beside or ahead: round the gate's end on the boat's side first
+        points = [Gate((cx - behind * ux, cy - behind * uy), 0.0, gate.direction)]
+        if along >= -behind and abs(lat) < side_off:  # round the gate's end first
             ahead = max(along, 0.0)
-            w = Gate((cx + ahead * ux - side * side_off * uy, cy + ahead * uy + side * side_off
-                      * ux), 0.0, first.direction + math.pi)
-            points = [_toward(start, w.center), w, b]
+            points.insert(0, Gate((cx + ahead * ux - side * side_off * uy,
+                                   cy + ahead * uy + side * side_off * ux), 0.0,
+                                  gate.direction + math.pi))
+        start = before if before is not None else _toward(at, points[0].center)
         try:
-            GatePathField.through([*points, first, *plan.points[1:2]], radius, gain)
+            GatePathField.through([start, *points, gate, *after], radius, gain)
             return points
         except (TurnTooTight, CoincidentGates):
             behind, side_off = 1.5 * behind, 1.5 * side_off

@@ -122,6 +122,7 @@ def simulate(
     tracker = (GateTracker(mission.gates, boats) if race is None
                else GateTracker(race.judges, boats, lookahead=1))
     stop_at = math.inf
+    hint = None  # a course's foot point of the cycle before (GatePathField.progress)
     params = tacking_for(mission) if tacking is True else (tacking or None)
     if params is not None:
         corridor = (corridor_for(mission) if race is None
@@ -135,7 +136,7 @@ def simulate(
             break
         boat_state = BoatState(x[0], x[1], x[2], x[3])
         expected = tracker.next_of() if boats == 1 else tracker.next_gate
-        field = mission.field if race is None else race.field_for(expected)
+        field = mission.field if race is None else race.field_for(expected, hint)
         if params is None:
             cmd = control_step(field, gains, boat_state, wind.toward)
         else:
@@ -151,7 +152,8 @@ def simulate(
         # gates are checked on the move between control cycles, as the live loop samples
         tracker.update(start[0], start[1], x[0], x[1], (cycle + 1) * period)
         if race is not None:
-            _skip_missed(race, tracker, x[0], x[1])
+            hint = field.progress()  # the foot point the next cycle's continues
+            _skip_missed(race, tracker, x[0], x[1], hint)
         cmds.extend([(cmd.omega_hat, cmd.rudder, cmd.sail)] * substeps)
         next_gate.extend([tracker.next_gate.copy()] * substeps)
         if mission.end.after_last_gate and stop_at == math.inf and tracker.done.all():
@@ -174,11 +176,11 @@ def simulate(
                       mode=mode_arr, tack=tack_arr, race=race)
 
 
-def _skip_missed(race: RaceCourse, tracker: GateTracker, x1: Any, x2: Any) -> None:
+def _skip_missed(race: RaceCourse, tracker: GateTracker, x1: Any, x2: Any, hint: Any) -> None:
     """Boats past the far end of their window without the item they expect: it is missed."""
     if tracker.n == 1 and not isinstance(x1, np.ndarray):
-        if race.missed(tracker.next_of(), x1, x2):
+        if race.missed(tracker.next_of(), x1, x2, hint):
             tracker.skip()
         return
-    for boat in np.flatnonzero(race.missed(tracker.next_gate, x1, x2)):
+    for boat in np.flatnonzero(race.missed(tracker.next_gate, x1, x2, hint)):
         tracker.skip(int(boat))
