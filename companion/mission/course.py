@@ -14,11 +14,9 @@ loader adds the file and the YAML line.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 from companion.core.frames import DEFAULT_X1_BEARING_DEG, compass_to_heading
 from companion.core.gate_path import (
@@ -30,7 +28,9 @@ from companion.core.gate_path import (
 )
 from companion.core.gates import Gate
 from companion.core.geo import LocalFrame, Origin
+from companion.mission.errors import CourseError
 from companion.mission.model import Mission, Start
+from companion.mission.plan_files import PlanWaypoint, read_plan
 
 __all__ = ["START_BEHIND_M", "TURN_MARGIN", "Buoy", "CourseError", "PlanWaypoint",
            "course_file", "default_turn_radius", "lay_course", "origin_from_buoys", "place_buoys",
@@ -40,15 +40,6 @@ __all__ = ["START_BEHIND_M", "TURN_MARGIN", "Buoy", "CourseError", "PlanWaypoint
 # metre sailed = the controller's rudder effectiveness), leaving the law room to correct.
 TURN_MARGIN = 2.0
 START_BEHIND_M = 15.0  # [m]: a start taken from the gates is this far behind the first one
-NAV_WAYPOINT = 16  # MAV_CMD_NAV_WAYPOINT
-
-
-class CourseError(ValueError):
-    """One problem with a course: ``index`` is the gate it is about (None: the whole list)."""
-
-    def __init__(self, index: int | None, message: str):
-        self.index, self.message = index, message
-        super().__init__(message)
 
 
 @dataclass(frozen=True)
@@ -59,13 +50,6 @@ class Buoy:
     longitude_deg: float
     width_m: float
     bearing_deg: float | None = None  # compass direction to cross it in; None: from the course
-
-
-@dataclass(frozen=True)
-class PlanWaypoint:
-    latitude_deg: float
-    longitude_deg: float
-    item: int  # the item's number as the ground station shows it (1 = the first)
 
 
 def default_turn_radius(rudder_effectiveness: float) -> float:
@@ -194,91 +178,3 @@ def course_file(mission_text: str, buoys: Sequence[tuple[float, float]], width: 
                      for lat, lon in buoys]
     header = "".join(f"# {line}\n" for line in note.splitlines())
     return header + yaml.safe_dump(data, sort_keys=False)
-
-
-def read_plan(path: Path | str) -> list[PlanWaypoint]:
-    """The waypoints (MAV_CMD_NAV_WAYPOINT items) of a ground station's mission file, in order:
-    a QGroundControl ``.plan`` (JSON; ``mission.items``, SimpleItems with ``params`` [4], [5] =
-    latitude, longitude, or the older ``coordinate``), or a ``QGC WPL 110`` text file (Mission
-    Planner's ``.waypoints``; its line 0, the home position, is not a buoy). The planned home
-    position is not a buoy either. Raises :class:`CourseError` with a one-line message.
-    """
-    name = Path(path).name
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise CourseError(None, f"{path}: no such file") from None
-    except OSError as exc:
-        raise CourseError(None, f"{path}: cannot read the file ({exc.strerror})") from None
-    except UnicodeDecodeError:
-        raise CourseError(None, f"{path}: is not UTF-8 text") from None
-    except ValueError as exc:  # a name no file can have (a NUL byte)
-        raise CourseError(None, f"{path!r}: not a file name ({exc})") from None
-    if text.lstrip().startswith("QGC WPL"):
-        found, count = _wpl_waypoints(text, name)
-    else:
-        found, count = _plan_waypoints(text, name)
-    if not found:
-        raise CourseError(None, f"{name} has no waypoints (NAV_WAYPOINT items, command 16) "
-                                f"among its {count} mission items: plan the buoys as waypoints")
-    return found
-
-
-def _plan_waypoints(text: str, name: str) -> tuple[list[PlanWaypoint], int]:
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise CourseError(None, f"{name}: not a .plan file: invalid JSON at line {exc.lineno} "
-                                f"({exc.msg})") from None
-    mission = data.get("mission") if isinstance(data, dict) else None
-    items = mission.get("items") if isinstance(mission, dict) else None
-    if not isinstance(items, list):
-        raise CourseError(None, f"{name}: not a .plan file: no mission.items list")
-    found = []
-    for number, item in enumerate(items, start=1):
-        if not isinstance(item, dict) or item.get("command") != NAV_WAYPOINT:
-            continue  # other commands, and complex items (surveys), are not buoys
-        params, coordinate = item.get("params"), item.get("coordinate")
-        if isinstance(params, list) and len(params) >= 6 and params[4] is not None:
-            lat, lon = params[4], params[5]
-        elif isinstance(coordinate, list) and len(coordinate) >= 2:
-            lat, lon = coordinate[0], coordinate[1]
-        else:
-            raise CourseError(None, f"{name}: mission item {number}: a waypoint without a "
-                                    f"position (params[4], params[5] or coordinate)")
-        found.append(_waypoint(lat, lon, number, name))
-    return found, len(items)
-
-
-def _wpl_waypoints(text: str, name: str) -> tuple[list[PlanWaypoint], int]:
-    found, count = [], 0
-    for line_no, line in enumerate(text.splitlines()[1:], start=2):
-        cols = line.split("\t") if "\t" in line else line.split()
-        if not cols or not line.strip():
-            continue
-        if len(cols) < 12:
-            raise CourseError(None, f"{name}:{line_no}: a QGC WPL line has 12 columns, "
-                                    f"got {len(cols)}")
-        try:
-            seq, command = int(cols[0]), int(cols[3])
-            lat, lon = float(cols[8]), float(cols[9])
-        except ValueError:
-            raise CourseError(None, f"{name}:{line_no}: not a QGC WPL mission line") from None
-        if seq == 0:
-            continue  # the home position
-        count += 1
-        if command == NAV_WAYPOINT:
-            found.append(_waypoint(lat, lon, seq, name))
-    return found, count
-
-
-def _waypoint(lat: object, lon: object, number: int, name: str) -> PlanWaypoint:
-    ok = all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-             for v in (lat, lon))
-    if not ok or not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):  # type: ignore[operator]
-        raise CourseError(None, f"{name}: mission item {number}: not a position: latitude "
-                                f"{lat!r}, longitude {lon!r}")
-    if lat == 0.0 and lon == 0.0:
-        raise CourseError(None, f"{name}: mission item {number}: a waypoint at 0, 0 (a "
-                                f"position never set)")
-    return PlanWaypoint(float(lat), float(lon), number)  # type: ignore[arg-type]
