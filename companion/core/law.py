@@ -2,7 +2,7 @@
 
 Source: Le Gallic, Tillet, Le Bars, Jaulin, "Tight Slalom Control for Sailboat Robots", IRSC
 2018, §2.2 eq. 13 and §3 eq. 28-29; the sail law is the one the same authors use for line
-following (see ``shared/spec/control.md`` §5). Erratum applied: the field's derivative uses the
+following (see ``docs/control-law.md`` §5). Erratum applied: the field's derivative uses the
 boat's real velocity pdot = v (cos theta, sin theta), not the unit vector of eq. 27.
 
 All angles are radians in the mission frame (counter-clockwise from +x1); the rudder angle u1
@@ -124,7 +124,7 @@ def rudder_angle(
 
 
 def sail_opening(heading: ArrayLike, wind_toward: ArrayLike, exponent: float = 1.0) -> np.ndarray:
-    """u2 = (pi/2) ((cos(psi_w - theta) + 1) / 2)^q (control.md §5).
+    """u2 = (pi/2) ((cos(psi_w - theta) + 1) / 2)^q (docs/control-law.md §5).
 
     The sheet is eased fully with the wind astern (psi_w = theta) and pulled tight when
     heading into it: the sail then sits near the apparent wind, the usual trim.
