@@ -35,11 +35,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
+from companion.core.fields import VectorField
 from companion.core.frames import Wind
+from companion.core.gate_path import GatePathField
 from companion.core.gates import GateTracker
 from companion.core.geo import LocalFrame
 from companion.core.law import BoatState, Command, control_step
 from companion.core.metrics import RunSummary, summarize
+from companion.core.race import RaceCourse
 from companion.core.tacking import (
     BEAT,
     MODES,
@@ -348,16 +351,39 @@ class _Flight:
     x1s: list[float] = field(default_factory=list)
     x2s: list[float] = field(default_factory=list)
     speeds: list[float] = field(default_factory=list)
+    next_gates: list[int] = field(default_factory=list)
     # the no-go-aware guidance (the simulator's), when the mission's boat tacks
     tacking: TackingParams | None = None
     corridor: Corridor | None = None
     tack: TackState | None = None  # carried from one steered cycle to the next
     steered_at: float | None = None  # [s] mission time of the last steered cycle
+    # a course of gates and marks: laid from where the boat is at its first steered cycle
+    # (None until then, and for the paper's fields), and the foot point the next continues
+    race: RaceCourse | None = None
+    hint: tuple | None = None
 
     def __post_init__(self) -> None:
         self.tacking = tacking_for(self.mission)
         if self.tacking is not None:
             self.corridor = corridor_for(self.mission)
+
+    def start_race(self, x1: float, x2: float) -> None:
+        """The boat is where it is: the course is laid from there (its approach), the gates
+        counted on the course laid."""
+        race = self.mission.race
+        if race is None or self.race is not None:
+            return
+        self.race = race.approach_from(x1, x2)
+        self.tracker = GateTracker(self.race.judges, lookahead=1)
+        if self.tacking is not None:
+            self.corridor = Corridor.from_gates(self.race.corridor_gates,
+                                                self.mission.sailing.corridor)
+
+    def course_field(self) -> VectorField:
+        """The field to follow now: the part of the course ahead, or the mission's field."""
+        if self.race is None:
+            return self.mission.field
+        return self.race.field_for(self.tracker.next_of(), self.hint)
 
 
 def fly(
@@ -532,8 +558,11 @@ def _steer(link: Link, flight: _Flight, state: BoatState, wind: Wind, now: float
     no-go-aware guidance (:func:`companion.core.tacking.guided_step`, as in the simulator)
     with its tack state carried from cycle to cycle, in the wind of this cycle."""
     mission = flight.mission
+    flight.start_race(state.x1, state.x2)
+    field = flight.course_field()
     if flight.tacking is None:
-        cmd = control_step(mission.field, mission.gains, state, wind.toward)
+        cmd = control_step(field, mission.gains, state, wind.toward)
+        flight.hint = _progress(field)
         return cmd, link.send(float(cmd.rudder), float(cmd.sail))
     before = flight.tack
     if before is None:
@@ -541,11 +570,16 @@ def _steer(link: Link, flight: _Flight, state: BoatState, wind: Wind, now: float
     period = 1.0 / mission.rate_hz
     dt = period if flight.steered_at is None else min(max(now - flight.steered_at, 0.0),
                                                        10.0 * period)
-    cmd, after = guided_step(mission.field, mission.gains, flight.tacking, state, wind, before,
+    cmd, after = guided_step(field, mission.gains, flight.tacking, state, wind, before,
                              flight.corridor, flight.tracker.next_of(), dt)
-    flight.tack, flight.steered_at = after, now
+    flight.tack, flight.steered_at, flight.hint = after, now, _progress(field)
     _say_tacking(before, after, now, on_event)
     return cmd, link.send(float(cmd.rudder), float(cmd.sail))
+
+
+def _progress(field: VectorField) -> tuple | None:
+    """The foot point a course's field found this cycle (the next continues it)."""
+    return field.progress() if isinstance(field, GatePathField) else None
 
 
 def _say_tacking(before: TackState, after: TackState, now: float,
@@ -576,17 +610,23 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
     """Advance the gates along the move since the last cycle; the cycle's record row, without
     the cross-track distance (Newton on the foot point, dearer than the law): the record's
     writer and the ground report work it out from the position, off the cycle."""
-    mission, tracker = flight.mission, flight.tracker
+    mission, tracker, race = flight.mission, flight.tracker, flight.race
     if flight.last_pos is not None:
         x1, x2 = flight.last_pos
         for _, g in tracker.update(x1, x2, state.x1, state.x2, now):
-            on_event(Event(f"gate {g + 1}/{len(mission.gates)} passed at t = {now:.1f} s",
-                           INFO))
+            what = (f"gate {g + 1}/{len(mission.gates)} passed" if race is None
+                    else f"{race.describe(g)} {race.verb(g)}")
+            on_event(Event(f"{what} at t = {now:.1f} s", INFO))
+        if race is not None and race.missed(tracker.next_of(), state.x1, state.x2, flight.hint):
+            on_event(Event(f"{race.describe(tracker.next_of())} missed at t = {now:.1f} s: "
+                           "sailing on to the next", WARNING))
+            tracker.skip()
     flight.last_pos = (state.x1, state.x2)
     flight.times.append(now)
     flight.x1s.append(state.x1)
     flight.x2s.append(state.x2)
     flight.speeds.append(state.speed)
+    flight.next_gates.append(tracker.next_of())
     flight.result.cycles += 1
     return {
         "t_s": now, "x1_m": state.x1, "x2_m": state.x2, "heading_rad": state.heading,
@@ -645,7 +685,11 @@ def _finish(flight: _Flight) -> FlightResult:
     import numpy as np
 
     result = flight.result
-    if flight.times:
+    if flight.times and flight.race is not None:
+        result.summary = summarize(flight.race, np.array(flight.times), np.array(flight.x1s),
+                                   np.array(flight.x2s), np.array(flight.speeds),
+                                   flight.tracker.pass_time[0], np.array(flight.next_gates))
+    elif flight.times:
         result.summary = summarize(flight.mission.field, np.array(flight.times),
                                    np.array(flight.x1s), np.array(flight.x2s),
                                    np.array(flight.speeds), flight.tracker.pass_time[0])
