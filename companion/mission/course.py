@@ -17,20 +17,21 @@ loader adds the file and the YAML line.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 from companion.core.frames import DEFAULT_X1_BEARING_DEG, compass_to_heading
 from companion.core.gate_path import GatePathField
 from companion.core.geo import LocalFrame, Origin
-from companion.core.marks import Mark
+from companion.core.marks import SIDES, Mark
 from companion.core.race import CourseItemError, GateSpec, RaceCourse, lay_race
 from companion.mission.errors import CourseError
 from companion.mission.model import Mission, Start
 from companion.mission.plan_files import PlanWaypoint, read_plan
 
 __all__ = ["DEFAULT_CLEARANCE_M", "MAX_CLEARANCE_M", "START_BEHIND_M", "TURN_MARGIN", "Buoy",
-           "CourseError", "PlanWaypoint", "clearance_for", "course_file", "default_turn_radius",
+           "CourseError", "PlanWaypoint", "clearance_for", "course_file", "course_lines",
+           "default_turn_radius",
            "lay_course", "origin_from_buoys", "place_buoys", "read_plan", "start_behind",
            "with_buoys"]
 
@@ -164,8 +165,38 @@ def with_buoys(mission: Mission, buoys: Sequence[tuple[float, float]],
                    start=start)
 
 
+def course_lines(mission: Mission) -> list[str]:
+    r"""What ``slalom check`` says of a course through gates and marks: each item of the list,
+    named where it came from, as the gate or mark it became; the laps and the course's length;
+    and the items of a plan file that are not buoys. Empty for the paper's fields.
+
+    >>> from companion.mission import load_mission
+    >>> print("\n".join(course_lines(load_mission("windward-leeward"))))  # doctest: +ELLIPSIS
+    course: 3 items (2 gates, 1 mark), 2 laps: 6 to pass in all, 6... m of path
+      gates[0]: gate 1, 6 m wide
+      gates[1]: mark 2, left to port, 6 m clear
+      gates[2]: gate 3, 6 m wide
+    """
+    race, course = mission.race, mission.course
+    if race is None or course is None:
+        return []
+    marks = sum(isinstance(it, Mark) for it in race.items)
+    kinds = f"{len(race.items) - marks} gate{'s' * (len(race.items) - marks != 1)}" + (
+        f", {marks} mark{'s' * (marks != 1)}" if marks else "")
+    laps = f"{race.laps} laps: {race.count} to pass in all" if race.laps > 1 else "1 lap"
+    lines = [f"course: {len(race.items)} items ({kinds}), {laps}, {race.length():.0f} m of path"]
+    labels = course.labels or tuple(f"item {i + 1}" for i in range(len(race.items)))
+    for i, (label, item) in enumerate(zip(labels, race.items, strict=False)):
+        what = (f"mark {i + 1}, left to {item.side_name}, {item.clearance:g} m clear"
+                if isinstance(item, Mark) else f"gate {i + 1}, {item.width:g} m wide")
+        lines.append(f"  {label}: {what}")
+    lines += [f"  {note}" for note in course.notes]
+    return lines
+
+
 def course_file(mission_text: str, buoys: Sequence[tuple[float, float]], width: float,
-                note: str) -> str:
+                note: str, marks: Mapping[int, int] | None = None,
+                clearance: float | None = None) -> str:
     r"""The mission file ``mission_text`` with its gates listed at ``buoys`` ((latitude,
     longitude) in degrees, in sailing order, each ``width`` metres wide) in place of where it
     said they come from: what a run from the autopilot's stored mission flew, as a mission
@@ -192,7 +223,12 @@ def course_file(mission_text: str, buoys: Sequence[tuple[float, float]], width: 
         raise ValueError(f"not YAML: {exc}") from None
     if not isinstance(data, dict):
         raise ValueError("not a mission file (no mapping at the top)")
+    marks = marks or {}
+    sides = {v: k for k, v in SIDES.items()}
     data["gates"] = [{"latitude_deg": lat, "longitude_deg": lon, "width_m": width}
-                     for lat, lon in buoys]
+                     if i + 1 not in marks else
+                     {"latitude_deg": lat, "longitude_deg": lon, "round": sides[marks[i + 1]],
+                      **({"clearance_m": clearance} if clearance is not None else {})}
+                     for i, (lat, lon) in enumerate(buoys)]
     header = "".join(f"# {line}\n" for line in note.splitlines())
     return header + yaml.safe_dump(data, sort_keys=False)

@@ -489,11 +489,11 @@ def _course(doc: _Located, options: tuple[float, float | None, int],
     if not listed:
         raise doc.error("gates", "a through_gates path needs at least 2 gates, got none")
     if geo:
-        buoys = [b for b, _ in listed]
-        assert all(isinstance(b, Buoy) for b in buoys)
-        return _lay_buoys(doc, buoys, origin, spec, radius_key, keys,  # type: ignore[arg-type]
-                          lambda i: f"gates[{i}]")
+        buoys = [b for b, _ in listed if isinstance(b, Buoy)]
+        spec = replace(spec, labels=tuple(f"gates[{i}]" for i in range(len(buoys))))
+        return _lay_buoys(doc, buoys, origin, spec, radius_key, keys, lambda i: f"gates[{i}]")
     local = [it for it, _ in listed]
+    spec = replace(spec, labels=tuple(f"gates[{i}]" for i in range(len(local))))
     return _laid(doc, local, spec, radius_key, keys, lambda i: f"gates[{i}]"), origin, spec
 
 
@@ -572,13 +572,17 @@ def _course_from_source(doc: _Located, section: _Located, spec: CourseSpec,
     marks = _marks(section)
     clearance = _clearance(section, spec, radius_key) if marks else None
     spec = replace(spec, width=width, marks=marks, clearance=clearance)
+    home = (section.boolean("first_item_is_home") if section.has("first_item_is_home")
+            else section.raw("first_item_is_home", None))  # None: the file tells
     section.finish()
     if source == "autopilot":  # the autopilot's stored mission: 'slalom run' lays it
         return None, origin, spec
     try:
-        waypoints = read_plan(Path(doc.source).parent / name)
+        waypoints = read_plan(Path(doc.source).parent / name, first_is_home=home)
     except CourseError as exc:
         raise section.error("file", exc.message) from None
+    spec = replace(spec, labels=tuple(f"{name} item {w.item}" for w in waypoints),
+                   notes=tuple(waypoints.notes()))
     numbers = [w.item for w in waypoints]
     unknown = sorted(set(marks) - set(numbers))
     if unknown:

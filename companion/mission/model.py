@@ -88,6 +88,10 @@ class CourseSpec:
     # ground station shows it -> the side (+1 port, -1 starboard), and their clearance [m]
     marks: Mapping[int, int] = field(default_factory=dict)
     clearance: float | None = None
+    # what 'slalom check' says of the list: each item's name where it came from ("gates[2]",
+    # "course.plan item 5"), and the items of a plan file that are not buoys
+    labels: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
