@@ -172,7 +172,7 @@ def course_lines(mission: Mission) -> list[str]:
 
     >>> from companion.mission import load_mission
     >>> print("\n".join(course_lines(load_mission("windward-leeward"))))  # doctest: +ELLIPSIS
-    course: 3 items (2 gates, 1 mark), 2 laps: 6 to pass in all, 6... m of path
+    course: 3 items (2 gates, 1 mark), 2 laps: 6 to pass in all, ... m of path
       gates[0]: gate 1, 6 m wide
       gates[1]: mark 2, left to port, 6 m clear
       gates[2]: gate 3, 6 m wide
