@@ -63,7 +63,7 @@ def _receiving_link(tmp_path):
     link = ArduPilotLink("udpin:127.0.0.1:0")
     link.conn = mavutil.mavlink_connection(link.url, source_system=255, source_component=191,
                                            dialect="ardupilotmega")
-    link._tlog = TlogWriter(tmp_path / "run.tlog")
+    link._transport.tlog = TlogWriter(tmp_path / "run.tlog")
     return link
 
 
@@ -96,7 +96,7 @@ def _feed(link, datagrams, drain_between: bool) -> list[int]:
             tx.sendto(datagram, ("127.0.0.1", port))
             if drain_between or i == len(datagrams) - 1:
                 link.conn.select(1.0)
-                link._drain()
+                link._receiver.drain()
     finally:
         type(link.conn.mav).decode = original
         tx.close()
@@ -116,7 +116,7 @@ def test_only_the_messages_it_uses_are_decoded_but_all_are_logged(tmp_path, drai
         decoded = _feed(link, [frames[0] + frames[1], *frames[2:]], drain_between)
     finally:
         link.conn.close()
-        link._tlog.close()
+        link._transport.tlog.close()
     assert mavlink.MAVLINK_MSG_ID_SYS_STATUS not in decoded  # logged, never decoded
     assert len(decoded) == (1 if drain_between else 3)  # the heartbeat alone by pymavlink
     tel = link.telemetry()
@@ -139,7 +139,7 @@ def test_a_corrupt_or_foreign_datagram_changes_nothing(tmp_path):
         _feed(link, [heartbeat, bytes(corrupt), _board_frames(sysid=7)[3]], True)
     finally:
         link.conn.close()
-        link._tlog.close()
+        link._transport.tlog.close()
     tel = link.telemetry()
     assert link.bad_frames == 1
     assert not math.isfinite(tel.position_at)  # the corrupt position was dropped
@@ -158,7 +158,7 @@ class _Board:
             command, msg_id = args[2], int(args[4])
             result = (mavlink.MAV_RESULT_DENIED if msg_id in self.refuse
                       else mavlink.MAV_RESULT_ACCEPTED)
-            self.link._on_command_ack(mavlink.MAVLink_command_ack_message(command, result), 0.0)
+            self.link._protocol.on_command_ack(mavlink.MAVLink_command_ack_message(command, result), 0.0)
 
 
 def _intervals(sent):
@@ -168,7 +168,7 @@ def _intervals(sent):
 
 def test_stream_requests_name_only_what_the_link_uses():
     link = ArduPilotLink("udpout:127.0.0.1:9")
-    link._send = board = _Board(link)
+    link._protocol.send = board = _Board(link)
     link.request_rates(25.0)
     assert _intervals(board.sent) == {
         mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 4e4,  # 25 Hz
@@ -182,7 +182,7 @@ def test_stream_requests_name_only_what_the_link_uses():
 
 def test_a_refused_interval_falls_back_to_the_group_and_turns_the_rest_down():
     link = ArduPilotLink("udpout:127.0.0.1:9")
-    link._send = board = _Board(link, refuse={mavlink.MAVLINK_MSG_ID_ATTITUDE})
+    link._protocol.send = board = _Board(link, refuse={mavlink.MAVLINK_MSG_ID_ATTITUDE})
     link.request_rates(10.0)
     streams = [a for m, a in board.sent if m == "request_data_stream_send"]
     assert streams == [(1, 1, mavlink.MAV_DATA_STREAM_EXTRA1, 10, 1)]
@@ -241,13 +241,13 @@ def test_the_waiting_thread_receives_and_the_receive_thread_takes_over_after():
     link = ArduPilotLink(f"udpin:127.0.0.1:{port}")
     board = _LiveBoard(port)
     handled_in: list[str] = []
-    position = link._position
+    position = link._telemetry.position
 
     def spy(*args):
         handled_in.append(threading.current_thread().name)
         position(*args)
 
-    link._position = spy
+    link._telemetry.position = spy
     try:
         link.open(timeout=5.0)
         before = link.telemetry()

@@ -48,10 +48,10 @@ def test_a_nan_command_is_the_safe_one_not_trim():
 def test_the_ardupilot_link_refuses_a_non_finite_wind():
     link = ArduPilotLink("udpin:127.0.0.1:0")
     board = _board()
-    link._on_wind(_decoded(board, board.wind_encode(math.nan, 4.0, 0.0)), 1.0)
-    link._on_wind(_decoded(board, board.wind_encode(90.0, math.inf, 0.0)), 1.0)
+    link._telemetry.on_wind(_decoded(board, board.wind_encode(math.nan, 4.0, 0.0)), 1.0)
+    link._telemetry.on_wind(_decoded(board, board.wind_encode(90.0, math.inf, 0.0)), 1.0)
     assert link._pending == {}
-    link._on_wind(_decoded(board, board.wind_encode(-90.0, 4.0, 0.0)), 2.0)
+    link._telemetry.on_wind(_decoded(board, board.wind_encode(-90.0, 4.0, 0.0)), 2.0)
     assert link._pending == {"wind_at": 2.0, "wind_speed": 4.0, "wind_from_compass_deg": 270.0}
 
 
@@ -65,22 +65,22 @@ def _heartbeat(sysid: int, custom_mode: int = 0, component: int = 1):
 def test_the_link_locks_onto_the_first_autopilot_and_ignores_another_vehicle():
     lines: list[str] = []
     link = ArduPilotLink("udpin:127.0.0.1:0", log=lines.append)
-    link._on_heartbeat(_heartbeat(3, component=191), 1.0)  # a companion: not an autopilot
+    link._telemetry.on_heartbeat(_heartbeat(3, component=191), 1.0)  # a companion: not an autopilot
     assert link._pending == {}
-    link._on_heartbeat(_heartbeat(3), 1.0)
+    link._telemetry.on_heartbeat(_heartbeat(3), 1.0)
     assert link.target_system == 3 and link._pending["mode"] == "MANUAL"
     link._pending.clear()
-    link._on_heartbeat(_heartbeat(7, custom_mode=4), 2.0)  # HOLD, from another boat
-    link._on_heartbeat(_heartbeat(7, custom_mode=4), 3.0)
+    link._telemetry.on_heartbeat(_heartbeat(7, custom_mode=4), 2.0)  # HOLD, from another boat
+    link._telemetry.on_heartbeat(_heartbeat(7, custom_mode=4), 3.0)
     assert link.target_system == 3 and link._pending == {}
     assert len(lines) == 1 and "system 7" in lines[0] and "system 3" in lines[0]
 
 
 def test_a_configured_system_id_is_kept_from_the_start():
     link = ArduPilotLink("udpin:127.0.0.1:0", target_system=5)
-    link._on_heartbeat(_heartbeat(1), 1.0)
+    link._telemetry.on_heartbeat(_heartbeat(1), 1.0)
     assert link.target_system == 5 and link._pending == {}
-    link._on_heartbeat(_heartbeat(5), 1.0)
+    link._telemetry.on_heartbeat(_heartbeat(5), 1.0)
     assert link._pending["heartbeat_at"] == 1.0
 
 
@@ -258,7 +258,7 @@ def test_vetting_owns_the_guard_and_the_doubts_for_both_links():
     assert v.health("ekf", "bad", 3.0) == {"unhealthy": "bad", "unhealthy_since": 3.0}
 
     ardupilot = ArduPilotLink("udpin:127.0.0.1:0")
-    ardupilot._position(1000, 0, 0, 0, 0, 65535, now=4.0)  # null island: refused
+    ardupilot._telemetry.position(1000, 0, 0, 0, 0, 65535, now=4.0)  # null island: refused
     assert ardupilot._pending["refused"] == 1 and "position" in ardupilot._pending["distrust"]
     assert isinstance(Px4Link("udpin://0.0.0.0:14540")._vet, Vetting)
 
@@ -298,10 +298,11 @@ def test_statustexts_are_bounded_and_corrupt_frames_are_said_on_close():
     link = ArduPilotLink("udpin:127.0.0.1:0", log=lines.append)
     board = _board()
     for i in range(STATUSTEXT_KEPT + 20):
-        link._on_statustext(_decoded(board, board.statustext_encode(6, b"text %d" % i)), 1.0)
+        link._telemetry.on_statustext(_decoded(board, board.statustext_encode(6, b"text %d" % i)), 1.0)
     assert len(link.statustext) == STATUSTEXT_KEPT and link.statustext[-1] == "text 69"
     lines.clear()
-    link.bad_frames = 3
+    link._receiver.noise.good()
+    link._receiver.noise.corrupt(3)
     link.close()
     assert any("3 corrupt frames" in line for line in lines)
 

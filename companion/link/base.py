@@ -18,7 +18,7 @@ from companion.link.telemetry import Telemetry
 _TELEMETRY_FIELDS = frozenset(f.name for f in dataclasses.fields(Telemetry))
 
 __all__ = ["GLOBAL_FRAMES", "STATUSTEXT_LEN", "Actuation", "Link", "LinkError", "Stopped",
-           "TakenOver", "Waypoint", "statustext_chunks"]
+           "TakenOver", "TextIds", "Waypoint", "statustext_chunks"]
 
 # MAV_FRAME_GLOBAL, _RELATIVE_ALT, _INT, _RELATIVE_ALT_INT, _TERRAIN_ALT, _TERRAIN_ALT_INT: a
 # mission item in one of these is at a latitude and longitude
@@ -94,6 +94,27 @@ def statustext_chunks(text: str, limit: int = STATUSTEXT_LEN,
     if len(chunks) > 1 and len(chunks[-1][0]) == limit:  # a full last chunk: an empty one ends
         chunks.append((b"", len(chunks)))  # the text (a receiver joins until a short chunk)
     return chunks
+
+
+class TextIds:
+    """The ``id`` of chunked STATUSTEXTs: one non-zero id for the chunks of one text, the next
+    for the next text (0 for a text that fits in one message), as MAVLink 2 wants.
+
+    >>> ids = TextIds()
+    >>> ids.parts("gate 1/6 passed"), [(len(c), s, i) for c, s, i in ids.parts("x" * 60)]
+    ([(b'gate 1/6 passed', 0, 0)], [(50, 0, 1), (10, 1, 1)])
+    """
+
+    def __init__(self) -> None:
+        self.last = 0  # the last id given to a chunked text
+
+    def parts(self, text: str) -> list[tuple[bytes, int, int]]:
+        """(text, chunk_seq, id) of each STATUSTEXT that carries ``text``."""
+        chunks = statustext_chunks(text)
+        text_id = 0
+        if len(chunks) > 1:
+            self.last = text_id = self.last % 65535 + 1
+        return [(chunk, seq, text_id) for chunk, seq in chunks]
 
 
 class Link(Protocol):

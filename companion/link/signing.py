@@ -26,7 +26,7 @@ from pathlib import Path
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 __all__ = ["ACCEPTED_UNSIGNED", "Signer", "SigningKeyError", "Verdict", "Verifier",
-           "passphrase_key", "read_key", "signing_timestamp"]
+           "passphrase_key", "read_key", "signing_problem", "signing_timestamp"]
 
 SIGNED_FLAG = 0x01  # MAVLINK_IFLAG_SIGNED, in the frame's incompat_flags
 SIGNATURE_LEN = 13  # link id (1), timestamp (6), signature (6)
@@ -75,6 +75,27 @@ def read_key(path: str | Path) -> bytes:
         raise SigningKeyError(f"{where}: holds more than one word; MAVProxy's 'signing setup "
                               "PASSPHRASE' takes a passphrase without spaces")
     return passphrase_key(passphrase)
+
+
+def signing_problem(bad: int, unsigned: int, signed: int) -> str | None:
+    """Why a link with a signing key may have heard no autopilot, from what it refused:
+    ``bad`` frames signed with another key, ``unsigned`` ones, and ``signed`` ones it took;
+    None when the refusals explain nothing. Both links say it the same way.
+
+    >>> signing_problem(0, 0, 0) is None, signing_problem(0, 4, 9) is None
+    (True, True)
+    >>> signing_problem(3, 0, 0)
+    '3 messages were signed with another key than the signing key: give the passphrase the \
+board was set up with'
+    """
+    if bad:
+        return (f"{bad} messages were signed with another key than the signing key: give the "
+                "passphrase the board was set up with")
+    if unsigned and not signed:
+        return (f"{unsigned} messages came unsigned, and with a signing key only signed ones "
+                "are used: set the board up with the key (MAVProxy's 'signing setup "
+                "PASSPHRASE'), or run without the signing key")
+    return None
 
 
 def signing_timestamp(unix_time: float | None = None) -> int:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import struct
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from companion.link.writer import QueuedFile
@@ -20,17 +20,17 @@ __all__ = ["TlogWriter"]
 _STAMP = struct.Struct(">Q")
 
 
-def _render(batch: Sequence[tuple[float, bytes]]) -> bytes:
+def _render(batch: Sequence[tuple[float, bytes | bytearray]]) -> bytes:
     pack = _STAMP.pack
     return b"".join(pack(int(t * 1e6)) + frame for t, frame in batch)
 
 
 class TlogWriter:
-    def __init__(self, path: str | Path, clock=time.time):
+    def __init__(self, path: str | Path, clock: Callable[[], float] = time.time) -> None:
         self._file = QueuedFile(path, _render)
         self._clock = clock
 
-    def write(self, frame: bytes) -> None:
+    def write(self, frame: bytes | bytearray) -> None:
         """Queue one frame, stamped now; the frame must not change afterwards."""
         self._file.put((self._clock(), frame))
 

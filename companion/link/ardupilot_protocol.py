@@ -1,0 +1,253 @@
+"""The ArduPilot link's conversation with the board: commands and their acknowledgements,
+parameters, the stream rates it asks for, and the stored mission's download.
+
+Requests go out through ``send`` (the transport's) and wait on one condition; the answers
+come in through the handlers, called by the receive path (:meth:`Conversation.handlers`).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import threading
+from collections.abc import Callable, Sequence
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink import mavutil
+
+from companion.link.ardupilot_telemetry import Handler, Target
+from companion.link.ardupilot_transport import COMPANION_COMPONENT
+from companion.link.base import LinkError, Waypoint
+
+__all__ = ["MAX_STREAM_HZ", "Conversation"]
+
+mavlink = mavutil.mavlink
+# What the link asks for, by SET_MESSAGE_INTERVAL, and nothing else: the state at the control
+# rate (None), the autopilot's wind at 1 Hz, its word on its position (EKF status, GPS fix) at
+# 2 Hz. Everything else keeps the board's own rates.
+STREAMS: dict[int, float | None] = {
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: None,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: None,
+    mavlink.MAVLINK_MSG_ID_WIND: 1.0,
+    mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 2.0,
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
+}
+MAX_STREAM_HZ = 25.0  # per stream, what a board at SCHED_LOOP_RATE 50 grants
+# Only for a board that will not set a message's interval: the data stream carrying it
+# (REQUEST_DATA_STREAM raises the whole group), and the rest of that group in Rover
+# (GCS_Mavlink.cpp), put back to 1 Hz message by message where the board allows it.
+FALLBACK_GROUPS: dict[int, tuple[int, tuple[int, ...]]] = {
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: (
+        mavlink.MAV_DATA_STREAM_POSITION, (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,)),
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: (
+        mavlink.MAV_DATA_STREAM_EXTRA1,
+        (mavlink.MAVLINK_MSG_ID_SIMSTATE, mavlink.MAVLINK_MSG_ID_AHRS2,
+         mavlink.MAVLINK_MSG_ID_AHRS3, mavlink.MAVLINK_MSG_ID_RPM,
+         mavlink.MAVLINK_MSG_ID_PID_TUNING)),
+    mavlink.MAVLINK_MSG_ID_WIND: (
+        mavlink.MAV_DATA_STREAM_EXTRA3, (mavlink.MAVLINK_MSG_ID_AHRS,
+                                         mavlink.MAVLINK_MSG_ID_SYSTEM_TIME)),
+    mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: (
+        mavlink.MAV_DATA_STREAM_EXTRA3, (mavlink.MAVLINK_MSG_ID_AHRS,
+                                         mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
+                                         mavlink.MAVLINK_MSG_ID_VIBRATION)),
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: (
+        mavlink.MAV_DATA_STREAM_EXTENDED_STATUS, (mavlink.MAVLINK_MSG_ID_SYS_STATUS,
+                                                  mavlink.MAVLINK_MSG_ID_POWER_STATUS,
+                                                  mavlink.MAVLINK_MSG_ID_MEMINFO,
+                                                  mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
+                                                  mavlink.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT)),
+}
+
+
+class _Download:
+    """What a mission download has received so far (under the conversation's lock)."""
+
+    def __init__(self) -> None:
+        self.count: int | None = None
+        self.items: dict[int, tuple[int, int, float, float]] = {}  # seq: frame, cmd, lat, lon
+        self.refused: int | None = None  # a MISSION_ACK's error
+
+
+class Conversation:
+    """Requests to the board and the waits for their answers."""
+
+    def __init__(self, send: Callable[..., None], target: Target, gcs_sysid: int,
+                 clock: Callable[[], float], log: Callable[[str], None],
+                 last_text: Callable[[], str | None]) -> None:
+        self.send = send  # the transport's: pymavlink's conn.mav method name, its arguments
+        self.target, self._gcs_sysid, self._clock, self._log = target, gcs_sysid, clock, log
+        self._last_text = last_text  # the autopilot's newest STATUSTEXT: a refusal's reason
+        self._cond = threading.Condition()
+        self._acks: dict[int, int] = {}
+        self._params: dict[str, float] = {}
+        self._download: _Download | None = None  # a mission download under way
+
+    def handlers(self) -> dict[int, Handler]:
+        """The answers this waits for, with their handlers."""
+        return {
+            mavlink.MAVLINK_MSG_ID_COMMAND_ACK: self.on_command_ack,
+            mavlink.MAVLINK_MSG_ID_PARAM_VALUE: self.on_param_value,
+            mavlink.MAVLINK_MSG_ID_MISSION_COUNT: self.on_mission_count,
+            mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT: self.on_mission_item_int,
+            mavlink.MAVLINK_MSG_ID_MISSION_ITEM: self.on_mission_item,
+            mavlink.MAVLINK_MSG_ID_MISSION_ACK: self.on_mission_ack,
+        }
+
+    # --- commands ---------------------------------------------------------------------
+    def command(self, command: int, *params: float) -> None:
+        """COMMAND_LONG, not waited for (a previous ack of it forgotten)."""
+        p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+        with self._cond:
+            self._acks.pop(command, None)
+        self.send("command_long_send", *self.target.ids, command, 0, *p)
+
+    def command_wait(self, command: int, params: Sequence[float], timeout: float,
+                     what: str) -> None:
+        """COMMAND_LONG until it is accepted (re-sent every 0.5 s unanswered); LinkError for a
+        refusal (with the autopilot's last text) or no answer within ``timeout``."""
+        deadline = self._clock() + timeout
+        while True:
+            self.command(command, *params)
+            with self._cond:
+                self._cond.wait_for(lambda: command in self._acks, 0.5)
+                result = self._acks.get(command)
+            if result == mavlink.MAV_RESULT_ACCEPTED:
+                return
+            if result is not None and result != mavlink.MAV_RESULT_IN_PROGRESS:
+                why = self._last_text() or f"result {result}"
+                raise LinkError(f"the autopilot refused to {what}: {why}")
+            if self._clock() > deadline:
+                raise LinkError(f"the autopilot did not answer the request to {what} within "
+                                f"{timeout:g} s")
+
+    def on_command_ack(self, msg: Any, now: float) -> None:
+        with self._cond:
+            self._acks[msg.command] = msg.result
+            self._cond.notify_all()
+
+    def request_rates(self, hz: float) -> None:
+        """SET_MESSAGE_INTERVAL for each message the link uses (ArduPilot streams at 1 Hz
+        until asked), acknowledged; REQUEST_DATA_STREAM only for a message the board would
+        not set, as older firmware understands, the rest of its group then turned back down."""
+        failed = []
+        for msg_id, fixed in STREAMS.items():
+            rate = min(MAX_STREAM_HZ, max(1.0, hz)) if fixed is None else fixed
+            name = mavlink.mavlink_map[msg_id].msgname
+            try:  # acknowledged, re-sent until it is: a lost request would leave it at 1 Hz
+                self.command_wait(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 1e6 / rate),
+                                  3.0, f"stream {name} at {rate:g} Hz")
+            except LinkError as exc:
+                self._log(f"{exc}; asking for its data stream instead")
+                failed.append((msg_id, rate))
+        for msg_id, rate in failed:
+            stream, others = FALLBACK_GROUPS[msg_id]
+            self.send("request_data_stream_send", *self.target.ids, stream,
+                      max(1, round(rate)), 1)
+            for other in others:  # unanswered or refused on such a board: no matter
+                self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, other, 1e6)
+
+    # --- parameters -------------------------------------------------------------------
+    def read_param(self, name: str, timeout: float = 0.3, tries: int = 10) -> float | None:
+        """The board's value of ``name``, or None if it does not answer (asked ``tries``
+        times: on a link losing 20 % each way a round trip fails one time in three, and a
+        missing value is a refusal, so ask until that is vanishingly rare)."""
+        with self._cond:
+            self._params.pop(name, None)
+        for _ in range(tries):
+            self.send("param_request_read_send", *self.target.ids, name.encode(), -1)
+            with self._cond:
+                if self._cond.wait_for(lambda: name in self._params, timeout):
+                    return self._params[name]
+        return None
+
+    def on_param_value(self, msg: Any, now: float) -> None:
+        with self._cond:
+            self._params[msg.param_id] = msg.param_value
+            self._cond.notify_all()
+
+    # --- the autopilot's stored mission (MAVLink mission protocol, download) -----------
+    def download_mission(self, timeout: float = 10.0, retry: float = 0.5) -> list[Waypoint]:
+        """The NAV_WAYPOINT items of the board's stored mission, in order: MISSION_REQUEST_LIST
+        -> MISSION_COUNT, MISSION_REQUEST_INT -> MISSION_ITEM_INT for each item (each request
+        made again after ``retry`` seconds unanswered: a lost packet), then MISSION_ACK.
+        ArduPilot keeps its home as item 0, which is not a buoy: left out, so an empty mission
+        (count 1) gives []. LinkError if the board refuses or does not finish within
+        ``timeout`` seconds."""
+        deadline = self._clock() + timeout
+        with self._cond:
+            self._download = job = _Download()
+        ts, tc = self.target.ids
+        mission = mavlink.MAV_MISSION_TYPE_MISSION
+        try:
+            self._ask(job, lambda: job.count is not None, "MISSION_REQUEST_LIST",
+                      lambda: self.send("mission_request_list_send", ts, tc, mission),
+                      deadline, timeout, retry)
+            for seq in range(job.count or 0):
+                self._ask(job, functools.partial(job.items.__contains__, seq),
+                          f"MISSION_REQUEST_INT {seq}",
+                          functools.partial(self.send, "mission_request_int_send", ts, tc, seq,
+                                            mission),
+                          deadline, timeout, retry)
+            self.send("mission_ack_send", ts, tc, mavlink.MAV_MISSION_ACCEPTED, mission)
+        finally:
+            with self._cond:
+                self._download = None
+        return [Waypoint(seq, lat, lon, frame)  # from 1: item 0 is ArduPilot's home
+                for seq, (frame, command, lat, lon) in sorted(job.items.items())
+                if seq >= 1 and command == mavlink.MAV_CMD_NAV_WAYPOINT]
+
+    def _ask(self, job: _Download, ready: Callable[[], bool], what: str,
+             request: Callable[[], None], deadline: float, timeout: float,
+             retry: float) -> None:
+        """``request`` every ``retry`` seconds until ``ready``; LinkError for a refusal or
+        past ``deadline``."""
+        while True:
+            request()
+            with self._cond:
+                self._cond.wait_for(lambda: ready() or job.refused is not None, retry)
+                if ready():
+                    return
+                refused = job.refused
+            if refused is not None:
+                name = mavlink.enums["MAV_MISSION_RESULT"].get(refused)
+                raise LinkError(f"the autopilot refused to send its mission ("
+                                f"{name.name if name else refused}) at {what}")
+            if self._clock() > deadline:
+                raise LinkError(f"the autopilot did not send its mission within "
+                                f"{timeout:g} s (no answer to {what})")
+
+    def _for_me(self, msg: Any) -> bool:
+        """A reply addressed to this link (a ground station on the same link, with the same
+        system id, gets its own replies: told apart by the component)."""
+        return (getattr(msg, "mission_type", 0) == mavlink.MAV_MISSION_TYPE_MISSION
+                and msg.target_system in (0, self._gcs_sysid)
+                and msg.target_component in (0, COMPANION_COMPONENT))
+
+    def on_mission_count(self, msg: Any, now: float) -> None:
+        with self._cond:
+            if self._download is not None and self._for_me(msg):
+                self._download.count = msg.count
+                self._cond.notify_all()
+
+    def _mission_item(self, msg: Any, lat: float, lon: float) -> None:
+        with self._cond:
+            job = self._download
+            if job is not None and self._for_me(msg) and job.count is not None:
+                job.items[msg.seq] = (msg.frame, msg.command, lat, lon)
+                self._cond.notify_all()
+
+    def on_mission_item_int(self, msg: Any, now: float) -> None:
+        self._mission_item(msg, msg.x * 1e-7, msg.y * 1e-7)
+
+    def on_mission_item(self, msg: Any, now: float) -> None:
+        self._mission_item(msg, float(msg.x), float(msg.y))
+
+    def on_mission_ack(self, msg: Any, now: float) -> None:
+        with self._cond:
+            if (self._download is not None and self._for_me(msg)
+                    and msg.type != mavlink.MAV_MISSION_ACCEPTED):
+                self._download.refused = msg.type
+                self._cond.notify_all()

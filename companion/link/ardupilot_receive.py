@@ -1,0 +1,212 @@
+"""The ArduPilot link's receive path: who drains the socket, and how.
+
+One thread receives (``mavlink-rx``) except while the loop's own thread waits for fresh
+telemetry (:meth:`Receiver.wait_fresh`): then the loop's thread drains the socket itself and
+the receive thread stays parked for ``LOOP_RECEIVES_FOR`` after, for the next wait. The
+datagrams that complete a state are thus handled and acted on in one wake-up of one thread,
+not handed across threads (each wake-up costs more than the law). Whoever drains holds
+``receiving``.
+
+A drain parses with pymavlink (its framing and checks, for decoded messages, without its
+per-message bookkeeping), made selective: only the messages the link uses are decoded, the
+rest only copied to the .tlog; a datagram of one whole unsigned MAVLink 2 frame of the
+control-rate messages is unpacked by :mod:`companion.link.ardupilot_framing` instead.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import select
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink import mavutil
+
+from companion.link.ardupilot_framing import FAST, decode_only, fast_fields, whole_frame_id
+from companion.link.ardupilot_telemetry import ArduPilotTelemetry, Handler
+from companion.link.ardupilot_transport import Transport
+from companion.link.noise import FrameNoise
+
+__all__ = ["LOOP_RECEIVES_FOR", "Receiver"]
+
+mavlink = mavutil.mavlink
+_PUBLISH_EVERY = 8  # messages: a receive thread that never runs dry still publishes
+# [s] the receive thread stays parked this long after a wait_fresh ends, for the next: the
+# loop's thread receives while it waits, and another thread on the socket would only add its
+# wake-ups. Anything else that waits on the receiving (an ack, a parameter, a mission item)
+# is served at most this much later.
+LOOP_RECEIVES_FOR = 0.25
+
+
+class Receiver:
+    """Drains the connection into the handlers, from its thread or the loop's."""
+
+    def __init__(self, transport: Transport, telemetry: ArduPilotTelemetry,
+                 handlers: dict[int, Handler], clock: Callable[[], float]) -> None:
+        self._transport, self._tel, self._clock = transport, telemetry, clock
+        self._handlers = handlers
+        self.noise = FrameNoise()  # corrupt frames, or junk between frames: said on close
+        self._decoding: Any = None  # the pymavlink parser made selective
+        self._fast = False  # datagrams unpacked here: UDP, no signing
+        self.receiving = threading.Lock()
+        self._loop_receives_until = -math.inf
+        self._wake: tuple[int, int] | None = None  # a pipe: gets the receive thread out of select
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        self._wake = os.pipe()
+        for fd in self._wake:
+            os.set_blocking(fd, False)
+        self._thread = threading.Thread(target=self._run, name="mavlink-rx", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """The thread joined, the pipe closed (the connection is the transport's)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        if self._wake is not None:
+            for fd in self._wake:
+                os.close(fd)
+            self._wake = None
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            parked = self._loop_receives_until - time.monotonic()
+            if parked > 0:  # the loop receives in wait_fresh
+                self._stop.wait(parked)
+                continue
+            try:
+                with self.receiving:
+                    if not self.drain() and self._wake is not None:
+                        # a close() or a wait_fresh is noticed within this
+                        self._wait_readable(0.25, wake=self._wake[0])
+            except (OSError, ValueError):
+                time.sleep(0.05)
+
+    def wait_fresh(self, fresh: Callable[[], bool], timeout: float) -> bool | None:
+        """Drain in the calling thread until ``fresh()`` or ``timeout`` [s]; whether it got
+        fresh, or None when this link cannot receive here (no thread or no descriptor)."""
+        if self._wake is None or self._transport.conn.fd is None:
+            return None
+        deadline = time.monotonic() + timeout
+        self._loop_receives_until = deadline + LOOP_RECEIVES_FOR
+        if not self.receiving.acquire(blocking=False):
+            with contextlib.suppress(OSError):  # a full pipe has woken it already
+                os.write(self._wake[1], b"\0")
+            if not self.receiving.acquire(timeout=max(timeout, 1e-3)):
+                return fresh()
+        try:
+            while True:
+                self.drain()
+                if fresh():
+                    return True
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self._wait_readable(remaining)
+        except (OSError, ValueError):  # the receive thread takes over, with its retries
+            self._loop_receives_until = -math.inf
+            return fresh()
+        finally:
+            self._loop_receives_until = min(self._loop_receives_until,
+                                            time.monotonic() + LOOP_RECEIVES_FOR)
+            self.receiving.release()
+
+    def _wait_readable(self, timeout: float, wake: int | None = None) -> None:
+        """Until the connection has data, ``wake`` is written to, or ``timeout`` [s]."""
+        fd = self._transport.conn.fd
+        if fd is None:  # a port select cannot watch (pymavlink sleeps too)
+            time.sleep(min(timeout, 0.01))
+            return
+        ready, _, _ = select.select([fd] if wake is None else [fd, wake], [], [], timeout)
+        if wake is not None and wake in ready:
+            with contextlib.suppress(OSError):
+                os.read(wake, 64)
+
+    def _selective_parser(self) -> Any:
+        conn = self._transport.conn
+        mav = conn.mav
+        if mav is not self._decoding:  # pymavlink replaces it when it switches protocol
+            decode_only(mav, self._handlers)
+            self._decoding = mav
+            self._fast = (isinstance(conn, mavutil.mavudp)
+                          and mav.signing.secret_key is None)  # signed: pymavlink checks
+        return mav
+
+    def drain(self) -> bool:
+        """Parse and handle everything that has arrived; whether anything had."""
+        conn = self._transport.conn
+        mav = self._selective_parser()
+        got, handled = False, 0
+        while True:
+            data = conn.recv(mav.bytes_needed())
+            if data and conn.first_byte:
+                conn.auto_mavlink_version(data)
+                mav = self._selective_parser()
+            if self._fast and mav.buf_len() == 0 and data and self.datagram(data):
+                got = True  # a whole frame, nothing half-parsed in pymavlink
+            else:
+                msg = mav.parse_char(data)
+                if msg is None:
+                    if not data:
+                        self._tel.publish()
+                        return got
+                    continue
+                got = True
+                if not self._handle(msg):
+                    continue
+            handled += 1
+            if handled % _PUBLISH_EVERY == 0:
+                self._tel.publish()
+
+    def _handle(self, msg: Any) -> bool:
+        """One thing pymavlink parsed: logged, and handled if decoded; whether it was a
+        message of this link's vehicle that a handler took."""
+        if isinstance(msg, bytearray):  # a message the link does not use
+            self.noise.good()
+            self._transport.record(msg)
+            return False
+        msg_id = msg.get_msgId()
+        if msg_id < 0:  # BAD_DATA: a corrupt frame or junk between frames
+            self.noise.corrupt()
+            return False
+        self.noise.good()
+        self._transport.record(msg.get_msgbuf())
+        if (msg.get_srcSystem() != self._tel.target.system
+                and msg_id != mavlink.MAVLINK_MSG_ID_HEARTBEAT):
+            return False
+        self._handlers[msg_id](msg, self._clock())
+        return True
+
+    def datagram(self, data: bytes) -> bool:
+        """Handle a datagram that is one whole unsigned MAVLink 2 frame of a message the link
+        does not use or of a fast one, as the pymavlink path would; False for anything else
+        (left to pymavlink)."""
+        msg_id = whole_frame_id(data)
+        if msg_id is None:
+            return False
+        if msg_id not in self._handlers:  # logged only
+            self.noise.good()
+            self._transport.record(data)
+            return True
+        if msg_id not in FAST:
+            return False
+        on: Callable[..., None] = (self._tel.attitude if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE
+                                   else self._tel.position)
+        fields = fast_fields(data, msg_id)
+        if fields is None:
+            self.noise.corrupt()
+            return True
+        self.noise.good()
+        self._transport.record(data)
+        if data[5] == self._tel.target.system:
+            on(*fields, self._clock())
+        return True
