@@ -158,7 +158,8 @@ class _Board:
             command, msg_id = args[2], int(args[4])
             result = (mavlink.MAV_RESULT_DENIED if msg_id in self.refuse
                       else mavlink.MAV_RESULT_ACCEPTED)
-            self.link._protocol.on_command_ack(mavlink.MAVLink_command_ack_message(command, result), 0.0)
+            ack = mavlink.MAVLink_command_ack_message(command, result)
+            self.link._protocol.on_command_ack(ack, 0.0)
 
 
 def _intervals(sent):

@@ -11,6 +11,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from itertools import pairwise
 from types import SimpleNamespace
@@ -19,7 +20,7 @@ import pytest
 
 pytest.importorskip("mavsdk")
 
-from mavsdk.plugins.mavlink_direct import MavlinkDirectResult
+from mavsdk.plugins.mavlink_direct import MavlinkDirectError, MavlinkDirectResult
 from pymavlink import mavutil
 
 from companion.app.records import read_record
@@ -34,9 +35,9 @@ from companion.link.px4 import (
     ActuatorOutput,
     OffboardOutput,
     Px4Link,
-    _Actuators,
     parse_url,
 )
+from companion.link.px4_actuator import Actuators
 from companion.mission import Origin, load_mission
 from sitl.vehicle.ardupilot import ParamTable, Profile, RoverMode, Vehicle
 from tests.e2e import (
@@ -570,32 +571,47 @@ def test_a_board_refusing_offboard_is_told_of_the_actuator_output_and_its_cost()
 
 
 class _Direct:
-    """MavlinkDirect's send_command_async, answered by the test."""
+    """MavlinkDirect's blocking send_command, each call answered by the test."""
 
     def __init__(self):
-        self.sent: list[tuple[dict, object, object]] = []
-        self._callbacks: list = []  # as the wrapper keeps its ctypes callbacks
+        self.sent: list[dict] = []
+        self._answers: dict[int, tuple[object, int]] = {}
+        self._cond = threading.Condition()
 
-    def send_command_async(self, message, callback, user_data=None):
-        self.sent.append((json.loads(message.fields_json), callback, user_data))
-        self._callbacks.append(object())
+    def send_command(self, message):
+        with self._cond:
+            i = len(self.sent)
+            self.sent.append(json.loads(message.fields_json))
+            self._cond.notify_all()
+            assert self._cond.wait_for(lambda: i in self._answers, 5.0)
+            result, mav_result = self._answers.pop(i)
+        if result != MavlinkDirectResult.SUCCESS:
+            raise MavlinkDirectError(result, "send_command()", message)
+        return SimpleNamespace(fields_json=json.dumps({"command": DO_SET_ACTUATOR,
+                                                       "result": mav_result}))
+
+    def wait_sent(self, n: int) -> None:
+        with self._cond:
+            assert self._cond.wait_for(lambda: len(self.sent) >= n, 5.0)
 
     def values(self) -> list[tuple[float, float]]:
-        return [(f["param1"], f["param2"]) for f, _, _ in self.sent]
+        with self._cond:
+            return [(f["param1"], f["param2"]) for f in self.sent]
 
-    def answer(self, i: int = -1, result=MavlinkDirectResult.SUCCESS,
+    def answer(self, result=MavlinkDirectResult.SUCCESS,
                mav_result: int = mavlink.MAV_RESULT_ACCEPTED) -> None:
-        _, callback, user_data = self.sent[i]
-        ack = json.dumps({"command": DO_SET_ACTUATOR, "result": mav_result}) \
-            if result == MavlinkDirectResult.SUCCESS else ""
-        callback(result, SimpleNamespace(fields_json=ack), user_data)
+        """The answer to the newest command, which is in flight."""
+        with self._cond:
+            self._answers[len(self.sent) - 1] = (result, mav_result)
+            self._cond.notify_all()
 
 
 def test_actuator_commands_one_in_flight_both_values_in_it_the_newest_waits():
     direct, now = _Direct(), [0.0]
-    a = _Actuators(direct, 1, lambda: now[0])
+    a = Actuators(direct, 1, lambda: now[0])
     a.set(0.1, -1.0)
-    fields = direct.sent[0][0]
+    direct.wait_sent(1)
+    fields = direct.sent[0]
     assert fields["command"] == DO_SET_ACTUATOR and fields["target_system"] == 1
     assert (fields["param1"], fields["param2"], fields["param7"]) == (0.1, -1.0, 0.0)
     assert [fields[f"param{i}"] for i in range(3, 7)] == [0.0] * 4  # MavlinkDirect: no NaN
@@ -603,11 +619,14 @@ def test_actuator_commands_one_in_flight_both_values_in_it_the_newest_waits():
     a.set(0.3, -0.5)
     assert direct.values() == [(0.1, -1.0)]  # one in flight; the others wait
     direct.answer()
+    direct.wait_sent(2)
     assert direct.values() == [(0.1, -1.0), (0.3, -0.5)]  # only the newest went
     direct.answer(result=MavlinkDirectResult.TIMEOUT)  # lost: the same values again
+    direct.wait_sent(3)
     assert direct.values()[-1] == (0.3, -0.5) and len(direct.sent) == 3
     a.set(0.4, 0.0)
     direct.answer(result=MavlinkDirectResult.TIMEOUT)  # lost, but newer values wait: those
+    direct.wait_sent(4)
     assert direct.values()[-1] == (0.4, 0.0) and len(direct.sent) == 4
     a.check()  # failing, but not for long
     now[0] = FAIL_AFTER + 0.5
@@ -615,8 +634,9 @@ def test_actuator_commands_one_in_flight_both_values_in_it_the_newest_waits():
                                         r"\(TIMEOUT\): is the autopilot still there\?"):
         a.check()
     direct.answer()
+    assert a.wait_idle(5.0)
     a.check()  # acknowledged again
-    assert len(direct._callbacks) <= 3  # the answered commands' callbacks are let go
+    assert a.drain(1.0) and len(direct.sent) == 4  # nothing in flight: MAVSDK may go
 
 
 def test_an_actuator_refusal_is_a_link_error_at_the_next_send_and_the_release_still_goes():
@@ -625,14 +645,17 @@ def test_an_actuator_refusal_is_a_link_error_at_the_next_send_and_the_release_st
     out.release()
     assert not direct.sent  # never commanded: nothing to leave safe
     out.send(0.5, -1.0)
+    direct.wait_sent(1)
     direct.answer(mav_result=mavlink.MAV_RESULT_DENIED)
+    assert out._actuators.wait_idle(5.0)
     with pytest.raises(LinkError, match=r"the autopilot refused to set the rudder and sail "
                                         r"\(DO_SET_ACTUATOR\): MAV_RESULT_DENIED"):
         out.send(0.5, -1.0)
     out.release()  # sent even after the refusal
+    direct.wait_sent(2)
     assert direct.values() == [(0.5, -1.0), (0.0, 1.0)]
     direct.answer()
-    out.close()  # nothing in flight: at once
+    assert out.close()  # nothing in flight: at once
     out.release()
     assert len(direct.sent) == 2  # closed: nothing more goes out
 

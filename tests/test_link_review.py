@@ -161,7 +161,7 @@ def test_the_px4_raw_socket_is_closed_when_bind_fails(monkeypatch):
     import pytest
 
     from companion.link.base import LinkError
-    from companion.link.px4 import _RawTransport, parse_url
+    from companion.link.px4_transport import RawTransport, parse_url
 
     made = []
 
@@ -175,7 +175,7 @@ def test_the_px4_raw_socket_is_closed_when_bind_fails(monkeypatch):
     try:
         monkeypatch.setattr(socket, "socket", Tracked)
         with pytest.raises(LinkError, match="cannot open"):
-            _RawTransport(parse_url(f"udpin://127.0.0.1:{taken.getsockname()[1]}"), None,
+            RawTransport(parse_url(f"udpin://127.0.0.1:{taken.getsockname()[1]}"), None,
                           lambda _line: None)
     finally:
         taken.close()
@@ -208,7 +208,8 @@ def test_an_empty_mode_acknowledgement_is_a_link_error_not_an_internal_one():
     import pytest
 
     from companion.link.base import LinkError
-    from companion.link.px4 import PX4_MAIN_MODE_MANUAL, Px4Link
+    from companion.link.px4 import Px4Link
+    from companion.link.px4_modes import MAIN_MANUAL
 
     class Ack:
         fields_json = ""
@@ -225,7 +226,7 @@ def test_an_empty_mode_acknowledgement_is_a_link_error_not_an_internal_one():
     link._direct, link._system, link._action = Direct(), System(), object()
     with pytest.raises(LinkError, match="refused to switch to MANUAL: an acknowledgement"):
         link._call("switch to MANUAL",
-                   lambda: link._set_main_mode(PX4_MAIN_MODE_MANUAL, "MANUAL"))
+                   lambda: link._set_main_mode(MAIN_MANUAL, "MANUAL"))
 
 
 def test_px4_calls_on_a_link_not_open_are_link_errors():
@@ -298,7 +299,8 @@ def test_statustexts_are_bounded_and_corrupt_frames_are_said_on_close():
     link = ArduPilotLink("udpin:127.0.0.1:0", log=lines.append)
     board = _board()
     for i in range(STATUSTEXT_KEPT + 20):
-        link._telemetry.on_statustext(_decoded(board, board.statustext_encode(6, b"text %d" % i)), 1.0)
+        text = board.statustext_encode(6, b"text %d" % i)
+        link._telemetry.on_statustext(_decoded(board, text), 1.0)
     assert len(link.statustext) == STATUSTEXT_KEPT and link.statustext[-1] == "text 69"
     lines.clear()
     link._receiver.noise.good()
@@ -308,14 +310,16 @@ def test_statustexts_are_bounded_and_corrupt_frames_are_said_on_close():
 
 
 def test_px4_raw_transport_says_its_corrupt_frames_on_close():
-    from companion.link.px4 import Px4Link, _RawTransport, parse_url
+    from companion.link.px4 import Px4Link
+    from companion.link.px4_transport import RawTransport, parse_url
     from companion.link.urls import free_udp_port
 
     lines: list[str] = []
-    raw = _RawTransport(parse_url(f"udpin://127.0.0.1:{free_udp_port()}"), None, lines.append)
-    raw.bad_frames = 2
+    raw = RawTransport(parse_url(f"udpin://127.0.0.1:{free_udp_port()}"), None, lines.append)
+    raw.rx_noise.good()
+    raw.rx_noise.corrupt(2)
     raw.close()
     assert any("2 corrupt frames" in line for line in lines)
     link = Px4Link("udpin://0.0.0.0:14540")
-    assert link._param is None and link._text_ids == 0  # made in __init__, not by getattr
+    assert link._param is None and link._text_ids.last == 0  # made in __init__
     assert not hasattr(link, "_have_attitude")  # the guard's attitude says it

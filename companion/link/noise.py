@@ -17,7 +17,13 @@ the radio)'
 
 from __future__ import annotations
 
-__all__ = ["FrameNoise"]
+__all__ = ["FrameNoise", "noise_line"]
+
+
+def noise_line(bad: int, where: str) -> str:
+    """What a link says on close of the ``bad`` frames it dropped."""
+    return (f"{bad} corrupt frames from {where} were dropped (a noisy link: check the cable or "
+            "the radio)")
 
 
 class FrameNoise:
@@ -41,7 +47,4 @@ class FrameNoise:
 
     def report(self, where: str) -> str | None:
         """The line said on close, or None for a clean link."""
-        if not self.bad:
-            return None
-        return (f"{self.bad} corrupt frames from {where} were dropped (a noisy link: check the "
-                "cable or the radio)")
+        return noise_line(self.bad, where) if self.bad else None
