@@ -91,14 +91,15 @@ class Actuators:
 
     def drain(self, timeout: float) -> bool:
         """Wait (at most ``timeout``) for what is waiting or in flight, then send nothing;
-        whether no command is left in flight (MAVSDK may then be destroyed)."""
-        self.wait_idle(timeout)
+        whether no command is left in flight (MAVSDK may then be destroyed). A command still
+        in flight then (a board gone: MAVSDK retrying) gets ``CLOSE_WAIT`` more to end."""
+        idle = self.wait_idle(timeout)
         with self._cond:
-            self._stopped = True
+            self._stopped = True  # a lost command is not sent again
             self._cond.notify_all()
             thread = self._thread
         if thread is not None:
-            thread.join(timeout=0.5)
+            thread.join(timeout=0.5 if idle else CLOSE_WAIT)
             return not thread.is_alive()
         return True
 
