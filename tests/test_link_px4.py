@@ -717,6 +717,38 @@ def test_px4_actuator_output_flies_the_gates_and_hands_back(tmp_path):
 
 
 @pytest.mark.e2e
+def test_px4_actuator_commands_keep_nothing_per_command_in_mavsdk(tmp_path):
+    """Hundreds of DO_SET_ACTUATOR through a live link, every one acknowledged, and MAVSDK's
+    Python wrapper holds no callback for any of them (its send_command_async would keep one
+    per command for the life of the plugin: 10 a second at 10 Hz, without end)."""
+    port = free_udp_port()
+    with SitlProcess([*PX4, *_home()], (f"udpout:127.0.0.1:{port}",)):
+        link = Px4Link(f"udpin://127.0.0.1:{port}", output="actuator",
+                       tlog=str(tmp_path / "a.tlog"))
+        link.open(10.0)
+        try:
+            _wait(link, lambda t: t.position_ready)
+            link.set_mode("MANUAL")
+            link.arm()
+            for i in range(300):
+                link.send(0.3 * math.sin(i / 20.0), 0.5)
+                time.sleep(0.01)
+            link.release()
+            assert link._output is not None and link._output._actuators.wait_idle(5.0)
+            kept = getattr(link._direct, "_callbacks", [])  # the wrapper's own list, if any
+            assert len(kept) == 0
+        finally:
+            link.close()
+    frames = read_tlog(tmp_path / "a.tlog")
+    commands = _commands(frames, DO_SET_ACTUATOR)
+    acks = [f for f in frames if not f.ours and f.msg.get_type() == "COMMAND_ACK"
+            and f.msg.command == DO_SET_ACTUATOR]
+    assert 20 < len(commands) == len(acks)  # one in flight at a time, the newest values next
+    assert all(a.msg.result == mavlink.MAV_RESULT_ACCEPTED for a in acks)
+    assert (commands[-1].msg.param1, commands[-1].msg.param2) == (0.0, 1.0)  # left safe
+
+
+@pytest.mark.e2e
 def test_px4_actuator_output_refused_is_a_link_error_at_the_next_send():
     """The ArduPilot profile has no DO_SET_ACTUATOR (UNSUPPORTED): refused, not lost, so the
     next send raises."""
