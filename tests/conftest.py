@@ -1,5 +1,10 @@
+import os
 import sys
 from pathlib import Path
+
+# MAVLink 2 before anything imports pymavlink (it picks its dialect once, at its first import):
+# a test module collected early that imports mavutil would otherwise fix MAVLink 1 for all
+os.environ.setdefault("MAVLINK20", "1")
 
 import pytest
 
