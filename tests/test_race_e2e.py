@@ -1,0 +1,57 @@
+"""Race courses over MAVLink (issue 14): the companion against the built-in SITL, lockstep, on
+the realistic and the ArduPilot-like boats. The SITL places the boat at the mission's start;
+the companion does not read it: it lays the course from where the boat is."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from tests.e2e import fly
+from tests.race import variant
+
+pytestmark = pytest.mark.e2e
+
+
+def _items(flight) -> list[str]:
+    """The items as the run said them, in order: 'lap 2/2, mark 2/3 (port) rounded'."""
+    return re.findall(r"\[companion\] (.+?) (?:passed|rounded) at t = ", flight.stdout)
+
+
+def _all(flight, total: int) -> None:
+    assert flight.returncode == 0, flight.stdout[-3000:]
+    assert flight.gates() == (total, total), flight.stdout[-3000:]
+    assert "missed" not in flight.summary()["gates passed"]
+
+
+@pytest.mark.parametrize("model", ["realistic", "ardupilot"])
+def test_a_loop_started_beside_its_lead_out(model, tmp_path):
+    flight = fly(str(variant("loop", tmp_path, model=model)), tmp_path / "out")
+    _all(flight, 6)
+    assert _items(flight) == [f"gate {i}/6" for i in range(1, 7)]
+
+
+def test_a_figure_eight_passes_its_start_line_twice_in_order(tmp_path):
+    flight = fly(str(variant("figure-eight", tmp_path, model="ardupilot")), tmp_path / "out")
+    _all(flight, 8)
+    assert _items(flight) == [f"gate {i}/8" for i in range(1, 9)]
+
+
+@pytest.mark.parametrize(("model", "wind_from"), [("realistic", 0), ("ardupilot", 270),
+                                                  ("realistic", 135)])
+def test_a_windward_leeward_of_two_laps(model, wind_from, tmp_path):
+    flight = fly(str(variant("windward-leeward", tmp_path, model=model, wind_from=wind_from)),
+                 tmp_path / "out")
+    _all(flight, 6)
+    assert _items(flight) == [f"lap {lap}/2, {what}" for lap in (1, 2) for what in
+                              ("gate 1/3", "mark 2/3 (port)", "gate 3/3")]
+
+
+@pytest.mark.parametrize(("model", "start"), [("ardupilot", (3.0, 12.0, 90.0)),
+                                              ("realistic", (150.0, -130.0, 180.0))],
+                         ids=["ahead of the first gate", "200 m away"])
+def test_a_boat_that_starts_anywhere(model, start, tmp_path):
+    flight = fly(str(variant("windward-leeward", tmp_path, model=model, start=start)),
+                 tmp_path / "out")
+    _all(flight, 6)
