@@ -164,6 +164,20 @@ class GatePathField:
     # (first, last) segment the foot point is searched in (ints, or arrays of a batch); None:
     # the whole curve. The lead-in ray belongs to segment 0, the lead-out to the last one.
     window: tuple[Any, Any] | None = field(default=None, repr=False)
+    # derived in __post_init__ (see there), not given
+    _power: np.ndarray = field(init=False, repr=False)
+    _power_rows: list[Any] = field(init=False, repr=False)
+    _s1: np.ndarray = field(init=False, repr=False)
+    _s2: np.ndarray = field(init=False, repr=False)
+    _s_seg: np.ndarray = field(init=False, repr=False)
+    _s_u: np.ndarray = field(init=False, repr=False)
+    _s_seg_rows: list[int] = field(init=False, repr=False)
+    _s_u_rows: list[float] = field(init=False, repr=False)
+    _lead_in: tuple[tuple[float, float], tuple[float, float]] = field(init=False, repr=False)
+    _lead_out: tuple[tuple[float, float], tuple[float, float]] = field(init=False, repr=False)
+    _hint: tuple[Any, Any] | None = field(init=False, repr=False)
+    _last: tuple[Any, Any, tuple[Any, ...]] | None = field(init=False, repr=False)
+    _last_batch: tuple[Any, Any, tuple[Any, ...]] | None = field(init=False, repr=False)
 
     @classmethod
     def through(cls, gates: Sequence[Gate], min_turn_radius: float,
@@ -341,7 +355,7 @@ class GatePathField:
         q1, q2 = np.broadcast_arrays(np.asarray(p1, dtype=float), np.asarray(p2, dtype=float))
         shape, q1, q2 = q1.shape, q1.ravel(), q2.ravel()
         lo, hi = (np.broadcast_to(np.asarray(b, dtype=int), shape).ravel() for b in self._bounds())
-        hint = None if self._hint is None else tuple(
+        hint: tuple[np.ndarray, ...] | None = None if self._hint is None else tuple(
             np.broadcast_to(np.asarray(h, dtype=dtype), shape).ravel()
             for h, dtype in zip(self._hint, (int, float), strict=True))
         parts = []

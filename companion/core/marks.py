@@ -95,7 +95,7 @@ def rounding(mark: Mark, before: tuple[float, float], after: tuple[float, float]
     phi_apex = phi_in + side * 0.5 * turn
     if turn < MIN_ARC:
         points: tuple[Gate, ...] = (_on_circle(mark, phi_apex),)
-        apex, curvatures = 0, (None,)
+        apex, curvatures = 0, (None,)  # type: tuple[int, tuple[float | None, ...]]
     else:
         points, apex, curvatures = _arc(mark, phi_in, way_in, way_out, turn)
     length = r + 20.0 if reach is None else reach

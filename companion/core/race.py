@@ -36,9 +36,10 @@ Pure: no I/O. Floats for one boat, arrays for a batch (the windows are per boat)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -103,7 +104,8 @@ class RaceCourse:
     min_turn_radius: float
     gain: float
     approach: int = 0  # points of the path before the first item's
-    _views: dict[int, GatePathField] = field(default_factory=dict, repr=False)
+    _views: dict[int, GatePathField] = dataclasses.field(default_factory=dict, repr=False)
+    _bounds: list[np.ndarray] = dataclasses.field(default_factory=list, repr=False)
 
     @property
     def count(self) -> int:
@@ -140,11 +142,10 @@ class RaceCourse:
 
     def _bounds_table(self) -> np.ndarray:
         """(count + 1, 2): the window of each judge expected, and of none left."""
-        table = self._views.get(-1)
-        if table is None:
-            table = np.array([self.window(j) for j in range(self.count + 1)], dtype=int)
-            self._views[-1] = table  # type: ignore[assignment]  # cached beside the views
-        return table  # type: ignore[return-value]
+        if not self._bounds:
+            self._bounds.append(np.array([self.window(j) for j in range(self.count + 1)],
+                                         dtype=int))
+        return self._bounds[0]
 
     def cross_track(self, x1: ArrayLike, x2: ArrayLike, next_item: ArrayLike) -> Any:
         """The distance [m] to the part of the path a boat expecting ``next_item`` follows."""
