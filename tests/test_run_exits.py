@@ -3,12 +3,12 @@ cmd_run, the flight itself stood in for, so what is checked is what the run send
 
 from __future__ import annotations
 
-import argparse
-
 import pytest
 
 import companion.app.run as run_module
+import companion.app.session as session_module
 from companion.app.loop import FlightResult, hand_back
+from companion.app.options import LinkOptions, RunOptions
 from tests.test_loop_rules import FakeLink
 
 
@@ -23,13 +23,12 @@ class Closing(FakeLink):
     def named_value(self, name: str, value: float) -> None: ...
 
 
-def _args(tmp_path, **more) -> argparse.Namespace:
-    options = dict(mission="paper-slalom", connect="udpin:127.0.0.1:9", autopilot="ardupilot",
-                   gcs_sysid=None, timeout=1.0, arm=False, origin=None, out=str(tmp_path),
-                   plot=False, mode_policy="check", speedup=1.0, lockstep=False, wind="auto",
-                   end_mode=None, no_anticipation=False, rudder_effectiveness=None,
-                   signing_key=None, px4_output=None)
-    return argparse.Namespace(**{**options, **more})
+def _args(tmp_path) -> RunOptions:
+    return RunOptions(mission="paper-slalom", link=_link(), out=str(tmp_path))
+
+
+def _link() -> LinkOptions:
+    return LinkOptions(connect="udpin:127.0.0.1:9", timeout=1.0)
 
 
 @pytest.fixture
@@ -38,7 +37,7 @@ def fake_run(monkeypatch):
     link = Closing()
     monkeypatch.setattr(run_module, "open_link", lambda *a, **k: link)
     monkeypatch.setattr(run_module, "preflight", lambda *a, **k: None)
-    monkeypatch.setattr(run_module, "_start_fresh", lambda *a, **k: None)
+    monkeypatch.setattr(run_module, "start_fresh", lambda *a, **k: None)
     monkeypatch.setattr(run_module, "_frame", lambda mission: None)
 
     def fly(mission, link, frame, clock, settings, stop, on_event, on_row):
@@ -82,9 +81,9 @@ def test_the_signal_handler_only_sets_the_stop_and_the_main_flow_says_it(monkeyp
             raise RuntimeError("reentrant call inside <_io.BufferedWriter name='<stdout>'>")
         said.append(text)
 
-    monkeypatch.setattr(run_module, "say", say)
+    monkeypatch.setattr(session_module, "say", say)
     stop = threading.Event()
-    signals = run_module._Signals(stop)
+    signals = session_module.Signals(stop)
     said.append("<printing>")
     signals._handle(signal.SIGTERM, None)
     signals._handle(signal.SIGINT, None)
@@ -103,7 +102,7 @@ def test_a_board_map_refused_closes_the_link_it_opened(tmp_path, monkeypatch):
     link = Closing()  # no parameters: RCMAP_ROLL cannot be read
     monkeypatch.setattr(ardupilot, "ArduPilotLink", lambda *a, **k: link)
     with pytest.raises(LinkError, match="could not read RCMAP_ROLL"):
-        run_module.open_link(_args(tmp_path), load_mission("paper-slalom"), None)
+        run_module.open_link(_link(), load_mission("paper-slalom"), None)
     assert link.closed == 1
 
 

@@ -20,6 +20,9 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import ArrayLike
+
 from companion.app.loop import Staleness, doubt_of
 from companion.core.frames import Wind, yaw_rate_to_heading_rate
 from companion.core.geo import LocalFrame
@@ -141,6 +144,11 @@ def manoeuvre(link: Link, frame: LocalFrame, fallback_wind: Wind | None,
                                 "--wind SPEED,FROM_DEG")
             link.send(rudder, float(sail_opening(state.heading, wind.toward)))
             if now - start >= SETTLE and age <= 0.5:
-                samples.append(Sample(now - t0, rudder, state.speed,
-                                      float(yaw_rate_to_heading_rate(tel.yaw_rate_ned))))
+                samples.append(Sample(now - t0, rudder, _scalar(state.speed),
+                                      _scalar(yaw_rate_to_heading_rate(tel.yaw_rate_ned))))
     return samples
+
+
+def _scalar(value: ArrayLike) -> float:
+    """One number of the core's array-or-scalar results, as a float."""
+    return float(np.asarray(value))

@@ -62,6 +62,7 @@ def _feasibility(mission: Mission) -> list[str]:
 def _cmd_check(args: argparse.Namespace) -> int:
     mission = _mission(args.mission, pending_ok=True)
     if mission.gates_pending:
+        assert mission.course is not None  # a course from the autopilot is laid by its spec
         print(f"{args.mission}: ok: {mission.path_kind} path, gates from the autopilot's "
               f"stored mission (each NAV_WAYPOINT a buoy, {mission.course.width:g} m wide), "
               f"{mission.boat.model} boat, control at {mission.rate_hz:g} Hz")
@@ -184,13 +185,14 @@ def _course_deg(mission: Mission) -> float | None:
     """The compass direction from the first gate to the last (None with fewer than 2)."""
     import math
 
+    from companion.core.fields import SineSlalomField
     from companion.core.frames import DEFAULT_X1_BEARING_DEG, heading_to_compass
 
     if len(mission.gates) < 2:
         return None
     (a1, a2), (b1, b2) = mission.gates[0].center, mission.gates[-1].center
     heading = math.atan2(b2 - a2, b1 - a1)
-    if mission.path_kind == "sine":  # the slalom's own axis
+    if isinstance(mission.field, SineSlalomField):  # the slalom's own axis
         heading = 0.0 if mission.field.direction > 0 else math.pi
     bearing = mission.origin.x1_bearing_deg if mission.origin else DEFAULT_X1_BEARING_DEG
     return math.degrees(float(heading_to_compass(heading, bearing)))
@@ -202,7 +204,7 @@ def _cmd_missions(args: argparse.Namespace) -> int:
     shipped = shipped_missions()
     width = max(map(len, shipped))
     for name, file in shipped.items():
-        mission = load_mission(file)  # a shipped mission that does not load is a bug
+        mission = load_mission(str(file))  # a shipped mission that does not load is a bug
         gates = "autopilot" if mission.gates_pending else f"{len(mission.gates):2d} gates "
         print(f"{name:<{width}}  {mission.path_kind:<11} {gates}  "
               f"{mission.boat.model:<9}  {mission.description}")
