@@ -2,8 +2,8 @@
 # Install slalom-companion on a Raspberry Pi (Raspberry Pi OS, Debian 12+), as root:
 #   sudo ./scripts/pi/install.sh [MISSION.yaml]
 # Makes a 'slalom' system user, a venv in /opt/slalom-companion, the records folder
-# /var/lib/slalom-companion, the settings file /etc/default/slalom-companion and the systemd
-# unit. It does not start the service: check the settings, then
+# /var/lib/slalom-companion, the settings file /etc/default/slalom-companion, the runs folder's
+# pruning step and the systemd unit. It does not start the service: check the settings, then
 #   sudo systemctl enable --now slalom-companion
 set -euo pipefail
 [ "$(id -u)" -eq 0 ] || { echo "install.sh: run as root (sudo)" >&2; exit 2; }
@@ -20,16 +20,16 @@ install -d -o slalom -g slalom /var/lib/slalom-companion /var/lib/slalom-compani
 install -d /etc/slalom-companion
 install -m 0644 "$mission" /etc/slalom-companion/mission.yaml
 /opt/slalom-companion/bin/slalom check /etc/slalom-companion/mission.yaml
-if [ ! -f /etc/default/slalom-companion ]; then
-  cat > /etc/default/slalom-companion <<'CONF'
-# slalom-companion settings (read by the systemd unit)
-MISSION=/etc/slalom-companion/mission.yaml
-# the flight controller's TELEM port on the Pi's UART (SERIALn_PROTOCOL=2, SERIALn_BAUD=921)
-CONNECT=/dev/serial0:921600
-AUTOPILOT=ardupilot
-# e.g. --gcs-sysid 255 --arm --rudder-effectiveness 0.95
-EXTRA_ARGS=
-CONF
+install -m 0644 "$src/scripts/pi/prune_runs.py" /opt/slalom-companion/prune_runs.py
+# the settings: the shipped ones the first time; later, only the keys a newer unit needs
+# (MAX_RECORD_MB, RUNS_MAX_MB) are added, what was set is kept
+settings=/etc/default/slalom-companion
+if [ ! -f "$settings" ]; then
+  install -m 0644 "$src/scripts/pi/slalom-companion.default" "$settings"
+else
+  grep -E '^[A-Z_]+=' "$src/scripts/pi/slalom-companion.default" | while IFS= read -r line; do
+    grep -q "^${line%%=*}=" "$settings" || echo "$line" >> "$settings"
+  done
 fi
 install -m 0644 "$src/scripts/pi/slalom-companion.service" /etc/systemd/system/
 systemctl daemon-reload
