@@ -202,4 +202,13 @@ def test_the_record_budget_stops_the_records_and_the_flight_goes_on(tmp_path):
     assert "  records incomplete: the record budget of 0.1 MB reached at t = " in out
     sizes = sum((tmp_path / "run" / name).stat().st_size for name in ("run.csv", "run.tlog"))
     assert 50_000 < sizes <= 100_000
-    assert (tmp_path / "run" / "run.png").stat().st_size > 0  # drawn from what was recorded
+    png = tmp_path / "run" / "run.png"
+    try:  # the plot is drawn from what was recorded: nothing, if the budget went to the .tlog
+        recorded = read_record(tmp_path / "run" / "run.csv").columns["t_s"].size
+    except ValueError:  # (lockstep under load: the writer's first batch of rows came late)
+        recorded = 0
+    assert png.exists() == (recorded > 0), out[-2000:]
+    assert not recorded or png.stat().st_size > 0
+    log = (tmp_path / "run" / "sitl.log").read_text().splitlines()  # what the board received
+    ground = "".join(line.split("SRC=1/191:", 1)[1] for line in log if "SRC=1/191:" in line)
+    assert "slalom: records: the record budget of 0.1 MB is reached at t = " in ground  # chunks

@@ -17,8 +17,8 @@ from companion.mission.shipped import DEMO_MISSION
 __all__ = ["DEFAULT_MAX_RECORD_MB", "CalibrateOptions", "DemoOptions", "LinkOptions",
            "RunOptions", "add_calibrate_parser", "add_demo_parser", "add_run_parser"]
 
-# [MB] that a run's records (run.csv and run.tlog) may take: about 100 hours at 10 Hz
-# (~10 MB an hour), 30 at 50 Hz; then the companion stops recording and says so
+# [MB] that a run's records (run.csv and run.tlog) may take: about 80 hours at 10 Hz (12 MB
+# an hour, measured), 20 at 50 Hz (~50); then the companion stops recording and says so
 DEFAULT_MAX_RECORD_MB = 1000.0
 
 ModePolicy = Literal["check", "set", "wait"]
