@@ -21,6 +21,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import errno
+import io
 import math
 import os
 import threading
@@ -139,24 +140,29 @@ class QueuedFile:
         self.path = Path(path)
         self._policy = policy if policy is not None else (_POLICIES[-1] if _POLICIES else None)
         self._render = render
-        del text  # kept for its callers: a str from ``render`` is written as UTF-8 anyway
+        self._text = text  # render and header give str, written as UTF-8
         self._queue: deque = deque()
         self._lock = threading.Lock()  # the writer's batch against close()'s last one
         self._whole = 0  # [bytes] in the file, up to the end of the last whole batch
         self.closed = False
         self.stopped = False  # no more writes: failed, or the policy's budget reached
         self.error: OSError | None = None
-        self._fd: int | None = self._open()
-        if header and self._fd is not None:
-            self._write(header)
+        # unbuffered: a batch is in the file, or cut out of it, when _write returns
+        self._file: io.FileIO | None = self._open()
+        if header and self._file is not None:
+            try:
+                self._write(header)
+            except BaseException:  # a str header into a binary file: the caller's bug
+                self._close_file()
+                raise
             if self.error is not None and self._policy is None:  # as open() would have
-                self._close_fd()
+                self._close_file()
                 raise self.error
         _WRITER.add(self)
 
-    def _open(self) -> int | None:
+    def _open(self) -> io.FileIO | None:
         try:
-            return os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+            return open(self.path, "wb", buffering=0)  # closed by close()
         except OSError as exc:
             if self._policy is None:
                 raise
@@ -172,37 +178,39 @@ class QueuedFile:
         """Write everything queued now (the writer thread does this every PERIOD)."""
         with self._lock:
             queue = self._queue
-            if self._fd is None or not queue:
+            if self._file is None or not queue:
                 queue.clear()
                 return
             batch = [queue.popleft() for _ in range(len(queue))]
             if self.stopped:
                 return
             try:
-                data = self._render(batch)
+                self._write(self._render(batch))
             except Exception as exc:  # a render's bug must not kill the thread
                 # that serves every other open file: kept, like a failed write
                 self._fail(OSError(f"{type(exc).__name__}: {exc}"))
-                return
-            self._write(data)
 
     def _write(self, data: bytes | str) -> None:
-        """Write one batch whole, or cut the file back to before it and stop."""
+        """Write one batch whole, or cut the file back to before it and stop; a failed
+        write is kept (:meth:`_fail`), a str for a binary file raised (TypeError)."""
+        if isinstance(data, str) and not self._text:
+            raise TypeError("write() argument must be bytes-like, not str (a binary file)")
         raw = data.encode("utf-8") if isinstance(data, str) else data
         if self._policy is not None and not self._policy.charge(len(raw)):
             self.stopped = True  # the budget: the policy says it, once for all its files
             return
-        assert self._fd is not None
+        assert self._file is not None
+        fd = self._file.fileno()
         view = memoryview(raw)
         try:
             while view:
-                n = os.write(self._fd, view)
+                n = os.write(fd, view)
                 if n <= 0:
                     raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
                 view = view[n:]
         except OSError as exc:
             with contextlib.suppress(OSError):  # a half batch would be a broken last line
-                os.ftruncate(self._fd, self._whole)
+                os.ftruncate(fd, self._whole)
             self._fail(exc)
             return
         self._whole += len(raw)
@@ -214,11 +222,11 @@ class QueuedFile:
             if self._policy is not None:
                 self._policy.on_failure(self.path, exc)
 
-    def _close_fd(self) -> None:
-        if self._fd is not None:
-            fd, self._fd = self._fd, None
+    def _close_file(self) -> None:
+        if self._file is not None:
+            file, self._file = self._file, None
             try:
-                os.close(fd)
+                file.close()
             except OSError as exc:
                 self._fail(exc)
 
@@ -229,6 +237,6 @@ class QueuedFile:
         _WRITER.remove(self)
         self.flush()
         with self._lock:
-            self._close_fd()
+            self._close_file()
         if raise_error and self.error is not None and self._policy is None:
             raise self.error
