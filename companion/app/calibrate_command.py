@@ -4,7 +4,6 @@ of its own against the board, and the mission lines it prints."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 from companion.app.calibrate import Calibration, fit_rudder, manoeuvre
 from companion.app.connect import open_link, signing_key
@@ -36,8 +35,7 @@ def cmd_calibrate(options: CalibrateOptions) -> int:
     mission = _CalibrationMission()
     settings = _settings(options, mission.companion)
     tlog = options.tlog
-    records = Records(Path(tlog).parent if tlog else None)
-    with Session("calibrate", records) as session:
+    with Session("calibrate", Records(None)) as session:  # a .tlog that fails: said
         link = session.open(lambda: open_link(options.link, mission, tlog, key))
         lo = options.link
         preflight(link, lo.arm, lo.timeout, lo.lockstep, lo.mode_policy, session.stop)

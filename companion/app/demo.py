@@ -46,7 +46,7 @@ def cmd_demo(options: DemoOptions) -> int:
     """The SITL in its own process, the companion against it over UDP, summary and plot."""
     from companion.app.run import fly_run
 
-    signing_key(options.signing_key)  # a bad key file: said before anything starts
+    key = signing_key(options.signing_key)  # a bad key file: said before anything starts
     loaded = load_mission(options.mission)
     if loaded.gates_pending:
         raise InputError(f"{options.mission}: the gates come from the autopilot's stored "
@@ -61,7 +61,7 @@ def cmd_demo(options: DemoOptions) -> int:
     try:
         url = (f"udpin://127.0.0.1:{port}" if options.autopilot == "px4"
                else f"udpin:127.0.0.1:{port}")
-        return fly_run(options.run(url, origin, str(out)), loaded)
+        return fly_run(options.run(url, origin, str(out)), loaded, key)
     finally:
         sitl.terminate()
         try:

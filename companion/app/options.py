@@ -22,6 +22,8 @@ __all__ = ["DEFAULT_MAX_RECORD_MB", "CalibrateOptions", "DemoOptions", "LinkOpti
 DEFAULT_MAX_RECORD_MB = 1000.0
 
 ModePolicy = Literal["check", "set", "wait"]
+Autopilot = Literal["ardupilot", "px4"]
+Px4Output = Literal["offboard", "actuator"]
 
 
 @dataclass(frozen=True)
@@ -29,8 +31,8 @@ class LinkOptions:
     """How the companion reaches the board and takes it (run and calibrate alike)."""
 
     connect: str
-    autopilot: str = "ardupilot"  # "ardupilot" | "px4"
-    px4_output: str | None = None  # "offboard" | "actuator", PX4 only
+    autopilot: Autopilot = "ardupilot"
+    px4_output: Px4Output | None = None  # PX4 only
     gcs_sysid: int | None = None  # None: the mission's
     timeout: float = 15.0  # [s] for the heartbeat and the position estimate
     mode_policy: ModePolicy = "check"  # refuse unless in the steering mode, set it, wait
@@ -57,7 +59,7 @@ class RunOptions:
     origin: Origin | None = None
     out: str | None = None  # None: runs/MISSION-TIME
     plot: bool = False
-    wind: str = "auto"  # "auto" | "mission"
+    wind: Literal["auto", "mission"] = "auto"
     no_anticipation: bool = False
     rudder_effectiveness: float | None = None
     max_record_mb: float = DEFAULT_MAX_RECORD_MB
@@ -76,8 +78,8 @@ class DemoOptions:
     """``slalom demo``: the SITL's part; the companion's is the run it makes of them."""
 
     mission: str = DEMO_MISSION
-    autopilot: str = "ardupilot"
-    px4_output: str | None = None
+    autopilot: Autopilot = "ardupilot"
+    px4_output: Px4Output | None = None
     speedup: float = 5.0
     lockstep: bool = False
     origin: Origin | None = None

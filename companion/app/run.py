@@ -46,6 +46,7 @@ from companion.mission.course import CourseError, course_file, with_buoys
 __all__ = ["DEFAULT_ORIGIN", "board_pwm_map", "check_pymavlink_url", "cmd_run", "fly_run",
            "open_link", "preflight", "register", "sitl_options"]
 
+
 def register(sub: argparse._SubParsersAction) -> None:
     """``slalom run``, ``slalom demo`` and ``slalom calibrate``."""
     from companion.app.calibrate_command import cmd_calibrate
@@ -59,12 +60,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def cmd_run(options: RunOptions) -> int:
     """Fly the mission; the exit code of the flight (the records' state does not change it)."""
-    return fly_run(options, load_mission(options.mission))
+    key = signing_key(options.link.signing_key)  # a bad key file: said first
+    return fly_run(options, load_mission(options.mission), key)
 
 
-def fly_run(options: RunOptions, mission: Mission) -> int:
-    """``slalom run`` with the mission loaded (``slalom demo`` has it placed already)."""
-    key = signing_key(options.link.signing_key)
+def fly_run(options: RunOptions, mission: Mission, key: bytes | None) -> int:
+    """``slalom run`` with the mission loaded and the signing key read (``slalom demo``
+    reads both before it starts its SITL)."""
     mission = _as_flown(options, mission)
     if not mission.gates_pending:  # refused before anything starts; pending: once laid
         _frame(mission)
