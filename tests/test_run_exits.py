@@ -125,3 +125,70 @@ def test_an_unexpected_error_laying_the_autopilots_gates_still_closes_the_link(
     with pytest.raises(RuntimeError, match="a bug"):
         run_module.cmd_run(_args(tmp_path))
     assert fake_run.closed == 1 and fake_run.sent == []
+
+
+# --- the session's ladder, shared by run and calibrate -------------------------------------
+
+def _session(tmp_path):
+    from companion.app.run_files import Records
+
+    return session_module.Session("run", Records(tmp_path))
+
+
+def _raise(exc: BaseException):
+    raise exc
+
+
+@pytest.mark.parametrize(("stage", "sent"), [("UNTOUCHED", []), ("COMMANDING", [("release",)]),
+                                             ("AFTER", [])])
+def test_a_link_failure_is_exit_3_and_the_stage_says_what_the_boat_gets(tmp_path, capsys,
+                                                                        stage, sent):
+    from companion.link.base import LinkError
+
+    link = Closing()
+    with _session(tmp_path) as session:
+        session.open(lambda: link)
+        session.stage = getattr(session_module, stage)
+        _raise(LinkError("the board went quiet"))
+    assert session.exit == 3 and link.sent == sent and link.closed == 1
+    assert capsys.readouterr().err == "slalom run: the board went quiet\n"
+
+
+def test_a_stop_is_exit_0_said_once_and_the_manoeuvre_is_handed_back(tmp_path, capsys):
+    from companion.link.base import Stopped
+
+    link = Closing()
+    with _session(tmp_path) as session:
+        session.open(lambda: link)
+        session.stage = session_module.Stage.handing_back("HOLD", "calibration")
+        _raise(Stopped())
+    assert session.exit == 0 and link.sent == [("release",), ("mode", "HOLD")]
+    out = capsys.readouterr().out
+    assert out.count("calibration interrupted: handed back") == 1
+
+
+def test_bad_input_is_exit_2_and_a_bug_is_raised_on_with_the_channels_released(tmp_path):
+    from companion.argtypes import InputError
+
+    link = Closing()
+    with _session(tmp_path) as session:
+        session.open(lambda: link)
+        _raise(InputError("no buoys"))
+    assert session.exit == 2 and link.sent == []
+    link = Closing()
+    with pytest.raises(ZeroDivisionError), _session(tmp_path) as session:
+        session.open(lambda: link)
+        session.stage = session_module.COMMANDING
+        _raise(ZeroDivisionError())
+    assert session.exit is None and link.sent == [("release",)] and link.closed == 1
+
+
+def test_a_taken_over_boat_is_released_never_handed_back(tmp_path):
+    from companion.link.base import TakenOver
+
+    link = Closing()
+    with _session(tmp_path) as session:
+        session.open(lambda: link)
+        session.stage = session_module.Stage.handing_back("HOLD", "calibration")
+        _raise(TakenOver("the pilot switched to ACRO"))
+    assert session.exit == 3 and link.sent == [("release",)]  # no mode change: the pilot's
