@@ -29,7 +29,9 @@ def _calibrate(tmp_path, model: str, wind: str, extra=()) -> tuple[int, str]:
 
 
 def _effectiveness(out: str) -> float:
-    return float(re.search(r"rudder effectiveness ([\d.]+) rad/m", out).group(1))
+    found = re.search(r"rudder effectiveness ([\d.]+) rad/m", out)
+    assert found is not None, out
+    return float(found.group(1))
 
 
 @pytest.mark.e2e
