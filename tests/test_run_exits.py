@@ -3,12 +3,12 @@ cmd_run, the flight itself stood in for, so what is checked is what the run send
 
 from __future__ import annotations
 
-import argparse
-
 import pytest
 
 import companion.app.run as run_module
+import companion.app.session as session_module
 from companion.app.loop import FlightResult, hand_back
+from companion.app.options import LinkOptions, RunOptions
 from tests.test_loop_rules import FakeLink
 
 
@@ -23,13 +23,12 @@ class Closing(FakeLink):
     def named_value(self, name: str, value: float) -> None: ...
 
 
-def _args(tmp_path, **more) -> argparse.Namespace:
-    options = dict(mission="paper-slalom", connect="udpin:127.0.0.1:9", autopilot="ardupilot",
-                   gcs_sysid=None, timeout=1.0, arm=False, origin=None, out=str(tmp_path),
-                   plot=False, mode_policy="check", speedup=1.0, lockstep=False, wind="auto",
-                   end_mode=None, no_anticipation=False, rudder_effectiveness=None,
-                   signing_key=None, px4_output=None)
-    return argparse.Namespace(**{**options, **more})
+def _args(tmp_path) -> RunOptions:
+    return RunOptions(mission="paper-slalom", link=_link(), out=str(tmp_path))
+
+
+def _link() -> LinkOptions:
+    return LinkOptions(connect="udpin:127.0.0.1:9", timeout=1.0)
 
 
 @pytest.fixture
@@ -38,7 +37,7 @@ def fake_run(monkeypatch):
     link = Closing()
     monkeypatch.setattr(run_module, "open_link", lambda *a, **k: link)
     monkeypatch.setattr(run_module, "preflight", lambda *a, **k: None)
-    monkeypatch.setattr(run_module, "_start_fresh", lambda *a, **k: None)
+    monkeypatch.setattr(run_module, "start_fresh", lambda *a, **k: None)
     monkeypatch.setattr(run_module, "_frame", lambda mission: None)
 
     def fly(mission, link, frame, clock, settings, stop, on_event, on_row):
@@ -82,9 +81,9 @@ def test_the_signal_handler_only_sets_the_stop_and_the_main_flow_says_it(monkeyp
             raise RuntimeError("reentrant call inside <_io.BufferedWriter name='<stdout>'>")
         said.append(text)
 
-    monkeypatch.setattr(run_module, "say", say)
+    monkeypatch.setattr(session_module, "say", say)
     stop = threading.Event()
-    signals = run_module._Signals(stop)
+    signals = session_module.Signals(stop)
     said.append("<printing>")
     signals._handle(signal.SIGTERM, None)
     signals._handle(signal.SIGINT, None)
@@ -103,7 +102,7 @@ def test_a_board_map_refused_closes_the_link_it_opened(tmp_path, monkeypatch):
     link = Closing()  # no parameters: RCMAP_ROLL cannot be read
     monkeypatch.setattr(ardupilot, "ArduPilotLink", lambda *a, **k: link)
     with pytest.raises(LinkError, match="could not read RCMAP_ROLL"):
-        run_module.open_link(_args(tmp_path), load_mission("paper-slalom"), None)
+        run_module.open_link(_link(), load_mission("paper-slalom"), None)
     assert link.closed == 1
 
 
@@ -126,3 +125,70 @@ def test_an_unexpected_error_laying_the_autopilots_gates_still_closes_the_link(
     with pytest.raises(RuntimeError, match="a bug"):
         run_module.cmd_run(_args(tmp_path))
     assert fake_run.closed == 1 and fake_run.sent == []
+
+
+# --- the session's ladder, shared by run and calibrate -------------------------------------
+
+def _session(tmp_path):
+    from companion.app.run_files import Records
+
+    return session_module.Session("run", Records(tmp_path))
+
+
+def _raise(exc: BaseException):
+    raise exc
+
+
+@pytest.mark.parametrize(("stage", "sent"), [("UNTOUCHED", []), ("COMMANDING", [("release",)]),
+                                             ("AFTER", [])])
+def test_a_link_failure_is_exit_3_and_the_stage_says_what_the_boat_gets(tmp_path, capsys,
+                                                                        stage, sent):
+    from companion.link.base import LinkError
+
+    link = Closing()
+    with _session(tmp_path) as session:
+        session.open(lambda: link)
+        session.stage = getattr(session_module, stage)
+        _raise(LinkError("the board went quiet"))
+    assert session.exit == 3 and link.sent == sent and link.closed == 1
+    assert capsys.readouterr().err == "slalom run: the board went quiet\n"
+
+
+def test_a_stop_is_exit_0_said_once_and_the_manoeuvre_is_handed_back(tmp_path, capsys):
+    from companion.link.base import Stopped
+
+    link = Closing()
+    with _session(tmp_path) as session:
+        session.open(lambda: link)
+        session.stage = session_module.Stage.handing_back("HOLD", "calibration")
+        _raise(Stopped())
+    assert session.exit == 0 and link.sent == [("release",), ("mode", "HOLD")]
+    out = capsys.readouterr().out
+    assert out.count("calibration interrupted: handed back") == 1
+
+
+def test_bad_input_is_exit_2_and_a_bug_is_raised_on_with_the_channels_released(tmp_path):
+    from companion.argtypes import InputError
+
+    link = Closing()
+    with _session(tmp_path) as session:
+        session.open(lambda: link)
+        _raise(InputError("no buoys"))
+    assert session.exit == 2 and link.sent == []
+    link = Closing()
+    with pytest.raises(ZeroDivisionError), _session(tmp_path) as session:
+        session.open(lambda: link)
+        session.stage = session_module.COMMANDING
+        _raise(ZeroDivisionError())
+    assert session.exit is None and link.sent == [("release",)] and link.closed == 1
+
+
+def test_a_taken_over_boat_is_released_never_handed_back(tmp_path):
+    from companion.link.base import TakenOver
+
+    link = Closing()
+    with _session(tmp_path) as session:
+        session.open(lambda: link)
+        session.stage = session_module.Stage.handing_back("HOLD", "calibration")
+        _raise(TakenOver("the pilot switched to ACRO"))
+    assert session.exit == 3 and link.sent == [("release",)]  # no mode change: the pilot's
