@@ -15,7 +15,9 @@ from pathlib import Path
 from companion import __version__
 from companion.app.exits import EXIT_INPUT, EXIT_INTERNAL, EXIT_LINK, EXIT_MISSED, EXIT_OK
 from companion.argtypes import InputError, floats, number, one_line_errors, whole
+from companion.core.race import GateSpec
 from companion.mission import Mission, MissionError, load_mission
+from companion.mission.course import course_lines
 
 __all__ = ["main"]
 
@@ -69,9 +71,11 @@ def _cmd_check(args: argparse.Namespace) -> int:
         print("  the gates come later: 'slalom run' downloads them before it flies, lays the "
               "path through them and reports the course (turns, tacks) then")
         return EXIT_OK
-    print(f"{args.mission}: ok: {mission.path_kind} path, {len(mission.gates)} gates, "
+    counted = "gates" if mission.race is None or (mission.race.laps == 1 and all(
+        isinstance(it, GateSpec) for it in mission.race.items)) else "items to pass"
+    print(f"{args.mission}: ok: {mission.path_kind} path, {len(mission.gates)} {counted}, "
           f"{mission.boat.model} boat, control at {mission.rate_hz:g} Hz")
-    for line in _feasibility(mission):
+    for line in course_lines(mission) + _feasibility(mission):
         print(line)
     return EXIT_OK
 

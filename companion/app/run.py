@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import argparse
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import replace
 from pathlib import Path
 
@@ -38,6 +38,7 @@ from companion.app.session import (  # noqa: F401 - tests/test_loop_rules.py tak
 )
 from companion.argtypes import InputError
 from companion.core.geo import DEFAULT_ORIGIN, LocalFrame
+from companion.core.marks import Mark
 from companion.link.base import Link, LinkError
 from companion.link.board_channels import board_pwm_map
 from companion.mission import SAILBOATS, Mission, MissionError, load_mission, placed
@@ -61,7 +62,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def cmd_run(options: RunOptions) -> int:
     """Fly the mission; the exit code of the flight (the records' state does not change it)."""
     key = signing_key(options.link.signing_key)  # a bad key file: said first
-    return fly_run(options, load_mission(options.mission), key)
+    return fly_run(options, load_mission(options.mission, options.rudder_effectiveness), key)
 
 
 def fly_run(options: RunOptions, mission: Mission, key: bytes | None) -> int:
@@ -99,9 +100,11 @@ def _as_flown(options: RunOptions, mission: Mission) -> Mission:
                            f"sailboat ({', '.join(SAILBOATS)})")
     if options.no_anticipation:
         mission = replace(mission, gains=replace(mission.gains, anticipation=False))
-    if options.rudder_effectiveness:
-        mission = replace(mission, gains=replace(
-            mission.gains, rudder_effectiveness=options.rudder_effectiveness))
+    if options.rudder_effectiveness and (
+            mission.gains.rudder_effectiveness != options.rudder_effectiveness):
+        raise ValueError("load the mission with the command line's rudder effectiveness "
+                         "(load_mission(path, rudder_effectiveness)): the course's default "
+                         "turn radius follows from it")
     if options.origin:
         mission = placed(mission, options.origin)
     return mission
@@ -189,7 +192,11 @@ def _lay_autopilot_course(link: Link, mission: Mission, out: Path, options: RunO
     (``course.yaml``, else the mission file); the ground report told of its gates."""
     source = mission.source
     laid, buoys = _autopilot_gates(link, mission, options.link.timeout)
-    recorded_as = _save_course(out, source, buoys, _width(laid))
+    race, course = laid.race, laid.course
+    marks = {i + 1: it.side for i, it in enumerate(race.items if race else ())
+             if isinstance(it, Mark)}  # by the buoy's place in the list the file keeps
+    recorded_as = _save_course(out, source, buoys, _width(laid), marks,
+                               course.clearance if course else None)
     report.gates, report.cross_track = len(laid.gates), _cross_track(laid)
     return laid, recorded_as
 
@@ -221,7 +228,8 @@ def _autopilot_gates(link: Link, mission: Mission, timeout: float
                              "on the map")
     buoys = [(w.latitude_deg, w.longitude_deg) for w in waypoints]
     try:
-        laid = with_buoys(mission, buoys, label=lambda i: f"mission item {waypoints[i].seq}")
+        laid = with_buoys(mission, buoys, label=lambda i: f"mission item {waypoints[i].seq}",
+                          items=[w.seq for w in waypoints])
     except CourseError as exc:
         raise InputError(f"the autopilot's mission: {exc.message}") from None
     say(f"{len(waypoints)} buoys from the autopilot's mission (items "
@@ -231,7 +239,8 @@ def _autopilot_gates(link: Link, mission: Mission, timeout: float
     return laid, buoys
 
 
-def _save_course(out: Path, source: str, buoys: list[tuple[float, float]], width: float) -> str:
+def _save_course(out: Path, source: str, buoys: list[tuple[float, float]], width: float,
+                 marks: Mapping[int, int] | None = None, clearance: float | None = None) -> str:
     """The course flown, as a mission file in the run's folder (``course.yaml``: the mission
     file with the downloaded buoys listed), so that the record plots and the course flies
     offline after the stored mission has changed; the path the record names: that file, or
@@ -242,7 +251,7 @@ def _save_course(out: Path, source: str, buoys: list[tuple[float, float]], width
             f"{time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())}.")
     try:
         path.write_text(course_file(Path(source).read_text(encoding="utf-8"), buoys, width,
-                                    note), encoding="utf-8")
+                                    note, marks, clearance), encoding="utf-8")
     except (OSError, ValueError) as exc:  # not a file to read or write: the run goes on
         why = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
         say(f"the course flown is not saved ({path}: {why}); the record names {source}")
