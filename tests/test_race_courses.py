@@ -230,3 +230,37 @@ def test_a_bad_course_is_one_line_and_exit_2(case, tmp_path):
     err = proc.stderr.strip()
     assert "\n" not in err and "Traceback" not in err and words in err, err
     assert str(path) in err
+
+
+# -- the rudder effectiveness: the command line's everywhere, a model's own by default -------
+
+def test_the_command_lines_rudder_effectiveness_lays_the_course_with_its_turn(tmp_path):
+    """A course the paper's rho2 = 0.2 (a 10 m turn) cannot lay is laid with the measured 1.0
+    (2 m), as ``slalom run --rudder-effectiveness 1.0`` loads it."""
+    doc = yaml.safe_load((MISSIONS / "buoys.yaml").read_text())
+    del doc["path"]["min_turn_radius_m"]
+    doc["controller"]["rudder_effectiveness"] = 0.2
+    path = tmp_path / "sluggish.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    from companion.mission import MissionError
+
+    with pytest.raises(MissionError, match="tighter than the boat's 10 m"):
+        load_mission(path)
+    mission = load_mission(path, rudder_effectiveness=1.0)
+    assert mission.gains.rudder_effectiveness == 1.0
+    assert mission.race.min_turn_radius == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("model", BOATS)
+def test_a_boat_without_a_rudder_effectiveness_gets_its_own_models(model, tmp_path):
+    from companion.sim.models import make_model
+
+    doc = yaml.safe_load((MISSIONS / "loop.yaml").read_text())
+    doc["boat"] = {"model": model}
+    doc.pop("controller", None)
+    path = tmp_path / "own.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    boat = make_model(model, {})
+    own = (boat.turn_rate_per_speed if model == "realistic" else 2.0 / boat.turning_circle)
+    assert load_mission(path).gains.rudder_effectiveness == pytest.approx(own)
+    assert own > 0.9  # not the paper's 0.2
