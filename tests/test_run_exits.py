@@ -116,7 +116,7 @@ def test_an_unexpected_error_laying_the_autopilots_gates_still_closes_the_link(
         def __getattr__(self, name):
             return getattr(load_mission("paper-slalom"), name)
 
-    monkeypatch.setattr(run_module, "load_mission", lambda path: Pending())
+    monkeypatch.setattr(run_module, "load_mission", lambda path, *_: Pending())
 
     def broken(*a):
         raise RuntimeError("a bug")

@@ -24,9 +24,9 @@ from the mark to ``reach`` metres out, crossed along the circle's tangent at the
 
 >>> r = rounding(Mark((0.0, 0.0), PORT, 5.0), before=(0.0, -50.0), after=(-10.0, -50.0))
 >>> [round(math.degrees(g.direction)) % 360 for g in r.points]  # up the east side, round, down
-[84, 129, 174, 219, 264]
+[84, 113, 144, 174, 205, 236, 264]
 >>> r.apex, [round(c, 2) for c in r.judge.center], round(math.degrees(r.judge.direction)) % 360
-(2, [1.24, 12.44], 174)
+(3, [1.24, 12.44], 174)
 """
 
 from __future__ import annotations
