@@ -99,81 +99,105 @@ def simulate(
     guidance (:func:`tacking_for`), False the paper's law alone, or settings to use;
     ``wind`` overrides the mission's, its speed and direction floats or arrays (boats,): one
     wind per boat, for a sweep of winds in one batch."""
-    model = model or make_model(mission.boat.model, dict(mission.boat.params))
     gains = gains or mission.gains
     if anticipation is not None:
         gains = replace(gains, anticipation=anticipation)
     starts = start_states(mission) if starts is None else np.atleast_2d(starts)
-    boats = starts.shape[0]
-    rows0 = [model.initial_state(*row) for row in starts]
-    # one boat: a tuple of floats (the fast scalar path); a batch: a tuple of arrays
-    x: tuple = rows0[0] if boats == 1 else tuple(np.array(col) for col in zip(*rows0, strict=False))
-    if wind is not None and boats == 1:  # one boat: stay on the fast scalar path
+    if wind is not None and starts.shape[0] == 1:  # one boat: stay on the fast scalar path
         wind = Wind(float(np.ravel(wind.speed)[0]), float(np.ravel(wind.toward)[0]))
-    wind = wind or mission.wind or _CALM
-
-    period = 1.0 / mission.rate_hz
-    substeps = max(1, round(period / mission.step))
-    dt = period / substeps
-    cycles = int(np.ceil(mission.end.duration / period - 1e-9))
-    race = mission.race
-    if race is not None:  # the boat sails from where it starts: the approach begins there
-        race = race.approach_from(float(starts[0, 0]), float(starts[0, 1]))
-    tracker = (GateTracker(mission.gates, boats) if race is None
-               else GateTracker(race.judges, boats, lookahead=1))
-    stop_at = math.inf
-    hint = None  # a course's foot point of the cycle before (GatePathField.progress)
-    params = tacking_for(mission) if tacking is True else (tacking or None)
-    if params is not None:
-        corridor = (corridor_for(mission) if race is None
-                    else Corridor.from_gates(race.corridor_gates, mission.sailing.corridor))
-        tack_state = initial_tack_state(BoatState(x[0], x[1], x[2], x[3]), wind.toward)
-        modes, tacks = [tack_state.mode], [tack_state.tack]
-
-    states, cmds, next_gate = [x], [], [tracker.next_gate.copy()]
+    run = _Run(mission, model or make_model(mission.boat.model, dict(mission.boat.params)),
+               gains, starts, wind or mission.wind or _CALM,
+               tacking_for(mission) if tacking is True else (tacking or None))
+    cycles = int(np.ceil(mission.end.duration / run.period - 1e-9))
     for cycle in range(cycles):
-        if cycle * period >= stop_at:
+        if cycle * run.period >= run.stop_at:
             break
-        boat_state = BoatState(x[0], x[1], x[2], x[3])
-        expected = tracker.next_of() if boats == 1 else tracker.next_gate
-        field = mission.field if race is None else race.field_for(expected, hint)
-        if params is None:
-            cmd = control_step(field, gains, boat_state, wind.toward)
-        else:
-            cmd, tack_state = guided_step(field, gains, params, boat_state, wind,
-                                          tack_state, corridor, expected, period)
-            modes.extend([tack_state.mode] * substeps)
-            tacks.extend([tack_state.tack] * substeps)
-        u = model.inputs(cmd)
-        start = x
-        for _ in range(substeps):
-            x = rk4_step(model, x, u, wind, dt)
-            states.append(x)
-        # gates are checked on the move between control cycles, as the live loop samples
-        tracker.update(start[0], start[1], x[0], x[1], (cycle + 1) * period)
-        if race is not None:
-            hint = field.progress()  # the foot point the next cycle's continues
-            _skip_missed(race, tracker, x[0], x[1], hint)
-        cmds.extend([(cmd.omega_hat, cmd.rudder, cmd.sail)] * substeps)
-        next_gate.extend([tracker.next_gate.copy()] * substeps)
-        if mission.end.after_last_gate and stop_at == math.inf and tracker.done.all():
-            stop_at = (cycle + 1) * period + mission.end.linger
+        run.cycle(cycle)
         if progress is not None and cycle % 500 == 0:
             progress(cycle / cycles)
     if progress is not None:
         progress(1.0)
-    cmds.insert(0, cmds[0] if cmds else (0.0, 0.0, 0.0))  # the first sample has no history
-    steps = len(states)
-    state_arr = np.array(states, dtype=float).reshape(steps, len(x), boats)
-    cmd_arr = np.array(cmds, dtype=float).reshape(steps, 3, boats)
-    mode_arr = tack_arr = None
-    if params is not None:
-        mode_arr = np.array(modes, dtype=float).reshape(steps, boats)
-        tack_arr = np.array(tacks, dtype=float).reshape(steps, boats)
-    return Trajectory(mission=mission, t=np.arange(steps) * dt, state=state_arr,
-                      omega_hat=cmd_arr[:, 0], rudder=cmd_arr[:, 1], sail=cmd_arr[:, 2],
-                      next_gate=np.array(next_gate), pass_time=tracker.pass_time.copy(),
-                      mode=mode_arr, tack=tack_arr, race=race)
+    return run.trajectory()
+
+
+class _Run:
+    """One simulated flight of one boat or a batch, cycle by cycle: the plant's state, the
+    tracker, the guidance's state and the samples so far."""
+
+    def __init__(self, mission: Mission, model: BoatModel, gains: ControlGains,
+                 starts: np.ndarray, wind: Wind, params: TackingParams | None):
+        self.mission, self.model, self.gains, self.wind, self.params = (mission, model, gains,
+                                                                        wind, params)
+        self.boats = starts.shape[0]
+        rows0 = [model.initial_state(*row) for row in starts]
+        # one boat: a tuple of floats (the fast scalar path); a batch: a tuple of arrays
+        self.x: tuple = (rows0[0] if self.boats == 1
+                         else tuple(np.array(col) for col in zip(*rows0, strict=False)))
+        self.period = 1.0 / mission.rate_hz
+        self.substeps = max(1, round(self.period / mission.step))
+        self.dt = self.period / self.substeps
+        race = mission.race
+        if race is not None:  # the boat sails from where it starts: the approach begins there
+            race = race.approach_from(float(starts[0, 0]), float(starts[0, 1]))
+        self.race = race
+        self.tracker = (GateTracker(mission.gates, self.boats) if race is None
+                        else GateTracker(race.judges, self.boats, lookahead=1))
+        self.stop_at = math.inf
+        self.hint: Any = None  # a course's foot point of the cycle before (its progress)
+        self.states, self.cmds, self.next_gate = [self.x], [], [self.tracker.next_gate.copy()]
+        if params is not None:
+            self.corridor = (corridor_for(mission) if race is None else
+                             Corridor.from_gates(race.corridor_gates, mission.sailing.corridor))
+            x = self.x
+            self.tack_state = initial_tack_state(BoatState(x[0], x[1], x[2], x[3]), wind.toward)
+            self.modes, self.tacks = [self.tack_state.mode], [self.tack_state.tack]
+
+    def cycle(self, cycle: int) -> None:
+        """One control cycle: the law on the sampled state, the plant over the period, the
+        gates on the move between the two samples (as the live loop samples them)."""
+        x, tracker, race, substeps = self.x, self.tracker, self.race, self.substeps
+        boat_state = BoatState(x[0], x[1], x[2], x[3])
+        expected = tracker.next_of() if self.boats == 1 else tracker.next_gate
+        field = self.mission.field if race is None else race.field_for(expected, self.hint)
+        if self.params is None:
+            cmd = control_step(field, self.gains, boat_state, self.wind.toward)
+        else:
+            cmd, self.tack_state = guided_step(field, self.gains, self.params, boat_state,
+                                               self.wind, self.tack_state, self.corridor,
+                                               expected, self.period)
+            self.modes.extend([self.tack_state.mode] * substeps)
+            self.tacks.extend([self.tack_state.tack] * substeps)
+        u = self.model.inputs(cmd)
+        start = x
+        for _ in range(substeps):
+            x = rk4_step(self.model, x, u, self.wind, self.dt)
+            self.states.append(x)
+        self.x = x
+        tracker.update(start[0], start[1], x[0], x[1], (cycle + 1) * self.period)
+        if race is not None:
+            self.hint = field.progress()  # the foot point the next cycle's continues
+            _skip_missed(race, tracker, x[0], x[1], self.hint)
+        self.cmds.extend([(cmd.omega_hat, cmd.rudder, cmd.sail)] * substeps)
+        self.next_gate.extend([tracker.next_gate.copy()] * substeps)
+        end = self.mission.end
+        if end.after_last_gate and self.stop_at == math.inf and tracker.done.all():
+            self.stop_at = (cycle + 1) * self.period + end.linger
+
+    def trajectory(self) -> Trajectory:
+        """The samples so far as arrays."""
+        cmds = [self.cmds[0] if self.cmds else (0.0, 0.0, 0.0), *self.cmds]  # no history yet
+        steps, boats = len(self.states), self.boats
+        state_arr = np.array(self.states, dtype=float).reshape(steps, len(self.x), boats)
+        cmd_arr = np.array(cmds, dtype=float).reshape(steps, 3, boats)
+        mode_arr = tack_arr = None
+        if self.params is not None:
+            mode_arr = np.array(self.modes, dtype=float).reshape(steps, boats)
+            tack_arr = np.array(self.tacks, dtype=float).reshape(steps, boats)
+        return Trajectory(mission=self.mission, t=np.arange(steps) * self.dt, state=state_arr,
+                          omega_hat=cmd_arr[:, 0], rudder=cmd_arr[:, 1], sail=cmd_arr[:, 2],
+                          next_gate=np.array(self.next_gate),
+                          pass_time=self.tracker.pass_time.copy(), mode=mode_arr,
+                          tack=tack_arr, race=self.race)
 
 
 def _skip_missed(race: RaceCourse, tracker: GateTracker, x1: Any, x2: Any, hint: Any) -> None:
