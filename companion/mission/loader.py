@@ -20,7 +20,7 @@ import yaml
 
 from companion.core.fields import LineField, SineSlalomField, VanDerPolField, VectorField
 from companion.core.frames import DEFAULT_X1_BEARING_DEG, Wind
-from companion.core.gate_path import DEFAULT_GAIN
+from companion.core.gate_path import DEFAULT_GAIN, GatePathField
 from companion.core.gates import GATE_PLACES, Gate, sine_gates
 from companion.core.law import ControlGains
 from companion.core.marks import SIDES, Mark
@@ -299,29 +299,9 @@ def _build(doc: _Located, rudder_effectiveness: float | None = None) -> Mission:
     boat_doc = doc.section("boat")
     boat = _boat(boat_doc)
     boat_doc.finish()
-
-    wind = None
     origin = _origin(doc.section("origin", required=False))
-    bearing = origin.x1_bearing_deg if origin else DEFAULT_X1_BEARING_DEG
-    wind_doc = doc.section("wind", required=boat.model in SAILBOATS)
-    if wind_doc is not None:
-        speed = wind_doc.number("speed_mps", positive=True)
-        wind = Wind.from_compass(speed, wind_doc.number("from_compass_deg", low=-360, high=360),
-                                 bearing)
-        wind_doc.finish()
-
-    ctl = doc.section("controller", required=False) or _Located(doc.source, {}, "controller",
-                                                                 doc.lines)
-    rate = ctl.number("rate_hz", 10.0, low=RATE_RANGE_HZ[0], high=RATE_RANGE_HZ[1])
-    effectiveness = ctl.number("rudder_effectiveness", _model_effectiveness(boat),
-                               positive=True)
-    gains = ControlGains(
-        anticipation=ctl.boolean("anticipation", True),
-        rudder_effectiveness=rudder_effectiveness or effectiveness,
-        speed_floor=ctl.number("speed_floor_mps", 0.5, positive=True),
-        sail_exponent=ctl.number("sail_exponent", 1.0, positive=True),
-    )
-    ctl.finish()
+    wind = _wind(doc.section("wind", required=boat.model in SAILBOATS), origin)
+    rate, gains = _controller(doc, boat, rudder_effectiveness)
 
     course, race = None, None
     if through is None:
@@ -336,30 +316,80 @@ def _build(doc: _Located, rudder_effectiveness: float | None = None) -> Mission:
             course = replace(course, origin_from_gates=origin is None
                              and laid_origin is not None)  # geographic gates placed it
         origin = laid_origin
-
-    st = doc.section("start", required=course is None)
-    if st is None and course is not None and field_ is None:  # placed with the gates, later
-        start, course = Start(0.0, 0.0, 0.0, 0.0), replace(course, start_from_gates=True)
-    elif st is None and course is not None:  # on the lead-in, behind the first gate
-        start, course = start_behind(field_), replace(course, start_from_gates=True)
-    else:
-        start = Start(st.number("x1_m"), st.number("x2_m"),
-                      math.radians(st.number("heading_deg")),
-                      st.number("speed_mps", 0.0, low=0.0, high=50.0))
-        st.finish()
-
+    start, course = _start(doc, course, field_)
     sailing = _sailing(doc.section("sailing", required=False), boat, gates,
                        course.width if course is not None else None)
+    end = _end(doc.section("end"), bool(gates),
+               course is not None and course.source == "autopilot")
+    step, seed = _simulation(doc, rate)
+    companion = _companion(doc.section("companion", required=False))
+    doc.finish()
+    return Mission(name=name, source=doc.source, path_kind=kind, field=field_, gates=gates,
+                   wind=wind, boat=boat, gains=gains, rate_hz=rate, start=start, end=end,
+                   step=step, seed=seed, origin=origin, companion=companion,
+                   sailing=sailing, description=description, course=course, race=race)
 
-    end_doc = doc.section("end")
-    pending = course is not None and course.source == "autopilot"
-    after = end_doc.boolean("after_last_gate", bool(gates) or pending)
+
+def _wind(doc: _Located | None, origin: Origin | None) -> Wind | None:
+    """The ``wind`` section: the compass direction it comes from, in the mission frame."""
+    if doc is None:
+        return None
+    bearing = origin.x1_bearing_deg if origin else DEFAULT_X1_BEARING_DEG
+    speed = doc.number("speed_mps", positive=True)
+    wind = Wind.from_compass(speed, doc.number("from_compass_deg", low=-360, high=360), bearing)
+    doc.finish()
+    return wind
+
+
+def _controller(doc: _Located, boat: BoatSpec, rudder_effectiveness: float | None
+                ) -> tuple[float, ControlGains]:
+    """The ``controller`` section: (the control rate [Hz], the law's gains); a rudder
+    effectiveness given (the command line's) replaces the file's."""
+    ctl = doc.section("controller", required=False) or _Located(doc.source, {}, "controller",
+                                                                 doc.lines)
+    rate = ctl.number("rate_hz", 10.0, low=RATE_RANGE_HZ[0], high=RATE_RANGE_HZ[1])
+    effectiveness = ctl.number("rudder_effectiveness", _model_effectiveness(boat),
+                               positive=True)
+    gains = ControlGains(
+        anticipation=ctl.boolean("anticipation", True),
+        rudder_effectiveness=rudder_effectiveness or effectiveness,
+        speed_floor=ctl.number("speed_floor_mps", 0.5, positive=True),
+        sail_exponent=ctl.number("sail_exponent", 1.0, positive=True),
+    )
+    ctl.finish()
+    return rate, gains
+
+
+def _start(doc: _Located, course: CourseSpec | None, field_: VectorField | None
+           ) -> tuple[Start, CourseSpec | None]:
+    """The ``start`` section (optional on a course through gates: then on the lead-in)."""
+    st = doc.section("start", required=course is None)
+    if st is None and course is not None and field_ is None:  # placed with the gates, later
+        return Start(0.0, 0.0, 0.0, 0.0), replace(course, start_from_gates=True)
+    if st is None and course is not None:  # on the lead-in, behind the first gate
+        assert isinstance(field_, GatePathField)
+        return start_behind(field_), replace(course, start_from_gates=True)
+    assert st is not None
+    start = Start(st.number("x1_m"), st.number("x2_m"), math.radians(st.number("heading_deg")),
+                  st.number("speed_mps", 0.0, low=0.0, high=50.0))
+    st.finish()
+    return start, course
+
+
+def _end(doc: _Located | None, gates: bool, pending: bool) -> EndSpec:
+    """The ``end`` section (required)."""
+    assert doc is not None
+    after = doc.boolean("after_last_gate", gates or pending)
     if after and not gates and not pending:
-        raise end_doc.error("after_last_gate", "needs gates, and this mission has none")
-    duration = end_doc.number("duration_s", _REQUIRED if not after else 3600.0, positive=True)
-    end = EndSpec(duration, after, end_doc.number("linger_s", 0.0, low=0.0, high=600.0))
-    end_doc.finish()
+        raise doc.error("after_last_gate", "needs gates, and this mission has none")
+    duration = doc.number("duration_s", _REQUIRED if not after else 3600.0, positive=True)
+    end = EndSpec(duration, after, doc.number("linger_s", 0.0, low=0.0, high=600.0))
+    doc.finish()
+    return end
 
+
+def _simulation(doc: _Located, rate: float) -> tuple[float, int]:
+    """The ``simulation`` section: (the physics step [s], the seed)."""
     sim = doc.section("simulation", required=False) or _Located(doc.source, {}, "simulation",
                                                                 doc.lines)
     step = sim.number("step_s", min(0.05, 1.0 / rate), positive=True)
@@ -367,12 +397,7 @@ def _build(doc: _Located, rudder_effectiveness: float | None = None) -> Mission:
         raise sim.error("step_s", f"must not exceed the control period 1/rate_hz = {1 / rate:g} s")
     seed = sim.integer("seed", 0)
     sim.finish()
-    companion = _companion(doc.section("companion", required=False))
-    doc.finish()
-    return Mission(name=name, source=doc.source, path_kind=kind, field=field_, gates=gates,
-                   wind=wind, boat=boat, gains=gains, rate_hz=rate, start=start, end=end,
-                   step=step, seed=seed, origin=origin, companion=companion,
-                   sailing=sailing, description=description, course=course, race=race)
+    return step, seed
 
 
 def _companion(doc: _Located | None) -> CompanionSpec:
