@@ -14,7 +14,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import replace
 from importlib.resources.abc import Traversable
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, cast, overload
 
 import yaml
 
@@ -172,6 +172,11 @@ class _Located:
                 return x1, x2
         raise self.error(key, f"must be a point [x1_m, x2_m] of two finite numbers, got {value!r}")
 
+    @overload
+    def section(self, key: str, required: Literal[True] = True) -> _Located: ...
+    @overload
+    def section(self, key: str, required: bool) -> _Located | None: ...
+
     def section(self, key: str, required: bool = True) -> _Located | None:
         value = self.raw(key, _REQUIRED if required else None)
         return None if value is None else _Located(self.source, value, self.key_path(key),
@@ -240,8 +245,9 @@ def load_mission(path: str | Path | Traversable,
     ``rudder_effectiveness`` [rad/m], given, replaces the file's everywhere it is used (the
     course's default turn radius included), as ``--rudder-effectiveness`` does."""
     source = str(path)
-    file: Path | Traversable = Path(path)
-    if not file.exists() and (shipped := find_shipped(source)) is not None:
+    file: Path | Traversable = path if isinstance(path, Traversable) else Path(path)
+    if isinstance(file, Path) and not file.exists() and (
+            shipped := find_shipped(source)) is not None:
         file, source = shipped, str(shipped)
     try:
         text = file.read_text(encoding="utf-8")
@@ -324,7 +330,9 @@ def _build(doc: _Located, rudder_effectiveness: float | None = None) -> Mission:
     step, seed = _simulation(doc, rate)
     companion = _companion(doc.section("companion", required=False))
     doc.finish()
-    return Mission(name=name, source=doc.source, path_kind=kind, field=field_, gates=gates,
+    # the field is None only while the gates are pending (Mission.gates_pending)
+    return Mission(name=name, source=doc.source, path_kind=kind,
+                   field=cast(VectorField, field_), gates=gates,
                    wind=wind, boat=boat, gains=gains, rate_hz=rate, start=start, end=end,
                    step=step, seed=seed, origin=origin, companion=companion,
                    sailing=sailing, description=description, course=course, race=race)
@@ -517,7 +525,7 @@ def _course(doc: _Located, options: tuple[float, float | None, int],
         buoys = [b for b, _ in listed if isinstance(b, Buoy)]
         spec = replace(spec, labels=tuple(f"gates[{i}]" for i in range(len(buoys))))
         return _lay_buoys(doc, buoys, origin, spec, radius_key, keys, lambda i: f"gates[{i}]")
-    local = [it for it, _ in listed]
+    local = [it for it, _ in listed if not isinstance(it, Buoy)]
     spec = replace(spec, labels=tuple(f"gates[{i}]" for i in range(len(local))))
     return _laid(doc, local, spec, radius_key, keys, lambda i: f"gates[{i}]"), origin, spec
 
@@ -714,7 +722,7 @@ def _origin(doc: _Located | None) -> Origin | None:
     return origin
 
 
-def _gates(doc: _Located, field_: VectorField, kind: str) -> tuple[Gate, ...]:
+def _gates(doc: _Located, field_: VectorField | None, kind: str) -> tuple[Gate, ...]:
     if not doc.has("gates"):
         doc.raw("gates", None)
         return ()
@@ -726,7 +734,7 @@ def _gates(doc: _Located, field_: VectorField, kind: str) -> tuple[Gate, ...]:
                                  "the autopilot need path.kind: through_gates")
     if isinstance(raw, dict):
         spec = doc.section("gates")
-        if kind != "sine":
+        if not isinstance(field_, SineSlalomField):
             raise spec.error("place", "placing gates on the path needs a sine path; "
                                       "list them instead")
         gates = sine_gates(field_, spec.choice("place", GATE_PLACES),
@@ -738,7 +746,8 @@ def _gates(doc: _Located, field_: VectorField, kind: str) -> tuple[Gate, ...]:
     if not isinstance(raw, list):
         raise doc.error("gates", f"must be a list of gates or a placement mapping, "
                                  f"got {_kind(raw)}")
-    gates = []
+    assert field_ is not None  # only a through_gates path has none yet
+    listed: list[Gate] = []
     for item in doc.items("gates"):
         center = item.point("center")
         width = item.number("width_m", positive=True)
@@ -750,5 +759,5 @@ def _gates(doc: _Located, field_: VectorField, kind: str) -> tuple[Gate, ...]:
             raise item.error("center", f"the gate does not cross the path: its centre is "
                                        f"{gap:.2f} m from it and its half-width {0.5 * width:g} m")
         item.finish()
-        gates.append(Gate(center, width, direction))
-    return tuple(gates)
+        listed.append(Gate(center, width, direction))
+    return tuple(listed)

@@ -6,6 +6,7 @@ only the result, so the simulator, the links and the loop can share it without Y
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -120,9 +121,9 @@ class Mission:
     step: float  # physics step of the offline simulator [s]
     seed: int
     origin: Origin | None
-    companion: CompanionSpec = field(default_factory=CompanionSpec)
+    companion: CompanionSpec = dataclasses.field(default_factory=CompanionSpec)
     description: str = ""
-    sailing: SailingSpec = field(default_factory=SailingSpec)
+    sailing: SailingSpec = dataclasses.field(default_factory=SailingSpec)
     course: CourseSpec | None = None  # set for a ``through_gates`` path
     # the course of gates and marks, laps and progress, for a ``through_gates`` path (its
     # ``field`` is ``field``, its ``judges`` are ``gates``); None for the paper's fields

@@ -20,7 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from companion.core.fields import VectorField
 from companion.core.frames import Wind
+from companion.core.gate_path import GatePathField
 from companion.core.gates import GateTracker
 from companion.core.law import BoatState, ControlGains, control_step
 from companion.core.metrics import RunSummary, summarize
@@ -144,7 +146,9 @@ class _Run:
                         else GateTracker(race.judges, self.boats, lookahead=1))
         self.stop_at = math.inf
         self.hint: Any = None  # a course's foot point of the cycle before (its progress)
-        self.states, self.cmds, self.next_gate = [self.x], [], [self.tracker.next_gate.copy()]
+        self.states: list[tuple] = [self.x]
+        self.cmds: list[tuple] = []
+        self.next_gate = [self.tracker.next_gate.copy()]
         if params is not None:
             self.corridor = (corridor_for(mission) if race is None else
                              Corridor.from_gates(race.corridor_gates, mission.sailing.corridor))
@@ -158,7 +162,8 @@ class _Run:
         x, tracker, race, substeps = self.x, self.tracker, self.race, self.substeps
         boat_state = BoatState(x[0], x[1], x[2], x[3])
         expected = tracker.next_of() if self.boats == 1 else tracker.next_gate
-        field = self.mission.field if race is None else race.field_for(expected, self.hint)
+        field: VectorField = (self.mission.field if race is None
+                              else race.field_for(expected, self.hint))
         if self.params is None:
             cmd = control_step(field, self.gains, boat_state, self.wind.toward)
         else:
@@ -174,7 +179,7 @@ class _Run:
             self.states.append(x)
         self.x = x
         tracker.update(start[0], start[1], x[0], x[1], (cycle + 1) * self.period)
-        if race is not None:
+        if race is not None and isinstance(field, GatePathField):
             self.hint = field.progress()  # the foot point the next cycle's continues
             _skip_missed(race, tracker, x[0], x[1], self.hint)
         self.cmds.extend([(cmd.omega_hat, cmd.rudder, cmd.sail)] * substeps)
