@@ -22,7 +22,8 @@ from companion.link.signing import SigningKeyError, read_key
 from companion.sim.models import make_model
 from sitl.net.corruption import KINDS, Corruption
 from sitl.net.server import LinkSpec, SitlConfig, SitlServer, parse_link
-from sitl.vehicle.ardupilot import ParamTable, Profile
+from sitl.vehicle.params import ParamTable
+from sitl.vehicle.profile import Profile
 from sitl.vehicle.world import Home
 
 __all__ = ["build_config", "main", "register", "run"]

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from sitl.vehicle.ardupilot import ParamTable
+from sitl.vehicle.params import ParamTable
 from tests.sitl_client import Client, mavlink
 from tests.sitl_process import MAVPROXY, SitlProcess, start_mavproxy, stop_process
 

@@ -1,4 +1,5 @@
-"""The pure vehicle behaviour (sitl.vehicle.ardupilot), without sockets."""
+"""The pure vehicle behaviour (sitl.vehicle: the common vehicle, the two boards, the
+telemetry), without sockets."""
 
 from __future__ import annotations
 
@@ -7,20 +8,14 @@ import math
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sitl.vehicle.ardupilot import (
-    BUILDERS,
-    STREAMED,
-    BoatView,
-    ParamTable,
-    Profile,
-    RoverMode,
-    StreamScheduler,
-    Vehicle,
-    build_message,
-    mainsail_percent_from_pwm,
-    mode_from_px4,
-    px4_custom_mode,
-)
+from companion.link.px4_modes import MAIN_AUTO, MAIN_MANUAL, custom_mode, split_custom_mode
+from sitl.vehicle.ardupilot import ArduPilotBoard, RoverMode
+from sitl.vehicle.board import Vehicle
+from sitl.vehicle.messages import BUILDERS, BoatView, build_message
+from sitl.vehicle.params import ParamTable
+from sitl.vehicle.pwm import mainsail_percent_from_pwm
+from sitl.vehicle.px4 import SELECTABLE, Px4Board, Px4Mode
+from sitl.vehicle.streams import STREAMED, StreamScheduler
 
 RELEASE_ALL = [0] * 8 + [65535] * 10
 
@@ -36,14 +31,14 @@ def test_sail_mapping_matches_ardupilot():
     assert mainsail_percent_from_pwm(1530, 1500, 2000, 30) == 0.0
     assert mainsail_percent_from_pwm(2000, 1500, 2000, 30) == 100.0
     assert mainsail_percent_from_pwm(1765, 1500, 2000, 30) == pytest.approx(50.0)
-    v = Vehicle(ParamTable())
+    v = ArduPilotBoard(ParamTable())
     _override(v, 0.0, ch3=1765)
     servos, _, u2 = v.model_inputs(0.0)
     assert servos[3] == 1500 and u2 == pytest.approx(math.pi / 4)
 
 
 def test_each_channel_expires_on_its_own_and_wrong_target_is_ignored():
-    v = Vehicle(ParamTable())
+    v = ArduPilotBoard(ParamTable())
     _override(v, 0.0, ch1=1900)
     _override(v, 2.0, ch3=1800)
     assert v.channel_pwm(1, 3.0) == 1900 and v.channel_pwm(1, 3.1) == 1500
@@ -53,7 +48,7 @@ def test_each_channel_expires_on_its_own_and_wrong_target_is_ignored():
 
 
 def test_reversed_servo_and_mainsail_option_channel():
-    v = Vehicle(ParamTable({"SERVO1_REVERSED": 1, "RC6_OPTION": 207}))
+    v = ArduPilotBoard(ParamTable({"SERVO1_REVERSED": 1, "RC6_OPTION": 207}))
     _override(v, 0.0, ch1=2000, ch3=2000, ch6=1750)  # RC6_DZ is 0
     servos, u1, u2 = v.model_inputs(0.0)
     assert servos[0] == 1000 and u1 == pytest.approx(-math.pi / 4)  # the boat turns left
@@ -61,22 +56,42 @@ def test_reversed_servo_and_mainsail_option_channel():
 
 
 def test_gcs_sysid_parameter_and_its_old_name():
-    v = Vehicle(ParamTable({"SYSID_MYGCS": 42}))
+    v = ArduPilotBoard(ParamTable({"SYSID_MYGCS": 42}))
     assert not _override(v, 0.0, sysid=255, ch1=2000)
     assert _override(v, 0.0, sysid=42, ch1=2000)
     assert v.override_count == 1 and v.ignored_override_count == 1
 
 
 def test_px4_mode_encoding_round_trips():
-    for mode in (RoverMode.MANUAL, RoverMode.HOLD, RoverMode.AUTO, RoverMode.RTL):
-        c = px4_custom_mode(mode)
-        assert mode_from_px4((c >> 16) & 0xFF, (c >> 24) & 0xFF) is mode
+    for mode in SELECTABLE:
+        assert Px4Mode.from_main_sub(*split_custom_mode(int(mode))) is mode
+    assert int(Px4Mode.AUTO_LOITER) == custom_mode(MAIN_AUTO, 3)
+    assert Px4Mode.from_main_sub(MAIN_AUTO, 0) is Px4Mode.AUTO_LOITER  # AUTO alone: LOITER
+    assert Px4Mode.from_main_sub(MAIN_MANUAL, 3) is None  # a sub mode only under AUTO
+    assert Px4Mode.from_main_sub(3, 0) is None  # POSCTL: only a failsafe's action here
+    refused = Px4Board(ParamTable()).set_main_sub(3, 0)
+    assert refused.text == "Mode 3/0 not supported"
+
+
+def test_each_board_has_its_own_modes():
+    ap, px4 = ArduPilotBoard(ParamTable()), Px4Board(ParamTable())
+    assert ap.mode is RoverMode.MANUAL and px4.mode is Px4Mode.MANUAL  # INITIAL_MODE 0
+    assert ap.set_mode_message(int(RoverMode.HOLD)).ok and ap.heartbeat().custom_mode == 4
+    assert px4.set_mode_message(int(Px4Mode.AUTO_LOITER)).ok
+    assert px4.heartbeat().custom_mode == int(Px4Mode.AUTO_LOITER)
+    assert px4.heartbeat().autopilot == mavlink.MAV_AUTOPILOT_PX4
+    assert ap.heartbeat().autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    assert ap.autonomous_hold() and px4.autonomous_hold()  # both hold: rudder centred, eased
+    assert ap.servo_outputs(0.0)[3] == px4.servo_outputs(0.0)[3] == 2000
+    # the SITL's INITIAL_MODE and MODEn are in Rover's numbers on both boards
+    assert Px4Board(ParamTable({"INITIAL_MODE": 4})).mode is Px4Mode.AUTO_LOITER
+    assert not px4.select_mode_number(3).ok  # Rover's STEERING: no PX4 mode does it here
 
 
 def test_actuators_only_in_px4_profile_and_nan_leaves_alone():
-    ap = Vehicle(ParamTable())
+    ap = ArduPilotBoard(ParamTable())
     assert ap.do_set_actuator([0.5] * 6).result == mavlink.MAV_RESULT_UNSUPPORTED
-    px4 = Vehicle(ParamTable(), Profile.PX4)
+    px4 = Px4Board(ParamTable())
     assert px4.do_set_actuator([0.5, -1.0] + [math.nan] * 4).ok
     assert px4.do_set_actuator([math.nan, math.nan] + [math.nan] * 4).ok
     servos, u1, u2 = px4.model_inputs(0.0)
@@ -101,7 +116,7 @@ def _view(t: float, gps_ok: bool = True) -> BoatView:
 
 
 def test_every_streamed_message_has_a_builder_and_an_unknown_id_none():
-    v = Vehicle(ParamTable())
+    v = ArduPilotBoard(ParamTable())
     assert set(STREAMED) | {mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION} == set(BUILDERS)
     for msg_id in BUILDERS:
         msgs = build_message(msg_id, v, _view(10.0), comm_errors=70_000)
@@ -112,7 +127,7 @@ def test_every_streamed_message_has_a_builder_and_an_unknown_id_none():
 
 
 def test_positions_wait_for_the_estimate_and_stop_in_a_gps_dropout():
-    v = Vehicle(ParamTable())
+    v = ArduPilotBoard(ParamTable())
     m = mavlink
     early, dropout = _view(v.ekf_settle_s - 0.1), _view(10.0, gps_ok=False)
     assert build_message(m.MAVLINK_MSG_ID_LOCAL_POSITION_NED, v, early) == []

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sitl.vehicle.ardupilot import EKF_NO_POSITION
+from sitl.vehicle.messages import EKF_NO_POSITION
 
 __all__ = ["JUMP_M", "KINDS", "TIME_BACK_S", "Corruption", "corrupt"]
 

@@ -41,20 +41,13 @@ from companion.link.signing import ACCEPTED_UNSIGNED, Signer, Verdict, Verifier
 from companion.link.urls import Endpoint, parse_endpoint
 from companion.sim.models import BoatModel, PaperSailboat
 from sitl.net.corruption import Corruption, corrupt
-from sitl.vehicle.ardupilot import (
-    ARM_FORCE_MAGIC,
-    COMPID,
-    STREAMED,
-    CommandResult,
-    ParamTable,
-    Profile,
-    StreamScheduler,
-    Vehicle,
-    autopilot_version,
-    build_message,
-    deg_to_e7,
-    home_position,
-)
+from sitl.vehicle.ardupilot import ArduPilotBoard
+from sitl.vehicle.board import ARM_FORCE_MAGIC, COMPID, CommandResult, Vehicle
+from sitl.vehicle.messages import autopilot_version, build_message, deg_to_e7, home_position
+from sitl.vehicle.params import ParamTable
+from sitl.vehicle.profile import Profile
+from sitl.vehicle.px4 import Px4Board
+from sitl.vehicle.streams import STREAMED, StreamScheduler
 from sitl.vehicle.world import Home, WindModel, World
 
 __all__ = ["LinkSpec", "SitlConfig", "SitlServer", "parse_link"]
@@ -73,6 +66,9 @@ GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
 NOT_FORWARDED = frozenset({mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_RADIO,
                            mavlink.MAVLINK_MSG_ID_RADIO_STATUS, mavlink.MAVLINK_MSG_ID_ADSB_VEHICLE,
                            mavlink.MAVLINK_MSG_ID_TIMESYNC})
+
+
+BOARDS: dict[Profile, type[Vehicle]] = {Profile.ARDUPILOT: ArduPilotBoard, Profile.PX4: Px4Board}
 
 
 class LinkSpec(Endpoint):
@@ -206,7 +202,7 @@ class SitlServer:
         for name, value in config.params.items():
             if self.params.set(name, value) is None:
                 raise KeyError(name)
-        self.vehicle = Vehicle(self.params, config.profile, config.ekf_settle_s)
+        self.vehicle: Vehicle = BOARDS[config.profile](self.params, config.ekf_settle_s)
         shift_t, shift_from = config.wind_shift if config.wind_shift else (None, 0.0)
         gust_a, gust_p = config.gusts if config.gusts else (0.0, 0.0)
         wind = WindModel(
@@ -391,15 +387,10 @@ class SitlServer:
 
     def _failsafe_check(self) -> None:
         """PX4's offboard-loss failsafe (PX4 profile), on simulated time."""
-        v = self.vehicle
-        note = v.tick(self.world.t)
+        note = self.vehicle.tick(self.world.t)
         if note is not None:
-            what = (f"failsafe {v.failsafe}, rudder centred, sail eased" if v.failsafe
-                    else "failsafe Disarm, disarmed")
-            last = f"{v.offboard_at:.2f} s" if v.offboard_at is not None else "never"
-            self.log(f"SITL: offboard signal lost at t={self.world.t:.2f} s (last setpoint: "
-                     f"{last}, COM_OF_LOSS_T {self.params['COM_OF_LOSS_T']:g} s): {what}")
-            self._statustext(note)
+            self.log(f"SITL: {note.log}")
+            self._statustext(CommandResult(mavlink.MAV_RESULT_ACCEPTED, note.text, note.severity))
 
     def advance_to(self, t_target: float, max_steps: int | None = None) -> int:
         steps = 0
@@ -641,12 +632,7 @@ class SitlServer:
             else:
                 result = CommandResult(m.MAV_RESULT_DENIED)
         elif command == m.MAV_CMD_DO_SET_MODE:
-            if self.cfg.profile is Profile.PX4:
-                result = v.set_px4_mode(round(p[1]), round(p[2]))
-            elif not round(p[0]) & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-                result = CommandResult(m.MAV_RESULT_DENIED)
-            else:
-                result = v.set_mode(round(p[1]))
+            result = v.do_set_mode(p)
         elif command == m.MAV_CMD_GET_HOME_POSITION:
             if v.position_ready(t):
                 result, after = CommandResult(m.MAV_RESULT_ACCEPTED), [home_position(self.view())]
@@ -665,10 +651,7 @@ class SitlServer:
         elif command == m.MAV_CMD_DO_SET_SERVO:
             result = v.do_set_servo(round(p[0]), round(p[1]))
         elif command == m.MAV_CMD_DO_SET_ACTUATOR:
-            if self.cfg.profile is Profile.PX4 and round(p[6]) != 0:
-                result = CommandResult(m.MAV_RESULT_DENIED)  # only actuators 1-6 exist
-            else:
-                result = v.do_set_actuator(p[:6])
+            result = v.do_set_actuator(p)
         self._ack(peer, msg, command, result)
         for out in after:
             self.send(peer, out)
@@ -693,12 +676,7 @@ class SitlServer:
     def _on_set_mode(self, peer: Peer, msg) -> None:
         if not msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return
-        if self.cfg.profile is Profile.PX4:
-            result = self.vehicle.set_px4_mode(
-                (msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF
-            )
-        else:
-            result = self.vehicle.set_mode(msg.custom_mode)
+        result = self.vehicle.set_mode_message(msg.custom_mode)
         self._ack(peer, msg, mavlink.MAVLINK_MSG_ID_SET_MODE, result)
 
     def _on_setup_signing(self, peer: Peer, msg) -> None:
@@ -764,7 +742,7 @@ class SitlServer:
     # the AHRS), whatever an upload put there. PX4 has no home item: empty is count 0.
     def _mission(self, mission_type: int) -> list:
         items = self._missions.get(mission_type, [])
-        if mission_type != mavlink.MAV_MISSION_TYPE_MISSION or self.cfg.profile is Profile.PX4:
+        if mission_type != mavlink.MAV_MISSION_TYPE_MISSION or not self.vehicle.keeps_home_item:
             return items
         h = self.cfg.home
         home = (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, 0.0,

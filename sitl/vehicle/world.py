@@ -20,6 +20,7 @@ import math
 import random
 from dataclasses import dataclass
 
+import numpy as np
 import pymap3d
 
 from companion.core.frames import (
@@ -33,7 +34,7 @@ from companion.core.frames import (
     velocity_to_ned,
 )
 from companion.sim.models import BoatModel, rk4_step
-from sitl.vehicle.ardupilot import BoatView
+from sitl.vehicle.messages import BoatView
 
 __all__ = ["X1_BEARING_DEG", "Home", "WindModel", "World"]
 
@@ -159,7 +160,7 @@ class World:
             vn=vn,
             ve=ve,
             yaw_ned=float(heading_to_compass(theta, X1_BEARING_DEG)),
-            yaw_rate_ned=float(heading_rate_to_yaw_rate(self._thetadot)),
+            yaw_rate_ned=float(np.asarray(heading_rate_to_yaw_rate(self._thetadot))),
             wind_from_deg=from_deg,
             wind_speed=speed,
             app_wind_speed=math.hypot(ax, ay),
