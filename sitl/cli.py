@@ -72,6 +72,14 @@ def _wind_check(v: list[float]) -> str | None:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``slalom sitl``, in the order --help lists them."""
+    _add_world_arguments(p)
+    _add_time_arguments(p)
+    _add_fault_arguments(p)
+
+
+def _add_world_arguments(p: argparse.ArgumentParser) -> None:
+    """The links, the place, the wind and the boat."""
     p.add_argument(
         "--link", action="append", type=_link, metavar="KIND:HOST:PORT",
         help="a MAVLink endpoint in pymavlink syntax (udpout:, udpin:, tcpin:, tcp:), repeatable;"
@@ -97,6 +105,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="an ArduPilot parameter at boot (e.g. MAV_GCS_SYSID=250), repeatable",
     )  # fmt: skip
     p.add_argument("--start-speed", type=number(low=0), default=0.0, metavar="M_S")
+
+
+def _add_time_arguments(p: argparse.ArgumentParser) -> None:
+    """Time, physics and which autopilot the board is."""
     p.add_argument(
         "--speedup", type=number(positive=True), default=1.0, metavar="FACTOR",
         help="run simulated time this many times faster than real time",
@@ -116,6 +128,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="sim time after boot before the position estimate is ready (3)",
     )  # fmt: skip
     p.add_argument("--profile", choices=[x.value for x in Profile], default="ardupilot")
+
+
+def _add_fault_arguments(p: argparse.ArgumentParser) -> None:
+    """The injected faults, how long to run, and signing."""
     p.add_argument("--loss", type=number(0, 100), default=0.0, metavar="PCT",
                    help="drop this percentage of packets, each way")  # fmt: skip
     p.add_argument("--latency-ms", type=number(low=0), default=0.0, metavar="MS")
