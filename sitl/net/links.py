@@ -21,7 +21,6 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.link.signing import Signer, Verdict
 from companion.link.urls import Endpoint, parse_endpoint
-from sitl.net.missions import Upload
 from sitl.vehicle.board import COMPID
 from sitl.vehicle.streams import StreamScheduler
 
@@ -71,7 +70,6 @@ class Peer:
         self.closed = False
         self.greeted = False
         self.sysid: int | None = None
-        self.upload: Upload | None = None  # a mission being uploaded by this client
 
     def encode(self, msg: Message) -> bytes:
         buf = msg.pack(self.mav)

@@ -11,16 +11,13 @@ an upload put there. PX4 has no home item: empty is count 0.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from sitl.net.host import Handlers, Host
+from sitl.net.links import Message, Peer
 from sitl.vehicle.messages import deg_to_e7
 from sitl.vehicle.world import Home
-
-if TYPE_CHECKING:  # the links import this module (a client's upload), this one theirs
-    from sitl.net.host import Handlers, Host
-    from sitl.net.links import Message, Peer
 
 __all__ = ["GLOBAL_FRAMES", "MissionItem", "MissionProtocol", "Upload"]
 
@@ -94,6 +91,7 @@ class MissionProtocol:
         self.host = host
         self.home = home
         self._missions: dict[int, list[MissionItem]] = {}
+        self._uploads: dict[Peer, Upload] = {}  # the client -> what it is uploading
 
     def handlers(self) -> Handlers:
         return {
@@ -144,7 +142,7 @@ class MissionProtocol:
             self._missions.pop(mtype, None)
             self._ack(peer, msg, m.MAV_MISSION_ACCEPTED, mtype)
             return
-        peer.upload = Upload(mtype, msg.count)
+        self._uploads[peer] = Upload(mtype, msg.count)
         self.host.send(peer, m.MAVLink_mission_request_int_message(*_sender(msg), 0, mtype))
 
     def _on_item(self, peer: Peer, msg: Message) -> None:
@@ -154,7 +152,7 @@ class MissionProtocol:
             self._receive(peer, msg, round(msg.x), round(msg.y))
 
     def _receive(self, peer: Peer, msg: Message, x: int, y: int) -> None:
-        upload = peer.upload
+        upload = self._uploads.get(peer)
         if upload is None or msg.seq != len(upload.items):
             return
         upload.items.append(MissionItem.received(msg, x, y))
@@ -163,5 +161,5 @@ class MissionProtocol:
                 *_sender(msg), len(upload.items), upload.mission_type))
             return
         self._missions[upload.mission_type] = upload.items
-        peer.upload = None
+        del self._uploads[peer]
         self._ack(peer, msg, m.MAV_MISSION_ACCEPTED, upload.mission_type)
