@@ -14,15 +14,13 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from companion.link.telemetry import Telemetry
+from companion.mission.plan_files import GLOBAL_FRAMES  # one reading of MAV_FRAME
 
 _TELEMETRY_FIELDS = frozenset(f.name for f in dataclasses.fields(Telemetry))
 
 __all__ = ["GLOBAL_FRAMES", "STATUSTEXT_LEN", "Actuation", "Link", "LinkError", "Stopped",
            "TakenOver", "TextIds", "Waypoint", "statustext_chunks"]
 
-# MAV_FRAME_GLOBAL, _RELATIVE_ALT, _INT, _RELATIVE_ALT_INT, _TERRAIN_ALT, _TERRAIN_ALT_INT: a
-# mission item in one of these is at a latitude and longitude
-GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
 STATUSTEXT_LEN = 50  # characters of one STATUSTEXT
 MAX_CHUNKS = 4  # a longer text is cut: 200 characters at most on the link
 

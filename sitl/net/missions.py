@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from companion.mission.plan_files import GLOBAL_FRAMES  # a mission item's x, y in degrees
 from sitl.net.host import Handlers, Host
 from sitl.net.links import Message, Peer
 from sitl.vehicle.messages import deg_to_e7
@@ -22,8 +23,6 @@ from sitl.vehicle.world import Home
 __all__ = ["GLOBAL_FRAMES", "MissionItem", "MissionProtocol", "Upload"]
 
 m = mavlink
-# MAV_FRAME_GLOBAL and its variants: a mission item's x, y are a latitude and longitude
-GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
 
 
 @dataclass(frozen=True)
