@@ -149,8 +149,8 @@ def _random_steps() -> Iterator[tuple[str, dict[str, Any]]]:
 
 
 def _feasibility() -> Iterator[tuple[str, dict[str, Any]]]:
-    from companion.sim.sailing import boat_speeds
     from companion.sim.models import make_model
+    from companion.sim.sailing import boat_speeds
 
     for model_name in ("realistic", "ardupilot"):
         mission = load_mission(ROOT / "missions" / "realistic-slalom.yaml")

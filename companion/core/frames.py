@@ -48,6 +48,7 @@ __all__ = [
 ]
 
 DEFAULT_X1_BEARING_DEG = 90.0  # +x1 east, +x2 north
+_TWO_PI = 2.0 * math.pi
 
 
 def wrap_pi(angle: ArrayLike) -> np.ndarray:
@@ -57,9 +58,11 @@ def wrap_pi(angle: ArrayLike) -> np.ndarray:
     >>> wrap_pi(3 * math.pi / 2)
     -1.5707963267948966
     """
+    if type(angle) is float:  # one boat: the guidance wraps several angles each cycle
+        return (angle + math.pi) % _TWO_PI - math.pi
     if not isinstance(angle, float | np.ndarray):
         angle = np.asarray(angle, dtype=float)
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi  # floor modulo, as np.mod
+    return (angle + math.pi) % _TWO_PI - math.pi  # floor modulo, as np.mod
 
 
 def wrap_two_pi(angle: ArrayLike) -> np.ndarray:

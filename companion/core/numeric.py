@@ -18,15 +18,55 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, Protocol, TypeAlias, cast, overload
 
 import numpy as np
+from numpy.typing import NDArray
 
-__all__ = ["ARRAY", "SCALAR", "rk4", "xp"]
+__all__ = ["ARRAY", "SCALAR", "Mask", "Namespace", "Num", "rk4", "xp"]
+
+# One boat's values are plain floats, a batch's are float arrays; masks likewise.
+Num: TypeAlias = float | NDArray[np.float64]
+Mask: TypeAlias = bool | NDArray[np.bool_]
+
+
+class Namespace(Protocol):
+    """The functions :func:`xp` gives, numpy's names, for floats or arrays alike."""
+
+    __name__: str
+
+    def sin(self, x: Num, /) -> Num: ...
+    def cos(self, x: Num, /) -> Num: ...
+    def tanh(self, x: Num, /) -> Num: ...
+    def arcsin(self, x: Num, /) -> Num: ...
+    def arctan2(self, y: Num, x: Num, /) -> Num: ...
+    def hypot(self, x: Num, y: Num, /) -> Num: ...
+    def abs(self, x: Num, /) -> Num: ...
+    def maximum(self, a: Num, b: Num, /) -> Num: ...
+    def minimum(self, a: Num, b: Num, /) -> Num: ...
+    def sign(self, x: Num, /) -> Num: ...
+    @overload
+    def where(self, cond: Mask, a: Mask, b: Mask, /) -> Mask: ...
+    @overload
+    def where(self, cond: Mask, a: Num, b: Num, /) -> Num: ...
+    def like(self, x: Num, value: float, /) -> Num:
+        """``value`` in the shape of ``x``."""
+        ...
+    def branch(self, cond: Mask, a: Callable[[], Num], b: Callable[[], Num], /) -> Num:
+        """``where(cond, a(), b())``; one boat calls only the branch it takes."""
+        ...
 
 
 def _where(cond: Any, a: Any, b: Any) -> Any:
     return a if cond else b
+
+
+def _branch(cond: Any, a: Callable[[], Any], b: Callable[[], Any]) -> Any:
+    return a() if cond else b()
+
+
+def _branch_array(cond: Any, a: Callable[[], Any], b: Callable[[], Any]) -> Any:
+    return np.where(cond, a(), b())
 
 
 def _sign(v: float) -> float:
@@ -42,8 +82,11 @@ def _full_like(x: Any, value: float) -> Any:
 
 
 # Both namespaces carry the same names, numpy's, so the code written against them reads as
-# numpy; ``like(x, c)`` is c in the shape of x.
-SCALAR = SimpleNamespace(
+# numpy; ``like(x, c)`` is c in the shape of x; ``branch(cond, a, b)`` is ``where(cond, a(),
+# b())`` with thunks, so that one boat computes only the branch it takes (a batch needs both).
+# Typed as :class:`Namespace` (a cast: math's and numpy's own signatures are each narrower or
+# wider than the shared one).
+SCALAR = cast(Namespace, SimpleNamespace(
     __name__="scalar",
     sin=math.sin,
     cos=math.cos,
@@ -57,8 +100,9 @@ SCALAR = SimpleNamespace(
     sign=_sign,
     where=_where,
     like=_like,
-)
-ARRAY = SimpleNamespace(
+    branch=_branch,
+))
+ARRAY = cast(Namespace, SimpleNamespace(
     __name__="numpy",
     sin=np.sin,
     cos=np.cos,
@@ -72,10 +116,11 @@ ARRAY = SimpleNamespace(
     sign=np.sign,
     where=np.where,
     like=_full_like,
-)
+    branch=_branch_array,
+))
 
 
-def xp(*values: Any) -> SimpleNamespace:
+def xp(*values: object) -> Namespace:
     """:data:`SCALAR` when every value is a plain number, else :data:`ARRAY` (numpy)."""
     for v in values:
         if isinstance(v, np.ndarray):

@@ -1,0 +1,375 @@
+"""Sailing where the field cannot be followed: beating upwind in a corridor, getting out of irons.
+
+The field law (:mod:`companion.core.law`) steers toward the field wherever it points. A real
+sailboat makes no headway within its no-go angle zeta of the wind: asked to, it slows, stops
+head to wind ("in irons") and may stay there. :func:`guided_step` wraps the law with a small
+explicit state (:class:`TackState`, passed in and returned: no hidden globals, so a live loop
+can carry it), written once for one boat (floats) and a numpy batch (arrays) through
+:func:`companion.core.numeric.xp`, like the rest of the core.
+
+It is a state machine of small pure transitions, applied in this order each cycle to what the
+boat sees (:class:`Situation`, :func:`situation`): :func:`recover` (out of irons, into
+irons), :func:`back_on_path`, :func:`follow_or_beat`, :func:`return_to_path`,
+:func:`following_tack`, :func:`tack_decision`; then :func:`target_heading` and
+:func:`helm` give the command. Each takes a tack state and gives the next one.
+
+Angles (mission frame, radians): the wind's eye ``eye = psi_w + pi`` is where the wind comes
+from; ``alpha = sawtooth(phi - eye)`` is the field's direction phi off the wind, ``bow`` the
+heading's. The tack ``q`` is the side of the eye the heading is on: +1 counter-clockwise of it,
+-1 clockwise. ``zeta_b = zeta + margin`` is the close-hauled angle (a boat makes no speed right
+at the edge of its no-go zone; ArduPilot pads its zone by the same 10 deg). ``e`` is the signed
+distance to the path (+ to the left of the way along it,
+:func:`companion.core.corridor.path_frame`), ``tau`` the way along it, ``w`` the corridor's
+half-width there (:class:`companion.core.corridor.Corridor`). Modes (:class:`Mode`):
+
+* ``FOLLOW``: the paper's law, untouched (the same omega_hat, rudder and sail as
+  :func:`companion.core.law.control_step`). Goes to ``BEAT`` when the field asks for a heading
+  inside the no-go zone (|alpha| < zeta), to ``RETURN`` when the boat is outside the corridor.
+* ``BEAT``: close-hauled on tack q, heading ``eye + q zeta_b``. The tack is kept (hysteresis)
+  until the boat is past the corridor's edge on the side the tack takes it to (|e| > w and the
+  tack takes it further out), as in Jaulin and Le Bars' line following and ArduPilot Rover:
+  the boat tacks at the corridor's edges. Near a gate (inside its funnel) it holds a tack
+  whose course crosses the gate, and tacks on the layline: when the other tack's course,
+  from where a tack begun now would end (``tack_lead`` further on), crosses the gate within
+  the corridor's width there; once the gate's centre bears outside the padded zone it steers
+  straight for it. Back to ``FOLLOW`` once the field is outside the padded zone,
+  |alpha| >= zeta_b: the band zeta..zeta_b is the hysteresis.
+* ``RETURN``: following, but outside the corridor (after a beat the boat may be metres off the
+  path, and the paper's field pulls it back at only k = 0.1 1/s): head for the path at the
+  ``intercept`` angle, tau - sign(e) intercept, until back inside half the corridor; beat if
+  that heading is in the no-go zone.
+* ``RECOVER`` (out of irons): entered from any mode when the speed collapses (v < v_stall)
+  with the bow inside the padded zone (|bow| < zeta_b). Bear away on the tack toward the path
+  to ``eye + q (zeta_b + bear_away)``, the sail let fly while the bow is in the no-go zone so
+  that the boat makes sternway, the rudder reversed while it does
+  (:func:`companion.core.law.rudder_angle`); resume (``FOLLOW``, which goes on at once to
+  ``BEAT`` or ``RETURN`` as needed) once the bow is out of the padded zone and the speed back
+  to v_resume, or ``recover_timeout`` after that in a wind too light for it.
+
+Beating, returning and recovering, the turn-rate request is ``-turn_gain sawtooth(theta -
+target)`` (eq. 13 without the anticipation term: the target is a constant; the gain puts the
+helm hard over for a tack) through eq. 29, and the sheet is trimmed on the apparent wind,
+``|awa| - sail_ideal`` (ArduPilot's auto trim; the controller knows the true wind and its own
+velocity), let fly inside the no-go zone, where a sail cannot drive and a sheeted one only
+heels the boat and stops it.
+
+Dead downwind: following, the tack q takes the side of the heading only when the heading is
+more than ``gybe_band`` from the wind's axis, so a run that wanders across dead downwind keeps
+its tack (and the boom its side) instead of flipping every cycle; the field's heading itself is
+untouched there (a run is not in the no-go zone).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import NamedTuple
+
+from companion.core.corridor import Corridor, GateIndex, GateView, path_frame
+from companion.core.fields import VectorField
+from companion.core.frames import Wind, wrap_pi
+from companion.core.law import (
+    SAIL_MAX,
+    BoatState,
+    Command,
+    ControlGains,
+    rudder_angle,
+    sail_opening,
+    turn_rate_request,
+)
+from companion.core.numeric import Mask, Namespace, Num, xp
+
+__all__ = [
+    "BEAT",
+    "FOLLOW",
+    "MODES",
+    "RECOVER",
+    "RETURN",
+    "Mode",
+    "Situation",
+    "TackState",
+    "TackingParams",
+    "aims_at_gate",
+    "back_on_path",
+    "follow_or_beat",
+    "following_tack",
+    "guided_step",
+    "helm",
+    "initial_tack_state",
+    "recover",
+    "return_to_path",
+    "sheet_trim",
+    "situation",
+    "tack_decision",
+    "tack_toward_path",
+    "target_heading",
+]
+
+
+class Mode(IntEnum):
+    """The guidance's modes; their numbers are the records' and the simulator's ``mode``."""
+
+    FOLLOW = 0  # the paper's law
+    BEAT = 1  # close-hauled, tacking in the corridor
+    RECOVER = 2  # out of irons
+    RETURN = 3  # back to the path at the intercept angle
+
+
+FOLLOW, BEAT, RECOVER, RETURN = Mode.FOLLOW, Mode.BEAT, Mode.RECOVER, Mode.RETURN
+MODES: dict[int, str] = {mode: mode.name.lower() for mode in Mode}  # "follow", "beat", ...
+
+
+@dataclass(frozen=True)
+class TackingParams:
+    """The no-go-aware guidance's settings (angles in radians)."""
+
+    no_go: float = math.radians(45.0)  # zeta: no heading closer than this to the wind
+    margin: float = math.radians(10.0)  # close-hauled at zeta + margin (ArduPilot's no-go pad)
+    gybe_band: float = math.radians(15.0)  # near the wind's axis the tack is kept
+    intercept: float = math.radians(45.0)  # the angle to the path when returning to it
+    turn_gain: float = 3.0  # [1/s]: omega_hat = -turn_gain sawtooth(theta - target)
+    sail_ideal: float = math.radians(20.0)  # angle of attack of the apparent-wind trim
+    stall_speed: float = 0.2  # [m/s]: slower with the bow in the padded zone: in irons
+    resume_speed: float = 0.5  # [m/s]: out of irons once this fast with the bow out of it
+    recover_timeout: float = 10.0  # [s] recovering: resume then even if still slow
+    bear_away: float = math.radians(10.0)  # recovering: this beyond close-hauled
+    tack_lead: float = 1.0  # [m] a tack ends about this far along the course it began on
+
+    @property
+    def close_hauled(self) -> float:
+        """zeta_b = zeta + margin: the beating angle off the wind, and the padded zone."""
+        return self.no_go + self.margin
+
+
+@dataclass(frozen=True)
+class TackState:
+    """What the guidance carries from one cycle to the next (floats, or arrays of a batch)."""
+
+    mode: Num  # a Mode's number (a float: FOLLOW, BEAT, RECOVER or RETURN)
+    tack: Num  # q: +1 heading counter-clockwise of the wind's eye, -1 clockwise
+    timer: Num  # [s] since the mode began
+
+
+class Situation(NamedTuple):
+    """What the boat sees this cycle, computed once (:func:`situation`) for the transitions.
+
+    A NamedTuple, not a dataclass: one boat builds one every cycle of a 50 Hz loop."""
+
+    m: Namespace  # the namespace of these values (:func:`companion.core.numeric.xp`)
+    x1: Num  # [m]
+    x2: Num  # [m]
+    speed: Num  # v [m/s]
+    eye: Num  # [rad] where the wind comes from
+    alpha: Num  # [rad] the field's direction off the wind
+    bow: Num  # [rad] the heading off the wind
+    e: Num  # [m] the signed distance to the path, + to its left
+    tau: Num  # [rad] the way along the path
+    view: GateView  # the corridor here and the gate ahead
+    zero: Num  # 0 in the batch's shape
+    bow_side: Num  # +1 / -1: the side of the eye the bow is on
+    return_heading: Num  # [rad] to the path at the intercept angle
+    bearing: Num  # [rad] of the gate ahead's centre
+    to_gate: Num  # [rad] that bearing off the wind
+
+
+def situation(field: VectorField, params: TackingParams, state: BoatState, wind: Wind,
+              corridor: Corridor, next_gate: GateIndex, zero: Num) -> Situation:
+    """The boat against the wind, the path and the gate ahead (``zero``: 0 in the shape of
+    the tack state)."""
+    x1, x2, theta, v = state.x1, state.x2, state.heading, state.speed
+    m = xp(x1, x2, theta, v, zero)
+    eye = wind.toward + math.pi
+    a, b = field.value(x1, x2)
+    bow = wrap_pi(theta - eye)
+    e, tau = path_frame(field, x1, x2)
+    view = corridor.ahead(next_gate, x1, x2)
+    ret_heading = tau - m.where(e > 0.0, params.intercept, -params.intercept)
+    bearing = m.arctan2(-view.across * m.cos(view.direction) + view.along
+                        * m.sin(view.direction), view.along * m.cos(view.direction)
+                        + view.across * m.sin(view.direction))
+    return Situation(m, x1, x2, v, eye, wrap_pi(m.arctan2(b, a) - eye), bow, e, tau, view,
+                     zero, m.where(bow < 0.0, -1.0, 1.0), ret_heading, bearing,
+                     wrap_pi(bearing - eye))
+
+
+def tack_toward_path(params: TackingParams, s: Situation) -> Num:
+    """The tack toward the path: the one whose close-hauled course closes on it (on the path:
+    the side the bow is already on, the shorter turn)."""
+    m = s.m
+    closes_plus = m.sin(s.eye + params.close_hauled - s.tau) * s.e < 0.0
+    return m.where(s.e == 0.0, s.bow_side, m.where(closes_plus, 1.0, -1.0))
+
+
+def recover(params: TackingParams, s: Situation, ts: TackState) -> TackState:
+    """Out of irons: back to FOLLOW once the bow is out of the padded zone and the speed back
+    to ``resume_speed`` (or ``recover_timeout`` after it began). Into irons, from any other
+    mode: RECOVER when the speed collapses (< ``stall_speed``) with the bow inside the padded
+    zone, on the tack toward the path (:func:`tack_toward_path`)."""
+    m, zero, zb = s.m, s.zero, params.close_hauled
+    mode, q, timer = ts.mode, ts.tack, ts.timer
+    done = ((mode == RECOVER) & (m.abs(s.bow) >= zb)
+            & ((s.speed >= params.resume_speed) | (timer >= params.recover_timeout)))
+    mode = m.where(done, zero + FOLLOW, mode)
+    timer = m.where(done, zero, timer)
+    stall = (mode != RECOVER) & (s.speed < params.stall_speed) & (m.abs(s.bow) < zb)
+    return TackState(m.where(stall, zero + RECOVER, mode),
+                     m.branch(stall, lambda: tack_toward_path(params, s), lambda: q),
+                     m.where(stall, zero, timer))
+
+
+def back_on_path(s: Situation, ts: TackState) -> TackState:
+    """Returning, back inside half the corridor: FOLLOW the field again (the timer runs on)."""
+    m = s.m
+    back = (ts.mode == RETURN) & (m.abs(s.e) <= 0.5 * s.view.half_width)
+    return TackState(m.where(back, s.zero + FOLLOW, ts.mode), ts.tack, ts.timer)
+
+
+def follow_or_beat(params: TackingParams, s: Situation, ts: TackState) -> TackState:
+    """FOLLOW -> BEAT when the field points inside the no-go zone (|alpha| < zeta); BEAT ->
+    FOLLOW once it points outside the padded zone (|alpha| >= zeta_b): the band between is
+    the hysteresis."""
+    m, zero, mode = s.m, s.zero, ts.mode
+    enter = (mode == FOLLOW) & (m.abs(s.alpha) < params.no_go)
+    leave = (mode == BEAT) & (m.abs(s.alpha) >= params.close_hauled)
+    return TackState(m.where(enter, zero + BEAT, m.where(leave, zero + FOLLOW, mode)), ts.tack,
+                     m.where(enter | leave, zero, ts.timer))
+
+
+def return_to_path(params: TackingParams, s: Situation, ts: TackState) -> TackState:
+    """Following outside the corridor (|e| > w): RETURN to the path at the intercept angle;
+    returning on a heading inside the no-go zone: BEAT back instead."""
+    m, zero = s.m, s.zero
+    out = (ts.mode == FOLLOW) & (m.abs(s.e) > s.view.half_width)
+    mode = m.where(out, zero + RETURN, ts.mode)
+    blocked = (mode == RETURN) & (m.abs(wrap_pi(s.return_heading - s.eye)) < params.no_go)
+    return TackState(m.where(blocked, zero + BEAT, mode), ts.tack, m.where(out, zero, ts.timer))
+
+
+def following_tack(params: TackingParams, s: Situation, ts: TackState) -> TackState:
+    """Following or returning, the tack is the side the bow is on, kept within ``gybe_band``
+    of the wind's axis (a run across dead downwind does not flip it every cycle)."""
+    m = s.m
+    clear = m.abs(m.sin(s.bow)) > math.sin(params.gybe_band)
+    sailing = ((ts.mode == FOLLOW) | (ts.mode == RETURN)) & clear
+    return TackState(ts.mode, m.where(sailing, s.bow_side, ts.tack), ts.timer)
+
+
+def aims_at_gate(params: TackingParams, s: Situation, mode: Num) -> Mask:
+    """Beating near a gate whose centre bears outside the padded zone (and ahead of abeam):
+    steer straight for it."""
+    m = s.m
+    return ((mode == BEAT) & s.view.near & (m.abs(s.to_gate) >= params.close_hauled)
+            & (m.abs(s.to_gate) <= 0.5 * math.pi))
+
+
+def _crossing(view: GateView, heading: Num, m: Namespace) -> tuple[Mask, Num]:
+    """(whether a course on ``heading`` goes forward through the gate's line, where it meets
+    the line [m from the centre along the gate's left normal])."""
+    rel = heading - view.direction
+    c, s = m.cos(rel), m.sin(rel)
+    forward = c > 0.1
+    return forward, view.across + view.along * s / m.where(forward, c, 1.0)
+
+
+def tack_decision(params: TackingParams, s: Situation, ts: TackState, corridor: Corridor,
+                  next_gate: GateIndex) -> TackState:
+    """Beating: tack at the corridor's edges (only toward the path: past |e| > w with the tack
+    taking the boat further out) and on a gate's layline (the other tack's course, from where
+    a tack begun now would end, crosses the gate within the corridor there), but not while
+    this tack's course fetches the gate; steer for a gate that bears outside the padded zone
+    (:func:`aims_at_gate`)."""
+    m = s.m
+
+    def beating() -> Num:
+        q, eye, zb, view, e, w = ts.tack, s.eye, params.close_hauled, s.view, s.e, s.view.half_width
+        lateral = m.sin(eye + q * zb - s.tau)  # the sign of the tack's de/dt
+        outward = ((e > w) & (lateral > 0.0)) | ((e < -w) & (lateral < 0.0))
+        fwd_q, at_q = _crossing(view, eye + q * zb, m)
+        # the other tack's course from where a tack begun now would end: tack_lead further on
+        ahead_1 = s.x1 + params.tack_lead * m.cos(eye + q * zb)
+        ahead_2 = s.x2 + params.tack_lead * m.sin(eye + q * zb)
+        fwd_o, at_o = _crossing(corridor.ahead(next_gate, ahead_1, ahead_2), eye - q * zb, m)
+        fetches = view.near & fwd_q & (m.abs(at_q) <= view.half_gate)
+        layline = view.near & fwd_o & (m.abs(at_o) <= view.inner)
+        q = m.where(m.where(fetches, False, outward | layline), -q, q)
+        aim = aims_at_gate(params, s, ts.mode)
+        return m.where(aim, m.where(s.to_gate < 0.0, -1.0, 1.0), q)
+
+    return TackState(ts.mode, m.branch(ts.mode == BEAT, beating, lambda: ts.tack), ts.timer)
+
+
+def target_heading(params: TackingParams, s: Situation, ts: TackState) -> Num:
+    """The heading the guided modes steer for [rad]: close-hauled on the tack (beating),
+    ``bear_away`` further off (recovering), the intercept (returning), the gate's centre
+    (:func:`aims_at_gate`)."""
+    m, zero, zb = s.m, s.zero, params.close_hauled
+    rec = ts.mode == RECOVER
+    target = s.eye + ts.tack * m.where(rec, zb + params.bear_away + zero, zb + zero)
+    aim = aims_at_gate(params, s, ts.mode)
+    return m.where(ts.mode == RETURN, s.return_heading, m.where(aim, s.bearing, target))
+
+
+def sheet_trim(params: TackingParams, heading: Num, speed: Num, wind: Wind) -> Num:
+    """The sheet of the guided modes [rad]: on the apparent wind, ``|awa| - sail_ideal``
+    (ArduPilot's auto trim), let fly (SAIL_MAX) with the bow inside the no-go zone."""
+    m = xp(heading, speed)
+    zero = 0.0 * (heading + speed)
+    # the apparent wind (air over the boat, boat frame: a_w e^(i rel) - v)
+    rel = wind.toward - heading
+    awa = m.abs(m.arctan2(-wind.speed * m.sin(rel), speed - wind.speed * m.cos(rel)))
+    trim = m.minimum(m.maximum(awa - params.sail_ideal, zero), zero + SAIL_MAX)
+    bow = wrap_pi(heading - (wind.toward + math.pi))
+    return m.where(m.abs(bow) < params.no_go, zero + SAIL_MAX, trim)
+
+
+def helm(field: VectorField, gains: ControlGains, params: TackingParams, state: BoatState,
+         wind: Wind, s: Situation, ts: TackState) -> Command:
+    """The command: in FOLLOW the paper's law (:func:`companion.core.law.control_step`'s
+    turn rate and sail); in the guided modes ``-turn_gain sawtooth(theta - target)`` and the
+    apparent-wind trim (:func:`sheet_trim`); the rudder by eq. 29 either way."""
+    m, theta = s.m, state.heading
+    mode = ts.mode
+    guided = (mode == BEAT) | (mode == RECOVER) | (mode == RETURN)
+    omega_hat = m.branch(
+        guided, lambda: -params.turn_gain * wrap_pi(theta - target_heading(params, s, ts)),
+        lambda: turn_rate_request(field, state, gains.anticipation))
+    rudder = rudder_angle(omega_hat, s.speed, gains.rudder_effectiveness, gains.speed_floor)
+    sail = m.branch(guided, lambda: sheet_trim(params, theta, s.speed, wind),
+                    lambda: sail_opening(theta, wind.toward, gains.sail_exponent))
+    return Command(omega_hat=omega_hat, rudder=rudder, sail=sail)
+
+
+def initial_tack_state(state: BoatState, wind_toward: Num) -> TackState:
+    """FOLLOW, on the tack the heading is on (+1 when exactly head to wind or astern)."""
+    m = xp(state.heading, wind_toward)
+    bow = wrap_pi(state.heading - (wind_toward + math.pi))
+    tack = m.where(bow < 0.0, m.like(bow, -1.0), m.like(bow, 1.0))
+    zero = m.like(bow, 0.0)
+    return TackState(mode=zero + FOLLOW, tack=tack, timer=zero)
+
+
+def guided_step(
+    field: VectorField,
+    gains: ControlGains,
+    params: TackingParams,
+    state: BoatState,
+    wind: Wind,
+    tack_state: TackState,
+    corridor: Corridor,
+    next_gate: GateIndex,
+    dt: float,
+) -> tuple[Command, TackState]:
+    """One cycle of the no-go-aware law: (command, the next tack state). ``next_gate``: the
+    index of the gate each boat expects next (past the last: ``len(gates)``); ``dt``: the
+    control period [s]. See the module docstring; in FOLLOW the command is
+    :func:`companion.core.law.control_step`'s."""
+    ts = TackState(tack_state.mode, tack_state.tack, tack_state.timer + dt)
+    s = situation(field, params, state, wind, corridor, next_gate, 0.0 * ts.timer)
+    ts = recover(params, s, ts)
+    ts = back_on_path(s, ts)
+    ts = follow_or_beat(params, s, ts)
+    ts = return_to_path(params, s, ts)
+    ts = following_tack(params, s, ts)
+    ts = tack_decision(params, s, ts, corridor, next_gate)
+    return helm(field, gains, params, state, wind, s, ts), ts
