@@ -20,6 +20,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -79,9 +80,10 @@ def _generic_frame(field: VectorField, p1: Num, p2: Num) -> tuple[Num, Num]:
     return m.where(off_path & (left < 0.0), -d, d) * m.where(off_path, 1.0, 0.0), tau
 
 
-@dataclass(frozen=True)
-class GateView:
-    """The corridor where a boat is, and the gate ahead of it (floats, or arrays)."""
+class GateView(NamedTuple):
+    """The corridor where a boat is, and the gate ahead of it (floats, or arrays).
+
+    A NamedTuple, not a frozen dataclass: one boat builds two every cycle."""
 
     half_width: Num  # w [m]
     near: Mask  # inside the funnel of a gate ahead
@@ -90,6 +92,8 @@ class GateView:
     direction: Num  # [rad] the way through the gate
     inner: Num  # [m] the corridor's half-width at the gate
     half_gate: Num  # [m] the gate's half-width
+    cos_direction: Num  # cos and sin of ``direction``, which the guidance uses again
+    sin_direction: Num
 
 
 @dataclass(frozen=True)
@@ -125,35 +129,32 @@ class Corridor:
                    opening, widest)
 
     @cached_property
-    def _floats(self) -> tuple[tuple[float, float, float, float, float], ...]:
-        """(centre x1, centre x2, direction, inner, half gate) of each gate as Python floats:
-        one boat's view reads them every cycle, and numpy scalars would turn everything
-        computed from them into numpy arithmetic (several times slower)."""
-        return tuple(zip(self.centers[:, 0].tolist(), self.centers[:, 1].tolist(),
-                         self.directions.tolist(), self.inner.tolist(),
-                         self.half_gates.tolist(), strict=True))
+    def _floats(self) -> tuple[tuple[float, float, float, float, float, float, float], ...]:
+        """(centre x1, centre x2, direction, its cos and sin, inner, half gate) of each gate
+        as Python floats: one boat's view reads them every cycle, and numpy scalars would turn
+        everything computed from them into numpy arithmetic (several times slower)."""
+        return tuple((cx, cy, g, math.cos(g), math.sin(g), inner, half) for cx, cy, g, inner, half
+                     in zip(self.centers[:, 0].tolist(), self.centers[:, 1].tolist(),
+                            self.directions.tolist(), self.inner.tolist(),
+                            self.half_gates.tolist(), strict=True))
 
     def ahead(self, next_gate: GateIndex, x1: Num, x2: Num) -> GateView:
         """The view from (x1, x2) of a boat whose next gate is ``next_gate`` (an index, or an
         array of them): a gate whose line the boat is already past is skipped."""
-        if not isinstance(x1, np.ndarray) and not isinstance(x2, np.ndarray):
-            k = next_gate if type(next_gate) is int else int(np.asarray(next_gate).reshape(-1)[0])
-            return self._ahead_one(k, x1, x2)
-        return self._ahead_batch(next_gate, x1, x2)
-
-    def _ahead_one(self, k: int, x1: float, x2: float) -> GateView:
-        """:meth:`ahead` for one boat, in Python floats (the live loop's path)."""
+        if isinstance(x1, np.ndarray) or isinstance(x2, np.ndarray):
+            return self._ahead_batch(next_gate, x1, x2)
+        # one boat, in Python floats (the live loop's path)
+        k = next_gate if type(next_gate) is int else int(np.asarray(next_gate).reshape(-1)[0])
         gates = self._floats
         while k < len(gates):
-            cx, cy, g, inner, half = gates[k]
-            ux, uy = math.cos(g), math.sin(g)
+            cx, cy, g, ux, uy, inner, half = gates[k]
             along = (cx - x1) * ux + (cy - x2) * uy
             if along >= 0.0:
                 across = -(x1 - cx) * uy + (x2 - cy) * ux
                 w = min(inner + self.opening * along, self.widest)
-                return GateView(w, w < self.widest, along, across, g, inner, half)
+                return GateView(w, w < self.widest, along, across, g, inner, half, ux, uy)
             k += 1
-        return GateView(self.widest, False, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return GateView(self.widest, False, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
 
     def _ahead_batch(self, next_gate: GateIndex, x1: Num, x2: Num) -> GateView:
         """:meth:`ahead` for a batch, vectorised over the boats."""
@@ -168,7 +169,8 @@ class Corridor:
         kk = np.minimum(k, max(n - 1, 0))
         if n == 0:
             zero = np.zeros_like(x1)
-            return GateView(zero + self.widest, zero > 0.0, zero, zero, zero, zero, zero)
+            return GateView(zero + self.widest, zero > 0.0, zero, zero, zero, zero, zero,
+                            zero + 1.0, zero)
         c, g = self.centers[kk], self.directions[kk]
         ux, uy = np.cos(g), np.sin(g)
         along = (c[..., 0] - x1) * ux + (c[..., 1] - x2) * uy
@@ -176,4 +178,4 @@ class Corridor:
         w = np.where(has, np.minimum(self.inner[kk] + self.opening * along, self.widest),
                      self.widest)
         return GateView(w, has & (w < self.widest), along, across, g, self.inner[kk],
-                        self.half_gates[kk])
+                        self.half_gates[kk], ux, uy)

@@ -10,8 +10,9 @@ can carry it), written once for one boat (floats) and a numpy batch (arrays) thr
 It is a state machine of small pure transitions, applied in this order each cycle to what the
 boat sees (:class:`Situation`, :func:`situation`): :func:`recover` (out of irons, into
 irons), :func:`back_on_path`, :func:`follow_or_beat`, :func:`return_to_path`,
-:func:`following_tack`, :func:`tack_decision`; then :func:`target_heading` and
-:func:`helm` give the command. Each takes a tack state and gives the next one.
+:func:`tack_decision` (:func:`following_tack` or :func:`beating_tack`); then
+:func:`target_heading` and :func:`helm` give the command. Each transition takes a tack state
+and gives the next one; the order matters (a boat back on the path may beat at once).
 
 Angles (mission frame, radians): the wind's eye ``eye = psi_w + pi`` is where the wind comes
 from; ``alpha = sawtooth(phi - eye)`` is the field's direction phi off the wind, ``bow`` the
@@ -64,6 +65,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
+from functools import cached_property
 from typing import NamedTuple
 
 from companion.core.corridor import Corridor, GateIndex, GateView, path_frame
@@ -92,6 +94,7 @@ __all__ = [
     "TackingParams",
     "aims_at_gate",
     "back_on_path",
+    "beating_tack",
     "follow_or_beat",
     "following_tack",
     "guided_step",
@@ -136,15 +139,17 @@ class TackingParams:
     bear_away: float = math.radians(10.0)  # recovering: this beyond close-hauled
     tack_lead: float = 1.0  # [m] a tack ends about this far along the course it began on
 
-    @property
+    @cached_property  # read several times each cycle
     def close_hauled(self) -> float:
         """zeta_b = zeta + margin: the beating angle off the wind, and the padded zone."""
         return self.no_go + self.margin
 
 
-@dataclass(frozen=True)
-class TackState:
-    """What the guidance carries from one cycle to the next (floats, or arrays of a batch)."""
+class TackState(NamedTuple):
+    """What the guidance carries from one cycle to the next (floats, or arrays of a batch).
+
+    Immutable; a NamedTuple rather than a frozen dataclass because each transition builds
+    one, several per cycle, and a NamedTuple is built in half the time."""
 
     mode: Num  # a Mode's number (a float: FOLLOW, BEAT, RECOVER or RETURN)
     tack: Num  # q: +1 heading counter-clockwise of the wind's eye, -1 clockwise
@@ -171,6 +176,7 @@ class Situation(NamedTuple):
     return_heading: Num  # [rad] to the path at the intercept angle
     bearing: Num  # [rad] of the gate ahead's centre
     to_gate: Num  # [rad] that bearing off the wind
+    gate_clear: Mask  # near a gate whose centre bears outside the padded zone, ahead of abeam
 
 
 def situation(field: VectorField, params: TackingParams, state: BoatState, wind: Wind,
@@ -185,12 +191,14 @@ def situation(field: VectorField, params: TackingParams, state: BoatState, wind:
     e, tau = path_frame(field, x1, x2)
     view = corridor.ahead(next_gate, x1, x2)
     ret_heading = tau - m.where(e > 0.0, params.intercept, -params.intercept)
-    bearing = m.arctan2(-view.across * m.cos(view.direction) + view.along
-                        * m.sin(view.direction), view.along * m.cos(view.direction)
-                        + view.across * m.sin(view.direction))
+    c, s = view.cos_direction, view.sin_direction
+    bearing = m.arctan2(-view.across * c + view.along * s, view.along * c + view.across * s)
+    to_gate = wrap_pi(bearing - eye)
+    gate_clear = (view.near & (m.abs(to_gate) >= params.close_hauled)
+                  & (m.abs(to_gate) <= 0.5 * math.pi))
     return Situation(m, x1, x2, v, eye, wrap_pi(m.arctan2(b, a) - eye), bow, e, tau, view,
-                     zero, m.where(bow < 0.0, -1.0, 1.0), ret_heading, bearing,
-                     wrap_pi(bearing - eye))
+                     zero, m.where(bow < 0.0, -1.0, 1.0), ret_heading, bearing, to_gate,
+                     gate_clear)
 
 
 def tack_toward_path(params: TackingParams, s: Situation) -> Num:
@@ -246,21 +254,10 @@ def return_to_path(params: TackingParams, s: Situation, ts: TackState) -> TackSt
     return TackState(m.where(blocked, zero + BEAT, mode), ts.tack, m.where(out, zero, ts.timer))
 
 
-def following_tack(params: TackingParams, s: Situation, ts: TackState) -> TackState:
-    """Following or returning, the tack is the side the bow is on, kept within ``gybe_band``
-    of the wind's axis (a run across dead downwind does not flip it every cycle)."""
-    m = s.m
-    clear = m.abs(m.sin(s.bow)) > math.sin(params.gybe_band)
-    sailing = ((ts.mode == FOLLOW) | (ts.mode == RETURN)) & clear
-    return TackState(ts.mode, m.where(sailing, s.bow_side, ts.tack), ts.timer)
-
-
-def aims_at_gate(params: TackingParams, s: Situation, mode: Num) -> Mask:
+def aims_at_gate(s: Situation, mode: Num) -> Mask:
     """Beating near a gate whose centre bears outside the padded zone (and ahead of abeam):
     steer straight for it."""
-    m = s.m
-    return ((mode == BEAT) & s.view.near & (m.abs(s.to_gate) >= params.close_hauled)
-            & (m.abs(s.to_gate) <= 0.5 * math.pi))
+    return (mode == BEAT) & s.gate_clear
 
 
 def _crossing(view: GateView, heading: Num, m: Namespace) -> tuple[Mask, Num]:
@@ -272,31 +269,44 @@ def _crossing(view: GateView, heading: Num, m: Namespace) -> tuple[Mask, Num]:
     return forward, view.across + view.along * s / m.where(forward, c, 1.0)
 
 
+def following_tack(params: TackingParams, s: Situation, ts: TackState) -> Num:
+    """The tack following or returning: the side the bow is on, kept within ``gybe_band`` of
+    the wind's axis (a run across dead downwind does not flip it every cycle)."""
+    m = s.m
+    clear = m.abs(m.sin(s.bow)) > math.sin(params.gybe_band)
+    sailing = ((ts.mode == FOLLOW) | (ts.mode == RETURN)) & clear
+    return m.where(sailing, s.bow_side, ts.tack)
+
+
+def beating_tack(params: TackingParams, s: Situation, ts: TackState, corridor: Corridor,
+                 next_gate: GateIndex) -> Num:
+    """The tack beating: tack at the corridor's edges (only toward the path: past |e| > w
+    with the tack taking the boat further out) and on a gate's layline (the other tack's
+    course, from where a tack begun now would end, crosses the gate within the corridor
+    there), but not while this tack's course fetches the gate; toward a gate that bears
+    outside the padded zone (:func:`aims_at_gate`)."""
+    m, q, eye, zb, view, e = s.m, ts.tack, s.eye, params.close_hauled, s.view, s.e
+    w = view.half_width
+    lateral = m.sin(eye + q * zb - s.tau)  # the sign of the tack's de/dt
+    outward = ((e > w) & (lateral > 0.0)) | ((e < -w) & (lateral < 0.0))
+    fwd_q, at_q = _crossing(view, eye + q * zb, m)
+    # the other tack's course from where a tack begun now would end: tack_lead further on
+    ahead_1 = s.x1 + params.tack_lead * m.cos(eye + q * zb)
+    ahead_2 = s.x2 + params.tack_lead * m.sin(eye + q * zb)
+    fwd_o, at_o = _crossing(corridor.ahead(next_gate, ahead_1, ahead_2), eye - q * zb, m)
+    fetches = view.near & fwd_q & (m.abs(at_q) <= view.half_gate)
+    layline = view.near & fwd_o & (m.abs(at_o) <= view.inner)
+    q = m.where(m.where(fetches, False, outward | layline), -q, q)
+    return m.where(aims_at_gate(s, ts.mode), m.where(s.to_gate < 0.0, -1.0, 1.0), q)
+
+
 def tack_decision(params: TackingParams, s: Situation, ts: TackState, corridor: Corridor,
                   next_gate: GateIndex) -> TackState:
-    """Beating: tack at the corridor's edges (only toward the path: past |e| > w with the tack
-    taking the boat further out) and on a gate's layline (the other tack's course, from where
-    a tack begun now would end, crosses the gate within the corridor there), but not while
-    this tack's course fetches the gate; steer for a gate that bears outside the padded zone
-    (:func:`aims_at_gate`)."""
-    m = s.m
-
-    def beating() -> Num:
-        q, eye, zb, view, e, w = ts.tack, s.eye, params.close_hauled, s.view, s.e, s.view.half_width
-        lateral = m.sin(eye + q * zb - s.tau)  # the sign of the tack's de/dt
-        outward = ((e > w) & (lateral > 0.0)) | ((e < -w) & (lateral < 0.0))
-        fwd_q, at_q = _crossing(view, eye + q * zb, m)
-        # the other tack's course from where a tack begun now would end: tack_lead further on
-        ahead_1 = s.x1 + params.tack_lead * m.cos(eye + q * zb)
-        ahead_2 = s.x2 + params.tack_lead * m.sin(eye + q * zb)
-        fwd_o, at_o = _crossing(corridor.ahead(next_gate, ahead_1, ahead_2), eye - q * zb, m)
-        fetches = view.near & fwd_q & (m.abs(at_q) <= view.half_gate)
-        layline = view.near & fwd_o & (m.abs(at_o) <= view.inner)
-        q = m.where(m.where(fetches, False, outward | layline), -q, q)
-        aim = aims_at_gate(params, s, ts.mode)
-        return m.where(aim, m.where(s.to_gate < 0.0, -1.0, 1.0), q)
-
-    return TackState(ts.mode, m.branch(ts.mode == BEAT, beating, lambda: ts.tack), ts.timer)
+    """The tack, once the mode is known: :func:`beating_tack` beating, else
+    :func:`following_tack` (which keeps a recovering boat's)."""
+    return TackState(ts.mode, s.m.branch(
+        ts.mode == BEAT, lambda: beating_tack(params, s, ts, corridor, next_gate),
+        lambda: following_tack(params, s, ts)), ts.timer)
 
 
 def target_heading(params: TackingParams, s: Situation, ts: TackState) -> Num:
@@ -306,7 +316,7 @@ def target_heading(params: TackingParams, s: Situation, ts: TackState) -> Num:
     m, zero, zb = s.m, s.zero, params.close_hauled
     rec = ts.mode == RECOVER
     target = s.eye + ts.tack * m.where(rec, zb + params.bear_away + zero, zb + zero)
-    aim = aims_at_gate(params, s, ts.mode)
+    aim = aims_at_gate(s, ts.mode)
     return m.where(ts.mode == RETURN, s.return_heading, m.where(aim, s.bearing, target))
 
 
@@ -370,6 +380,5 @@ def guided_step(
     ts = back_on_path(s, ts)
     ts = follow_or_beat(params, s, ts)
     ts = return_to_path(params, s, ts)
-    ts = following_tack(params, s, ts)
     ts = tack_decision(params, s, ts, corridor, next_gate)
     return helm(field, gains, params, state, wind, s, ts), ts
