@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol, cast
 
 import numpy as np
 
@@ -47,6 +48,12 @@ NO_GO_DEG = 45.0  # a fair figure for a small keelboat; the SITL's realistic boa
 STEP_M = 0.25  # [m] between the samples of a course
 
 
+class _ClosedPath(Protocol):
+    """A field attracted to a closed path (:class:`companion.core.fields.VanDerPolField`)."""
+
+    def limit_cycle(self) -> np.ndarray: ...
+
+
 def path_headings(field: VectorField) -> tuple[np.ndarray, np.ndarray]:
     """(x1 along the path, heading [rad] of the path's tangent there) over one period (a
     path through gates: from the first gate to the last, the rays' headings included)."""
@@ -60,7 +67,7 @@ def path_headings(field: VectorField) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(field, GatePathField):
         points, heading = field.headings()
         return points[:, 0], heading
-    cycle = field.limit_cycle()  # any closed path turns through every heading
+    cycle = cast(_ClosedPath, field).limit_cycle()  # a closed path turns through every heading
     tangent = np.roll(cycle, -1, axis=0) - cycle
     return cycle[:, 0], np.arctan2(tangent[:, 1], tangent[:, 0])
 

@@ -20,13 +20,12 @@ from dataclasses import dataclass
 from typing import Protocol, TypeAlias, runtime_checkable
 
 import numpy as np
-from numpy.typing import ArrayLike
 
-from companion.core.numeric import rk4, xp
+from companion.core.numeric import Num, rk4, xp
 
 __all__ = ["Jacobian", "LineField", "SineSlalomField", "VanDerPolField", "Vector", "VectorField"]
 
-Vector: TypeAlias = tuple[np.ndarray, np.ndarray]
+Vector: TypeAlias = tuple[Num, Num]  # (a, b): floats (one boat) or arrays (a batch)
 Jacobian: TypeAlias = tuple[Vector, Vector]
 
 
@@ -34,15 +33,15 @@ Jacobian: TypeAlias = tuple[Vector, Vector]
 class VectorField(Protocol):
     """psi(p) and its Jacobian at p = (p1, p2), metres."""
 
-    def value(self, p1: ArrayLike, p2: ArrayLike) -> Vector:
+    def value(self, p1: Num, p2: Num) -> Vector:
         """psi(p) = (a, b)."""
         ...
 
-    def jacobian(self, p1: ArrayLike, p2: ArrayLike) -> Jacobian:
+    def jacobian(self, p1: Num, p2: Num) -> Jacobian:
         """((da/dp1, da/dp2), (db/dp1, db/dp2))."""
         ...
 
-    def cross_track(self, p1: ArrayLike, p2: ArrayLike) -> np.ndarray:
+    def cross_track(self, p1: Num, p2: Num) -> Num:
         """True distance (m) from p to the path the field is attracted to."""
         ...
 
@@ -64,24 +63,24 @@ class SineSlalomField:
     gain: float  # k [1/s]
     direction: int = 1  # +1: toward +x1, -1: toward -x1
 
-    def error(self, p1: ArrayLike, p2: ArrayLike) -> np.ndarray:
+    def error(self, p1: Num, p2: Num) -> Num:
         """e(p) = A sin(p1/L) - p2 (eq. 21), signed, metres; not the distance to the path."""
         return self.amplitude * xp(p1).sin(p1 / self.wavelength) - p2
 
-    def path_x2(self, x1: ArrayLike) -> np.ndarray:
+    def path_x2(self, x1: Num | list[float] | tuple[float, ...]) -> Num:
         """The path's x2 at x1."""
         if isinstance(x1, list | tuple):
             x1 = np.asarray(x1, dtype=float)
         return self.amplitude * xp(x1).sin(x1 / self.wavelength)
 
-    def value(self, p1: ArrayLike, p2: ArrayLike) -> Vector:
+    def value(self, p1: Num, p2: Num) -> Vector:
         s, big_a, big_l, k = float(self.direction), self.amplitude, self.wavelength, self.gain
         m = xp(p1, p2)
         phase = p1 / big_l
         b = s * (big_a / big_l) * m.cos(phase) + k * (big_a * m.sin(phase) - p2)  # eq. 23
         return m.like(b, s), b
 
-    def jacobian(self, p1: ArrayLike, p2: ArrayLike) -> Jacobian:
+    def jacobian(self, p1: Num, p2: Num) -> Jacobian:
         s, big_a, big_l, k = float(self.direction), self.amplitude, self.wavelength, self.gain
         m = xp(p1, p2)
         phase = p1 / big_l
@@ -89,7 +88,7 @@ class SineSlalomField:
         zero = m.like(db_dp1, 0.0)
         return (zero, zero), (db_dp1, m.like(db_dp1, -k))
 
-    def cross_track(self, p1: ArrayLike, p2: ArrayLike) -> np.ndarray:
+    def cross_track(self, p1: Num, p2: Num) -> Num:
         """Shortest distance to the curve x2 = A sin(x1/L), by Newton on the foot point.
 
         The squared distance to a sine has several local minima, so Newton starts from the
@@ -111,7 +110,7 @@ class SineSlalomField:
                 h = 1.0 + dy * dy + (y - p2) * ddy  # and its derivative
                 step = g / m.where(m.abs(h) > 1e-9, h, 1e-9)
                 s = s - step
-                if scalar and abs(step) < 1e-12:  # converged: one boat need not run all 12
+                if scalar and m.abs(step) < 1e-12:  # converged: one boat need not run all 12
                     break
             best = m.minimum(best, m.hypot(s - p1, self.path_x2(s) - p2))
         return best
@@ -140,24 +139,24 @@ class LineField:
         norm = math.hypot(dx, dy)
         return dx / norm, dy / norm
 
-    def offset(self, p1: ArrayLike, p2: ArrayLike) -> np.ndarray:
+    def offset(self, p1: Num, p2: Num) -> Num:
         """Signed distance (m) to the line, positive to the left of the direction of travel."""
         d1, d2 = self._direction
         return -d2 * (p1 - self.start[0]) + d1 * (p2 - self.start[1])
 
-    def value(self, p1: ArrayLike, p2: ArrayLike) -> Vector:
+    def value(self, p1: Num, p2: Num) -> Vector:
         d1, d2 = self._direction
         e = self.offset(p1, p2)
         e = e + self.sliding * xp(e).sign(e)
         return d1 + d2 * e, d2 - d1 * e  # d - e n with n = (-d2, d1)
 
-    def jacobian(self, p1: ArrayLike, p2: ArrayLike) -> Jacobian:
+    def jacobian(self, p1: Num, p2: Num) -> Jacobian:
         d1, d2 = self._direction
         like = xp(p1, p2).like
         n1, n2 = -d2, d1
         return (like(p1, -n1 * n1), like(p1, -n1 * n2)), (like(p1, -n2 * n1), like(p1, -n2 * n2))
 
-    def cross_track(self, p1: ArrayLike, p2: ArrayLike) -> np.ndarray:
+    def cross_track(self, p1: Num, p2: Num) -> Num:
         return np.abs(self.offset(p1, p2))
 
 
@@ -173,10 +172,10 @@ class VanDerPolField:
     mu: float = 0.01  # [1/m^2]
     cycle_points: int = 4000
 
-    def value(self, p1: ArrayLike, p2: ArrayLike) -> Vector:
+    def value(self, p1: Num, p2: Num) -> Vector:
         return p2 + 0.0 * p1, -(self.mu * p1 * p1 - 1.0) * p2 - p1
 
-    def jacobian(self, p1: ArrayLike, p2: ArrayLike) -> Jacobian:
+    def jacobian(self, p1: Num, p2: Num) -> Jacobian:
         like = xp(p1, p2).like
         row_a = (like(p1, 0.0), like(p1, 1.0))
         row_b = (-2.0 * self.mu * p1 * p2 - 1.0, -(self.mu * p1 * p1 - 1.0) + 0.0 * p2)
@@ -187,7 +186,7 @@ class VanDerPolField:
         spaced in arc length."""
         return _van_der_pol_cycle(self.mu, self.cycle_points)
 
-    def cross_track(self, p1: ArrayLike, p2: ArrayLike) -> np.ndarray:
+    def cross_track(self, p1: Num, p2: Num) -> Num:
         a = self.limit_cycle()
         ab = np.roll(a, -1, axis=0) - a
         p = np.stack(np.broadcast_arrays(np.asarray(p1, float), np.asarray(p2, float)), -1)

@@ -23,10 +23,14 @@ The mission frame is tied to the compass by ``x1_bearing_deg``, the compass bear
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, TypeAlias, overload
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
+
+from companion.core.numeric import Num
 
 __all__ = [
     "DEFAULT_X1_BEARING_DEG",
@@ -49,9 +53,16 @@ __all__ = [
 
 DEFAULT_X1_BEARING_DEG = 90.0  # +x1 east, +x2 north
 _TWO_PI = 2.0 * math.pi
+# what the array forms of these functions take: arrays, or lists of numbers (a float is the
+# scalar form, typed apart: a float in, a float out)
+Values: TypeAlias = NDArray[Any] | Sequence[float]
 
 
-def wrap_pi(angle: ArrayLike) -> np.ndarray:
+@overload
+def wrap_pi(angle: float) -> float: ...
+@overload
+def wrap_pi(angle: Values) -> NDArray[np.float64]: ...
+def wrap_pi(angle: ArrayLike) -> Num:
     """Wrap to [-pi, pi): the sawtooth of paper §2.2, ``2 atan(tan(x/2))``; a float stays a
     float, anything else becomes an array.
 
@@ -65,20 +76,26 @@ def wrap_pi(angle: ArrayLike) -> np.ndarray:
     return (angle + math.pi) % _TWO_PI - math.pi  # floor modulo, as np.mod
 
 
-def wrap_two_pi(angle: ArrayLike) -> np.ndarray:
+def wrap_two_pi(angle: ArrayLike) -> NDArray[np.float64]:
     """Wrap to [0, 2 pi)."""
     return np.mod(np.asarray(angle, dtype=float), 2.0 * math.pi)
 
 
-def compass_to_heading(yaw_ned: ArrayLike, x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG):
+@overload
+def compass_to_heading(yaw_ned: float, x1_bearing_deg: float = ...) -> float: ...
+@overload
+def compass_to_heading(yaw_ned: Values, x1_bearing_deg: float = ...) -> NDArray[np.float64]: ...
+def compass_to_heading(yaw_ned: ArrayLike,
+                       x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> Num:
     """Compass/NED yaw (rad, clockwise from north) -> mission heading (rad, CCW from +x1); a
     float stays a float (every live cycle converts one), anything else becomes an array."""
-    if not isinstance(yaw_ned, float):
-        yaw_ned = np.asarray(yaw_ned, dtype=float)
-    return wrap_pi(math.radians(x1_bearing_deg) - yaw_ned)
+    if isinstance(yaw_ned, float):
+        return wrap_pi(math.radians(x1_bearing_deg) - yaw_ned)
+    return wrap_pi(math.radians(x1_bearing_deg) - np.asarray(yaw_ned, dtype=float))
 
 
-def heading_to_compass(heading: ArrayLike, x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG):
+def heading_to_compass(heading: ArrayLike,
+                       x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> NDArray[np.float64]:
     """Mission heading (rad, CCW from +x1) -> compass/NED yaw (rad, clockwise from north, 0..2pi).
 
     The inverse of :func:`compass_to_heading`.
@@ -86,8 +103,8 @@ def heading_to_compass(heading: ArrayLike, x1_bearing_deg: float = DEFAULT_X1_BE
     return wrap_two_pi(math.radians(x1_bearing_deg) - np.asarray(heading, dtype=float))
 
 
-def ned_to_mission(north: ArrayLike, east: ArrayLike,
-                   x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> tuple:
+def ned_to_mission(north: Num, east: Num,
+                   x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> tuple[Num, Num]:
     """A vector (north, east) -> its mission-frame components (along x1, along x2).
 
     +x1 points at compass bearing b, so its unit vector is (north, east) = (cos b, sin b);
@@ -101,8 +118,8 @@ def ned_to_mission(north: ArrayLike, east: ArrayLike,
     return north * cb + east * sb, north * sb - east * cb
 
 
-def mission_to_ned(v1: ArrayLike, v2: ArrayLike,
-                   x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> tuple:
+def mission_to_ned(v1: Num, v2: Num,
+                   x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> tuple[Num, Num]:
     """Inverse of :func:`ned_to_mission`: mission components -> (north, east)."""
     b = math.radians(x1_bearing_deg)
     cb, sb = math.cos(b), math.sin(b)
@@ -110,7 +127,7 @@ def mission_to_ned(v1: ArrayLike, v2: ArrayLike,
 
 
 def velocity_to_ned(speed: ArrayLike, heading: ArrayLike,
-                    x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> tuple:
+                    x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> tuple[Num, Num]:
     """Speed [m/s] along a mission heading (rad, CCW from +x1) -> velocity (north, east) [m/s].
 
     >>> [round(float(c), 9) for c in velocity_to_ned(2.0, math.pi / 2)]  # along +x2: north
@@ -118,11 +135,15 @@ def velocity_to_ned(speed: ArrayLike, heading: ArrayLike,
     """
     if isinstance(speed, float) and isinstance(heading, float):  # one boat: stay in floats
         return mission_to_ned(speed * math.cos(heading), speed * math.sin(heading), x1_bearing_deg)
-    speed, heading = np.asarray(speed, dtype=float), np.asarray(heading, dtype=float)
-    return mission_to_ned(speed * np.cos(heading), speed * np.sin(heading), x1_bearing_deg)
+    v, theta = np.asarray(speed, dtype=float), np.asarray(heading, dtype=float)
+    return mission_to_ned(v * np.cos(theta), v * np.sin(theta), x1_bearing_deg)
 
 
-def heading_rate_to_yaw_rate(heading_rate: ArrayLike) -> ArrayLike:
+@overload
+def heading_rate_to_yaw_rate(heading_rate: float) -> float: ...
+@overload
+def heading_rate_to_yaw_rate(heading_rate: Values) -> NDArray[np.float64]: ...
+def heading_rate_to_yaw_rate(heading_rate: ArrayLike) -> Num:
     """Mission heading rate (rad/s, CCW positive) -> NED yaw rate (rad/s, clockwise positive).
 
     The bearing of +x1 is a constant offset, so it does not enter.
@@ -135,17 +156,29 @@ def heading_rate_to_yaw_rate(heading_rate: ArrayLike) -> ArrayLike:
     return -np.asarray(heading_rate, dtype=float)
 
 
-def yaw_rate_to_heading_rate(yaw_rate_ned: ArrayLike) -> ArrayLike:
+@overload
+def yaw_rate_to_heading_rate(yaw_rate_ned: float) -> float: ...
+@overload
+def yaw_rate_to_heading_rate(yaw_rate_ned: Values) -> NDArray[np.float64]: ...
+def yaw_rate_to_heading_rate(yaw_rate_ned: ArrayLike) -> Num:
     """NED yaw rate (rad/s, clockwise positive) -> mission heading rate (rad/s, CCW positive);
     the inverse of :func:`heading_rate_to_yaw_rate`.
 
     >>> yaw_rate_to_heading_rate(0.25)
     -0.25
     """
-    return heading_rate_to_yaw_rate(yaw_rate_ned)  # the same sign flip, read the other way
+    if isinstance(yaw_rate_ned, float):
+        return heading_rate_to_yaw_rate(yaw_rate_ned)  # the same sign flip, read the other way
+    return heading_rate_to_yaw_rate(np.asarray(yaw_rate_ned, dtype=float))
 
 
-def ned_direction(north: ArrayLike, east: ArrayLike):
+@overload
+def ned_direction(north: float, east: float) -> float: ...
+@overload
+def ned_direction(north: Values, east: Values) -> NDArray[np.float64]: ...
+@overload
+def ned_direction(north: Num, east: Num) -> Num: ...
+def ned_direction(north: ArrayLike, east: ArrayLike) -> Num:
     """The compass direction a vector (north, east) points to: NED radians clockwise from
     north, in (-pi, pi] (e.g. a velocity's course over ground).
 
@@ -157,7 +190,11 @@ def ned_direction(north: ArrayLike, east: ArrayLike):
     return np.arctan2(east, north)
 
 
-def compass_deg(yaw_ned: ArrayLike):
+@overload
+def compass_deg(yaw_ned: float) -> float: ...
+@overload
+def compass_deg(yaw_ned: Values) -> NDArray[np.float64]: ...
+def compass_deg(yaw_ned: ArrayLike) -> Num:
     """Compass/NED radians (clockwise from north) -> compass degrees in [0, 360), as MAVLink's
     headings and courses want them; a float stays a float.
 
@@ -199,9 +236,14 @@ def wind_vector_from(north: float, east: float) -> tuple[float, float]:
     return math.hypot(north, east), compass_deg(ned_direction(-north, -east))
 
 
+@overload
+def wind_from_to_toward(wind_from_compass_deg: float, x1_bearing_deg: float = ...) -> float: ...
+@overload
+def wind_from_to_toward(wind_from_compass_deg: Values,
+                        x1_bearing_deg: float = ...) -> NDArray[np.float64]: ...
 def wind_from_to_toward(
     wind_from_compass_deg: ArrayLike, x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG
-) -> np.ndarray:
+) -> Num:
     """Wind direction FROM, compass degrees -> direction it blows TOWARD, mission radians; a
     float stays a float (the live loop converts the autopilot's WIND every cycle)."""
     if isinstance(wind_from_compass_deg, float):
@@ -212,7 +254,7 @@ def wind_from_to_toward(
 
 def wind_toward_to_from(
     wind_toward_rad: ArrayLike, x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG
-) -> np.ndarray:
+) -> NDArray[np.float64]:
     """Inverse of :func:`wind_from_to_toward`: mission 'toward' radians -> compass 'from' degrees
     in [0, 360)."""
     toward_compass = np.degrees(heading_to_compass(wind_toward_rad, x1_bearing_deg))
@@ -228,8 +270,8 @@ class Wind:
     (-1.570796, 0.0)
     """
 
-    speed: float  # a_w [m/s]
-    toward: float  # psi_w [rad], mission frame: the direction the wind blows TOWARD
+    speed: Num  # a_w [m/s]; arrays: a wind per boat of a batch (a sweep of winds)
+    toward: Num  # psi_w [rad], mission frame: the direction the wind blows TOWARD
 
     @classmethod
     def from_compass(

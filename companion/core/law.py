@@ -22,12 +22,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-from numpy.typing import ArrayLike
-
 from companion.core.fields import VectorField
 from companion.core.frames import wrap_pi
-from companion.core.numeric import xp
+from companion.core.numeric import Num, xp
 
 __all__ = [
     "SAFE_RUDDER",
@@ -63,29 +60,29 @@ class BoatState:
     """What the law needs to know of the boat; fields are floats or same-shape numpy arrays
     (one boat or a batch, see :mod:`companion.core.numeric`)."""
 
-    x1: ArrayLike  # [m], mission frame
-    x2: ArrayLike  # [m]
-    heading: ArrayLike  # theta [rad], CCW from +x1: the direction of the velocity
-    speed: ArrayLike  # v [m/s] along the bow; negative: sternway (the boat drifts backwards)
+    x1: Num  # [m], mission frame
+    x2: Num  # [m]
+    heading: Num  # theta [rad], CCW from +x1: the direction of the velocity
+    speed: Num  # v [m/s] along the bow; negative: sternway (the boat drifts backwards)
 
 
 @dataclass(frozen=True)
 class Command:
     """The law's output for one cycle."""
 
-    omega_hat: np.ndarray  # required turn rate [rad/s], CCW positive
-    rudder: np.ndarray  # u1 [rad], positive turns clockwise
-    sail: np.ndarray  # u2 [rad], max sheet angle, 0 = sheet tight, pi/2 = fully eased
+    omega_hat: Num  # required turn rate [rad/s], CCW positive
+    rudder: Num  # u1 [rad], positive turns clockwise
+    sail: Num  # u2 [rad], max sheet angle, 0 = sheet tight, pi/2 = fully eased
 
 
-def heading_error(heading: ArrayLike, a: ArrayLike, b: ArrayLike) -> np.ndarray:
+def heading_error(heading: Num, a: Num, b: Num) -> Num:
     """y = sawtooth(theta - atan2(b, a)) (paper §2.2, Figure 2)."""
     return wrap_pi(heading - xp(a, b).arctan2(b, a))
 
 
 def turn_rate_request(
     field: VectorField, state: BoatState, anticipation: bool = True
-) -> np.ndarray:
+) -> Num:
     """omega_hat = -y + (a bdot - b adot) / (a^2 + b^2) (eq. 13, eq. 28), with (adot, bdot) =
     J(p) pdot and pdot the real velocity v (cos theta, sin theta) (erratum to eq. 27).
 
@@ -105,8 +102,8 @@ def turn_rate_request(
 
 
 def rudder_angle(
-    omega_hat: ArrayLike, speed: ArrayLike, effectiveness: float, speed_floor: float
-) -> np.ndarray:
+    omega_hat: Num, speed: Num, effectiveness: float, speed_floor: float
+) -> Num:
     """u1 = -1/2 asin(tanh(omega_hat / (rho2 v))) (eq. 29).
 
     tanh saturates a request the boat cannot meet: the rudder then does its best, and
@@ -123,7 +120,7 @@ def rudder_angle(
     return -0.5 * m.arcsin(m.tanh(omega_hat / (effectiveness * v)))
 
 
-def sail_opening(heading: ArrayLike, wind_toward: ArrayLike, exponent: float = 1.0) -> np.ndarray:
+def sail_opening(heading: Num, wind_toward: Num, exponent: float = 1.0) -> Num:
     """u2 = (pi/2) ((cos(psi_w - theta) + 1) / 2)^q (control.md §5).
 
     The sheet is eased fully with the wind astern (psi_w = theta) and pulled tight when
@@ -134,7 +131,7 @@ def sail_opening(heading: ArrayLike, wind_toward: ArrayLike, exponent: float = 1
 
 
 def control_step(
-    field: VectorField, gains: ControlGains, state: BoatState, wind_toward: ArrayLike
+    field: VectorField, gains: ControlGains, state: BoatState, wind_toward: Num
 ) -> Command:
     """One cycle of the law: turn-rate request, rudder (eq. 29) and sail."""
     omega_hat = turn_rate_request(field, state, gains.anticipation)

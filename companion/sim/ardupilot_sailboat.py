@@ -99,5 +99,5 @@ class ArduPilotSailboat:
     def inputs(self, command: Command) -> Rows:
         return command.rudder, command.sail
 
-    def initial_state(self, x1: float, x2: float, theta: float, v: float) -> tuple:
+    def initial_state(self, x1: float, x2: float, theta: float, v: float) -> tuple[float, ...]:
         return float(x1), float(x2), float(theta), float(v)

@@ -19,7 +19,7 @@ Source: Le Gallic, Tillet, Le Bars, Jaulin, "Tight Slalom Control for Sailboat R
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
@@ -34,16 +34,25 @@ __all__ = ["BoatModel", "DubinsCar", "PaperSailboat", "make_model", "rk4_step"]
 
 @runtime_checkable
 class BoatModel(Protocol):
-    """The contract every plant model meets (see the module docstring)."""
+    """The contract every plant model meets (see the module docstring). Models are frozen
+    dataclasses (hashable: the feasibility runs are cached per model), so the name and the
+    number of state rows are read-only here."""
 
-    name: str
-    n_states: int
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def n_states(self) -> int: ...
+
+    def __hash__(self) -> int: ...
 
     def derivative(self, x: Rows, u: Rows, wind: Wind) -> Rows: ...
 
     def inputs(self, command: Command) -> Rows: ...
 
-    def initial_state(self, x1: float, x2: float, theta: float, v: float) -> tuple: ...
+    def initial_state(self, x1: float, x2: float, theta: float, v: float) -> tuple[float, ...]:
+        """The state rows of a boat at (x1, x2) heading theta at speed v."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -63,7 +72,7 @@ class DubinsCar:
     def inputs(self, command: Command) -> Rows:
         return command.omega_hat, 0.0 * command.omega_hat
 
-    def initial_state(self, x1: float, x2: float, theta: float, v: float) -> tuple:
+    def initial_state(self, x1: float, x2: float, theta: float, v: float) -> tuple[float, ...]:
         return float(x1), float(x2), float(theta), float(self.speed)
 
 
@@ -110,7 +119,7 @@ class PaperSailboat:
     def inputs(self, command: Command) -> Rows:
         return command.rudder, command.sail
 
-    def initial_state(self, x1: float, x2: float, theta: float, v: float) -> tuple:
+    def initial_state(self, x1: float, x2: float, theta: float, v: float) -> tuple[float, ...]:
         return float(x1), float(x2), float(theta), float(v)
 
 
@@ -124,19 +133,19 @@ def rk4_step(model: BoatModel, x: Rows, u: Rows, wind: Wind, dt: float) -> Any:
     return rk4(model.derivative, x, dt, u, wind)
 
 
-def make_model(model: str, params: dict[str, float] | None = None) -> BoatModel:
+def make_model(model: str, params: Mapping[str, float] | None = None) -> BoatModel:
     """The plant model a mission's ``boat`` section names, with its parameters."""
-    params = dict(params or {})
+    kwargs: dict[str, Any] = dict(params or {})  # each model checks its own names
     if model == "paper":
-        return PaperSailboat(**params)
+        return PaperSailboat(**kwargs)
     if model == "dubins":
-        return DubinsCar(**params)
+        return DubinsCar(**kwargs)
     if model == "realistic":
         from companion.sim.realistic import RealisticSailboat  # heavier: load it when asked
 
-        return RealisticSailboat(**params)
+        return RealisticSailboat(**kwargs)
     if model == "ardupilot":
         from companion.sim.ardupilot_sailboat import ArduPilotSailboat
 
-        return ArduPilotSailboat(**params)
+        return ArduPilotSailboat(**kwargs)
     raise ValueError(f"unknown boat model {model!r}")

@@ -130,5 +130,5 @@ class RealisticSailboat:
     def inputs(self, command: Command) -> Rows:
         return command.rudder, command.sail
 
-    def initial_state(self, x1: float, x2: float, theta: float, v: float) -> tuple:
+    def initial_state(self, x1: float, x2: float, theta: float, v: float) -> tuple[float, ...]:
         return float(x1), float(x2), float(theta), float(v), 0.0

@@ -61,11 +61,12 @@ def sweep(mission: Mission, directions: int = 12, speeds: Sequence[float] | None
     ``duration`` seconds (default the mission's)."""
     if mission.wind is None:
         raise ValueError("the mission has no wind to sweep (a Dubins car)")
+    wind_speed = mission.wind.speed
     if duration is not None:
         mission = replace(mission, end=replace(mission.end, duration=float(duration)))
     bearing = mission.origin.x1_bearing_deg if mission.origin else DEFAULT_X1_BEARING_DEG
     dirs = np.arange(directions) * 360.0 / directions
-    spd = np.array(list(speeds) if speeds else [mission.wind.speed], dtype=float)
+    spd = np.array(list(speeds) if speeds else [wind_speed], dtype=float)
     d_grid, s_grid = np.meshgrid(dirs, spd, indexing="ij")
     winds = [Wind.from_compass(float(s), float(d), bearing)
              for d, s in zip(d_grid.ravel(), s_grid.ravel(), strict=True)]
@@ -76,7 +77,7 @@ def sweep(mission: Mission, directions: int = 12, speeds: Sequence[float] | None
     passed = np.isfinite(traj.pass_time).sum(axis=1)
     time = np.where(passed == len(mission.gates), np.nanmax(traj.pass_time, axis=1)
                     if len(mission.gates) else 0.0, np.nan)
-    if traj.mode is not None:
+    if traj.mode is not None and traj.tack is not None:
         mode, tack = traj.mode, traj.tack
         tacks = ((np.diff(tack, axis=0) != 0) & (mode[1:] == BEAT)).sum(axis=0)
         recoveries = ((mode[1:] == RECOVER) & (mode[:-1] != RECOVER)).sum(axis=0)
