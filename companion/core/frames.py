@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, TypeAlias, overload
+from typing import Any, Generic, TypeAlias, TypeVar, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -56,6 +56,8 @@ _TWO_PI = 2.0 * math.pi
 # what the array forms of these functions take: arrays, or lists of numbers (a float is the
 # scalar form, typed apart: a float in, a float out)
 Values: TypeAlias = NDArray[Any] | Sequence[float]
+# a wind's components: floats (one wind) or arrays (a wind per boat of a batch)
+N = TypeVar("N", float, NDArray[np.float64])
 
 
 @overload
@@ -103,6 +105,11 @@ def heading_to_compass(heading: ArrayLike,
     return wrap_two_pi(math.radians(x1_bearing_deg) - np.asarray(heading, dtype=float))
 
 
+@overload
+def ned_to_mission(north: float, east: float,
+                   x1_bearing_deg: float = ...) -> tuple[float, float]: ...
+@overload
+def ned_to_mission(north: Num, east: Num, x1_bearing_deg: float = ...) -> tuple[Num, Num]: ...
 def ned_to_mission(north: Num, east: Num,
                    x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> tuple[Num, Num]:
     """A vector (north, east) -> its mission-frame components (along x1, along x2).
@@ -118,6 +125,11 @@ def ned_to_mission(north: Num, east: Num,
     return north * cb + east * sb, north * sb - east * cb
 
 
+@overload
+def mission_to_ned(v1: float, v2: float,
+                   x1_bearing_deg: float = ...) -> tuple[float, float]: ...
+@overload
+def mission_to_ned(v1: Num, v2: Num, x1_bearing_deg: float = ...) -> tuple[Num, Num]: ...
 def mission_to_ned(v1: Num, v2: Num,
                    x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> tuple[Num, Num]:
     """Inverse of :func:`ned_to_mission`: mission components -> (north, east)."""
@@ -126,6 +138,12 @@ def mission_to_ned(v1: Num, v2: Num,
     return v1 * cb + v2 * sb, v1 * sb - v2 * cb
 
 
+@overload
+def velocity_to_ned(speed: float, heading: float,
+                    x1_bearing_deg: float = ...) -> tuple[float, float]: ...
+@overload
+def velocity_to_ned(speed: ArrayLike, heading: ArrayLike,
+                    x1_bearing_deg: float = ...) -> tuple[Num, Num]: ...
 def velocity_to_ned(speed: ArrayLike, heading: ArrayLike,
                     x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> tuple[Num, Num]:
     """Speed [m/s] along a mission heading (rad, CCW from +x1) -> velocity (north, east) [m/s].
@@ -262,16 +280,17 @@ def wind_toward_to_from(
 
 
 @dataclass(frozen=True)
-class Wind:
-    """The true wind in the mission frame, as the model of paper eq. 20 takes it.
+class Wind(Generic[N]):
+    """The true wind in the mission frame, as the model of paper eq. 20 takes it: floats, or
+    arrays of a wind per boat (``Wind[float]``, ``Wind[NDArray[np.float64]]``).
 
     >>> w = Wind.from_compass(2.0, wind_from_compass_deg=0.0)  # 2 m/s from the north
     >>> round(w.toward, 6), round(w.from_compass_deg(), 6)
     (-1.570796, 0.0)
     """
 
-    speed: Num  # a_w [m/s]; arrays: a wind per boat of a batch (a sweep of winds)
-    toward: Num  # psi_w [rad], mission frame: the direction the wind blows TOWARD
+    speed: N  # a_w [m/s]; arrays: a wind per boat of a batch (a sweep of winds)
+    toward: N  # psi_w [rad], mission frame: the direction the wind blows TOWARD
 
     @classmethod
     def from_compass(
@@ -279,8 +298,8 @@ class Wind:
         speed: float,
         wind_from_compass_deg: float,
         x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG,
-    ) -> Wind:
-        return cls(speed, float(wind_from_to_toward(wind_from_compass_deg, x1_bearing_deg)))
+    ) -> Wind[float]:
+        return Wind(speed, float(wind_from_to_toward(wind_from_compass_deg, x1_bearing_deg)))
 
     def from_compass_deg(self, x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> float:
         """The direction the wind comes FROM, compass degrees in [0, 360)."""
