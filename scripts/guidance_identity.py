@@ -79,7 +79,7 @@ def _sweep() -> Iterator[tuple[str, dict[str, Any]]]:
         seen.append(traj)
         return traj
 
-    sweep_module.simulate = capture  # type: ignore[assignment]  # a recording wrapper
+    sweep_module.simulate = capture  # a recording wrapper
     try:
         mission = load_mission(ROOT / "missions" / "realistic-slalom.yaml")
         result = sweep_module.sweep(mission, 24, [2.0, 3.0, 4.0])
@@ -126,14 +126,15 @@ def _random_steps() -> Iterator[tuple[str, dict[str, Any]]]:
             x1, x2 = rng.uniform(-10, 40, n), rng.uniform(-12, 12, n)
             theta, v = rng.uniform(-math.pi, math.pi, n), rng.uniform(-0.5, 2.5, n)
             v[::9] = 0.1  # stalls
-            ts = TackState(mode=rng.integers(0, 4, n).astype(float),
-                           tack=rng.choice([-1.0, 1.0], n), timer=rng.uniform(0, 12, n))
+            mode, tack, timer = (rng.integers(0, 4, n).astype(float), rng.choice([-1.0, 1.0], n),
+                                 rng.uniform(0, 12, n))
+            ts = TackState(mode=mode, tack=tack, timer=timer)
             nxt_gate = rng.integers(0, len(gates) + 1, n)
             cmd, nxt = guided_step(field, gains, params, BoatState(x1, x2, theta, v), wind,
                                    ts, corridor, nxt_gate, 0.1)
             ones: list[list[float]] = []
             for i in range(n):
-                one = TackState(float(ts.mode[i]), float(ts.tack[i]), float(ts.timer[i]))
+                one = TackState(float(mode[i]), float(tack[i]), float(timer[i]))
                 c1, n1 = guided_step(field, gains, params,
                                      BoatState(float(x1[i]), float(x2[i]), float(theta[i]),
                                                float(v[i])),

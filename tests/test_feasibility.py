@@ -23,7 +23,8 @@ from companion.sim.simulate import simulate
 
 def _in_wind(name: str, from_deg: float, model: str | None = None):
     m = load_mission(name)
-    m = replace(m, wind=Wind.from_compass(m.wind.speed, float(from_deg)))
+    assert m.wind is not None
+    m = replace(m, wind=Wind.from_compass(float(m.wind.speed), float(from_deg)))
     return m if model is None else replace(m, boat=BoatSpec(model, {}))
 
 

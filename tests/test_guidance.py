@@ -204,9 +204,10 @@ def test_helm_follows_the_paper_law_and_steers_for_the_target_when_guided():
 
 def _random_boats(n: int, seed: int):
     rng = np.random.default_rng(seed)
+    speed = rng.uniform(-0.5, 2.5, n)
+    speed[::5] = 0.1  # some in irons
     state = BoatState(rng.uniform(-5, 25, n), rng.uniform(-8, 8, n),
-                      rng.uniform(-math.pi, math.pi, n), rng.uniform(-0.5, 2.5, n))
-    state.speed[::5] = 0.1  # some in irons
+                      rng.uniform(-math.pi, math.pi, n), speed)
     ts = TackState(rng.integers(0, 4, n).astype(float), rng.choice([-1.0, 1.0], n),
                    rng.uniform(0, 12, n))
     return state, ts

@@ -41,7 +41,8 @@ def _realistic_slalom(wind_from_deg: float, model: str = "realistic"):
     """missions/realistic-slalom.yaml with only the wind's direction changed (and, for the
     ArduPilot-like boat, the boat model)."""
     m = load_mission(MISSIONS / "realistic-slalom.yaml")
-    m = replace(m, wind=Wind.from_compass(m.wind.speed, float(wind_from_deg)))
+    assert m.wind is not None
+    m = replace(m, wind=Wind.from_compass(float(m.wind.speed), float(wind_from_deg)))
     return m if model == "realistic" else replace(m, boat=BoatSpec(model, {}))
 
 
