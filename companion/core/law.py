@@ -1,9 +1,10 @@
 """The field-following control law: pure functions, one boat or a batch.
 
 Source: Le Gallic, Tillet, Le Bars, Jaulin, "Tight Slalom Control for Sailboat Robots", IRSC
-2018, §2.2 eq. 13 and §3 eq. 28-29; the sail law is the one the same authors use for line
-following (see ``shared/spec/control.md`` §5). Erratum applied: the field's derivative uses the
-boat's real velocity pdot = v (cos theta, sin theta), not the unit vector of eq. 27.
+2018, §2.2 eq. 13 and §3 eq. 28-29. The paper leaves the sail open; the sail law is the one
+the same authors use for line following, u2 = (pi/2) ((cos(psi_w - theta) + 1) / 2)^q with
+q = 1 the simplest case (:func:`sail_opening`). Erratum applied: the field's derivative uses
+the boat's real velocity pdot = v (cos theta, sin theta), not the unit vector of eq. 27.
 
 All angles are radians in the mission frame (counter-clockwise from +x1); the rudder angle u1
 is positive when it turns the boat clockwise (to starboard), as in eq. 20
@@ -121,7 +122,7 @@ def rudder_angle(
 
 
 def sail_opening(heading: Num, wind_toward: Num, exponent: float = 1.0) -> Num:
-    """u2 = (pi/2) ((cos(psi_w - theta) + 1) / 2)^q (control.md §5).
+    """u2 = (pi/2) ((cos(psi_w - theta) + 1) / 2)^q (the sail law, module docstring).
 
     The sheet is eased fully with the wind astern (psi_w = theta) and pulled tight when
     heading into it: the sail then sits near the apparent wind, the usual trim.

@@ -2,7 +2,7 @@
 mission's feasibility report built from it (:mod:`companion.core.feasibility`).
 
 * the polar: the steady speed sailing straight (rudder centred) at each angle off the wind
-  with the law's sheet (control.md §5), from 1 m/s, after a minute;
+  with the law's sheet (:func:`companion.core.law.sail_opening`), from 1 m/s, after a minute;
 * the beat: the no-go-aware guidance (:func:`companion.core.tacking.guided_step`, the
   simulator's) beats up a straight path dead into the wind in two corridors, 4 m and 16 m
   wide; each run's time per metre made good is ``1 / (v_cb cos zeta_b) + c n`` with n its own
