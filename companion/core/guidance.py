@@ -191,8 +191,8 @@ def situation(field: VectorField, params: TackingParams, state: BoatState, wind:
     e, tau = path_frame(field, x1, x2)
     view = corridor.ahead(next_gate, x1, x2)
     ret_heading = tau - m.where(e > 0.0, params.intercept, -params.intercept)
-    c, s = view.cos_direction, view.sin_direction
-    bearing = m.arctan2(-view.across * c + view.along * s, view.along * c + view.across * s)
+    cg, sg = view.cos_direction, view.sin_direction  # the gate's direction
+    bearing = m.arctan2(-view.across * cg + view.along * sg, view.along * cg + view.across * sg)
     to_gate = wrap_pi(bearing - eye)
     gate_clear = (view.near & (m.abs(to_gate) >= params.close_hauled)
                   & (m.abs(to_gate) <= 0.5 * math.pi))
