@@ -121,6 +121,9 @@ class Mode(IntEnum):
 
 FOLLOW, BEAT, RECOVER, RETURN = Mode.FOLLOW, Mode.BEAT, Mode.RECOVER, Mode.RETURN
 MODES: dict[int, str] = {mode: mode.name.lower() for mode in Mode}  # "follow", "beat", ...
+# The modes' numbers as the tack state holds them, floats: one boat's cycle compares its mode
+# a dozen times, and a float compares with a float about twice as fast as with an IntEnum.
+_FOLLOW, _BEAT, _RECOVER, _RETURN = (float(mode) for mode in Mode)
 
 
 @dataclass(frozen=True)
@@ -216,12 +219,12 @@ def recover(params: TackingParams, s: Situation, ts: TackState) -> TackState:
     zone, on the tack toward the path (:func:`tack_toward_path`)."""
     m, zero, zb = s.m, s.zero, params.close_hauled
     mode, q, timer = ts.mode, ts.tack, ts.timer
-    done = ((mode == RECOVER) & (m.abs(s.bow) >= zb)
+    done = ((mode == _RECOVER) & (m.abs(s.bow) >= zb)
             & ((s.speed >= params.resume_speed) | (timer >= params.recover_timeout)))
-    mode = m.where(done, zero + FOLLOW, mode)
+    mode = m.where(done, zero + _FOLLOW, mode)
     timer = m.where(done, zero, timer)
-    stall = (mode != RECOVER) & (s.speed < params.stall_speed) & (m.abs(s.bow) < zb)
-    return TackState(m.where(stall, zero + RECOVER, mode),
+    stall = (mode != _RECOVER) & (s.speed < params.stall_speed) & (m.abs(s.bow) < zb)
+    return TackState(m.where(stall, zero + _RECOVER, mode),
                      m.branch(stall, lambda: tack_toward_path(params, s), lambda: q),
                      m.where(stall, zero, timer))
 
@@ -229,8 +232,8 @@ def recover(params: TackingParams, s: Situation, ts: TackState) -> TackState:
 def back_on_path(s: Situation, ts: TackState) -> TackState:
     """Returning, back inside half the corridor: FOLLOW the field again (the timer runs on)."""
     m = s.m
-    back = (ts.mode == RETURN) & (m.abs(s.e) <= 0.5 * s.view.half_width)
-    return TackState(m.where(back, s.zero + FOLLOW, ts.mode), ts.tack, ts.timer)
+    back = (ts.mode == _RETURN) & (m.abs(s.e) <= 0.5 * s.view.half_width)
+    return TackState(m.where(back, s.zero + _FOLLOW, ts.mode), ts.tack, ts.timer)
 
 
 def follow_or_beat(params: TackingParams, s: Situation, ts: TackState) -> TackState:
@@ -238,9 +241,9 @@ def follow_or_beat(params: TackingParams, s: Situation, ts: TackState) -> TackSt
     FOLLOW once it points outside the padded zone (|alpha| >= zeta_b): the band between is
     the hysteresis."""
     m, zero, mode = s.m, s.zero, ts.mode
-    enter = (mode == FOLLOW) & (m.abs(s.alpha) < params.no_go)
-    leave = (mode == BEAT) & (m.abs(s.alpha) >= params.close_hauled)
-    return TackState(m.where(enter, zero + BEAT, m.where(leave, zero + FOLLOW, mode)), ts.tack,
+    enter = (mode == _FOLLOW) & (m.abs(s.alpha) < params.no_go)
+    leave = (mode == _BEAT) & (m.abs(s.alpha) >= params.close_hauled)
+    return TackState(m.where(enter, zero + _BEAT, m.where(leave, zero + _FOLLOW, mode)), ts.tack,
                      m.where(enter | leave, zero, ts.timer))
 
 
@@ -248,16 +251,16 @@ def return_to_path(params: TackingParams, s: Situation, ts: TackState) -> TackSt
     """Following outside the corridor (|e| > w): RETURN to the path at the intercept angle;
     returning on a heading inside the no-go zone: BEAT back instead."""
     m, zero = s.m, s.zero
-    out = (ts.mode == FOLLOW) & (m.abs(s.e) > s.view.half_width)
-    mode = m.where(out, zero + RETURN, ts.mode)
-    blocked = (mode == RETURN) & (m.abs(wrap_pi(s.return_heading - s.eye)) < params.no_go)
-    return TackState(m.where(blocked, zero + BEAT, mode), ts.tack, m.where(out, zero, ts.timer))
+    out = (ts.mode == _FOLLOW) & (m.abs(s.e) > s.view.half_width)
+    mode = m.where(out, zero + _RETURN, ts.mode)
+    blocked = (mode == _RETURN) & (m.abs(wrap_pi(s.return_heading - s.eye)) < params.no_go)
+    return TackState(m.where(blocked, zero + _BEAT, mode), ts.tack, m.where(out, zero, ts.timer))
 
 
 def aims_at_gate(s: Situation, mode: Num) -> Mask:
     """Beating near a gate whose centre bears outside the padded zone (and ahead of abeam):
     steer straight for it."""
-    return (mode == BEAT) & s.gate_clear
+    return (mode == _BEAT) & s.gate_clear
 
 
 def _crossing(view: GateView, heading: Num, m: Namespace) -> tuple[Mask, Num]:
@@ -274,7 +277,7 @@ def following_tack(params: TackingParams, s: Situation, ts: TackState) -> Num:
     the wind's axis (a run across dead downwind does not flip it every cycle)."""
     m = s.m
     clear = m.abs(m.sin(s.bow)) > math.sin(params.gybe_band)
-    sailing = ((ts.mode == FOLLOW) | (ts.mode == RETURN)) & clear
+    sailing = ((ts.mode == _FOLLOW) | (ts.mode == _RETURN)) & clear
     return m.where(sailing, s.bow_side, ts.tack)
 
 
@@ -305,7 +308,7 @@ def tack_decision(params: TackingParams, s: Situation, ts: TackState, corridor: 
     """The tack, once the mode is known: :func:`beating_tack` beating, else
     :func:`following_tack` (which keeps a recovering boat's)."""
     return TackState(ts.mode, s.m.branch(
-        ts.mode == BEAT, lambda: beating_tack(params, s, ts, corridor, next_gate),
+        ts.mode == _BEAT, lambda: beating_tack(params, s, ts, corridor, next_gate),
         lambda: following_tack(params, s, ts)), ts.timer)
 
 
@@ -314,10 +317,10 @@ def target_heading(params: TackingParams, s: Situation, ts: TackState) -> Num:
     ``bear_away`` further off (recovering), the intercept (returning), the gate's centre
     (:func:`aims_at_gate`)."""
     m, zero, zb = s.m, s.zero, params.close_hauled
-    rec = ts.mode == RECOVER
+    rec = ts.mode == _RECOVER
     target = s.eye + ts.tack * m.where(rec, zb + params.bear_away + zero, zb + zero)
     aim = aims_at_gate(s, ts.mode)
-    return m.where(ts.mode == RETURN, s.return_heading, m.where(aim, s.bearing, target))
+    return m.where(ts.mode == _RETURN, s.return_heading, m.where(aim, s.bearing, target))
 
 
 def sheet_trim(params: TackingParams, heading: Num, speed: Num, wind: Wind) -> Num:
@@ -340,7 +343,7 @@ def helm(field: VectorField, gains: ControlGains, params: TackingParams, state: 
     apparent-wind trim (:func:`sheet_trim`); the rudder by eq. 29 either way."""
     m, theta = s.m, state.heading
     mode = ts.mode
-    guided = (mode == BEAT) | (mode == RECOVER) | (mode == RETURN)
+    guided = (mode == _BEAT) | (mode == _RECOVER) | (mode == _RETURN)
     omega_hat = m.branch(
         guided, lambda: -params.turn_gain * wrap_pi(theta - target_heading(params, s, ts)),
         lambda: turn_rate_request(field, state, gains.anticipation))
@@ -356,7 +359,7 @@ def initial_tack_state(state: BoatState, wind_toward: Num) -> TackState:
     bow = wrap_pi(state.heading - (wind_toward + math.pi))
     tack = m.where(bow < 0.0, m.like(bow, -1.0), m.like(bow, 1.0))
     zero = m.like(bow, 0.0)
-    return TackState(mode=zero + FOLLOW, tack=tack, timer=zero)
+    return TackState(mode=zero + _FOLLOW, tack=tack, timer=zero)
 
 
 def guided_step(

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from companion.core.fields import VectorField
 from companion.core.frames import wrap_pi
@@ -67,9 +68,9 @@ class BoatState:
     speed: Num  # v [m/s] along the bow; negative: sternway (the boat drifts backwards)
 
 
-@dataclass(frozen=True)
-class Command:
-    """The law's output for one cycle."""
+class Command(NamedTuple):
+    """The law's output for one cycle (immutable; a NamedTuple rather than a frozen dataclass:
+    built every cycle, in half the time)."""
 
     omega_hat: Num  # required turn rate [rad/s], CCW positive
     rudder: Num  # u1 [rad], positive turns clockwise
