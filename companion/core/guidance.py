@@ -326,13 +326,18 @@ def target_heading(params: TackingParams, s: Situation, ts: TackState) -> Num:
 def sheet_trim(params: TackingParams, heading: Num, speed: Num, wind: Wind) -> Num:
     """The sheet of the guided modes [rad]: on the apparent wind, ``|awa| - sail_ideal``
     (ArduPilot's auto trim), let fly (SAIL_MAX) with the bow inside the no-go zone."""
-    m = xp(heading, speed)
+    return _trim(params, xp(heading, speed), heading, speed, wind,
+                 wrap_pi(heading - (wind.toward + math.pi)))
+
+
+def _trim(params: TackingParams, m: Namespace, heading: Num, speed: Num, wind: Wind,
+          bow: Num) -> Num:
+    """:func:`sheet_trim` with the bow off the wind already known (``bow``)."""
     zero = 0.0 * (heading + speed)
     # the apparent wind (air over the boat, boat frame: a_w e^(i rel) - v)
     rel = wind.toward - heading
     awa = m.abs(m.arctan2(-wind.speed * m.sin(rel), speed - wind.speed * m.cos(rel)))
     trim = m.minimum(m.maximum(awa - params.sail_ideal, zero), zero + SAIL_MAX)
-    bow = wrap_pi(heading - (wind.toward + math.pi))
     return m.where(m.abs(bow) < params.no_go, zero + SAIL_MAX, trim)
 
 
@@ -348,7 +353,7 @@ def helm(field: VectorField, gains: ControlGains, params: TackingParams, state: 
         guided, lambda: -params.turn_gain * wrap_pi(theta - target_heading(params, s, ts)),
         lambda: turn_rate_request(field, state, gains.anticipation))
     rudder = rudder_angle(omega_hat, s.speed, gains.rudder_effectiveness, gains.speed_floor)
-    sail = m.branch(guided, lambda: sheet_trim(params, theta, s.speed, wind),
+    sail = m.branch(guided, lambda: _trim(params, m, theta, s.speed, wind, s.bow),
                     lambda: sail_opening(theta, wind.toward, gains.sail_exponent))
     return Command(omega_hat=omega_hat, rudder=rudder, sail=sail)
 
