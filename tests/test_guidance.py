@@ -252,3 +252,37 @@ def test_every_transition_and_the_step_give_one_boat_the_numbers_of_the_batch(wi
         # math's and numpy's last bits differ; asin(tanh) near the rudder's stop magnifies it
         assert c1.rudder == pytest.approx(cmd.rudder[i], abs=1e-8)
     assert len(set(nxt.mode.tolist())) >= 3  # most modes were reached
+
+
+def test_a_turn_through_the_wind_of_more_than_a_right_angle_is_made_the_other_way():
+    """Following, slow, from a reach on one side to a beam reach on the other (148 deg through
+    the wind), the helm turns away from the wind; a shorter tack, a bear-away and the same
+    turn at speed are the law's."""
+    from companion.core.guidance import guided_step, initial_tack_state, turns_through_the_wind
+    from companion.core.law import ControlGains, control_step
+
+    line = LineField((0.0, 0.0), (100.0, 0.0))  # the way is +x1 (east)
+    wind = Wind(3.0, -0.5 * math.pi)  # from the north: the eye at +90 deg
+    params, gains = TackingParams(), ControlGains(rudder_effectiveness=1.0)
+    corridor = Corridor.from_gates(())
+    cases = {  # heading [deg] -> turned away from the wind
+        148.0: True,   # bow 58 deg left of the eye, the way 90 deg right of it: 148 deg through
+        150.0: True,
+        125.0: False,  # bow 35 deg left, the way 90 deg right: a tack of 125 deg, the law's
+        30.0: False,   # bow 60 deg right of the eye: the way is a bear-away, no wind crossed
+        200.0: False,  # bow past abeam on the left: the short way is downwind already
+    }
+    for heading, away in cases.items():
+        st = BoatState(0.0, 0.0, math.radians(heading), 0.6)  # slow, out of irons
+        ts = initial_tack_state(st, wind.toward)
+        cmd, nxt = guided_step(line, gains, params, st, wind, ts, corridor, 0, 0.1)
+        s = situation(line, params, st, wind, corridor, 0, 0.0)
+        assert bool(turns_through_the_wind(s, nxt.mode)) is away, heading
+        plain = control_step(line, gains, st, wind.toward)
+        if away:  # left of the eye, the short way is clockwise through it; the long way is not
+            assert cmd.omega_hat > 0.0 > plain.omega_hat
+        else:
+            assert cmd.omega_hat == plain.omega_hat
+    fast = BoatState(0.0, 0.0, math.radians(148.0), 1.5)
+    s = situation(line, params, fast, wind, corridor, 0, 0.0)
+    assert not bool(turns_through_the_wind(s, 0.0))

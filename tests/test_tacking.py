@@ -107,8 +107,15 @@ def test_follow_is_control_step_and_one_boat_equals_a_batch():
     cmd, nxt = guided_step(field, GAINS, params, BoatState(x1, x2, theta, v), wind, ts,
                            corridor, np.zeros(n, int), 0.1)
     plain = control_step(field, GAINS, BoatState(x1, x2, theta, v), wind.toward)
-    follow = nxt.mode == FOLLOW
-    assert follow.any() and (~follow).any()
+    # following, the paper's law: but for a turn through the wind of more than 135 deg
+    field_off = np.angle(np.exp(1j * (np.arctan2(*field.value(x1, x2)[::-1]) - wind.toward
+                                      - math.pi)))
+    bow = np.angle(np.exp(1j * (theta - wind.toward - math.pi)))
+    through = ((bow * field_off < 0) & (abs(bow) + abs(field_off) < math.pi)
+               & (abs(np.angle(np.exp(1j * (bow - field_off)))) > math.radians(135.0))
+               & (v < 1.0))
+    follow = (nxt.mode == FOLLOW) & ~through
+    assert follow.any() and (~follow).any()  # the turn away: tests/test_guidance.py
     assert np.array_equal(cmd.rudder[follow], plain.rudder[follow])
     assert np.array_equal(cmd.sail[follow], plain.sail[follow])
     for i in range(0, n, 7):

@@ -24,8 +24,10 @@ distance to the path (+ to the left of the way along it,
 half-width there (:class:`companion.core.corridor.Corridor`). Modes (:class:`Mode`):
 
 * ``FOLLOW``: the paper's law, untouched (the same omega_hat, rudder and sail as
-  :func:`companion.core.law.control_step`). Goes to ``BEAT`` when the field asks for a heading
-  inside the no-go zone (|alpha| < zeta), to ``RETURN`` when the boat is outside the corridor.
+  :func:`companion.core.law.control_step`), but a slow boat's turn of more than 135 deg whose
+  short way goes through the wind is made the other way (:func:`turns_through_the_wind`).
+  Goes to ``BEAT`` when the field asks for a heading inside the no-go zone (|alpha| < zeta),
+  to ``RETURN`` when the boat is outside the corridor.
 * ``BEAT``: close-hauled on tack q, heading ``eye + q zeta_b``. The tack is kept (hysteresis)
   until the boat is past the corridor's edge on the side the tack takes it to (|e| > w and the
   tack takes it further out), as in Jaulin and Le Bars' line following and ArduPilot Rover:
@@ -85,9 +87,11 @@ from companion.core.numeric import Mask, Namespace, Num, xp
 __all__ = [
     "BEAT",
     "FOLLOW",
+    "LONG_TACK",
     "MODES",
     "RECOVER",
     "RETURN",
+    "SLOW_FOR_A_TACK",
     "Mode",
     "Situation",
     "TackState",
@@ -107,7 +111,12 @@ __all__ = [
     "tack_decision",
     "tack_toward_path",
     "target_heading",
+    "turns_through_the_wind",
 ]
+
+
+LONG_TACK = math.radians(135.0)  # [rad] a longer turn through the wind is made the other way
+SLOW_FOR_A_TACK = 1.0  # [m/s] ... by a boat slower than this (faster, it carries its way through)
 
 
 class Mode(IntEnum):
@@ -341,17 +350,41 @@ def _trim(params: TackingParams, m: Namespace, heading: Num, speed: Num, wind: W
     return m.where(m.abs(bow) < params.no_go, zero + SAIL_MAX, trim)
 
 
+def turns_through_the_wind(s: Situation, mode: Num) -> Mask:
+    """Following, whether the field asks for a turn of more than :data:`LONG_TACK` whose short
+    way goes through the wind's eye, from a reach on one side to a broad reach on the other: a
+    boat turned that way stops head to wind (and, recovering, bears away on the wrong side to
+    stop again). Such a turn is made the other way, away from the wind, as a sailor gybes round
+    (:func:`helm`); a tack from close-hauled to close-hauled (about 110 deg) is the law's."""
+    m = s.m
+    err = wrap_pi(s.bow - s.alpha)  # theta - phi, the short way
+    crosses_eye = (s.bow * s.alpha < 0.0) & (m.abs(s.bow) + m.abs(s.alpha) < math.pi)
+    return ((mode == _FOLLOW) & crosses_eye & (m.abs(err) > LONG_TACK)
+            & (s.speed < SLOW_FOR_A_TACK))
+
+
 def helm(field: VectorField, gains: ControlGains, params: TackingParams, state: BoatState,
          wind: Wind, s: Situation, ts: TackState) -> Command:
     """The command: in FOLLOW the paper's law (:func:`companion.core.law.control_step`'s
-    turn rate and sail); in the guided modes ``-turn_gain sawtooth(theta - target)`` and the
-    apparent-wind trim (:func:`sheet_trim`); the rudder by eq. 29 either way."""
+    turn rate and sail), but a turn through the wind of more than a right angle is made the
+    other way (:func:`turns_through_the_wind`: ``-turn_gain`` times the long way round); in the
+    guided modes ``-turn_gain sawtooth(theta - target)``; the apparent-wind trim
+    (:func:`sheet_trim`) in all but the paper's law; the rudder by eq. 29 either way."""
     m, theta = s.m, state.heading
     mode = ts.mode
+    away = turns_through_the_wind(s, mode)
     guided = (mode == _BEAT) | (mode == _RECOVER) | (mode == _RETURN)
+
+    def the_law() -> Num:
+        err = wrap_pi(s.bow - s.alpha)
+        long_way = err - m.where(err > 0.0, 2.0 * math.pi, -2.0 * math.pi)
+        return m.branch(away, lambda: -params.turn_gain * long_way,
+                        lambda: turn_rate_request(field, state, gains.anticipation))
+
     omega_hat = m.branch(
         guided, lambda: -params.turn_gain * wrap_pi(theta - target_heading(params, s, ts)),
-        lambda: turn_rate_request(field, state, gains.anticipation))
+        the_law)
+    guided = guided | away
     rudder = rudder_angle(omega_hat, s.speed, gains.rudder_effectiveness, gains.speed_floor)
     sail = m.branch(guided, lambda: _trim(params, m, theta, s.speed, wind, s.bow),
                     lambda: sail_opening(theta, wind.toward, gains.sail_exponent))
