@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import statistics
 import threading
 import time
 from collections.abc import Callable
@@ -39,7 +38,7 @@ from companion.core.frames import Wind
 from companion.core.gates import GateTracker
 from companion.core.geo import LocalFrame
 from companion.core.law import BoatState, Command, control_step
-from companion.core.metrics import RunSummary, summarize
+from companion.core.metrics import RunMetrics, Running, RunSummary
 from companion.core.tacking import (
     BEAT,
     MODES,
@@ -297,10 +296,10 @@ class FlightResult:
     handed_back: bool  # overrides released and end mode requested
     summary: RunSummary | None
     cycles: int = 0
-    periods: list[float] = field(default_factory=list)  # [s] wall, between cycles
+    periods: Running = field(default_factory=Running)  # [s] wall, between cycles
     # [s] of this thread's CPU from reading the telemetry to link.send returning: the work of a
     # cycle, without the time the scheduler gave to other processes (which wall time counts)
-    compute: list[float] = field(default_factory=list)
+    compute: Running = field(default_factory=Running)
     refused: int = 0  # telemetry samples the link refused (implausible)
     stale_episodes: int = 0  # stale stages entered (old, refused or the autopilot's word)
 
@@ -314,16 +313,17 @@ class FlightResult:
 
     def timing_lines(self) -> list[str]:
         """Wall-clock figures; jitter is the spread of the period about its mean, which holds
-        for any clock (real time, a SITL's speed-up, lockstep)."""
-        if len(self.periods) < 2:
+        for any clock (real time, a SITL's speed-up, lockstep). Running figures: a run of
+        any length keeps none of its cycles."""
+        periods, compute = self.periods, self.compute
+        if periods.n < 2:
             return []
-        mean = statistics.mean(self.periods)
         return [
-            f"loop period       {mean * 1e3:.2f} ms mean (wall clock)",
-            f"loop jitter       {statistics.pstdev(self.periods) * 1e3:.2f} ms std, "
-            f"{max(abs(p - mean) for p in self.periods) * 1e3:.2f} ms max",
-            f"compute per cycle {statistics.mean(self.compute) * 1e6:.0f} us mean CPU, "
-            f"{max(self.compute) * 1e6:.0f} us max",
+            f"loop period       {periods.mean * 1e3:.2f} ms mean (wall clock)",
+            f"loop jitter       {periods.pstdev * 1e3:.2f} ms std, "
+            f"{periods.max_deviation * 1e3:.2f} ms max",
+            f"compute per cycle {compute.mean * 1e6:.0f} us mean CPU, "
+            f"{compute.hi * 1e6:.0f} us max",
         ]
 
 
@@ -344,10 +344,7 @@ class _Flight:
     used: Telemetry | None = None  # what the last cycle acted on: the next waits for newer
     last_pos: tuple[float, float] | None = None
     wall_prev: float | None = None
-    times: list[float] = field(default_factory=list)
-    x1s: list[float] = field(default_factory=list)
-    x2s: list[float] = field(default_factory=list)
-    speeds: list[float] = field(default_factory=list)
+    metrics: RunMetrics = field(init=False)  # the summary's figures, sample by sample
     # the no-go-aware guidance (the simulator's), when the mission's boat tacks
     tacking: TackingParams | None = None
     corridor: Corridor | None = None
@@ -355,6 +352,7 @@ class _Flight:
     steered_at: float | None = None  # [s] mission time of the last steered cycle
 
     def __post_init__(self) -> None:
+        self.metrics = RunMetrics(self.mission.field, len(self.mission.gates))
         self.tacking = tacking_for(self.mission)
         if self.tacking is not None:
             self.corridor = corridor_for(self.mission)
@@ -565,9 +563,9 @@ def _say_tacking(before: TackState, after: TackState, now: float,
 
 def _time_cycle(flight: _Flight, wall: float, cpu: float) -> None:
     result = flight.result
-    result.compute.append(time.thread_time() - cpu)
+    result.compute.add(time.thread_time() - cpu)
     if flight.wall_prev is not None:
-        result.periods.append(wall - flight.wall_prev)
+        result.periods.add(wall - flight.wall_prev)
     flight.wall_prev = wall
 
 
@@ -583,10 +581,7 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
             on_event(Event(f"gate {g + 1}/{len(mission.gates)} passed at t = {now:.1f} s",
                            INFO))
     flight.last_pos = (state.x1, state.x2)
-    flight.times.append(now)
-    flight.x1s.append(state.x1)
-    flight.x2s.append(state.x2)
-    flight.speeds.append(state.speed)
+    flight.metrics.add(now, state.x1, state.x2, state.speed, tracker.next_of())
     flight.result.cycles += 1
     return {
         "t_s": now, "x1_m": state.x1, "x2_m": state.x2, "heading_rad": state.heading,
@@ -642,11 +637,6 @@ def hand_back(link: Link, end_mode: str, reason: str, on_event: Callable[[str], 
 
 
 def _finish(flight: _Flight) -> FlightResult:
-    import numpy as np
-
     result = flight.result
-    if flight.times:
-        result.summary = summarize(flight.mission.field, np.array(flight.times),
-                                   np.array(flight.x1s), np.array(flight.x2s),
-                                   np.array(flight.speeds), flight.tracker.pass_time[0])
+    result.summary = flight.metrics.summary()
     return result

@@ -1,8 +1,15 @@
 """What a run achieved: gates, cross-track error, speed. Shared by the offline simulator and
-the companion's live runs, so both report the same figures the same way."""
+the companion's live runs, so both report the same figures the same way.
+
+:func:`summarize` takes a whole run's samples at once (the simulator has them);
+:class:`RunMetrics` takes them one at a time as a live run makes them and keeps only running
+sums, so a run of any length costs the same memory; both give the same :class:`RunSummary`.
+:class:`Running` is the running mean, spread and range of one figure (the loop's timing).
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -10,7 +17,7 @@ import numpy as np
 
 from companion.core.fields import VectorField
 
-__all__ = ["RunSummary", "summarize"]
+__all__ = ["RunMetrics", "RunSummary", "Running", "summarize"]
 
 
 @dataclass(frozen=True)
@@ -77,3 +84,139 @@ def summarize(
         time_to_last_gate=float(pass_time[-1]) if last_done else None,
         duration=float(t[-1] - t[0]) if len(t) else math.nan,
     )
+
+
+@dataclass
+class Running:
+    """The running count, mean, population spread, minimum and maximum of a series, in
+    constant memory (Welford's update), as ``statistics.mean``, ``pstdev``, ``min`` and
+    ``max`` give them over the whole series.
+
+    >>> r = Running()
+    >>> for x in (2.0, 4.0, 4.0, 4.0, 5.0, 5.0, 7.0, 9.0):
+    ...     r.add(x)
+    >>> r.n, r.mean, r.pstdev, r.lo, r.hi, r.max_deviation
+    (8, 5.0, 2.0, 2.0, 9.0, 4.0)
+    """
+
+    n: int = 0
+    mean: float = 0.0
+    _m2: float = 0.0  # sum of squared deviations from the running mean
+    lo: float = math.inf
+    hi: float = -math.inf
+
+    def add(self, x: float) -> None:
+        self.n += 1
+        delta = x - self.mean
+        self.mean += delta / self.n
+        self._m2 += delta * (x - self.mean)
+        self.lo, self.hi = min(self.lo, x), max(self.hi, x)
+
+    @property
+    def pstdev(self) -> float:
+        return math.sqrt(max(self._m2, 0.0) / self.n) if self.n else math.nan
+
+    @property
+    def max_deviation(self) -> float:
+        """The largest distance of a value from the mean: max |x - mean|."""
+        return max(self.hi - self.mean, self.mean - self.lo) if self.n else math.nan
+
+
+@dataclass
+class _Squares:
+    """Count, sum of squares and maximum of a run of cross-track distances."""
+
+    n: int = 0
+    sum_sq: float = 0.0
+    top: float = -math.inf
+
+    def add(self, xte: np.ndarray) -> None:
+        if len(xte):
+            self.n += len(xte)
+            self.sum_sq += float(np.sum(xte**2))
+            self.top = max(self.top, float(np.max(xte)))
+
+
+# samples held before their cross-track distances are worked out together: numpy's per-call
+# cost shared by a batch, a few kB held
+BATCH = 64
+
+
+@dataclass
+class RunMetrics:
+    """:func:`summarize`, fed one sample at a time (``add``), in constant memory: the
+    summary of the samples so far (``summary``) equals :func:`summarize`'s on the same
+    samples, the gates' pass times being those at which ``next_gate`` moves on.
+
+    Samples come in time order, each with the gate expected next after that sample's move
+    (``next_gate``: a :class:`companion.core.gates.GateTracker`'s ``next_of``, 0-based,
+    ``gates`` once the last is behind), so a gate is passed at the sample where the count
+    moves past it; a jump over a gate misses it. The cross-track distances (Newton on the
+    foot point, dearer than the law) are worked out :data:`BATCH` samples at a time.
+    """
+
+    field: VectorField
+    gates: int
+    passed: list[int] = dataclasses.field(default_factory=list)  # in order, ``gates`` at most
+    first_at: float | None = None  # [s] the first pass
+    last_at: float | None = None  # [s] the last gate's pass
+    _next: int = 0
+    _t0: float = math.nan
+    _t: float = math.nan
+    _speed: Running = dataclasses.field(default_factory=Running)
+    _all: _Squares = dataclasses.field(default_factory=_Squares)  # every sample (fallback)
+    _window: _Squares = dataclasses.field(default_factory=_Squares)  # first .. last pass
+    _held: list[tuple[float, float, float, int]] = dataclasses.field(default_factory=list)
+
+    def add(self, t: float, x1: float, x2: float, speed: float, next_gate: int) -> None:
+        """One sample: time [s], position [m], speed [m/s], the gate expected next."""
+        if next_gate > self._next:
+            self.passed.append(next_gate - 1)  # the ones jumped over are missed
+            self._next = next_gate
+            if self.first_at is None:
+                self.first_at = t
+            if next_gate >= self.gates:
+                self.last_at = t
+        if not self._speed.n:
+            self._t0 = t
+        self._t = t
+        self._speed.add(speed)
+        self._held.append((t, x1, x2, next_gate))
+        if len(self._held) >= BATCH:
+            self._flush()
+
+    def summary(self) -> RunSummary | None:
+        """The summary of the samples so far (None before the first), as :func:`summarize`
+        gives it."""
+        if not self._speed.n:
+            return None
+        self._flush()
+        xte = self._window if self.first_at is not None and self._window.n else self._all
+        passed = set(self.passed)
+        return RunSummary(
+            gates_total=self.gates,
+            gates_passed=tuple(self.passed),
+            gates_missed=tuple(g for g in range(self.gates) if g not in passed),
+            cross_track_rms=math.sqrt(xte.sum_sq / xte.n),
+            cross_track_max=xte.top,
+            mean_speed=self._speed.mean,
+            time_to_last_gate=self.last_at,
+            duration=self._t - self._t0,
+        )
+
+    def _flush(self) -> None:
+        if not self._held:
+            return
+        t, x1, x2, next_gate = (np.array(c) for c in zip(*self._held, strict=True))
+        self._held.clear()
+        xte = self._cross_track(x1, x2, next_gate)
+        self._all.add(xte)
+        if self.first_at is not None:  # summarize's window: first pass <= t <= last pass
+            inside = (t >= self.first_at) & (t <= (math.inf if self.last_at is None
+                                                     else self.last_at))
+            self._window.add(xte[inside])
+
+    def _cross_track(self, x1: np.ndarray, x2: np.ndarray, next_gate: np.ndarray
+                     ) -> np.ndarray:
+        """The distances to the path of a batch (``next_gate``: the leg each is on)."""
+        return np.asarray(self.field.cross_track(x1, x2), dtype=float)
