@@ -15,7 +15,10 @@ is printed beside its target:
 * beside the CPU, this machine's floor for such a loop (scripts/io_floor.py): a program doing
   only the same wake-ups and system calls, and no work;
 * bandwidth: the MAVLink bytes of the flight in the .tlog, each direction, per second, at
-  10 Hz and at 50 Hz (target from the autopilot at 10 Hz: 1.5 kB/s or less).
+  10 Hz and at 50 Hz (target from the autopilot at 10 Hz: 1.5 kB/s or less);
+* memory (``--memory``): the companion's RSS over a long lockstep run (a 400-gate paper
+  slalom, an hour of mission at 10 Hz, 36,000 cycles), at 10 % and at 100 % of its cycles,
+  and its growth per 1,000 cycles (target: 50 kB or less).
 
 Figures vary with the machine's load: ``--repeat N`` flies the 50 Hz run N times and prints
 the medians. Run: ``python scripts/bench_companion.py [--quick] [--seconds 24] [--repeat 3]``.
@@ -53,6 +56,7 @@ TARGET_LATENCY_MS = 1.0  # median, 50 Hz, wall clock
 TARGET_COMPUTE_US = 50.0  # per cycle, 50 Hz
 TARGET_CPU_PCT = 1.0  # of one core, 50 Hz, start-up excluded
 TARGET_FROM_AUTOPILOT_BPS = 1500.0  # at 10 Hz control
+TARGET_GROWTH_KB = 50.0  # RSS per 1,000 cycles of a long run
 _TELEMETRY = ("GLOBAL_POSITION_INT", "ATTITUDE")
 
 
@@ -71,13 +75,14 @@ class Run:
         return statistics.median(self.latencies) * 1e3 if self.latencies else float("nan")
 
 
-def _mission_at(rate_hz: float, seconds: float, folder: Path) -> Path:
+def _mission_at(rate_hz: float, seconds: float, folder: Path, gates: int = 8) -> Path:
     text = (MISSIONS / "paper-slalom.yaml").read_text()
+    text = text.replace("  count: 8\n", f"  count: {gates}\n")
     text = text.replace("  rate_hz: 10\n", f"  rate_hz: {rate_hz:g}\n")
     text = text.replace("  after_last_gate: true\n", "  after_last_gate: false\n")
     text = text.replace("  duration_s: 400\n", f"  duration_s: {seconds:g}\n")
     text = text.replace("  step_s: 0.05\n", f"  step_s: {min(0.05, 1 / rate_hz):g}\n")
-    path = folder / f"bench-{rate_hz:g}hz-{seconds:g}s.yaml"
+    path = folder / f"bench-{rate_hz:g}hz-{seconds:g}s-{gates}.yaml"
     path.write_text(text)
     return path
 
@@ -135,6 +140,78 @@ def fly(rate_hz: float, seconds: float, folder: Path, *, lockstep: bool = False)
     return run
 
 
+def _rss_kb(pid: int) -> float | None:
+    """The resident set of a process [kB], or None once it is gone (or off Linux)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return float(line.split()[1])
+    except OSError:
+        pass
+    return None
+
+
+class _RowCount:
+    """Rows of a record written so far: the lines its writer has flushed (every 0.5 s)."""
+
+    def __init__(self, path: Path):
+        self.path, self.rows, self._at = path, -2, 0  # the header's two lines
+
+    def read(self) -> int:
+        try:
+            with open(self.path, "rb") as src:
+                src.seek(self._at)
+                chunk = src.read()
+        except OSError:
+            return max(self.rows, 0)
+        self._at += len(chunk)
+        self.rows += chunk.count(b"\n")
+        return max(self.rows, 0)
+
+
+@dataclass
+class Memory:
+    cycles: int  # the run's
+    rss_10_kb: float  # at 10 % of its cycles
+    rss_100_kb: float  # at its last cycle (before the hand-back, summary and plot)
+    slope_kb: float  # least-squares growth per 1,000 cycles, 10 % .. 100 %
+    returncode: int
+
+    @property
+    def growth_kb(self) -> float:
+        """Per 1,000 cycles, from 10 % to 100 %."""
+        return (self.rss_100_kb - self.rss_10_kb) / (0.9 * self.cycles / 1000.0)
+
+
+def memory(seconds: float, folder: Path, rate_hz: float = 10.0, gates: int = 400) -> Memory:
+    """The companion's RSS through a long lockstep run of a ``gates``-gate paper slalom,
+    sampled every 0.2 s wall beside the rows its record has so far."""
+    mission_path = _mission_at(rate_hz, seconds, folder, gates)
+    out = folder / f"memory-{time.time_ns()}"
+    port = free_udp_port()
+    samples: list[tuple[int, float]] = []  # (rows, RSS kB)
+    with sitl_for(load_mission(mission_path), port, lockstep=True, speedup=1.0):
+        cmd = companion_cmd(mission_path, port, out, lockstep=True, speedup=1.0)
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.STDOUT)
+        rows = _RowCount(out / "run.csv")
+        while proc.poll() is None:
+            time.sleep(0.2)
+            n, rss = rows.read(), _rss_kb(proc.pid)
+            if rss is not None:
+                samples.append((n, rss))
+        returncode = proc.wait(timeout=600)
+    total = rows.read()
+    # the flight only: the last rows are written as the record closes, and the summary and
+    # the plot (which reads the record back) follow
+    flying = [(n, r) for n, r in samples if 0.1 * total <= n < total]
+    ns = [n for n, _ in flying]
+    slope = (statistics.linear_regression(ns, [r for _, r in flying]).slope * 1000.0
+             if len(set(ns)) > 1 else float("nan"))
+    return Memory(total, flying[0][1] if flying else float("nan"),
+                  flying[-1][1] if flying else float("nan"), slope, returncode)
+
+
 def _from_tlog(run: Run, path: Path) -> None:
     if not path.exists():
         return
@@ -174,16 +251,33 @@ def _mark(ok: bool) -> str:
     return "meets" if ok else "MISSES"
 
 
+def print_memory(mem: Memory) -> None:
+    print(f"companion memory, lockstep, {mem.cycles:,} cycles at 10 Hz (400-gate paper slalom): "
+          f"RSS {mem.rss_10_kb / 1024:.1f} MB at 10 %, {mem.rss_100_kb / 1024:.1f} MB at 100 %; "
+          f"growth {mem.growth_kb:.1f} kB per 1,000 cycles (least squares {mem.slope_kb:.1f}) | "
+          f"target <= {TARGET_GROWTH_KB:g} kB: {_mark(mem.growth_kb <= TARGET_GROWTH_KB)}")
+    if mem.returncode not in (0, 1):
+        print(f"  (the memory run exited {mem.returncode})", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=24.0, help="run length at 50 Hz")
     parser.add_argument("--repeat", type=int, default=3, help="50 Hz runs (medians printed)")
     parser.add_argument("--quick", action="store_true", help="shorter runs, one of each")
+    parser.add_argument("--memory", type=float, nargs="?", const=3600.0, metavar="SECONDS",
+                        help="also the memory run: a lockstep flight of SECONDS of mission at "
+                        "10 Hz (default 3600: 36,000 cycles); alone with --memory-only")
+    parser.add_argument("--memory-only", action="store_true", help="only the memory run")
     args = parser.parse_args(argv)
     if args.quick:
         args.seconds, args.repeat = min(args.seconds, 12.0), 1
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
+        if args.memory or args.memory_only:
+            print_memory(memory(args.memory or 3600.0, folder))
+            if args.memory_only:
+                return 0
         lock = fly(10, 60, folder, lockstep=True)
         lat = lock.latencies
         print(f"companion latency telemetry -> override, lockstep (event-driven): median "
