@@ -1,19 +1,108 @@
 """The picture of a run, as the paper's Figure 4 shows it (path, gates, trajectory, wind
 arrow), with the cross-track error over time under it; for a boat that tacks, the beats, the
 tacks and the recoveries from irons marked on it. And the wind rose of a sweep. Draws to PNG
-files, headless."""
+files, headless.
+
+A live run's picture is drawn from its record file (:func:`plot_record`), read a row at a
+time for the columns drawn only: a run of any length keeps no rows in memory while it flies,
+and its picture costs at most :data:`MAX_POINTS` samples.
+"""
 
 from __future__ import annotations
 
+import csv
 import math
+from array import array
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
+from companion.app import records
+from companion.core.fields import LineField, SineSlalomField, VanDerPolField
+from companion.core.frames import Wind
+from companion.core.gate_path import GatePathField
 from companion.core.tacking import BEAT, RECOVER  # the record's ``mode`` column
 from companion.mission import Mission
 
-__all__ = ["plot_run", "plot_sweep"]
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+__all__ = ["MAX_POINTS", "Track", "plot_record", "plot_run", "plot_sweep", "read_track"]
+
+# samples drawn at most: 5.5 hours at 10 Hz in full; a longer record is thinned evenly (every
+# change of the guidance's mode or tack kept), so its picture costs a few MB whatever its length
+MAX_POINTS = 200_000
+_DRAWN = ("t_s", "x1_m", "x2_m", "mode", "tack", "cross_track_m")
+
+
+@dataclass(frozen=True)
+class Track:
+    """What a picture draws of a record: its columns (NaN where blank), thinned to
+    :data:`MAX_POINTS` at most."""
+
+    mission_path: str
+    t: np.ndarray  # [s]
+    x1: np.ndarray  # [m]
+    x2: np.ndarray  # [m]
+    mode: np.ndarray
+    tack: np.ndarray
+    cross_track: np.ndarray  # [m]
+
+
+def _count_lines(path: str | Path) -> int:
+    with open(path, "rb") as src:
+        return sum(chunk.count(b"\n") for chunk in iter(lambda: src.read(1 << 16), b""))
+
+
+def read_track(path: str | Path, max_points: int = MAX_POINTS) -> Track:
+    """The drawn columns of the record ``path`` (as :func:`companion.app.records.read_record`
+    reads it), a row at a time; raises ValueError with a one-line reason if it is not one."""
+    stride = max(1, math.ceil((_count_lines(path) - 2) / max_points))
+    with open(path, encoding="utf-8", newline="") as src:
+        first = src.readline()
+        if not first.startswith(records._HEADER):  # records.py's own first line
+            raise ValueError(f"{path}: not a slalom-companion record (no "
+                             f"'{records._HEADER.strip()}' first line)")
+        reader = csv.reader(src)
+        names = next(reader, [])
+        missing = [c for c in _DRAWN[:3] if c not in names]
+        if missing:
+            raise ValueError(f"{path}: missing columns {', '.join(missing)}")
+        where = [names.index(c) if c in names else None for c in _DRAWN]
+        cols = [array("d") for _ in _DRAWN]
+        kept: tuple[float | None, ...] | None = None  # the last kept row's mode and tack
+        for line, row in enumerate(reader, start=3):
+            values = [_number(path, line, row, i) for i in where]
+            turn = tuple(None if math.isnan(v) else v for v in values[3:5])
+            if (line - 3) % stride and turn == kept:
+                continue
+            kept = turn
+            for col, v in zip(cols, values, strict=True):
+                col.append(v)
+    if not cols[0]:
+        raise ValueError(f"{path}: no samples: the run ended before its first control cycle "
+                         "was written")
+    return Track(first[len(records._HEADER):].strip(), *(np.frombuffer(c) for c in cols))
+
+
+def _number(path: str | Path, line: int, row: list[str], i: int | None) -> float:
+    value = row[i] if i is not None and i < len(row) else ""
+    try:
+        return float(value) if value else math.nan
+    except ValueError:
+        raise ValueError(f"{path}:{line}: column {_DRAWN[i or 0]}: not a number: "
+                         f"{value!r}") from None
+
+
+def plot_record(mission: Mission, path: str | Path, out: str | Path,
+                title: str | None = None) -> None:
+    """Draw the run recorded in ``path`` (a live run's or a simulation's record) to the PNG
+    ``out``, from the file: the rows are never all in memory."""
+    track = read_track(path)
+    plot_run(mission, track.t, track.x1, track.x2, out, title=title, mode=track.mode,
+             tack=track.tack, cross_track=track.cross_track)
 
 
 
@@ -26,10 +115,12 @@ def plot_run(
     title: str | None = None,
     mode: np.ndarray | None = None,
     tack: np.ndarray | None = None,
+    cross_track: np.ndarray | None = None,
 ) -> None:
     """Draw one boat's run of ``mission`` to the PNG ``out``; ``mode`` and ``tack`` (the
     guidance's, per sample; None or all NaN for a boat that does not tack) mark the beats,
-    the tacks and the recoveries from irons. Samples without a position (a live record's
+    the tacks and the recoveries from irons; ``cross_track`` (a record's, per sample; NaN
+    where not known) saves working it out again. Samples without a position (a live record's
     stale cycles) are left out."""
     import matplotlib
 
@@ -38,6 +129,9 @@ def plot_run(
         t, x1, x2 = np.asarray(t)[known], np.asarray(x1)[known], np.asarray(x2)[known]
         mode = None if mode is None else np.asarray(mode)[known]
         tack = None if tack is None else np.asarray(tack)[known]
+        cross_track = None if cross_track is None else np.asarray(cross_track)[known]
+    if cross_track is None or not np.isfinite(cross_track).all():
+        cross_track = mission.field.cross_track(x1, x2)
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -45,6 +139,19 @@ def plot_run(
     fig, (ax, ax_err) = plt.subplots(
         2, 1, figsize=(11, 7.5), gridspec_kw={"height_ratios": [3, 1.2]}, constrained_layout=True
     )
+    tacking = mode is not None and tack is not None and bool(np.isfinite(mode).any())
+    _draw_course(ax, mission, x1, x2, title)
+    if mode is not None and tack is not None and tacking:
+        _mark_tacking(ax, x1, x2, np.asarray(mode, float), np.asarray(tack, float))
+    ax.legend(loc="upper right", fontsize=8)
+    _draw_error(ax_err, t, cross_track, np.asarray(mode, float) if tacking else None)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
+def _draw_course(ax: Axes, mission: Mission, x1: np.ndarray, x2: np.ndarray,
+                 title: str | None) -> None:
+    """The path, the gates, the boat's track and the wind, as in the paper's Figure 4."""
     lo, hi = float(np.min(x1)), float(np.max(x1))
     for g in mission.gates:
         lo, hi = min(lo, g.center[0]), max(hi, g.center[0])
@@ -57,33 +164,31 @@ def plot_run(
                     color="tab:blue", fontsize=8)
     ax.plot(x1, x2, color="black", lw=1.2, label="boat")
     ax.plot(x1[0], x2[0], "o", color="black", ms=4)
-    tacking = mode is not None and tack is not None and bool(np.isfinite(mode).any())
-    if tacking:
-        _mark_tacking(ax, x1, x2, np.asarray(mode, float), np.asarray(tack, float))
     if mission.wind is not None:
-        _wind_arrow(ax, mission)
+        _wind_arrow(ax, mission.wind)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x1 [m]")
     ax.set_ylabel("x2 [m]")
-    ax.legend(loc="upper right", fontsize=8)
     ax.set_title(title or mission.name)
     ax.grid(alpha=0.3)
 
-    ax_err.plot(t, mission.field.cross_track(x1, x2), color="tab:red", lw=1)
-    if tacking:
-        m = np.asarray(mode, float)
-        for lo_t, hi_t in _spans(t, m == RECOVER):
-            ax_err.axvspan(lo_t, hi_t, color="tab:purple", alpha=0.25, lw=0)
-        for lo_t, hi_t in _spans(t, m == BEAT):
-            ax_err.axvspan(lo_t, hi_t, color="tab:orange", alpha=0.12, lw=0)
-    ax_err.set_xlabel("t [s]")
-    ax_err.set_ylabel("cross-track [m]")
-    ax_err.grid(alpha=0.3)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+
+def _draw_error(ax: Axes, t: np.ndarray, cross_track: np.ndarray,
+                mode: np.ndarray | None) -> None:
+    """The cross-track error over time; for a boat that tacks, its beats and recoveries
+    from irons shaded."""
+    ax.plot(t, cross_track, color="tab:red", lw=1)
+    if mode is not None:
+        for lo_t, hi_t in _spans(t, mode == RECOVER):
+            ax.axvspan(lo_t, hi_t, color="tab:purple", alpha=0.25, lw=0)
+        for lo_t, hi_t in _spans(t, mode == BEAT):
+            ax.axvspan(lo_t, hi_t, color="tab:orange", alpha=0.12, lw=0)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("cross-track [m]")
+    ax.grid(alpha=0.3)
 
 
-def _mark_tacking(ax, x1: np.ndarray, x2: np.ndarray, mode: np.ndarray,
+def _mark_tacking(ax: Axes, x1: np.ndarray, x2: np.ndarray, mode: np.ndarray,
                   tack: np.ndarray) -> None:
     """Beats drawn over the track in orange, each tack a triangle, each recovery from irons
     purple with a cross where it began."""
@@ -166,25 +271,27 @@ def plot_sweep(result, out: str | Path, title: str | None = None,
     plt.close(fig)
 
 
-def _draw_path(ax, mission: Mission, lo: float, hi: float, x2: np.ndarray) -> None:
-    field = mission.field
+def _draw_path(ax: Axes, mission: Mission, lo: float, hi: float, x2: np.ndarray) -> None:
+    # the loader makes the field of each path kind (companion.mission.loader)
     if mission.path_kind == "sine":
         s = np.linspace(lo, hi, 2000)
-        ax.plot(s, field.path_x2(s), color="magenta", lw=1.5, label="path")
+        sine = cast(SineSlalomField, mission.field)
+        ax.plot(s, sine.path_x2(s), color="magenta", lw=1.5, label="path")
     elif mission.path_kind == "line":
-        (a1, a2), (b1, b2) = field.start, field.end
+        line = cast(LineField, mission.field)
+        (a1, a2), (b1, b2) = line.start, line.end
         ax.plot([a1, b1], [a2, b2], color="magenta", lw=1.5, label="path")
     elif mission.path_kind == "through_gates":
-        pts = field.points(lead_m=max(0.0, field.gates[0].center[0] - lo))
+        course = cast(GatePathField, mission.field)
+        pts = course.points(lead_m=max(0.0, course.gates[0].center[0] - lo))
         ax.plot(pts[:, 0], pts[:, 1], color="magenta", lw=1.5, label="path")
     else:
-        cycle = field.limit_cycle()
+        cycle = cast(VanDerPolField, mission.field).limit_cycle()
         closed = np.vstack([cycle, cycle[:1]])
         ax.plot(closed[:, 0], closed[:, 1], color="magenta", lw=1.5, label="limit cycle")
 
 
-def _wind_arrow(ax, mission: Mission) -> None:
-    wind = mission.wind
+def _wind_arrow(ax: Axes, wind: Wind) -> None:
     x0, x1 = ax.get_xlim()
     y0, y1 = ax.get_ylim()
     length = 0.08 * max(x1 - x0, y1 - y0)
