@@ -96,6 +96,9 @@ class FakeClock:
     def since(self, at: float) -> float:
         return self.t - at
 
+    def align(self, t: float, tel, period: float) -> float:
+        return t  # mission time moves only as the loop waits: the grid is its own
+
     def wait_until(self, t: float, link, stop: threading.Event, **_fresh) -> None:
         self.waits += 1
         self.t = max(self.t, t) + self.stalls.get(self.waits, 0.0)
@@ -501,6 +504,19 @@ def test_on_the_wall_clock_each_command_follows_its_telemetry_at_most_once_a_per
     fed = sorted(link.lag[1:7])  # the cycles on the six reports
     assert fed[len(fed) // 2] < WALL_PERIOD / 4, link.lag
     assert 3 <= result.cycles - 7 <= 5  # the silent 0.4 s: the tick, once a period
+
+
+def test_telemetry_out_of_phase_with_the_grid_moves_the_grid_to_it():
+    """A report right after the start uses the first period; the rest come at the loop's
+    rate half a period before each period opens, each arriving in a period already used. The
+    grid moves into phase: the commands follow their reports at once, not half a period late
+    (and the loop does not wake twice a cycle), still one a period."""
+    result, link = fly_fed(1.0, lambda k: 0.25 * WALL_PERIOD if k == 0
+                           else (k - 0.4) * WALL_PERIOD if k < 9 else None)
+    assert result.reason == "mission complete"
+    assert result.cycles <= round(1.0 / PERIOD) + 2
+    fed = sorted(link.lag[3:9])  # once moved (the cycle that finds the phase is late)
+    assert fed[len(fed) // 2] < WALL_PERIOD / 4, link.lag
 
 
 def test_telemetry_faster_than_the_rate_still_one_cycle_a_period():

@@ -82,6 +82,9 @@ class ModelClock:
     def since(self, at: float) -> float:
         return self.t - at
 
+    def align(self, t: float, tel, period: float) -> float:
+        return t  # mission time moves only as the loop waits: the grid is its own
+
     def wait_until(self, t: float, link, stop: threading.Event, **_fresh) -> None:
         u, dt = self._command(), self.mission.step
         while self.t < t - 1e-9:

@@ -89,6 +89,10 @@ STOP_POLL = 0.25
 # a sped-up SITL) older than this, or than stale_after + release_after if longer, is lost:
 # the mode the loop sees is then stale and a takeover would go unseen
 HEARTBEAT_LOST = 3.0
+# of a period: how much sooner than expected telemetry at the loop's rate may arrive once the
+# wall clock's grid has moved into phase with it (WallClock.align); telemetry up to this much
+# faster than the loop is then followed at its own rate
+PHASE_SLACK = 0.1
 
 
 @dataclass(frozen=True)
@@ -225,6 +229,7 @@ class WallClock(_LinkAges):
     def __init__(self, scale: float = 1.0, monotonic: Callable[[], float] = time.monotonic):
         self.scale, self._monotonic = scale, monotonic
         self._t0 = monotonic()
+        self._behind = False  # the last wait found the grid out of phase (see align)
 
     def now(self) -> float:
         return (self._monotonic() - self._t0) * self.scale
@@ -248,13 +253,31 @@ class WallClock(_LinkAges):
             # in slices: the stop request (a signal) does not wake a wait on the telemetry
             if link.wait_fresh(fresh_after.position_at, fresh_after.attitude_at,
                                min(delay, STOP_POLL)):
-                self._sleep_until(min(opens, t), stop)  # early: one cycle per period
+                if self.now() < opens:  # early: one cycle per period
+                    woke = link.telemetry()
+                    self._sleep_until(min(opens, t), stop)
+                    newest = link.telemetry()  # the same state still: out of phase (align)
+                    self._behind = (newest.position_at == woke.position_at
+                                    and newest.attitude_at == woke.attitude_at)
                 return
 
     def _sleep_until(self, t: float, stop: threading.Event) -> None:
         delay = (t - self.now()) / self.scale
         if delay > 0:
             stop.wait(delay)
+
+    def align(self, t: float, tel: Telemetry, period: float) -> float:
+        """The next tick after a cycle on ``tel`` whose tick was ``t``: ``t``, unless that
+        cycle found its telemetry come before its period opened and nothing newer come by
+        then (telemetry at the loop's rate, out of phase with the grid): then the grid moves
+        so that its periods open :data:`PHASE_SLACK` of a period before each arrival. Left
+        where it is, every cycle would wait for its period to open with the newest state
+        already in: two wake-ups a cycle and up to a period late, for the whole run."""
+        if not self._behind:
+            return t
+        self._behind = False
+        arrived = (max(tel.position_at, tel.attitude_at) - self._t0) * self.scale
+        return arrived + (2.0 - PHASE_SLACK) * period if math.isfinite(arrived) else t
 
 
 class LockstepClock(_LinkAges):
@@ -276,6 +299,10 @@ class LockstepClock(_LinkAges):
 
     def sample_time(self, tel: Telemetry) -> float:
         return self._boot(tel)
+
+    def align(self, t: float, tel: Telemetry, period: float) -> float:
+        """The grid is the autopilot's time: it stays as it is."""
+        return t
 
     def wait_until(self, t: float, link: Link, stop: threading.Event,
                    fresh_after: Telemetry | None = None, opens: float = -math.inf) -> None:
@@ -389,6 +416,8 @@ def fly(
             t_next = now + period
         else:
             t_next += period
+            if flight.used is not None:  # in phase with the telemetry (WallClock.align)
+                t_next = clock.align(t_next, flight.used, period)
             if t_next < now:  # late: skip the missed cycles rather than burst
                 t_next = now + period
     _hand_back(link, settings, flight.result, on_event)

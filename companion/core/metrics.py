@@ -139,7 +139,7 @@ class _Squares:
 
 # samples held before their cross-track distances are worked out together: numpy's per-call
 # cost shared by a batch, a few kB held
-BATCH = 64
+BATCH = 256
 
 
 @dataclass
