@@ -10,8 +10,11 @@
 * the SITL's real-time factor with one client attached (scripts/bench_sitl.py);
 * the companion against the SITL (scripts/bench_companion.py), each beside its target: the
   telemetry-to-override latency at 50 Hz on the wall clock (median <= 1 ms), the compute per
-  cycle (<= 50 us), the whole process's CPU at 50 Hz without its start-up (<= 1 % of a core),
-  and the link's bytes per second each way at 10 Hz (<= 1.5 kB/s from the autopilot) and 50 Hz.
+  cycle (<= 50 us), the whole process's CPU at 10 Hz and at 50 Hz without its start-up, each
+  beside this machine's floor for the same loop (scripts/io_floor.py) with the ratio (<= 2x),
+  the link's bytes per second each way at 10 Hz (<= 1.5 kB/s from the autopilot) and 50 Hz,
+  and (not with ``--quick``) the companion's memory over a lockstep hour of mission, 36,000
+  cycles: its RSS at 10 % and 100 % and the growth per 1,000 cycles (<= 50 kB).
 
 Shared machines make the live figures noisy: the full run repeats the 50 Hz flight and prints
 medians (``--quick`` flies it once).
@@ -25,12 +28,16 @@ import math
 import sys
 import time
 from pathlib import Path
+from types import ModuleType
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import numpy as np  # noqa: E402
+
+from companion.core.frames import Wind  # noqa: E402
 from companion.core.law import BoatState, control_step  # noqa: E402
-from companion.mission import load_mission  # noqa: E402
+from companion.mission import Mission, load_mission  # noqa: E402
 from companion.sim.simulate import simulate, start_states  # noqa: E402
 
 PAPER = ROOT / "missions" / "paper-slalom.yaml"
@@ -48,7 +55,7 @@ def _best_of(fn, repeat: int) -> float:
 
 def bench_control_step(n: int) -> float:
     mission = load_mission(PAPER)
-    field, gains, toward = mission.field, mission.gains, mission.wind.toward
+    field, gains, toward = mission.field, mission.gains, _wind(mission).toward
     state = BoatState(x1=12.0, x2=8.5, heading=0.4, speed=3.1)
 
     def run() -> None:
@@ -82,7 +89,7 @@ def bench_cycle_after_sleep(cycles: int, gaps_s=(0.0, 0.001, 0.02)) -> list[tupl
             t0 = time.thread_time_ns()
             state = estimate(tel, frame, 0.01)
             wind = telemetry_wind(tel, frame, 1.0, 5.0)
-            control_step(field, gains, state, wind.toward)
+            control_step(field, gains, state, 0.0 if wind is None else wind.toward)
             cpu.append(time.thread_time_ns() - t0)
         medians.append((gap, statistics.median(cpu) / 1e3))
     return medians
@@ -106,27 +113,32 @@ def bench_sweep(repeat: int) -> tuple[float, float, int]:
     """(wall of the 24 x 3 sweep [s], wall of one boat dead upwind [s], winds with all gates)."""
     from dataclasses import replace
 
-    from companion.core.frames import Wind
-    from companion.sim.sweep import sweep
+    from companion.sim.sweep import Sweep, sweep
 
     mission = load_mission(REALISTIC)
-    result = None
+    results: list[Sweep] = []
 
     def run() -> None:
-        nonlocal result
-        result = sweep(mission, 24, [2.0, 3.0, 4.0])
+        results.append(sweep(mission, 24, [2.0, 3.0, 4.0]))
 
     wall = _best_of(run, repeat)
     upwind = replace(mission, wind=Wind.from_compass(3.0, 90.0))
     one = _best_of(lambda: simulate(upwind), repeat)
-    return wall, one, int((result.passed == result.gates).sum())
+    last = results[-1]
+    return wall, one, int(np.count_nonzero(last.passed == last.gates))
 
 
-def _optional(name: str):
+def _wind(mission: Mission) -> Wind:
+    if mission.wind is None:
+        raise SystemExit(f"{mission.source}: the benchmark needs a mission with a wind")
+    return mission.wind
+
+
+def _optional(name: str) -> ModuleType | None:
     path = ROOT / "scripts" / f"{name}.py"
-    if not path.exists():
+    spec = importlib.util.spec_from_file_location(name, path) if path.exists() else None
+    if spec is None or spec.loader is None:
         return None
-    spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module  # dataclasses look their module up there
     spec.loader.exec_module(module)
@@ -138,6 +150,9 @@ def main() -> int:
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
     parser.add_argument("--batch", type=int, default=1000, help="boats in the batch run")
     parser.add_argument("--skip-live", action="store_true", help="skip the SITL/companion runs")
+    parser.add_argument("--memory", type=float, metavar="SECONDS",
+                        help="mission seconds of the memory run (default 3600; 0: none; "
+                        "none with --quick unless given)")
     args = parser.parse_args()
     repeat = 2 if args.quick else 5
 
@@ -158,10 +173,14 @@ def main() -> int:
           f"{one:.2f} s)")
     if args.skip_live:
         return 0
+    memory = args.memory if args.memory is not None else (0.0 if args.quick else 3600.0)
     for name in ("bench_sitl", "bench_companion"):
         module = _optional(name)
         if module is not None:
-            module.main(["--quick"] if args.quick else [])
+            argv = ["--quick"] if args.quick else []
+            if name == "bench_companion" and memory > 0:
+                argv += ["--memory", f"{memory:g}"]
+            module.main(argv)
     return 0
 
 

@@ -10,10 +10,11 @@ is printed beside its target:
   clock (target: median 1 ms or less) and in lockstep (the receive-compute-send path);
 * compute per cycle: the run's own figure (summary.txt: the loop thread's CPU time from the
   telemetry read to the command sent, mean) at 50 Hz (target: 50 us or less);
-* CPU: the companion process's user+system time (/proc) from 1 s after it starts flying to
-  1 s before the end, in % of one core, at 50 Hz (target: 1 % or less), and at 10 Hz;
-* beside the CPU, this machine's floor for such a loop (scripts/io_floor.py): a program doing
-  only the same wake-ups and system calls, and no work;
+* CPU: the companion process's CPU time (/proc/PID/task/*/schedstat, all its threads and
+  the loop's own) from 1 s after it starts flying to 1 s before the end, in % of one core,
+  at 10 Hz and at 50 Hz, each beside this machine's floor for such a loop
+  (scripts/io_floor.py, measured right after: a program doing only the same wake-ups and
+  system calls, and no work) and the ratio (target: 2x the floor or less);
 * bandwidth: the MAVLink bytes of the flight in the .tlog, each direction, per second, at
   10 Hz and at 50 Hz (target from the autopilot at 10 Hz: 1.5 kB/s or less);
 * memory (``--memory``): the companion's RSS over a long lockstep run (a 400-gate paper
@@ -37,6 +38,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -54,7 +56,7 @@ __all__ = ["Run", "fly"]
 
 TARGET_LATENCY_MS = 1.0  # median, 50 Hz, wall clock
 TARGET_COMPUTE_US = 50.0  # per cycle, 50 Hz
-TARGET_CPU_PCT = 1.0  # of one core, 50 Hz, start-up excluded
+TARGET_CPU_RATIO = 2.0  # the process's CPU against the floor's, at 10 Hz and at 50 Hz
 TARGET_FROM_AUTOPILOT_BPS = 1500.0  # at 10 Hz control
 TARGET_GROWTH_KB = 50.0  # RSS per 1,000 cycles of a long run
 _TELEMETRY = ("GLOBAL_POSITION_INT", "ATTITUDE")
@@ -65,6 +67,7 @@ class Run:
     latencies: list[float] = field(default_factory=list)  # [s]
     compute_us: float = float("nan")  # mean, the run's summary
     cpu_pct: float = float("nan")  # of one core, steady flight
+    loop_thread_pct: float = float("nan")  # of that, the main thread's (the loop's)
     from_autopilot_bps: float = float("nan")
     to_autopilot_bps: float = float("nan")
     returncode: int = 0
@@ -87,14 +90,24 @@ def _mission_at(rate_hz: float, seconds: float, folder: Path, gates: int = 8) ->
     return path
 
 
-def _cpu_seconds(pid: int) -> float | None:
-    """User+system CPU time of a process so far (all its threads), or None off Linux."""
+def _cpu_seconds(pid: int) -> tuple[float, float] | None:
+    """CPU time of a process so far [s]: (its main thread, the loop's; all its threads), from
+    the scheduler's own count (/proc/PID/task/*/schedstat, nanoseconds: the clock ticks of
+    /proc/PID/stat are too coarse for a thread at 0.05 %), or None off Linux."""
     try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
+        tasks = list(Path(f"/proc/{pid}/task").iterdir())
     except OSError:
         return None
-    fields = stat.rpartition(")")[2].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    main, total = 0.0, 0.0
+    for task in tasks:
+        try:
+            ns = int((task / "schedstat").read_text().split()[0])
+        except (OSError, ValueError, IndexError):
+            continue  # a thread that ended meanwhile
+        total += ns / 1e9
+        if task.name == str(pid):
+            main = ns / 1e9
+    return main, total
 
 
 def fly(rate_hz: float, seconds: float, folder: Path, *, lockstep: bool = False) -> Run:
@@ -112,14 +125,14 @@ def fly(rate_hz: float, seconds: float, folder: Path, *, lockstep: bool = False)
         flying_at: list[float] = []  # monotonic, when the companion said it flies
 
         def read() -> None:
-            for line in proc.stdout:
+            for line in proc.stdout or ():
                 if "flying" in line and not flying_at:
                     flying_at.append(time.monotonic())
                 lines.append(line)
 
         reader = threading.Thread(target=read, daemon=True)
         reader.start()
-        cpu: list[tuple[float, float | None]] = []
+        cpu: list[tuple[float, tuple[float, float] | None]] = []
         deadline = time.monotonic() + 120.0
         while not flying_at and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.01)
@@ -130,8 +143,11 @@ def fly(rate_hz: float, seconds: float, folder: Path, *, lockstep: bool = False)
         run.returncode = proc.wait(timeout=600)
         reader.join(timeout=5)
     run.output = "".join(lines)
-    if len(cpu) == 2 and None not in (cpu[0][1], cpu[1][1]):
-        run.cpu_pct = (cpu[1][1] - cpu[0][1]) / (cpu[1][0] - cpu[0][0]) * 100
+    first, last = (cpu[0][1], cpu[1][1]) if len(cpu) == 2 else (None, None)
+    if first is not None and last is not None:
+        wall = cpu[1][0] - cpu[0][0]
+        run.cpu_pct = (last[1] - first[1]) / wall * 100
+        run.loop_thread_pct = (last[0] - first[0]) / wall * 100
     summary = (out / "summary.txt").read_text() if (out / "summary.txt").exists() else ""
     found = re.search(r"compute per cycle\s+(\d+(?:\.\d+)?) us mean", summary)
     if found:
@@ -215,25 +231,26 @@ def memory(seconds: float, folder: Path, rate_hz: float = 10.0, gates: int = 400
 def _from_tlog(run: Run, path: Path) -> None:
     if not path.exists():
         return
-    frames = read_tlog(path)
-    steering = [f for f in frames if f.ours and f.msg.get_type() == "RC_CHANNELS_OVERRIDE"
-                and f.msg.chan1_raw not in (0, 65535)]
+    # (t, message, sent by the companion); pymavlink's messages have no types
+    frames: list[tuple[float, Any, bool]] = [(f.t, f.msg, f.ours) for f in read_tlog(path)]
+    steering = [t for t, msg, ours in frames if ours
+                and msg.get_type() == "RC_CHANNELS_OVERRIDE" and msg.chan1_raw not in (0, 65535)]
     newest_in = None  # the newest telemetry not yet answered
-    for f in frames:
-        kind = f.msg.get_type()
-        if not f.ours and kind in _TELEMETRY:
-            newest_in = f.t
-        elif (f.ours and kind == "RC_CHANNELS_OVERRIDE" and f.msg.chan1_raw not in (0, 65535)
+    for t, msg, ours in frames:
+        kind = msg.get_type()
+        if not ours and kind in _TELEMETRY:
+            newest_in = t
+        elif (ours and kind == "RC_CHANNELS_OVERRIDE" and msg.chan1_raw not in (0, 65535)
               and newest_in is not None):
-            run.latencies.append(f.t - newest_in)
+            run.latencies.append(t - newest_in)
             newest_in = None
     if len(steering) < 2:
         return
-    t0, t1 = steering[0].t, steering[-1].t
+    t0, t1 = steering[0], steering[-1]
     sent = {True: 0, False: 0}
-    for f in frames:
-        if t0 <= f.t <= t1:
-            sent[f.ours] += len(f.msg.get_msgbuf())
+    for t, msg, ours in frames:
+        if t0 <= t <= t1:
+            sent[ours] += len(msg.get_msgbuf())
     run.from_autopilot_bps = sent[False] / (t1 - t0)
     run.to_autopilot_bps = sent[True] / (t1 - t0)
 
@@ -251,6 +268,26 @@ def _mark(ok: bool) -> str:
     return "meets" if ok else "MISSES"
 
 
+def _print_cpu(runs: dict[float, list[Run]], floor_s: float) -> None:
+    """The companion's process CPU at each rate beside this machine's floor for the same loop
+    (scripts/io_floor.py, run right after it: the same wake-ups and system calls, telemetry
+    at the rate the companion asks of the board, no work), and the ratio."""
+    print(f"companion process CPU beside the floor (scripts/io_floor.py), start-up excluded, "
+          f"target <= {TARGET_CPU_RATIO:g}x the floor:")
+    for rate, flown in runs.items():
+        cpu = _median([r.cpu_pct for r in flown])
+        loop = _median([r.loop_thread_pct for r in flown])
+        telemetry = min(MAX_STREAM_HZ, rate)  # what the run asks of the board
+        floor = io_floor.measure(floor_s, rate, telemetry)
+        ratio = cpu / floor.cpu_pct if floor.cpu_pct > 0 else float("nan")
+        of = f"median of {len(flown)} runs" if len(flown) > 1 else "one run"
+        print(f"  {rate:g} Hz: companion {cpu:.2f}% of a core ({cpu / rate * 1e4:.0f} us per "
+              f"cycle; the loop's thread {loop:.2f}%, the others {cpu - loop:.2f}%; {of}) | "
+              f"floor {floor.cpu_pct:.2f}% ({floor.per_cycle_us:.0f} us per cycle, telemetry "
+              f"at {telemetry:g} Hz) | {ratio:.1f}x the floor: "
+              f"{_mark(ratio <= TARGET_CPU_RATIO)}")
+
+
 def print_memory(mem: Memory) -> None:
     print(f"companion memory, lockstep, {mem.cycles:,} cycles at 10 Hz (400-gate paper slalom): "
           f"RSS {mem.rss_10_kb / 1024:.1f} MB at 10 %, {mem.rss_100_kb / 1024:.1f} MB at 100 %; "
@@ -263,7 +300,8 @@ def print_memory(mem: Memory) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=24.0, help="run length at 50 Hz")
-    parser.add_argument("--repeat", type=int, default=3, help="50 Hz runs (medians printed)")
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="runs at 50 Hz and at 10 Hz (medians printed)")
     parser.add_argument("--quick", action="store_true", help="shorter runs, one of each")
     parser.add_argument("--memory", type=float, nargs="?", const=3600.0, metavar="SECONDS",
                         help="also the memory run: a lockstep flight of SECONDS of mission at "
@@ -297,18 +335,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"companion compute per cycle at 50 Hz (the run's summary, mean): "
               f"{compute:.0f} us ({of}) | target <= {TARGET_COMPUTE_US:g} us: "
               f"{_mark(compute <= TARGET_COMPUTE_US)}")
-        cpu = _median([r.cpu_pct for r in runs])
-        print(f"companion process CPU at 50 Hz, start-up excluded: {cpu:.2f}% of a core "
-              f"({cpu / 50 * 1e4:.0f} us per cycle; {of}) | target <= {TARGET_CPU_PCT:g}%: "
-              f"{_mark(cpu <= TARGET_CPU_PCT)}")
-        floor = io_floor.measure(min(args.seconds, 10.0), 50.0, MAX_STREAM_HZ)
-        print(f"  this machine's floor for that loop (scripts/io_floor.py: the same wake-ups and "
-              f"system calls at 50 Hz, telemetry at {MAX_STREAM_HZ:g} Hz, no work): "
-              f"{floor.cpu_pct:.2f}% of a core ({floor.per_cycle_us:.0f} us per cycle)")
-        slow = fly(10, max(10.0, args.seconds * 0.8), folder)
-        print(f"companion process CPU at 10 Hz (the shipped missions' rate), start-up "
-              f"excluded: {slow.cpu_pct:.2f}% of a core ({slow.cpu_pct / 10 * 1e4:.0f} us per "
-              "cycle; one run)")
+        slows = [fly(10, max(10.0, args.seconds * 0.8), folder)
+                 for _ in range(max(1, args.repeat))]
+        _print_cpu({10.0: slows, 50.0: runs}, min(args.seconds, 10.0))
+        slow = slows[0]
         print(f"link at 10 Hz: {slow.from_autopilot_bps / 1e3:.2f} kB/s from the autopilot, "
               f"{slow.to_autopilot_bps / 1e3:.2f} kB/s to it | target from the autopilot <= "
               f"{TARGET_FROM_AUTOPILOT_BPS / 1e3:g} kB/s: "

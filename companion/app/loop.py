@@ -32,7 +32,9 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NotRequired, Protocol, TypedDict, cast
+
+from numpy.typing import ArrayLike
 
 from companion.core.frames import Wind
 from companion.core.gates import GateTracker
@@ -55,10 +57,9 @@ from companion.link.base import Actuation, Link, LinkError
 from companion.link.telemetry import Telemetry, estimate, telemetry_wind
 from companion.mission import CompanionSpec, Mission
 
-__all__ = ["INFO", "NOTICE", "STALE_HEALTH", "STALE_OLD", "STALE_REFUSED", "WARNING", "Doubt",
-           "Event", "FlightResult",
-           "LockstepClock", "LoopSettings", "Staleness", "WallClock", "doubt_of", "fly",
-           "hand_back"]
+__all__ = ["INFO", "NOTICE", "STALE_HEALTH", "STALE_OLD", "STALE_REFUSED", "WARNING", "Clock",
+           "Doubt", "Event", "FlightResult", "LockstepClock", "LoopSettings", "Row",
+           "Staleness", "WallClock", "doubt_of", "fly", "hand_back"]
 
 # How a ground station is to get an event (MAV_SEVERITY), None: the terminal and log only
 INFO, NOTICE, WARNING = 6, 5, 4
@@ -193,8 +194,9 @@ class Staleness:
         if age > self.stale_after or doubt is not None:
             if not self.stale:
                 self.episodes += 1
-                self.doubted = age <= self.stale_after
-                self._on_event(Event(f"{doubt.why}: rudder centred, sail eased" if self.doubted
+                self.doubted = doubt is not None and age <= self.stale_after
+                self._on_event(Event(f"{doubt.why}: rudder centred, sail eased"
+                                     if doubt is not None and self.doubted
                                      else f"telemetry {age:.1f} s old: rudder centred, sail "
                                      "eased", WARNING))
             self.stale = True
@@ -206,6 +208,79 @@ class Staleness:
                                  NOTICE))
         self.stale = False
         return "fresh"
+
+
+class Row(TypedDict):
+    """The record row of one cycle, as the loop hands it to ``on_row`` (the record's columns:
+    :data:`companion.app.records.COLUMNS`; SI units, mission-frame radians). A stale cycle's
+    has no state (NaN) and the safe command; a steered cycle's leaves ``cross_track_m`` to
+    whoever needs it (the record's writer, the ground report: Newton on the foot point costs
+    more than the law)."""
+
+    t_s: float  # [s] mission time
+    x1_m: float
+    x2_m: float
+    heading_rad: float
+    speed_mps: float
+    wind_speed_mps: float
+    wind_toward_rad: float
+    omega_hat_radps: float
+    rudder_rad: float
+    sail_rad: float
+    rudder_out: float | None  # what was sent: -1..1 (None: nothing went out yet)
+    sail_out: float | None
+    rudder_pwm: int | None  # [us] the RC override's; None where the autopilot takes none
+    sail_pwm: int | None
+    next_gate: int  # 0-based; len(gates) once the last is behind
+    mode: int | None  # the guidance's (companion.core.tacking.MODES); None: no tacking
+    tack: int | None  # +1 starboard, -1 port
+    stale: int  # 0 steered, else STALE_OLD, STALE_REFUSED or STALE_HEALTH
+    cross_track_m: NotRequired[float]  # [m]
+
+
+class Clock(Protocol):
+    """What the loop runs on: mission time, the ages of the link's samples, and the wait for
+    the next cycle (:class:`WallClock`, :class:`LockstepClock`)."""
+
+    @property
+    def scale(self) -> float:
+        """Mission seconds per wall second."""
+        ...
+
+    def now(self) -> float:
+        """Mission time [s]."""
+        ...
+
+    def sample_time(self, tel: Telemetry) -> float:
+        """The mission time of ``tel``'s position."""
+        ...
+
+    def age(self, tel: Telemetry) -> float:
+        """How old ``tel`` is [s, scaled like mission time]."""
+        ...
+
+    def since(self, at: float) -> float:
+        """Seconds (scaled like mission time) since ``at`` on the link's clock."""
+        ...
+
+    def wait_until(self, t: float, link: Link, stop: threading.Event,
+                   fresh_after: Telemetry | None = None, opens: float = -math.inf) -> None:
+        """Until mission time ``t``, or sooner with fresh telemetry (see the classes)."""
+        ...
+
+    def align(self, t: float, tel: Telemetry, period: float) -> float:
+        """The next tick after a cycle on ``tel`` whose tick was ``t``."""
+        ...
+
+
+def _one(x: ArrayLike) -> float:
+    """One boat's value of a field that may hold a batch (the law's types serve both)."""
+    return cast(float, x)
+
+
+def _code(x: ArrayLike) -> int:
+    """One boat's guidance mode or tack, as the int it is (see :func:`_one`)."""
+    return int(cast(float, x))
 
 
 class _LinkAges:
@@ -369,7 +444,7 @@ class _Flight:
     wind_said: str = ""
     health_said: str = ""  # the autopilot's word on its position last said ("" good)
     used: Telemetry | None = None  # what the last cycle acted on: the next waits for newer
-    last_pos: tuple[float, float] | None = None
+    last_pos: tuple[ArrayLike, ArrayLike] | None = None  # the boat's, one boat
     wall_prev: float | None = None
     metrics: RunMetrics = field(init=False)  # the summary's figures, sample by sample
     # the no-go-aware guidance (the simulator's), when the mission's boat tacks
@@ -380,20 +455,22 @@ class _Flight:
 
     def __post_init__(self) -> None:
         self.metrics = RunMetrics(self.mission.field, len(self.mission.gates))
-        self.tacking = tacking_for(self.mission)
+        # the ignores: core.tacking's _Sailing Protocol declares settable attributes where the
+        # mission's SailingSpec is frozen (read-only properties there would accept it)
+        self.tacking = tacking_for(self.mission)  # type: ignore[arg-type]
         if self.tacking is not None:
-            self.corridor = corridor_for(self.mission)
+            self.corridor = corridor_for(self.mission)  # type: ignore[arg-type]
 
 
 def fly(
     mission: Mission,
     link: Link,
     frame: LocalFrame,
-    clock: WallClock | LockstepClock,
+    clock: Clock,
     settings: LoopSettings,
     stop: threading.Event,
     on_event: Callable[[str], None] = print,
-    on_row: Callable[[dict], None] | None = None,
+    on_row: Callable[[Row], None] | None = None,
 ) -> FlightResult:
     """Fly ``mission`` through ``link`` until it ends, the pilot takes over, the telemetry is
     lost or ``stop`` is set. The link must be open, in the steering mode."""
@@ -424,9 +501,9 @@ def fly(
     return _finish(flight)
 
 
-def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: WallClock | LockstepClock,
+def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: Clock,
            settings: LoopSettings, on_event: Callable[[str], None],
-           on_row: Callable[[dict], None] | None) -> tuple[Outcome, float]:
+           on_row: Callable[[Row], None] | None) -> tuple[Outcome, float]:
     """One cycle through the rules in their order; the outcome and the cycle's mission time."""
     wall, cpu = time.perf_counter(), time.thread_time()
     tel = flight.used = link.telemetry()
@@ -496,7 +573,7 @@ def _staleness_stage(link: Link, age: float, flight: _Flight, doubt: Doubt | Non
     return verdict
 
 
-def _heartbeat_lost(link: Link, tel: Telemetry, clock: WallClock | LockstepClock,
+def _heartbeat_lost(link: Link, tel: Telemetry, clock: Clock,
                     settings: LoopSettings, flight: _Flight) -> bool:
     """No HEARTBEAT for longer than the release limit (wall seconds, at least
     :data:`HEARTBEAT_LOST`): the safe command, then the caller hands back (reason set)."""
@@ -523,7 +600,7 @@ def _say_health(tel: Telemetry, flight: _Flight, now: float,
     flight.health_said = tel.unhealthy
 
 
-def _stale_row(flight: _Flight, now: float, code: int) -> dict:
+def _stale_row(flight: _Flight, now: float, code: int) -> Row:
     """The record row of a stale cycle: no state (NaN: nothing was computed from the
     telemetry), the safe command that went out, and why (``stale``)."""
     out, nan = flight.staleness.sent, math.nan
@@ -538,7 +615,7 @@ def _stale_row(flight: _Flight, now: float, code: int) -> dict:
             "next_gate": flight.tracker.next_of(), "stale": code}
 
 
-def _choose_wind(tel: Telemetry, frame: LocalFrame, clock: WallClock | LockstepClock,
+def _choose_wind(tel: Telemetry, frame: LocalFrame, clock: Clock,
                  settings: LoopSettings, flight: _Flight,
                  on_event: Callable[[str], None]) -> Wind:
     """The autopilot's wind while it reports one (unless told to use the mission's), else the
@@ -559,7 +636,7 @@ def _steer(link: Link, flight: _Flight, state: BoatState, wind: Wind, now: float
     no-go-aware guidance (:func:`companion.core.tacking.guided_step`, as in the simulator)
     with its tack state carried from cycle to cycle, in the wind of this cycle."""
     mission = flight.mission
-    if flight.tacking is None:
+    if flight.tacking is None or flight.corridor is None:
         cmd = control_step(mission.field, mission.gains, state, wind.toward)
         return cmd, link.send(float(cmd.rudder), float(cmd.sail))
     before = flight.tack
@@ -578,8 +655,8 @@ def _steer(link: Link, flight: _Flight, state: BoatState, wind: Wind, now: float
 def _say_tacking(before: TackState, after: TackState, now: float,
                  on_event: Callable[[str], None]) -> None:
     """Said once each: a beat begins, a tack, in irons; not every cycle."""
-    mode, was = int(after.mode), int(before.mode)
-    side = "starboard" if after.tack > 0 else "port"  # q = +1: the wind on the right bow
+    mode, was = _code(after.mode), _code(before.mode)
+    side = "starboard" if _code(after.tack) > 0 else "port"  # q = +1: the wind on the right bow
     if mode == RECOVER and was != RECOVER:
         on_event(f"in irons at t = {now:.1f} s: bearing away on {side} tack")
     elif mode == BEAT and was != BEAT:
@@ -599,7 +676,7 @@ def _time_cycle(flight: _Flight, wall: float, cpu: float) -> None:
 
 
 def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cmd: Command,
-                   out: Actuation, on_event: Callable[[str], None]) -> dict:
+                   out: Actuation, on_event: Callable[[str], None]) -> Row:
     """Advance the gates along the move since the last cycle; the cycle's record row, without
     the cross-track distance (Newton on the foot point, dearer than the law): the record's
     writer and the ground report work it out from the position, off the cycle."""
@@ -610,18 +687,20 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
             on_event(Event(f"gate {g + 1}/{len(mission.gates)} passed at t = {now:.1f} s",
                            INFO))
     flight.last_pos = (state.x1, state.x2)
-    flight.metrics.add(now, state.x1, state.x2, state.speed, tracker.next_of())
+    flight.metrics.add(now, _one(state.x1), _one(state.x2), _one(state.speed),
+                       tracker.next_of())
     flight.result.cycles += 1
     return {
-        "t_s": now, "x1_m": state.x1, "x2_m": state.x2, "heading_rad": state.heading,
-        "speed_mps": state.speed, "wind_speed_mps": wind.speed,
+        "t_s": now, "x1_m": _one(state.x1), "x2_m": _one(state.x2),
+        "heading_rad": _one(state.heading), "speed_mps": _one(state.speed),
+        "wind_speed_mps": wind.speed,
         "wind_toward_rad": wind.toward, "omega_hat_radps": float(cmd.omega_hat),
         "rudder_rad": float(cmd.rudder), "sail_rad": float(cmd.sail),
         "rudder_out": out.rudder, "sail_out": out.sail,
         "rudder_pwm": out.rudder_pwm, "sail_pwm": out.sail_pwm,
         "next_gate": tracker.next_of(),
-        "mode": None if flight.tack is None else int(flight.tack.mode),
-        "tack": None if flight.tack is None else int(flight.tack.tack),
+        "mode": None if flight.tack is None else _code(flight.tack.mode),
+        "tack": None if flight.tack is None else _code(flight.tack.tack),
         "stale": 0,
     }
 

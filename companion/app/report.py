@@ -22,9 +22,11 @@ from __future__ import annotations
 
 import contextlib
 import math
+import numbers
 import queue
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from typing import Literal
 
 from companion.app.loop import INFO, NOTICE, WARNING, Event
 from companion.link.base import Link
@@ -37,7 +39,9 @@ XTRACK, NEXT_GATE = "xtrack", "nextgate"  # NAMED_VALUE_FLOAT names (10 characte
 PREFIX = "slalom: "
 ERROR = 3  # MAV_SEVERITY; INFO, NOTICE and WARNING: the loop's (its events carry theirs)
 QUEUE_SIZE = 64
-_STOP = object()
+# what the sending thread is given: a STATUSTEXT (text, severity), a NAMED_VALUE_FLOAT (name,
+# value), or None: stop
+_Message = tuple[Literal["status"], str, int] | tuple[Literal["value"], str, float] | None
 
 
 def severity_of(text: str, released: str) -> int | None:
@@ -82,7 +86,7 @@ class GroundReport:
         self.dropped = 0  # messages that did not fit in the queue
         self.failed = 0  # messages the link could not send
         self._next_at: float | None = None
-        self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_SIZE)
+        self._queue: queue.Queue[_Message] = queue.Queue(maxsize=QUEUE_SIZE)
         self._thread = threading.Thread(target=self._send_all, name="ground-report",
                                         daemon=True)
         self._thread.start()
@@ -100,19 +104,20 @@ class GroundReport:
         """The run refused to fly (or stopped on a link problem): STATUSTEXT ERROR."""
         self._put(("status", f"{PREFIX}refused: {text}", ERROR))
 
-    def row(self, row: dict) -> None:
-        """A record row of the loop: ``xtrack`` and ``nextgate`` once per ``period``."""
-        t = row["t_s"]
+    def row(self, row: Mapping[str, object]) -> None:
+        """A record row of the loop (:class:`companion.app.loop.Row`, or a record's row):
+        ``xtrack`` and ``nextgate`` once per ``period``."""
+        t = _number(row["t_s"])
         if self._next_at is not None and t < self._next_at:
             return
         self._next_at = t + self.period
-        next_gate = int(row["next_gate"])  # 0-based; the number of gates once all are passed
+        next_gate = int(_number(row["next_gate"]))  # 0-based; the count once all are passed
         done = self.gates is not None and next_gate >= self.gates
-        xtrack = row.get("cross_track_m")
-        if xtrack is None:  # the live loop's rows: worked out here, once per period
-            x1, x2 = row.get("x1_m", math.nan), row.get("x2_m", math.nan)
-            known = self.cross_track is not None and math.isfinite(x1) and math.isfinite(x2)
-            xtrack = float(self.cross_track(x1, x2)) if known else math.nan
+        xtrack = _number(row.get("cross_track_m"))
+        if row.get("cross_track_m") is None:  # the live loop's: worked out here, once a period
+            x1, x2 = _number(row.get("x1_m")), _number(row.get("x2_m"))
+            xtrack = (float(self.cross_track(x1, x2)) if self.cross_track is not None
+                      and math.isfinite(x1) and math.isfinite(x2) else math.nan)
         if math.isfinite(xtrack):  # a stale cycle's row has no state: nothing to show
             self._put(("value", XTRACK, xtrack))
         self._put(("value", NEXT_GATE, 0.0 if done else float(next_gate + 1)))
@@ -120,26 +125,32 @@ class GroundReport:
     def close(self, timeout: float = 2.0) -> None:
         """Send what is queued (for at most ``timeout`` seconds), then stop."""
         with contextlib.suppress(queue.Full):
-            self._queue.put(_STOP, timeout=timeout)
+            self._queue.put(None, timeout=timeout)
         self._thread.join(timeout)
         if self.dropped or self.failed:
             self.say(f"ground station messages: {self.dropped} dropped (the link was busy), "
                      f"{self.failed} not sent")
 
     # --- the sending thread -------------------------------------------------------------
-    def _put(self, item: tuple) -> None:
+    def _put(self, item: _Message) -> None:
         try:
             self._queue.put_nowait(item)
         except queue.Full:
             self.dropped += 1
 
     def _send_all(self) -> None:
-        while (item := self._queue.get()) is not _STOP:
-            kind, *args = item
+        while (item := self._queue.get()) is not None:
             try:
-                if kind == "status":
-                    self.link.status(args[0], args[1])
+                if item[0] == "status":
+                    self.link.status(item[1], item[2])
                 else:
-                    self.link.named_value(args[0], args[1])
+                    self.link.named_value(item[1], item[2])
             except Exception:  # a link gone: the run itself notices and says so
                 self.failed += 1
+
+
+def _number(value: object) -> float:
+    """A row's value as a float; NaN where it has none (blank, None or missing)."""
+    if type(value) is float:  # the usual case, once a cycle: no ABC check
+        return value
+    return float(value) if isinstance(value, numbers.Real) else math.nan
