@@ -1,12 +1,16 @@
 """The companion's control loop: newest telemetry -> state -> law -> rudder and sail -> link.
 
-Runs on a clock it is given: :class:`WallClock` (monotonic, optionally scaled for a
+Runs on a :class:`Clock` it is given: :class:`WallClock` (monotonic, optionally scaled for a
 faster-than-real-time SITL) or :class:`LockstepClock` (the autopilot's own time, for a
 lockstep SITL whose time advances only as it is served). On the wall clock a cycle runs as
 soon as a new position and a new attitude have both arrived, so the command leaves right
 after the telemetry that caused it; at most one cycle per period of the mission's rate (each
-period of a fixed grid holds one), and at the period's end without new telemetry, so the
-rules below still run every period when it is late. Safety rules, in order, every cycle:
+period of a grid holds one; the grid moves into phase with telemetry that comes at the
+loop's rate: :meth:`WallClock.align`), and at the period's end without new telemetry, so the
+rules below still run every period when it is late. Each cycle hands its record row
+(:class:`Row`) to ``on_row``; the flight keeps none of them: its summary and timing figures
+are running ones (:class:`companion.core.metrics.RunMetrics`, :class:`Running`), so a run of
+any length flies in the same memory. Safety rules, in order, every cycle:
 
 1. the pilot switched away from the steering mode -> stop commanding at once, send nothing
    more (the autopilot is in charge);
