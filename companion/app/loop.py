@@ -1,12 +1,16 @@
 """The companion's control loop: newest telemetry -> state -> law -> rudder and sail -> link.
 
-Runs on a clock it is given: :class:`WallClock` (monotonic, optionally scaled for a
+Runs on a :class:`Clock` it is given: :class:`WallClock` (monotonic, optionally scaled for a
 faster-than-real-time SITL) or :class:`LockstepClock` (the autopilot's own time, for a
 lockstep SITL whose time advances only as it is served). On the wall clock a cycle runs as
 soon as a new position and a new attitude have both arrived, so the command leaves right
 after the telemetry that caused it; at most one cycle per period of the mission's rate (each
-period of a fixed grid holds one), and at the period's end without new telemetry, so the
-rules below still run every period when it is late. Safety rules, in order, every cycle:
+period of a grid holds one; the grid moves into phase with telemetry that comes at the
+loop's rate: :meth:`WallClock.align`), and at the period's end without new telemetry, so the
+rules below still run every period when it is late. Each cycle hands its record row
+(:class:`Row`) to ``on_row``; the flight keeps none of them: its summary and timing figures
+are running ones (:class:`companion.core.metrics.RunMetrics`, :class:`Running`), so a run of
+any length flies in the same memory. Safety rules, in order, every cycle:
 
 1. the pilot switched away from the steering mode -> stop commanding at once, send nothing
    more (the autopilot is in charge);
@@ -28,12 +32,13 @@ from __future__ import annotations
 
 import contextlib
 import math
-import statistics
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NotRequired, Protocol, TypedDict, cast
+
+from numpy.typing import ArrayLike
 
 from companion.core.fields import VectorField
 from companion.core.frames import Wind
@@ -41,7 +46,7 @@ from companion.core.gate_path import GatePathField
 from companion.core.gates import GateTracker
 from companion.core.geo import LocalFrame
 from companion.core.law import BoatState, Command, control_step
-from companion.core.metrics import RunSummary, summarize
+from companion.core.metrics import RunMetrics, Running, RunSummary
 from companion.core.race import RaceCourse
 from companion.core.tacking import (
     BEAT,
@@ -59,10 +64,9 @@ from companion.link.base import Actuation, Link, LinkError
 from companion.link.telemetry import Telemetry, estimate, telemetry_wind
 from companion.mission import CompanionSpec, Mission
 
-__all__ = ["INFO", "NOTICE", "STALE_HEALTH", "STALE_OLD", "STALE_REFUSED", "WARNING", "Doubt",
-           "Event", "FlightResult",
-           "LockstepClock", "LoopSettings", "Staleness", "WallClock", "doubt_of", "fly",
-           "hand_back"]
+__all__ = ["INFO", "NOTICE", "STALE_HEALTH", "STALE_OLD", "STALE_REFUSED", "WARNING", "Clock",
+           "Doubt", "Event", "FlightResult", "LockstepClock", "LoopSettings", "Row",
+           "Staleness", "WallClock", "doubt_of", "fly", "hand_back"]
 
 # How a ground station is to get an event (MAV_SEVERITY), None: the terminal and log only
 INFO, NOTICE, WARNING = 6, 5, 4
@@ -93,6 +97,10 @@ STOP_POLL = 0.25
 # a sped-up SITL) older than this, or than stale_after + release_after if longer, is lost:
 # the mode the loop sees is then stale and a takeover would go unseen
 HEARTBEAT_LOST = 3.0
+# of a period: how much sooner than expected telemetry at the loop's rate may arrive once the
+# wall clock's grid has moved into phase with it (WallClock.align); telemetry up to this much
+# faster than the loop is then followed at its own rate
+PHASE_SLACK = 0.1
 
 
 @dataclass(frozen=True)
@@ -193,8 +201,9 @@ class Staleness:
         if age > self.stale_after or doubt is not None:
             if not self.stale:
                 self.episodes += 1
-                self.doubted = age <= self.stale_after
-                self._on_event(Event(f"{doubt.why}: rudder centred, sail eased" if self.doubted
+                self.doubted = doubt is not None and age <= self.stale_after
+                self._on_event(Event(f"{doubt.why}: rudder centred, sail eased"
+                                     if doubt is not None and self.doubted
                                      else f"telemetry {age:.1f} s old: rudder centred, sail "
                                      "eased", WARNING))
             self.stale = True
@@ -206,6 +215,79 @@ class Staleness:
                                  NOTICE))
         self.stale = False
         return "fresh"
+
+
+class Row(TypedDict):
+    """The record row of one cycle, as the loop hands it to ``on_row`` (the record's columns:
+    :data:`companion.app.records.COLUMNS`; SI units, mission-frame radians). A stale cycle's
+    has no state (NaN) and the safe command; a steered cycle's leaves ``cross_track_m`` to
+    whoever needs it (the record's writer, the ground report: Newton on the foot point costs
+    more than the law)."""
+
+    t_s: float  # [s] mission time
+    x1_m: float
+    x2_m: float
+    heading_rad: float
+    speed_mps: float
+    wind_speed_mps: float
+    wind_toward_rad: float
+    omega_hat_radps: float
+    rudder_rad: float
+    sail_rad: float
+    rudder_out: float | None  # what was sent: -1..1 (None: nothing went out yet)
+    sail_out: float | None
+    rudder_pwm: int | None  # [us] the RC override's; None where the autopilot takes none
+    sail_pwm: int | None
+    next_gate: int  # 0-based; len(gates) once the last is behind
+    mode: int | None  # the guidance's (companion.core.tacking.MODES); None: no tacking
+    tack: int | None  # +1 starboard, -1 port
+    stale: int  # 0 steered, else STALE_OLD, STALE_REFUSED or STALE_HEALTH
+    cross_track_m: NotRequired[float]  # [m]
+
+
+class Clock(Protocol):
+    """What the loop runs on: mission time, the ages of the link's samples, and the wait for
+    the next cycle (:class:`WallClock`, :class:`LockstepClock`)."""
+
+    @property
+    def scale(self) -> float:
+        """Mission seconds per wall second."""
+        ...
+
+    def now(self) -> float:
+        """Mission time [s]."""
+        ...
+
+    def sample_time(self, tel: Telemetry) -> float:
+        """The mission time of ``tel``'s position."""
+        ...
+
+    def age(self, tel: Telemetry) -> float:
+        """How old ``tel`` is [s, scaled like mission time]."""
+        ...
+
+    def since(self, at: float) -> float:
+        """Seconds (scaled like mission time) since ``at`` on the link's clock."""
+        ...
+
+    def wait_until(self, t: float, link: Link, stop: threading.Event,
+                   fresh_after: Telemetry | None = None, opens: float = -math.inf) -> None:
+        """Until mission time ``t``, or sooner with fresh telemetry (see the classes)."""
+        ...
+
+    def align(self, t: float, tel: Telemetry, period: float) -> float:
+        """The next tick after a cycle on ``tel`` whose tick was ``t``."""
+        ...
+
+
+def _one(x: ArrayLike) -> float:
+    """One boat's value of a field that may hold a batch (the law's types serve both)."""
+    return cast(float, x)
+
+
+def _code(x: ArrayLike) -> int:
+    """One boat's guidance mode or tack, as the int it is (see :func:`_one`)."""
+    return int(cast(float, x))
 
 
 class _LinkAges:
@@ -229,6 +311,7 @@ class WallClock(_LinkAges):
     def __init__(self, scale: float = 1.0, monotonic: Callable[[], float] = time.monotonic):
         self.scale, self._monotonic = scale, monotonic
         self._t0 = monotonic()
+        self._behind = False  # the last wait found the grid out of phase (see align)
 
     def now(self) -> float:
         return (self._monotonic() - self._t0) * self.scale
@@ -252,13 +335,31 @@ class WallClock(_LinkAges):
             # in slices: the stop request (a signal) does not wake a wait on the telemetry
             if link.wait_fresh(fresh_after.position_at, fresh_after.attitude_at,
                                min(delay, STOP_POLL)):
-                self._sleep_until(min(opens, t), stop)  # early: one cycle per period
+                if self.now() < opens:  # early: one cycle per period
+                    woke = link.telemetry()
+                    self._sleep_until(min(opens, t), stop)
+                    newest = link.telemetry()  # the same state still: out of phase (align)
+                    self._behind = (newest.position_at == woke.position_at
+                                    and newest.attitude_at == woke.attitude_at)
                 return
 
     def _sleep_until(self, t: float, stop: threading.Event) -> None:
         delay = (t - self.now()) / self.scale
         if delay > 0:
             stop.wait(delay)
+
+    def align(self, t: float, tel: Telemetry, period: float) -> float:
+        """The next tick after a cycle on ``tel`` whose tick was ``t``: ``t``, unless that
+        cycle found its telemetry come before its period opened and nothing newer come by
+        then (telemetry at the loop's rate, out of phase with the grid): then the grid moves
+        so that its periods open :data:`PHASE_SLACK` of a period before each arrival. Left
+        where it is, every cycle would wait for its period to open with the newest state
+        already in: two wake-ups a cycle and up to a period late, for the whole run."""
+        if not self._behind:
+            return t
+        self._behind = False
+        arrived = (max(tel.position_at, tel.attitude_at) - self._t0) * self.scale
+        return arrived + (2.0 - PHASE_SLACK) * period if math.isfinite(arrived) else t
 
 
 class LockstepClock(_LinkAges):
@@ -281,6 +382,10 @@ class LockstepClock(_LinkAges):
     def sample_time(self, tel: Telemetry) -> float:
         return self._boot(tel)
 
+    def align(self, t: float, tel: Telemetry, period: float) -> float:
+        """The grid is the autopilot's time: it stays as it is."""
+        return t
+
     def wait_until(self, t: float, link: Link, stop: threading.Event,
                    fresh_after: Telemetry | None = None, opens: float = -math.inf) -> None:
         # the SITL's time reaches t only once served: its telemetry for t is the fresh one;
@@ -300,10 +405,10 @@ class FlightResult:
     handed_back: bool  # overrides released and end mode requested
     summary: RunSummary | None
     cycles: int = 0
-    periods: list[float] = field(default_factory=list)  # [s] wall, between cycles
+    periods: Running = field(default_factory=Running)  # [s] wall, between cycles
     # [s] of this thread's CPU from reading the telemetry to link.send returning: the work of a
     # cycle, without the time the scheduler gave to other processes (which wall time counts)
-    compute: list[float] = field(default_factory=list)
+    compute: Running = field(default_factory=Running)
     refused: int = 0  # telemetry samples the link refused (implausible)
     stale_episodes: int = 0  # stale stages entered (old, refused or the autopilot's word)
 
@@ -317,16 +422,17 @@ class FlightResult:
 
     def timing_lines(self) -> list[str]:
         """Wall-clock figures; jitter is the spread of the period about its mean, which holds
-        for any clock (real time, a SITL's speed-up, lockstep)."""
-        if len(self.periods) < 2:
+        for any clock (real time, a SITL's speed-up, lockstep). Running figures: a run of
+        any length keeps none of its cycles."""
+        periods, compute = self.periods, self.compute
+        if periods.n < 2:
             return []
-        mean = statistics.mean(self.periods)
         return [
-            f"loop period       {mean * 1e3:.2f} ms mean (wall clock)",
-            f"loop jitter       {statistics.pstdev(self.periods) * 1e3:.2f} ms std, "
-            f"{max(abs(p - mean) for p in self.periods) * 1e3:.2f} ms max",
-            f"compute per cycle {statistics.mean(self.compute) * 1e6:.0f} us mean CPU, "
-            f"{max(self.compute) * 1e6:.0f} us max",
+            f"loop period       {periods.mean * 1e3:.2f} ms mean (wall clock)",
+            f"loop jitter       {periods.pstdev * 1e3:.2f} ms std, "
+            f"{periods.max_deviation * 1e3:.2f} ms max",
+            f"compute per cycle {compute.mean * 1e6:.0f} us mean CPU, "
+            f"{compute.hi * 1e6:.0f} us max",
         ]
 
 
@@ -345,13 +451,9 @@ class _Flight:
     wind_said: str = ""
     health_said: str = ""  # the autopilot's word on its position last said ("" good)
     used: Telemetry | None = None  # what the last cycle acted on: the next waits for newer
-    last_pos: tuple[float, float] | None = None
+    last_pos: tuple[ArrayLike, ArrayLike] | None = None  # the boat's, one boat
     wall_prev: float | None = None
-    times: list[float] = field(default_factory=list)
-    x1s: list[float] = field(default_factory=list)
-    x2s: list[float] = field(default_factory=list)
-    speeds: list[float] = field(default_factory=list)
-    next_gates: list[int] = field(default_factory=list)
+    metrics: RunMetrics = field(init=False)  # the summary's figures, sample by sample
     # the no-go-aware guidance (the simulator's), when the mission's boat tacks
     tacking: TackingParams | None = None
     corridor: Corridor | None = None
@@ -363,9 +465,12 @@ class _Flight:
     hint: tuple | None = None
 
     def __post_init__(self) -> None:
-        self.tacking = tacking_for(self.mission)
+        self.metrics = RunMetrics(self.mission.field, len(self.mission.gates))
+        # the ignores: core.tacking's _Sailing Protocol declares settable attributes where the
+        # mission's SailingSpec is frozen (read-only properties there would accept it)
+        self.tacking = tacking_for(self.mission)  # type: ignore[arg-type]
         if self.tacking is not None:
-            self.corridor = corridor_for(self.mission)
+            self.corridor = corridor_for(self.mission)  # type: ignore[arg-type]
 
     def start_race(self, x1: float, x2: float) -> None:
         """The boat is where it is: the course is laid from there (its approach), the gates
@@ -375,6 +480,7 @@ class _Flight:
             return
         self.race = race.approach_from(x1, x2)
         self.tracker = GateTracker(self.race.judges, lookahead=1)
+        self.metrics = RunMetrics(self.race, self.race.count)
         if self.tacking is not None:
             self.corridor = Corridor.from_gates(self.race.corridor_gates,
                                                 self.mission.sailing.corridor)
@@ -390,11 +496,11 @@ def fly(
     mission: Mission,
     link: Link,
     frame: LocalFrame,
-    clock: WallClock | LockstepClock,
+    clock: Clock,
     settings: LoopSettings,
     stop: threading.Event,
     on_event: Callable[[str], None] = print,
-    on_row: Callable[[dict], None] | None = None,
+    on_row: Callable[[Row], None] | None = None,
 ) -> FlightResult:
     """Fly ``mission`` through ``link`` until it ends, the pilot takes over, the telemetry is
     lost or ``stop`` is set. The link must be open, in the steering mode."""
@@ -417,15 +523,17 @@ def fly(
             t_next = now + period
         else:
             t_next += period
+            if flight.used is not None:  # in phase with the telemetry (WallClock.align)
+                t_next = clock.align(t_next, flight.used, period)
             if t_next < now:  # late: skip the missed cycles rather than burst
                 t_next = now + period
     _hand_back(link, settings, flight.result, on_event)
     return _finish(flight)
 
 
-def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: WallClock | LockstepClock,
+def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: Clock,
            settings: LoopSettings, on_event: Callable[[str], None],
-           on_row: Callable[[dict], None] | None) -> tuple[Outcome, float]:
+           on_row: Callable[[Row], None] | None) -> tuple[Outcome, float]:
     """One cycle through the rules in their order; the outcome and the cycle's mission time."""
     wall, cpu = time.perf_counter(), time.thread_time()
     tel = flight.used = link.telemetry()
@@ -495,7 +603,7 @@ def _staleness_stage(link: Link, age: float, flight: _Flight, doubt: Doubt | Non
     return verdict
 
 
-def _heartbeat_lost(link: Link, tel: Telemetry, clock: WallClock | LockstepClock,
+def _heartbeat_lost(link: Link, tel: Telemetry, clock: Clock,
                     settings: LoopSettings, flight: _Flight) -> bool:
     """No HEARTBEAT for longer than the release limit (wall seconds, at least
     :data:`HEARTBEAT_LOST`): the safe command, then the caller hands back (reason set)."""
@@ -522,7 +630,7 @@ def _say_health(tel: Telemetry, flight: _Flight, now: float,
     flight.health_said = tel.unhealthy
 
 
-def _stale_row(flight: _Flight, now: float, code: int) -> dict:
+def _stale_row(flight: _Flight, now: float, code: int) -> Row:
     """The record row of a stale cycle: no state (NaN: nothing was computed from the
     telemetry), the safe command that went out, and why (``stale``)."""
     out, nan = flight.staleness.sent, math.nan
@@ -537,7 +645,7 @@ def _stale_row(flight: _Flight, now: float, code: int) -> dict:
             "next_gate": flight.tracker.next_of(), "stale": code}
 
 
-def _choose_wind(tel: Telemetry, frame: LocalFrame, clock: WallClock | LockstepClock,
+def _choose_wind(tel: Telemetry, frame: LocalFrame, clock: Clock,
                  settings: LoopSettings, flight: _Flight,
                  on_event: Callable[[str], None]) -> Wind:
     """The autopilot's wind while it reports one (unless told to use the mission's), else the
@@ -558,9 +666,9 @@ def _steer(link: Link, flight: _Flight, state: BoatState, wind: Wind, now: float
     no-go-aware guidance (:func:`companion.core.tacking.guided_step`, as in the simulator)
     with its tack state carried from cycle to cycle, in the wind of this cycle."""
     mission = flight.mission
-    flight.start_race(state.x1, state.x2)
+    flight.start_race(_one(state.x1), _one(state.x2))
     field = flight.course_field()
-    if flight.tacking is None:
+    if flight.tacking is None or flight.corridor is None:
         cmd = control_step(field, mission.gains, state, wind.toward)
         flight.hint = _progress(field)
         return cmd, link.send(float(cmd.rudder), float(cmd.sail))
@@ -585,8 +693,8 @@ def _progress(field: VectorField) -> tuple | None:
 def _say_tacking(before: TackState, after: TackState, now: float,
                  on_event: Callable[[str], None]) -> None:
     """Said once each: a beat begins, a tack, in irons; not every cycle."""
-    mode, was = int(after.mode), int(before.mode)
-    side = "starboard" if after.tack > 0 else "port"  # q = +1: the wind on the right bow
+    mode, was = _code(after.mode), _code(before.mode)
+    side = "starboard" if _code(after.tack) > 0 else "port"  # q = +1: the wind on the right bow
     if mode == RECOVER and was != RECOVER:
         on_event(f"in irons at t = {now:.1f} s: bearing away on {side} tack")
     elif mode == BEAT and was != BEAT:
@@ -599,14 +707,14 @@ def _say_tacking(before: TackState, after: TackState, now: float,
 
 def _time_cycle(flight: _Flight, wall: float, cpu: float) -> None:
     result = flight.result
-    result.compute.append(time.thread_time() - cpu)
+    result.compute.add(time.thread_time() - cpu)
     if flight.wall_prev is not None:
-        result.periods.append(wall - flight.wall_prev)
+        result.periods.add(wall - flight.wall_prev)
     flight.wall_prev = wall
 
 
 def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cmd: Command,
-                   out: Actuation, on_event: Callable[[str], None]) -> dict:
+                   out: Actuation, on_event: Callable[[str], None]) -> Row:
     """Advance the gates along the move since the last cycle; the cycle's record row, without
     the cross-track distance (Newton on the foot point, dearer than the law): the record's
     writer and the ground report work it out from the position, off the cycle."""
@@ -620,24 +728,23 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
         if race is not None and race.missed(tracker.next_of(), state.x1, state.x2, flight.hint):
             on_event(Event(f"{race.describe(tracker.next_of())} missed at t = {now:.1f} s: "
                            "sailing on to the next", WARNING))
+            flight.metrics.skip(tracker.next_of())
             tracker.skip()
     flight.last_pos = (state.x1, state.x2)
-    flight.times.append(now)
-    flight.x1s.append(state.x1)
-    flight.x2s.append(state.x2)
-    flight.speeds.append(state.speed)
-    flight.next_gates.append(tracker.next_of())
+    flight.metrics.add(now, _one(state.x1), _one(state.x2), _one(state.speed),
+                       tracker.next_of())
     flight.result.cycles += 1
     return {
-        "t_s": now, "x1_m": state.x1, "x2_m": state.x2, "heading_rad": state.heading,
-        "speed_mps": state.speed, "wind_speed_mps": wind.speed,
+        "t_s": now, "x1_m": _one(state.x1), "x2_m": _one(state.x2),
+        "heading_rad": _one(state.heading), "speed_mps": _one(state.speed),
+        "wind_speed_mps": wind.speed,
         "wind_toward_rad": wind.toward, "omega_hat_radps": float(cmd.omega_hat),
         "rudder_rad": float(cmd.rudder), "sail_rad": float(cmd.sail),
         "rudder_out": out.rudder, "sail_out": out.sail,
         "rudder_pwm": out.rudder_pwm, "sail_pwm": out.sail_pwm,
         "next_gate": tracker.next_of(),
-        "mode": None if flight.tack is None else int(flight.tack.mode),
-        "tack": None if flight.tack is None else int(flight.tack.tack),
+        "mode": None if flight.tack is None else _code(flight.tack.mode),
+        "tack": None if flight.tack is None else _code(flight.tack.tack),
         "stale": 0,
     }
 
@@ -682,15 +789,6 @@ def hand_back(link: Link, end_mode: str, reason: str, on_event: Callable[[str], 
 
 
 def _finish(flight: _Flight) -> FlightResult:
-    import numpy as np
-
     result = flight.result
-    if flight.times and flight.race is not None:
-        result.summary = summarize(flight.race, np.array(flight.times), np.array(flight.x1s),
-                                   np.array(flight.x2s), np.array(flight.speeds),
-                                   flight.tracker.pass_time[0], np.array(flight.next_gates))
-    elif flight.times:
-        result.summary = summarize(flight.mission.field, np.array(flight.times),
-                                   np.array(flight.x1s), np.array(flight.x2s),
-                                   np.array(flight.speeds), flight.tracker.pass_time[0])
+    result.summary = flight.metrics.summary()
     return result
