@@ -267,6 +267,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``slalom-sitl`` (and ``python -m sitl``): the SITL boat's command; the exit code."""
     parser = argparse.ArgumentParser(prog="slalom")
     sub = parser.add_subparsers(dest="command", required=True)
     register(sub)

@@ -42,6 +42,7 @@ SETTLE = 0.8  # [s] after each step before samples count (yaw lag, rudder travel
 
 @dataclass(frozen=True)
 class Sample:
+    """One sample of the manoeuvre: time, the rudder commanded, the speed."""
     t: float  # [s]
     rudder: float  # u1 [rad] commanded
     speed: float  # [m/s]
@@ -50,6 +51,7 @@ class Sample:
 
 @dataclass(frozen=True)
 class Calibration:
+    """What the manoeuvre measured: the rudder effectiveness, its sign and the fit's residual."""
     effectiveness: float  # |k| [rad/m]
     reversed: bool  # the boat turned the other way than commanded
     residual: float  # RMS of the fit [rad/s]

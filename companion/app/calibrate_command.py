@@ -31,6 +31,7 @@ class _CalibrationMission:
 
 
 def cmd_calibrate(options: CalibrateOptions) -> int:
+    """``slalom calibrate``: the manoeuvre sailed, the mission lines printed; the exit code."""
     key = signing_key(options.link.signing_key)
     mission = _CalibrationMission()
     settings = _settings(options, mission.companion)

@@ -294,6 +294,7 @@ def _extensions():
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The ``slalom`` command: parse ``argv`` and run the command; the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -12,6 +12,7 @@ __all__ = ["EXIT_INPUT", "EXIT_INTERNAL", "EXIT_LINK", "EXIT_MISSED", "EXIT_OK",
 
 
 class Exit(IntEnum):
+    """The process's exit codes, one per kind of outcome (the README's table)."""
     OK = 0  # done: the mission flown, the file valid, the record drawn
     MISSED = 1  # the run did not achieve its mission (gates missed)
     INPUT = 2  # bad input: a mission file, an option, a record

@@ -105,6 +105,7 @@ PHASE_SLACK = 0.1
 
 @dataclass(frozen=True)
 class LoopSettings:
+    """How the loop judges telemetry and hands back (the mission's companion settings)."""
     stale_after: float = CompanionSpec.stale_after  # [s]: telemetry older -> safe commands
     release_after: float = CompanionSpec.release_after  # [s] more -> release and hand back
     end_mode: str = "HOLD"
@@ -401,6 +402,7 @@ class LockstepClock(_LinkAges):
 
 @dataclass
 class FlightResult:
+    """How a flight ended: why, whether handed back, its summary and timing figures."""
     reason: str  # why the loop ended
     handed_back: bool  # overrides released and end mode requested
     summary: RunSummary | None
@@ -466,11 +468,9 @@ class _Flight:
 
     def __post_init__(self) -> None:
         self.metrics = RunMetrics(self.mission.field, len(self.mission.gates))
-        # the ignores: core.tacking's _Sailing Protocol declares settable attributes where the
-        # mission's SailingSpec is frozen (read-only properties there would accept it)
-        self.tacking = tacking_for(self.mission)  # type: ignore[arg-type]
+        self.tacking = tacking_for(self.mission)
         if self.tacking is not None:
-            self.corridor = corridor_for(self.mission)  # type: ignore[arg-type]
+            self.corridor = corridor_for(self.mission)
 
     def start_race(self, x1: float, x2: float) -> None:
         """The boat is where it is: the course is laid from there (its approach), the gates

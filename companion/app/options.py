@@ -141,6 +141,7 @@ Command = Callable[[argparse.Namespace], int]
 
 
 def add_run_parser(sub: argparse._SubParsersAction, func: Command) -> None:
+    """Declare ``slalom run``'s options on ``sub``; ``func`` runs it."""
     p = sub.add_parser("run", help="fly a mission against a live MAVLink autopilot",
                        description="Fly MISSION against an autopilot. Steering mode MANUAL "
                                    "(ArduPilot); the pilot switching away stops the companion.")
@@ -169,6 +170,7 @@ def add_run_parser(sub: argparse._SubParsersAction, func: Command) -> None:
 
 
 def add_demo_parser(sub: argparse._SubParsersAction, func: Command) -> None:
+    """Declare ``slalom demo``'s options on ``sub``; ``func`` runs it."""
     p = sub.add_parser("demo", help="the slalom flown by the companion against the built-in SITL",
                        description="Start the SITL boat in its own process at the mission's "
                                    "start, fly the mission against it over UDP, print the "
@@ -196,6 +198,7 @@ def add_demo_parser(sub: argparse._SubParsersAction, func: Command) -> None:
 
 
 def add_calibrate_parser(sub: argparse._SubParsersAction, func: Command) -> None:
+    """Declare ``slalom calibrate``'s options on ``sub``; ``func`` runs it."""
     p = sub.add_parser("calibrate", help="measure the boat's rudder effectiveness and sign",
                        description="Sail a short manoeuvre in MANUAL (straight, a quarter "
                                    "rudder each way) and print the mission lines to paste. "

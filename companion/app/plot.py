@@ -131,7 +131,7 @@ def plot_run(
         tack = None if tack is None else np.asarray(tack)[known]
         cross_track = None if cross_track is None else np.asarray(cross_track)[known]
     if cross_track is None or not np.isfinite(cross_track).all():
-        cross_track = mission.field.cross_track(x1, x2)
+        cross_track = np.asarray(mission.field.cross_track(x1, x2), dtype=float)
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

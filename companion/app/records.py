@@ -45,6 +45,7 @@ _HEADER = "# slalom-companion record; mission: "
 
 @dataclass(frozen=True)
 class Record:
+    """A record file read back: the mission it names and its columns by name."""
     mission_path: str
     columns: Mapping[str, np.ndarray]
 
@@ -66,7 +67,7 @@ class RecordWriter:
                                header=f"{_HEADER}{mission_path}\n{_csv_lines([COLUMNS])}")
         self.rows = 0
 
-    def write(self, row: Mapping[str, float]) -> None:
+    def write(self, row: Mapping[str, object]) -> None:
         self._out.put(dict(row))
         self.rows += 1
 

@@ -21,7 +21,7 @@ from companion.app.connect import check_pymavlink_url, open_link, signing_key
 from companion.app.console import say
 from companion.app.demo import sitl_options
 from companion.app.exits import EXIT_LINK, EXIT_MISSED, EXIT_OK, Exit
-from companion.app.loop import FlightResult, LockstepClock, LoopSettings, WallClock, fly
+from companion.app.loop import FlightResult, LockstepClock, LoopSettings, Row, WallClock, fly
 from companion.app.options import (
     RunOptions,
     add_calibrate_parser,
@@ -141,10 +141,10 @@ def _fly(options: RunOptions, mission: Mission, link: Link, frame: LocalFrame,
 
 
 def _on_row(record: RecordWriter, report: GroundReport,
-            records: Records) -> Callable[[dict], None]:
+            records: Records) -> Callable[[Row], None]:
     """Each row of the loop: to the record, to the ground report, its time to the records'
     warnings."""
-    def on_row(row: dict) -> None:
+    def on_row(row: Row) -> None:
         records.t = row["t_s"]
         record.write(row)
         report.row(row)

@@ -47,6 +47,7 @@ Boat = Callable[[Link, BaseException], None]  # what a failure leaves the boat i
 
 
 def release_quietly(link: Link) -> None:
+    """Release every override, whatever the link says: an exit path must not raise."""
     with contextlib.suppress(Exception):
         link.release()
 

@@ -413,7 +413,7 @@ class GatePathField:
                 new = m.minimum(m.maximum(u - g / h, 0.0), 1.0)
                 moved = m.abs(new - u)
                 u = new
-                if float(m.maximum(moved, 0.0) if m is SCALAR else moved.max()) < 1e-13:
+                if _largest(moved) < 1e-13:
                     break  # converged (quadratically, from the polyline's guess)
             up = (u >= 1.0) & (seg < hi)  # a foot at a joint may belong to the neighbour
             down = (u <= 0.0) & (seg > lo)
@@ -439,6 +439,11 @@ class GatePathField:
             k = m.where(ray, 0.0, k)
         e = -(p1 - x) * t2 + (p2 - y) * t1
         return x, y, t1, t2, k, e, seg, u
+
+
+def _largest(v: Any) -> float:
+    """The largest of a batch's values, or one boat's value (kept a float: no numpy call)."""
+    return v if isinstance(v, float) else float(np.max(v))
 
 
 def _clamped(seg: Any, u: Any, lo: Any, hi: Any, m: Any) -> tuple[Any, Any]:

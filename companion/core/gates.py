@@ -14,16 +14,16 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
 
 from companion.core.fields import SineSlalomField
-from companion.core.numeric import xp
+from companion.core.numeric import Mask, Num, xp
 
 __all__ = ["GATE_PLACES", "Gate", "GateTracker", "crosses", "sine_gates"]
 
 
 @dataclass(frozen=True)
 class Gate:
+    """A gate: its centre, width and the direction it is passed in (mission frame)."""
     center: tuple[float, float]  # [m], mission frame
     width: float  # [m]
     direction: float  # [rad], CCW from +x1: the way through
@@ -42,7 +42,7 @@ class Gate:
         return (cx + half * nx, cy + half * ny), (cx - half * nx, cy - half * ny)
 
 
-def crosses(gate: Gate, a1: ArrayLike, a2: ArrayLike, b1: ArrayLike, b2: ArrayLike) -> Any:
+def crosses(gate: Gate, a1: Num, a2: Num, b1: Num, b2: Num) -> Mask:
     """Whether the move from (a1, a2) to (b1, b2) passes through ``gate`` forward.
 
     The move must go from behind the gate's line to on or past it, and meet the line between

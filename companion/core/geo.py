@@ -40,6 +40,7 @@ DEFAULT_ORIGIN = Origin(48.3904, -4.4861)
 
 @dataclass(frozen=True)
 class LocalFrame:
+    """The mission frame at ``origin``: WGS84 to local metres and back (ECEF/ENU)."""
     origin: Origin
 
     @property

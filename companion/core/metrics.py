@@ -23,6 +23,7 @@ __all__ = ["RunMetrics", "RunSummary", "Running", "summarize"]
 
 @dataclass(frozen=True)
 class RunSummary:
+    """What one boat's run achieved: gates (0-based indices), cross-track, speed, times."""
     gates_total: int
     gates_passed: tuple[int, ...]  # indices, in order
     gates_missed: tuple[int, ...]
@@ -78,10 +79,11 @@ def summarize(
     window = (t >= first) & (t <= stop)
     if not window.any():
         window = np.ones_like(t, dtype=bool)
-    if next_gate is None:
-        xte = field.cross_track(x1[window], x2[window])
-    else:
+    if isinstance(field, RaceCourse):
+        assert next_gate is not None, "a race course's distance is to the part followed"
         xte = field.cross_track(x1[window], x2[window], next_gate[window])
+    else:
+        xte = field.cross_track(x1[window], x2[window])
     return RunSummary(
         gates_total=n,
         gates_passed=tuple(int(i) for i in np.flatnonzero(passed)),

@@ -99,6 +99,7 @@ def _past_deadzone(fraction: float, ch: Channel, deadzone: int) -> int:
 
 
 def rudder_pwm(rudder: float, pwm: PwmMap) -> int:
+    """The RC override [us] of a rudder angle [rad] through the board's channel map."""
     return _past_deadzone(normalized_rudder(rudder), pwm.rudder, pwm.rudder_deadzone)
 
 

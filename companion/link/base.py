@@ -116,6 +116,7 @@ class TextIds:
 
 
 class Link(Protocol):
+    """What the loop needs of an autopilot link, ArduPilot's or PX4's alike."""
     autopilot: str  # "ardupilot" | "px4"
     manual_mode: str  # the one mode the companion steers in (PX4: as its output)
     end_modes: tuple[str, ...]  # the modes set_mode can hand back in

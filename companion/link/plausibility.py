@@ -59,6 +59,7 @@ class Bounds:
 
 @dataclass(frozen=True)
 class PositionFix:
+    """A position sample as the link received it, before it is judged."""
     boot_time: float  # [s] the autopilot's time of the sample
     latitude_deg: float
     longitude_deg: float
@@ -68,6 +69,7 @@ class PositionFix:
 
 @dataclass(frozen=True)
 class AttitudeFix:
+    """A heading sample as the link received it, before it is judged."""
     boot_time: float  # [s] the autopilot's time of the sample
     yaw_ned: float  # [rad] clockwise from north
     yaw_rate_ned: float = 0.0  # [rad/s]

@@ -165,6 +165,7 @@ class Signer:
 
 
 class Verdict(Enum):
+    """What the signature of a received frame says."""
     SIGNED = "signed"  # a good signature on a fresh timestamp
     UNSIGNED = "unsigned"  # no signature at all (or MAVLink 1)
     BAD = "badly signed"  # a signature that does not match the key, or a replayed timestamp

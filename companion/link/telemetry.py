@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import cast
 
 from companion.core.frames import Wind, compass_to_heading, yaw_rate_to_heading_rate
 from companion.core.geo import LocalFrame
@@ -102,8 +101,7 @@ def estimate(tel: Telemetry, frame: LocalFrame, ahead: float) -> BoatState:
     dt = min(max(ahead, 0.0), MAX_PREDICTION)
     x1, x2 = frame.to_local(tel.latitude_deg, tel.longitude_deg)
     heading = float(compass_to_heading(tel.yaw_ned, frame.x1_bearing_deg))
-    # a float in gives a float out (the frames helper is typed ArrayLike, for arrays too)
-    turn = float(cast(float, yaw_rate_to_heading_rate(tel.yaw_rate_ned)))
+    turn = float(yaw_rate_to_heading_rate(tel.yaw_rate_ned))  # a float in, a float out
     speed = signed_speed(tel)
     if dt > 0.0:
         mid = heading + 0.5 * turn * dt  # midpoint heading: exact for constant turn to O(dt^3)

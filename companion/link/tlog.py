@@ -26,6 +26,7 @@ def _render(batch: Sequence[tuple[float, bytes | bytearray]]) -> bytes:
 
 
 class TlogWriter:
+    """The link's .tlog: every frame both ways, timestamped, written off the loop's thread."""
     def __init__(self, path: str | Path, clock: Callable[[], float] = time.time) -> None:
         self._file = QueuedFile(path, _render)
         self._clock = clock

@@ -35,12 +35,14 @@ class Channel:
 
 @dataclass(frozen=True)
 class BoatSpec:
+    """The mission's boat model and the parameters the file gives it."""
     model: str  # a key of BOAT_MODELS
     params: Mapping[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
 class Start:
+    """Where the simulator places the boat (a live run starts wherever the boat is)."""
     x1: float  # [m]
     x2: float  # [m]
     heading: float  # [rad], CCW from +x1
@@ -49,6 +51,7 @@ class Start:
 
 @dataclass(frozen=True)
 class EndSpec:
+    """When a run ends: its duration, and after the last gate (plus ``linger``)."""
     duration: float  # [s]: the run stops at this time at the latest
     after_last_gate: bool  # stop once the last gate is passed (plus ``linger``)
     linger: float = 0.0  # [s]
@@ -107,6 +110,7 @@ class SailingSpec:
 
 @dataclass(frozen=True)
 class Mission:
+    """A validated mission: the path's field, the gates, the wind, the boat, the law's settings."""
     name: str
     source: str
     path_kind: str

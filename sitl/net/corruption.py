@@ -88,6 +88,7 @@ KINDS: dict[str, dict[int, Callable[[object], None]]] = {
 
 @dataclass(frozen=True)
 class Corruption:
+    """One corruption of the SITL's telemetry: its kind and when it lasts (sim time)."""
     kind: str  # a key of KINDS
     start: float  # [s] sim time
     duration: float  # [s]

@@ -211,6 +211,7 @@ def build_message(msg_id: int, vehicle: Vehicle, view: BoatView,
 
 
 def home_position(view: BoatView) -> mavlink.MAVLink_home_position_message:
+    """HOME_POSITION of the boat's home."""
     return mavlink.MAVLink_home_position_message(
         deg_to_e7(view.home_lat_deg),
         deg_to_e7(view.home_lon_deg),
@@ -227,6 +228,7 @@ def home_position(view: BoatView) -> mavlink.MAVLink_home_position_message:
 
 
 def autopilot_version() -> mavlink.MAVLink_autopilot_version_message:
+    """AUTOPILOT_VERSION with the capabilities the SITL has (MAVLink 2, mission INT, ...)."""
     caps = (
         mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
         | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
