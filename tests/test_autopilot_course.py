@@ -345,7 +345,7 @@ def test_slalom_run_flies_the_waypoints_uploaded_and_the_gcs_watches_it(tmp_path
     texts = watcher.texts()
     gates = [t for t in texts if " passed at t = " in t]
     assert [t.split()[2] for t in gates] == [f"{k}/6" for k in range(1, 7)], texts
-    assert "slalom: mission complete: overrides released" in texts
+    assert "slalom: all 6 gates passed: overrides released" in texts
     assert all(m.get_srcSystem() == 1 and m.get_srcComponent() == 191 for _, m in watcher.got)
     for k in range(1, 7):  # MAVProxy's console prints them ("AP: ...")
         assert any(f"AP: slalom: gate {k}/6 passed" in line for line in console), console

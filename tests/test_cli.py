@@ -46,7 +46,8 @@ def test_sim_without_anticipation_misses_and_says_which(tmp_path):
     proc = slalom("sim", str(MISSIONS / "paper-slalom.yaml"), "--no-anticipation")
     assert proc.returncode == 1  # gates missed
     assert "classical (no anticipation)" in proc.stdout
-    assert "(missed: 0)" in proc.stdout
+    assert "(missed: 1)" in proc.stdout  # the first gate, numbered from 1 as the run says it
+    assert "paper-slalom: the last gate passed, with 7 of 8" in proc.stdout
 
 
 def test_batch_of_boats(tmp_path):

@@ -615,7 +615,7 @@ def test_px4_actuator_output_flies_the_gates_and_hands_back(tmp_path):
     out = flight.stdout
     assert out.count("which PX4 does not time out") == 1
     assert out.index("does not time out") < out.index("position ready")
-    assert "mission complete: actuators left safe (rudder centred, sail eased)" in out
+    assert "all 4 gates passed: actuators left safe (rudder centred, sail eased)" in out
     frames = read_tlog(tmp_path / "run.tlog")
     assert not _setpoints(frames)
     commands = _commands(frames, DO_SET_ACTUATOR)

@@ -258,7 +258,7 @@ def test_pilot_takeover_comes_before_the_stale_rules():
 def test_stale_telemetry_safe_commands_said_once_per_episode_then_steering_again():
     silent = [(1.05, 2.55), (3.05, 4.55)]
     r = run(Boat(silent=lambda t: any(a < t < b for a, b in silent)), mission=short(duration=6))
-    assert r.result.reason == "mission complete"
+    assert r.result.completed
     assert blocks(r.link.kinds()) == ["send", "safe", "send", "safe", "send", "release", "mode"]
     assert all(s == SAFE for s in r.link.sent if s[0] == "safe")  # rudder centred, sail eased
     for quiet, back in silent:
@@ -332,7 +332,7 @@ def test_mission_ends_linger_seconds_after_the_last_gate():
     r = run(Boat(x1=220.0))  # the shipped mission: 400 s at most, 5 s after the last gate
     passed = _last_gate_at(r)
     assert 5.0 < passed < 10.0
-    assert r.result.reason == "mission complete" and r.result.completed
+    assert r.result.completed and r.result.reason == "the last gate passed, with 1 of 8"
     assert r.rows[-1]["t_s"] == first_cycle_after(passed + 5.0 - EPS)
     assert f"gate 8/8 passed at t = {passed:.1f} s" in r.events
     assert r.link.sent[-2:] == HAND_BACK and r.link.when("release")[0] == r.rows[-1]["t_s"]
@@ -340,7 +340,7 @@ def test_mission_ends_linger_seconds_after_the_last_gate():
 
 def test_mission_ends_at_its_duration_gates_or_not():
     r = run(mission=short(duration=3.0, after_last_gate=True, linger=5.0))
-    assert r.result.reason == "mission complete"
+    assert r.result.completed and r.result.reason.startswith("duration reached with 0 of")
     assert r.rows[-1]["t_s"] == first_cycle_after(3.0 - EPS) and r.rows[-1]["next_gate"] == 0
     r = run(Boat(x1=220.0), mission=short(duration=9.0, after_last_gate=True, linger=5.0))
     assert r.rows[-1]["t_s"] == first_cycle_after(9.0 - EPS)  # the linger never outlasts it
@@ -362,7 +362,7 @@ def test_a_link_failing_mid_flight_hands_back_and_raises_nothing(silent, stage):
 
 def test_an_end_mode_switch_failing_is_reported_as_an_incomplete_hand_back():
     r = run(mission=short(duration=1), fail_set_mode=True)
-    assert r.result.reason == "mission complete"
+    assert r.result.completed
     assert r.link.sent[-2:] == HAND_BACK  # released first, whatever the mode switch does
     assert r.events[-1] == ("hand-back incomplete: the autopilot did not answer the request "
                             "to switch to HOLD")
@@ -499,7 +499,7 @@ def test_on_the_wall_clock_each_command_follows_its_telemetry_at_most_once_a_per
     commands follow each report at once (a tick would leave them half a period late), one a
     period; then the tick carries on alone (dead reckoning, the stale rules every period)."""
     result, link = fly_fed(1.0, lambda k: (k + 0.5) * WALL_PERIOD if k < 6 else None)
-    assert result.reason == "mission complete"
+    assert result.completed
     assert result.cycles <= round(1.0 / PERIOD) + 2  # one a period, the first at 0, the last
     fed = sorted(link.lag[1:7])  # the cycles on the six reports
     assert fed[len(fed) // 2] < WALL_PERIOD / 4, link.lag
@@ -513,7 +513,7 @@ def test_telemetry_out_of_phase_with_the_grid_moves_the_grid_to_it():
     (and the loop does not wake twice a cycle), still one a period."""
     result, link = fly_fed(1.0, lambda k: 0.25 * WALL_PERIOD if k == 0
                            else (k - 0.4) * WALL_PERIOD if k < 9 else None)
-    assert result.reason == "mission complete"
+    assert result.completed
     assert result.cycles <= round(1.0 / PERIOD) + 2
     fed = sorted(link.lag[3:9])  # once moved (the cycle that finds the phase is late)
     assert fed[len(fed) // 2] < WALL_PERIOD / 4, link.lag
@@ -522,7 +522,7 @@ def test_telemetry_out_of_phase_with_the_grid_moves_the_grid_to_it():
 def test_telemetry_faster_than_the_rate_still_one_cycle_a_period():
     """A ground station asked for 40 Hz: the 10 Hz law still runs ten times a second."""
     result, _ = fly_fed(0.6, lambda k: (k + 1) * WALL_PERIOD / 4 if k < 100 else None)
-    assert result.reason == "mission complete"
+    assert result.completed
     # one in each period of the grid (0.6 s: six), and the first at 0 and the one past the end
     slots = round(0.6 / PERIOD)
     assert slots <= result.cycles <= slots + 2

@@ -75,7 +75,7 @@ def _steered(rows):
 def test_a_refused_sample_is_stale_at_once_said_once_and_no_cycle_uses_it():
     r = run(DoubtedBoat(refused=lambda t: 2.0 - EPS < t < 3.0 - EPS),
             mission=short(duration=5))
-    assert r.result.reason == "mission complete"
+    assert r.result.completed
     assert blocks(r.link.kinds()) == ["send", "safe", "send", *[k for k, *_ in HAND_BACK]]
     safe = r.link.when("safe")
     assert safe[0] == pytest.approx(2.0)  # the first cycle that saw it, not stale_after later
@@ -134,7 +134,7 @@ def test_a_bad_word_shorter_than_the_grace_is_said_but_flown_through():
 def test_a_bad_word_counts_as_stale_after_the_grace_until_it_is_good():
     r = run(DoubtedBoat(unhealthy=lambda t: 2.0 - EPS < t < 3.5 - EPS),
             mission=short(duration=5))
-    assert r.result.reason == "mission complete"
+    assert r.result.completed
     safe = r.link.when("safe")
     assert safe[0] == first_cycle_after(2.5)  # 0.5 s of grace
     assert safe[-1] == first_cycle_after(3.5 - 2 * PERIOD)

@@ -181,7 +181,7 @@ def test_a_full_disk_is_said_at_once_and_the_flight_goes_on(small_disk):
                      r"left on device|File too large)\); the flight goes on", first), first
     for name in ("run.csv", "run.tlog"):  # once each at most
         assert sum(f"cannot write {name} " in line for line in lines) <= 1
-    end = next(i for i, line in enumerate(lines) if "mission complete" in line)
+    end = next(i for i, line in enumerate(lines) if "gates passed: overrides released" in line)
     assert warned[0] < end  # at the moment of failure, during the flight, not at the end
     assert "  gates passed      6/6" in lines  # the summary, printed
     assert any(line.startswith("  records incomplete: run.") for line in lines)

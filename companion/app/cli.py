@@ -94,6 +94,10 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     traj = simulate(mission, starts, anticipation=anticipation,
                     progress=Progress(f"simulating {mission.name}"))
     summary = traj.summary(0)
+    race = mission.race
+    noun = "gates" if race is None or all(isinstance(it, GateSpec) for it in race.items) \
+        else "items"
+    print(f"  {mission.name}: {summary.ending(noun)}")
     for line in summary.lines():
         print(f"  {line}")
     if traj.boats > 1:

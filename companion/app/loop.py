@@ -47,7 +47,7 @@ from companion.core.gates import GateTracker
 from companion.core.geo import LocalFrame
 from companion.core.law import BoatState, Command, control_step
 from companion.core.metrics import RunMetrics, Running, RunSummary
-from companion.core.race import RaceCourse
+from companion.core.race import GateSpec, RaceCourse
 from companion.core.tacking import (
     BEAT,
     MODES,
@@ -406,6 +406,7 @@ class FlightResult:
     reason: str  # why the loop ended
     handed_back: bool  # overrides released and end mode requested
     summary: RunSummary | None
+    ended: bool = False  # the mission's end came: every gate behind, or the duration
     cycles: int = 0
     periods: Running = field(default_factory=Running)  # [s] wall, between cycles
     # [s] of this thread's CPU from reading the telemetry to link.send returning: the work of a
@@ -416,7 +417,8 @@ class FlightResult:
 
     @property
     def completed(self) -> bool:
-        return self.reason == "mission complete"
+        """The mission's end came (every gate behind, or its duration reached)."""
+        return self.ended
 
     def trust_lines(self) -> list[str]:
         return [f"samples refused   {self.refused}",
@@ -567,7 +569,10 @@ def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: Clock,
     if on_row is not None:
         on_row(row)
     if _mission_over(flight, now):
-        flight.result.reason = "mission complete"
+        flight.result.ended = True
+        summary = flight.metrics.summary()
+        flight.result.reason = (summary.ending(_noun(flight)) if summary is not None
+                                else "duration reached")
         return "over", now
     return "steered", now
 
@@ -749,6 +754,13 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
     }
 
 
+def _noun(flight: _Flight) -> str:
+    """What the course's items are called: gates, or items when some are marks."""
+    race = flight.race
+    return "gates" if race is None or all(isinstance(it, GateSpec) for it in race.items) \
+        else "items"
+
+
 def _mission_over(flight: _Flight, now: float) -> bool:
     """The duration is up, or the last gate is ``linger`` seconds behind."""
     end = flight.mission.end
@@ -759,7 +771,7 @@ def _mission_over(flight: _Flight, now: float) -> bool:
 
 def _hand_back(link: Link, settings: LoopSettings, result: FlightResult,
                on_event: Callable[[str], None]) -> None:
-    calm = result.reason in ("mission complete", "stopped")  # else: something went wrong
+    calm = result.completed or result.reason == "stopped"  # else: something went wrong
     result.handed_back = hand_back(link, settings.end_mode, result.reason, on_event,
                                    NOTICE if calm else WARNING)
 

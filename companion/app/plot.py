@@ -160,7 +160,7 @@ def _draw_course(ax: Axes, mission: Mission, x1: np.ndarray, x2: np.ndarray,
     for i, gate in enumerate(mission.gates):
         (l1, l2), (r1, r2) = gate.ends
         ax.plot([l1, r1], [l2, r2], color="tab:blue", lw=3, solid_capstyle="round")
-        ax.annotate(str(i), gate.center, textcoords="offset points", xytext=(4, 6),
+        ax.annotate(str(i + 1), gate.center, textcoords="offset points", xytext=(4, 6),
                     color="tab:blue", fontsize=8)
     ax.plot(x1, x2, color="black", lw=1.2, label="boat")
     ax.plot(x1[0], x2[0], "o", color="black", ms=4)

@@ -37,9 +37,25 @@ class RunSummary:
     def all_gates(self) -> bool:
         return len(self.gates_passed) == self.gates_total
 
+    def ending(self, noun: str = "gates") -> str:
+        """Why the run ended, as a person says it: every gate passed, the last gate passed
+        with some missed, or the duration reached first (``noun``: "gates", or "items" for a
+        course with marks).
+
+        >>> s = RunSummary(6, (0, 1), (2, 3, 4, 5), 0.1, 0.2, 1.0, None, 400.0)
+        >>> s.ending(), s.lines()[0]
+        ('duration reached with 2 of 6 gates', 'gates passed      2/6 (missed: 3, 4, 5, 6)')
+        """
+        n, total = len(self.gates_passed), self.gates_total
+        if total and n == total:
+            return f"all {total} {noun} passed"
+        if self.time_to_last_gate is not None:
+            return f"the last {noun.removesuffix('s')} passed, with {n} of {total}"
+        return f"duration reached with {n} of {total} {noun}"
+
     def lines(self) -> list[str]:
-        """The summary as a person reads it."""
-        missed = (f" (missed: {', '.join(str(g) for g in self.gates_missed)})"
+        """The summary as a person reads it (gates numbered from 1)."""
+        missed = (f" (missed: {', '.join(str(g + 1) for g in self.gates_missed)})"
                   if self.gates_missed else "")
         last = (f"{self.time_to_last_gate:.1f} s" if self.time_to_last_gate is not None
                 else "not reached")
