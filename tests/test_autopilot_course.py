@@ -202,7 +202,7 @@ def test_the_report_works_out_the_cross_track_of_a_row_without_it():
     the field, once per period, and sends nothing for a row with no position (stale)."""
     link = _SlowLink()
     report = GroundReport(link, lambda text: None, period=1.0, gates=2,
-                          cross_track=lambda x1, x2: abs(x2 - 1.0))
+                          cross_track=lambda x1, x2, _: abs(x2 - 1.0))
     report.row({"t_s": 0.0, "x1_m": 5.0, "x2_m": 3.5, "next_gate": 0})
     report.row({"t_s": 0.5, "x1_m": 5.0, "x2_m": 9.0, "next_gate": 0})  # inside the period
     report.row({"t_s": 1.0, "x1_m": math.nan, "x2_m": math.nan, "next_gate": 0, "stale": 1})

@@ -122,7 +122,8 @@ def test_the_writer_works_out_the_cross_track_the_loop_leaves_out(tmp_path):
             {"t_s": 0.1, "x1_m": 4.0, "x2_m": -2.0, "cross_track_m": 0.5},
             {"t_s": 0.2, "x1_m": math.nan, "x2_m": math.nan, "stale": 1},
             {"t_s": 0.3, "x1_m": 12.0, "x2_m": 1.0}]
-    with RecordWriter(tmp_path / "run.csv", "m.yaml", cross_track=field.cross_track) as record:
+    with RecordWriter(tmp_path / "run.csv", "m.yaml",
+                      cross_track=lambda x1, x2, _: field.cross_track(x1, x2)) as record:
         for row in rows:
             record.write(row)
     xte = read_record(tmp_path / "run.csv").columns["cross_track_m"]

@@ -33,6 +33,10 @@ import numpy as np
 
 from companion.link.writer import QueuedFile
 
+# The distance [m] of a position (x1, x2) to the part of the path a boat expecting gate
+# next_gate follows (a race course's window; any other path: the whole of it)
+CrossTrack = Callable[[float, float, int], float]
+
 __all__ = ["COLUMNS", "Record", "RecordWriter", "read_record", "write_record"]
 
 COLUMNS = (
@@ -57,7 +61,7 @@ class RecordWriter:
     last half second."""
 
     def __init__(self, path: str | Path, mission_path: str,
-                 cross_track: Callable[[float, float], float] | None = None):
+                 cross_track: CrossTrack | None = None):
         """``cross_track`` (the mission field's) fills in ``cross_track_m`` for the rows that
         come without it, a batch at a time in the writer thread: the live loop leaves it out,
         as the distance to the path costs a cycle more than the law does."""
@@ -108,7 +112,8 @@ def _fill_cross_track(rows: Sequence[dict], cross_track) -> None:
     for row in rows:
         if "cross_track_m" not in row:
             x1, x2 = row.get("x1_m", math.nan), row.get("x2_m", math.nan)
-            row["cross_track_m"] = (float(cross_track(float(x1), float(x2)))
+            row["cross_track_m"] = (float(cross_track(float(x1), float(x2),
+                                                      int(row.get("next_gate", 0))))
                                     if math.isfinite(x1) and math.isfinite(x2) else math.nan)
 
 

@@ -29,6 +29,7 @@ from collections.abc import Callable, Mapping
 from typing import Literal
 
 from companion.app.loop import INFO, NOTICE, WARNING, Event
+from companion.app.records import CrossTrack
 from companion.link.base import Link
 
 __all__ = ["NEXT_GATE", "PREFIX", "REPORT_PERIOD_S", "XTRACK", "GroundReport",
@@ -79,7 +80,7 @@ class GroundReport:
 
     def __init__(self, link: Link, say: Callable[[str], None] = print,
                  period: float = REPORT_PERIOD_S, gates: int | None = None,
-                 cross_track: Callable[[float, float], float] | None = None):
+                 cross_track: CrossTrack | None = None):
         self.link, self.say, self.period = link, say, period
         self.gates = gates  # how many: ``nextgate`` is 0 once the last is behind
         self.cross_track = cross_track  # the mission field's, for a row without the distance
@@ -116,7 +117,7 @@ class GroundReport:
         xtrack = _number(row.get("cross_track_m"))
         if row.get("cross_track_m") is None:  # the live loop's: worked out here, once a period
             x1, x2 = _number(row.get("x1_m")), _number(row.get("x2_m"))
-            xtrack = (float(self.cross_track(x1, x2)) if self.cross_track is not None
+            xtrack = (float(self.cross_track(x1, x2, next_gate)) if self.cross_track is not None
                       and math.isfinite(x1) and math.isfinite(x2) else math.nan)
         if math.isfinite(xtrack):  # a stale cycle's row has no state: nothing to show
             self._put(("value", XTRACK, xtrack))

@@ -29,7 +29,7 @@ from companion.app.options import (
     add_run_parser,
 )
 from companion.app.preflight import preflight, start_fresh
-from companion.app.records import RecordWriter
+from companion.app.records import CrossTrack, RecordWriter
 from companion.app.report import GroundReport
 from companion.app.run_files import Records, out_dir
 from companion.app.session import AFTER, COMMANDING, Session
@@ -168,13 +168,16 @@ def _frame(mission: Mission) -> LocalFrame:
     return LocalFrame(origin)
 
 
-def _cross_track(mission: Mission) -> Callable[[float, float], float] | None:
-    """The mission field's distance to its path; None while the course is still the
-    autopilot's to give (no field yet)."""
-    field = mission.field
+def _cross_track(mission: Mission) -> CrossTrack | None:
+    """The distance to the mission's path (a race course: to the part of it a boat that
+    expects the row's next item follows); None while the course is still the autopilot's to
+    give (no field yet)."""
+    field, race = mission.field, mission.race
+    if race is not None:
+        return lambda x1, x2, next_item: float(race.cross_track(x1, x2, next_item))
     if field is None:
         return None
-    return lambda x1, x2: float(field.cross_track(x1, x2))
+    return lambda x1, x2, _: float(field.cross_track(x1, x2))
 
 
 def _say_feasibility(mission: Mission) -> None:
