@@ -137,7 +137,7 @@ def _sim_rows(traj):
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from companion.app.plot import plot_run
+    from companion.app.plot import plot_record
     from companion.app.records import read_record
 
     try:
@@ -151,9 +151,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     mission_path = args.mission or record.mission_path
     mission = _mission(mission_path)
     out = args.output or str(Path(args.record).with_suffix(".png"))
-    c = record.columns
-    plot_run(mission, c["t_s"], c["x1_m"], c["x2_m"], out, title=f"{mission.name}: {args.record}",
-             mode=c["mode"], tack=c["tack"])
+    plot_record(mission, args.record, out, title=f"{mission.name}: {args.record}")
     print(f"wrote {out}")
     return EXIT_OK
 

@@ -45,7 +45,7 @@ from companion.core.frames import Wind
 from companion.core.gate_path import GatePathField
 from companion.core.gates import GateTracker
 from companion.core.geo import LocalFrame
-from companion.core.law import BoatState, Command, control_step
+from companion.core.law import SAFE_RUDDER, SAFE_SAIL, BoatState, Command, control_step
 from companion.core.metrics import RunMetrics, Running, RunSummary
 from companion.core.race import GateSpec, RaceCourse
 from companion.core.tacking import (
@@ -642,7 +642,7 @@ def _stale_row(flight: _Flight, now: float, code: int) -> Row:
     return {"t_s": now, "x1_m": nan, "x2_m": nan, "heading_rad": nan, "speed_mps": nan,
             "wind_speed_mps": nan, "wind_toward_rad": nan, "omega_hat_radps": nan,
             "cross_track_m": nan, "mode": None, "tack": None,
-            "rudder_rad": 0.0, "sail_rad": math.pi / 2,
+            "rudder_rad": SAFE_RUDDER, "sail_rad": SAFE_SAIL,
             "rudder_out": None if out is None else out.rudder,
             "sail_out": None if out is None else out.sail,
             "rudder_pwm": None if out is None else out.rudder_pwm,

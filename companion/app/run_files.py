@@ -100,15 +100,13 @@ class Records:
     def plot(self, mission: Mission) -> bool:
         """``run.png`` drawn from ``run.csv`` (what of it was written); False, said, if it
         cannot be."""
-        from companion.app.plot import plot_run
-        from companion.app.records import read_record
+        from companion.app.plot import plot_record
 
         assert self.out is not None
         png = self.out / "run.png"
-        try:
-            c = read_record(self.out / "run.csv").columns
-            plot_run(mission, c["t_s"], c["x1_m"], c["x2_m"], png,
-                     title=f"{mission.name}: companion run", mode=c["mode"], tack=c["tack"])
+        try:  # from the file, a row at a time: a long run's rows are never all in memory
+            plot_record(mission, self.out / "run.csv", png,
+                        title=f"{mission.name}: companion run")
         except (OSError, ValueError) as exc:  # a record cut short, a disk full
             with contextlib.suppress(OSError):  # no half-drawn picture left behind
                 png.unlink(missing_ok=True)
