@@ -100,4 +100,5 @@ def test_check_and_sim_print_it_first(tmp_path, capsys):
     assert out[1].startswith("feasibility in the mission's wind") and len(out) == 9
     assert main(["sim", str(path)]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert out[1].startswith("  feasibility") and out[9].startswith("  gates passed      6/6")
+    assert out[1].startswith("  feasibility") and out[9] == "  realistic-slalom: all 6 gates passed"
+    assert out[10].startswith("  gates passed      6/6")

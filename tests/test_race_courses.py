@@ -264,3 +264,19 @@ def test_a_boat_without_a_rudder_effectiveness_gets_its_own_models(model, tmp_pa
     own = (boat.turn_rate_per_speed if model == "realistic" else 2.0 / boat.turning_circle)
     assert load_mission(path).gains.rudder_effectiveness == pytest.approx(own)
     assert own > 0.9  # not the paper's 0.2
+
+
+def test_the_feasibility_report_has_a_leg_per_item_of_every_lap():
+    """Legs end where each passage is judged, not where the path crosses a gate's line (a
+    course that comes back crosses its own gates' lines); the expected time is the
+    simulator's to within 15 %."""
+    from companion.sim.sailing import mission_legs
+
+    mission = load_mission(MISSIONS / "windward-leeward.yaml")
+    legs, _ = mission_legs(mission)
+    assert [leg.index for leg in legs] == list(range(6))
+    upwind = [legs[i].beat > 100.0 for i in range(6)]
+    assert upwind == [False, True, False, False, True, False]  # up to the mark, each lap
+    _, s = _flown(MISSIONS / "windward-leeward.yaml")
+    expected = sum(leg.time for leg in legs)
+    assert s.time_to_last_gate == pytest.approx(expected, rel=0.15)

@@ -93,10 +93,15 @@ class Course:
     leg: np.ndarray
 
 
+_PER_SEGMENT = 400  # samples per segment of a path through gates
+
 def course_samples(field: VectorField, start: tuple[float, float], gates: Sequence[Gate],
-                   step: float = STEP_M) -> Course | None:
+                   step: float = STEP_M, keys: Sequence[int] | None = None) -> Course | None:
     """The course of ``field`` from ``start`` (its foot on the path) through ``gates``; None
-    for a path that has no course to sample (a limit cycle)."""
+    for a path that has no course to sample (a limit cycle). ``keys``, for a path through a
+    race course's items (:class:`companion.core.race.RaceCourse`), the index of the path's
+    point where each item is judged: a leg then ends there, whatever side of a gate's line
+    the path is on (a course that comes back crosses its own gates' lines)."""
     if not gates:
         return None
     if isinstance(field, SineSlalomField):
@@ -118,7 +123,7 @@ def course_samples(field: VectorField, start: tuple[float, float], gates: Sequen
         pts = np.array([a1, a2]) + along[:, None] * d
         heading = np.full(n, math.atan2(d[1], d[0]))
     elif isinstance(field, GatePathField):
-        curve, tangent = field.headings(per_segment=400)
+        curve, tangent = field.headings(per_segment=_PER_SEGMENT)
         (c1, c2), (u1, u2) = field.gates[0].center, field.gates[0].unit
         lead = max(0.0, -((start[0] - c1) * u1 + (start[1] - c2) * u2))
         k = int(lead / step)
@@ -130,12 +135,17 @@ def course_samples(field: VectorField, start: tuple[float, float], gates: Sequen
         return None
     seg = np.hypot(*np.diff(pts, axis=0).T)
     ds = np.concatenate([[0.5 * seg[0]], 0.5 * (seg[:-1] + seg[1:]), [0.5 * seg[-1]]])
-    leg = np.zeros(len(pts), dtype=int)
-    k = 0
-    for i, (x, y) in enumerate(pts):  # the gates are passed in their order
-        while k < len(gates) and _past(gates[k], x, y):
-            k += 1
-        leg[i] = k
+    if keys is not None and isinstance(field, GatePathField):
+        on_curve = np.arange(len(pts)) - (len(pts) - len(curve))  # the ray's samples: < 0
+        segment = np.where(on_curve < 0, -1, on_curve // _PER_SEGMENT)
+        leg = np.searchsorted(np.asarray(keys), segment, side="right")
+    else:
+        leg = np.zeros(len(pts), dtype=int)
+        k = 0
+        for i, (x, y) in enumerate(pts):  # the gates are passed in their order
+            while k < len(gates) and _past(gates[k], x, y):
+                k += 1
+            leg[i] = k
     keep = leg < len(gates)  # up to the last gate
     return Course(pts[keep], heading[keep], ds[keep], leg[keep])
 

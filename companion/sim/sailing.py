@@ -107,8 +107,9 @@ def mission_legs(mission: Mission) -> tuple[list[Leg], TackingParams | None]:
     """The feasibility legs of the mission in its wind (empty for a path with no course to
     sample), and the guidance settings (None: the boat does not tack; then the legs are for a
     real boat's ``NO_GO_DEG`` and carry no times)."""
+    race = mission.race
     course = course_samples(mission.field, (mission.start.x1, mission.start.x2),
-                            mission.gates)
+                            mission.gates, keys=None if race is None else race.keys)
     if course is None or mission.wind is None:
         return [], None
     params = tacking_for(mission)
@@ -117,8 +118,10 @@ def mission_legs(mission: Mission) -> tuple[list[Leg], TackingParams | None]:
         return legs(course, mission.wind, zeta + 1e-9, zeta), None
     model = make_model(mission.boat.model, dict(mission.boat.params))
     speeds = boat_speeds(model, float(mission.wind.speed), mission.gains, params)
+    corridor = (corridor_for(mission) if race is None
+                else Corridor.from_gates(race.corridor_gates, mission.sailing.corridor))
     return legs(course, mission.wind, params.no_go, params.close_hauled, speeds,
-                corridor_for(mission)), params
+                corridor), params
 
 
 def feasibility_lines(mission: Mission) -> list[str]:
