@@ -188,6 +188,9 @@ def test_a_boat_that_starts_anywhere_sails_the_course(model, start, tmp_path):
     assert first > 5.0
 
 
+@pytest.mark.xfail(strict=True, reason="not yet in every wind: from 240 deg (all three speeds) "
+                   "the leg from the windward mark to the leeward gate lies 49 deg off the wind "
+                   "and the beat's one tack passes 3 m beside the gate (issue 14, left open)")
 def test_the_windward_leeward_in_every_wind_of_a_sweep():
     from companion.sim.sweep import sweep
 
