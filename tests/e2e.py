@@ -13,7 +13,8 @@ os.environ.setdefault("MAVLINK20", "1")
 import pytest
 from pymavlink import mavutil
 
-from companion.app.run import DEFAULT_ORIGIN, sitl_options
+from companion.app.demo import sitl_options
+from companion.core.geo import DEFAULT_ORIGIN
 from companion.mission import Mission, Origin, load_mission
 from tests.sitl_process import ROOT, SitlProcess, free_udp_port
 

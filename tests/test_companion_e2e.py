@@ -10,8 +10,8 @@ import sys
 
 import pytest
 
+from companion.app.demo import sitl_options
 from companion.app.records import read_record
-from companion.app.run import sitl_options
 from companion.mission import Origin, load_mission, placed
 from tests.e2e import (
     MISSIONS,

@@ -290,9 +290,9 @@ def _extensions():
     ``slalom sitl`` without this package importing it."""
     from importlib.metadata import entry_points
 
-    from companion.app import run as run_cli
+    from companion.app import commands
 
-    return (run_cli.register, *(ep.load() for ep in entry_points(group="slalom.commands")))
+    return (commands.register, *(ep.load() for ep in entry_points(group="slalom.commands")))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

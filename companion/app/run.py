@@ -11,7 +11,6 @@ and exit codes (:mod:`companion.app.session`), the records folder
 
 from __future__ import annotations
 
-import argparse
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import replace
@@ -19,14 +18,10 @@ from pathlib import Path
 
 from companion.app.connect import check_pymavlink_url, open_link, signing_key
 from companion.app.console import say
-from companion.app.demo import sitl_options
 from companion.app.exits import EXIT_LINK, EXIT_MISSED, EXIT_OK, Exit
 from companion.app.loop import FlightResult, LockstepClock, LoopSettings, Row, WallClock, fly
 from companion.app.options import (
     RunOptions,
-    add_calibrate_parser,
-    add_demo_parser,
-    add_run_parser,
 )
 from companion.app.preflight import preflight, start_fresh
 from companion.app.records import CrossTrack, RecordWriter
@@ -45,18 +40,7 @@ from companion.mission import SAILBOATS, Mission, MissionError, load_mission, pl
 from companion.mission.course import CourseError, course_file, with_buoys
 
 __all__ = ["DEFAULT_ORIGIN", "board_pwm_map", "check_pymavlink_url", "cmd_run", "fly_run",
-           "open_link", "preflight", "register", "sitl_options"]
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """``slalom run``, ``slalom demo`` and ``slalom calibrate``."""
-    from companion.app.calibrate_command import cmd_calibrate
-    from companion.app.demo import cmd_demo
-    from companion.app.options import CalibrateOptions, DemoOptions
-
-    add_run_parser(sub, lambda args: cmd_run(RunOptions.from_args(args)))
-    add_demo_parser(sub, lambda args: cmd_demo(DemoOptions.from_args(args)))
-    add_calibrate_parser(sub, lambda args: cmd_calibrate(CalibrateOptions.from_args(args)))
+           "open_link", "preflight"]
 
 
 def cmd_run(options: RunOptions) -> int:

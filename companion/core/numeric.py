@@ -16,18 +16,20 @@ limit cycle), written the same way: row by row, so floats and arrays alike.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from types import SimpleNamespace
 from typing import Any, Protocol, TypeAlias, cast, overload
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ARRAY", "SCALAR", "Mask", "Namespace", "Num", "rk4", "xp"]
+__all__ = ["ARRAY", "SCALAR", "Mask", "Namespace", "Num", "Rows", "rk4", "xp"]
 
 # One boat's values are plain floats, a batch's are float arrays; masks likewise.
 Num: TypeAlias = float | NDArray[np.float64]
 Mask: TypeAlias = bool | NDArray[np.bool_]
+# a model's state or input rows: floats (one boat) or arrays (a batch), row-major by quantity
+Rows: TypeAlias = Sequence[Any]
 
 
 class Namespace(Protocol):

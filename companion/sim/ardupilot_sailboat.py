@@ -54,8 +54,7 @@ from dataclasses import dataclass
 
 from companion.core.frames import Wind
 from companion.core.law import RUDDER_MAX, Command
-from companion.core.numeric import xp
-from companion.sim.models import Rows
+from companion.core.numeric import Rows, xp
 from companion.sim.realistic import sail_coefficients
 
 __all__ = ["ArduPilotSailboat"]

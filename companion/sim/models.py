@@ -19,15 +19,13 @@ Source: Le Gallic, Tillet, Le Bars, Jaulin, "Tight Slalom Control for Sailboat R
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
 from companion.core.frames import Wind
 from companion.core.law import Command
-from companion.core.numeric import rk4, xp
-
-Rows = Sequence[Any]  # state or input rows: floats (one boat) or arrays (a batch)
+from companion.core.numeric import Rows, rk4, xp
 
 __all__ = ["BoatModel", "DubinsCar", "PaperSailboat", "make_model", "rk4_step"]
 

@@ -49,8 +49,7 @@ import numpy as np
 
 from companion.core.frames import Wind
 from companion.core.law import Command
-from companion.core.numeric import xp
-from companion.sim.models import Rows
+from companion.core.numeric import Rows, xp
 
 __all__ = ["DRAG_CURVE", "LIFT_CURVE", "RealisticSailboat", "sail_coefficients"]
 
