@@ -188,6 +188,7 @@ def test_a_boat_that_starts_anywhere_sails_the_course(model, start, tmp_path):
     assert first > 5.0
 
 
+@pytest.mark.e2e  # 72 boats for 1,500 s: half a minute, out of the fast subset
 @pytest.mark.xfail(strict=True, reason="not yet in every wind: from 240 deg (all three speeds) "
                    "the leg from the windward mark to the leeward gate lies 49 deg off the wind "
                    "and the beat's one tack passes 3 m beside the gate (issue 14, left open)")
