@@ -284,3 +284,21 @@ def test_the_feasibility_report_has_a_leg_per_item_of_every_lap():
     _, s = _flown(MISSIONS / "windward-leeward.yaml")
     expected = sum(leg.time for leg in legs)
     assert s.time_to_last_gate == pytest.approx(expected, rel=0.15)
+
+
+@pytest.mark.parametrize("model", BOATS)
+def test_a_real_survey_whose_legs_cross_passes_every_waypoint_in_order(model, tmp_path):
+    """The survey boat Ulysse's criss-cross of 9 waypoints (tests/data/ORIGINS.md), its legs
+    crossing 4 times, laid from the file as a ground station wrote it: every gate, in order
+    (following the nearest point of the whole course, the boat jumped legs at the crossings)."""
+    import shutil
+
+    shutil.copy(ROOT / "tests" / "data" / "ulysse_maille_line0602.waypoints", tmp_path)
+    path = tmp_path / "survey.yaml"
+    path.write_text(yaml.safe_dump({
+        "name": "ulysse-survey", "path": {"kind": "through_gates"},
+        "gates": {"source": "plan", "file": "ulysse_maille_line0602.waypoints", "width_m": 5},
+        "wind": {"speed_mps": 3, "from_compass_deg": 0}, "boat": {"model": model},
+        "end": {"after_last_gate": True, "linger_s": 5, "duration_s": 3000}}))
+    tr, s = _flown(path)
+    assert s.gates_total == 9 and s.all_gates and _all_in_order(tr), s.lines()
