@@ -302,3 +302,34 @@ def test_a_real_survey_whose_legs_cross_passes_every_waypoint_in_order(model, tm
         "end": {"after_last_gate": True, "linger_s": 5, "duration_s": 3000}}))
     tr, s = _flown(path)
     assert s.gates_total == 9 and s.all_gates and _all_in_order(tr), s.lines()
+
+
+def test_a_course_that_cannot_be_laid_in_its_second_lap_is_one_line_naming_the_item():
+    """A mark whose neighbour lies inside its clearance, met only from the second lap on: one
+    line naming the item in the file, not an error of the loader's own."""
+    from companion.mission import MissionError
+    from companion.mission.loader import parse_mission
+
+    doc = yaml.safe_load((MISSIONS / "windward-leeward.yaml").read_text())
+    doc["gates"] = [{"center": [0, 0], "round": "port", "clearance_m": 10},
+                    {"center": [50, 0], "width_m": 6},
+                    {"center": [7, 0], "round": "port", "clearance_m": 5}]
+    with pytest.raises(MissionError) as info:
+        parse_mission(yaml.safe_dump(doc), "wl.yaml")
+    assert "\n" not in str(info.value) and "gates[" in str(info.value)
+    assert "inside its clearance" in str(info.value)
+
+
+def test_two_items_sailed_in_laps_are_crossed_the_way_the_course_goes():
+    race = lay_race([GateSpec((0.0, 0.0), 6.0), Mark((0.0, 120.0), PORT, 6.0)], laps=2)
+    assert math.degrees(race.judges[0].direction) == pytest.approx(90.0)  # up to the mark
+    assert math.degrees(race.judges[2].direction) == pytest.approx(90.0)
+
+
+def test_a_boat_beside_a_first_mark_heads_for_its_tangent_and_inside_it_follows_the_course():
+    course = lay_race([Mark((0.0, 0.0), PORT, 5.0), GateSpec((0.0, -60.0), 6.0)])
+    laid = course.approach_from(40.0, -30.0)
+    start, first = laid.field.gates[0], laid.field.gates[1]
+    to_first = math.atan2(first.center[1] - start.center[1], first.center[0] - start.center[0])
+    assert start.direction == pytest.approx(to_first)
+    assert course.approach_from(1.0, 1.0) is course  # inside the clearance: no approach

@@ -121,7 +121,8 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 def _sim_rows(traj):
     mission = traj.mission
     x = traj.state[:, :, 0]
-    xte = mission.field.cross_track(x[:, 0], x[:, 1])
+    xte = (mission.field.cross_track(x[:, 0], x[:, 1]) if traj.race is None  # the part followed
+           else traj.race.cross_track(x[:, 0], x[:, 1], traj.next_gate[:, 0]))
     wind = mission.wind
     for k in range(len(traj.t)):
         yield {

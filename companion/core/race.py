@@ -187,8 +187,14 @@ class RaceCourse:
             "rounded"
 
     def approach_from(self, x1: float, x2: float) -> RaceCourse:
-        """The course laid again from a boat at (x1, x2) [m]: see the module docstring."""
-        return lay_race(self.items, self.laps, self.min_turn_radius, self.gain, start=(x1, x2))
+        """The course laid again from a boat at (x1, x2) [m]: see the module docstring; this
+        course as it is (its lead-in the approach, ``approach`` 0) where none can be laid
+        from there (a boat inside the first mark's clearance, a turn it cannot make)."""
+        try:
+            return lay_race(self.items, self.laps, self.min_turn_radius, self.gain,
+                            start=(x1, x2))
+        except CourseItemError:
+            return self
 
     def length(self) -> float:
         """[m] of path from the first item to the last (the approach and the rays excluded)."""
@@ -214,13 +220,15 @@ def lay_race(items: Sequence[Item], laps: int = 1, min_turn_radius: float = 2.0,
     _check_places(items, name)
     seq = items * laps
     directions = _directions(items, laps)
-    plan = _Plan.of(seq, directions, name, min_turn_radius, gain)
+    plan = _Plan.of(seq, directions, name, min_turn_radius, gain, laps)
     approach: list[Gate] = []
     if start is not None:
         approach = _approach(plan, start, min_turn_radius, gain)
-        plan = _Plan.of(seq, directions, name, min_turn_radius, gain,
-                        before=approach[-1].center
-                        if approach else None)
+        plan = _Plan.of(seq, directions, name, min_turn_radius, gain, laps,
+                        before=approach[-1].center if approach else None)
+        if approach and plan.points[0].width == 0.0 and len(approach) == 1:
+            # a first mark: its tangent point moved with the boat, the way to it with it
+            approach = [_toward(start, plan.points[0].center)]
     points = (*approach, *plan.points)
     curvatures = [None] * len(approach) + plan.curvatures
     keys = tuple(len(approach) + k for k in plan.keys)
@@ -279,12 +287,14 @@ def _directions(items: Sequence[Item], laps: int) -> list[float]:
     its neighbours; on a course of several laps the neighbours of the first and the last item
     are each other (one lap leads into the next), on one lap the ends take their only chord."""
     centers = [it.center for it in items]
-    if laps == 1:
-        defaults = default_directions(centers)
-    else:
-        n = len(centers)
-        defaults = [math.atan2(centers[(i + 1) % n][1] - centers[i - 1][1],
-                               centers[(i + 1) % n][0] - centers[i - 1][0]) for i in range(n)]
+    defaults = default_directions(centers)
+    n = len(centers)
+    if laps > 1:
+        for i in range(n):
+            dx = centers[(i + 1) % n][0] - centers[i - 1][0]
+            dy = centers[(i + 1) % n][1] - centers[i - 1][1]
+            if math.hypot(dx, dy) > SAME_PLACE_M:  # else (2 items a lap): the chord to the next
+                defaults[i] = math.atan2(dy, dx)
     one_lap = [it.direction if isinstance(it, GateSpec) and it.direction is not None
                else defaults[i] for i, it in enumerate(items)]
     return one_lap * laps
@@ -307,8 +317,10 @@ class _Plan:
 
     @classmethod
     def of(cls, seq: Sequence[Item], directions: Sequence[float], name: Callable[[int], str],
-           radius: float, gain: float, before: tuple[float, float] | None = None) -> _Plan:
+           radius: float, gain: float, laps: int,
+           before: tuple[float, float] | None = None) -> _Plan:
         ends = _mark_ends(seq, before)
+        per_lap = len(seq) // laps
         plan = cls([], [], [], [], [], [])
         for j, item in enumerate(seq):
             if isinstance(item, GateSpec):
@@ -321,7 +333,8 @@ class _Plan:
             try:
                 r = rounding(item, prev, nxt)
             except ValueError as exc:
-                raise CourseItemError("inside", (j,), f"{name(j)}: {exc}") from None
+                raise CourseItemError("inside", (j % per_lap,), f"{name(j)}: {exc}",
+                                      j // per_lap) from None
             apex = r.points[r.apex]
             aim = Gate(apex.center, item.clearance, apex.direction)
             plan._add(j, list(r.points), list(r.curvatures), r.apex, r.judge, aim)
@@ -410,7 +423,12 @@ def _entry(before: Gate | None, at: tuple[float, float], gate: Gate, radius: flo
     side = 1.0 if lat >= 0.0 else -1.0
     for _ in range(_TRIES):
         points = [Gate((cx - behind * ux, cy - behind * uy), 0.0, gate.direction)]
-        if along >= -behind and abs(lat) < side_off:  # round the gate's end first
+        heading_back = before is not None and (before.unit[0] * ux + before.unit[1] * uy) < 0.0
+        if heading_back:  # already on its way back: past the gate's end, then round behind it
+            points.insert(0, Gate((cx - behind * ux - side * side_off * uy,
+                                   cy - behind * uy + side * side_off * ux), 0.0,
+                                  gate.direction + math.pi))
+        elif along >= -behind and abs(lat) < side_off:  # round the gate's end first
             ahead = max(along, 0.0)
             points.insert(0, Gate((cx + ahead * ux - side * side_off * uy,
                                    cy + ahead * uy + side * side_off * ux), 0.0,
