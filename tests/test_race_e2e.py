@@ -25,9 +25,10 @@ def _all(flight, total: int) -> None:
     assert "missed" not in flight.summary()["gates passed"]
 
 
-@pytest.mark.parametrize("model", ["realistic", "ardupilot"])
-def test_a_loop_started_beside_its_lead_out(model, tmp_path):
-    flight = fly(str(variant("loop", tmp_path, model=model)), tmp_path / "out")
+@pytest.mark.parametrize(("model", "wind_from"), [("realistic", 180), ("ardupilot", 0)])
+def test_a_loop_started_beside_its_lead_out(model, wind_from, tmp_path):
+    flight = fly(str(variant("loop", tmp_path, model=model, wind_from=wind_from)),
+                 tmp_path / "out")
     _all(flight, 6)
     assert _items(flight) == [f"gate {i}/6" for i in range(1, 7)]
 
