@@ -15,7 +15,6 @@ from pathlib import Path
 from companion import __version__
 from companion.app.exits import EXIT_INPUT, EXIT_INTERNAL, EXIT_LINK, EXIT_MISSED, EXIT_OK
 from companion.argtypes import InputError, floats, number, one_line_errors, whole
-from companion.core.race import GateSpec
 from companion.mission import Mission, MissionError, load_mission
 from companion.mission.course import course_lines
 
@@ -71,8 +70,9 @@ def _cmd_check(args: argparse.Namespace) -> int:
         print("  the gates come later: 'slalom run' downloads them before it flies, lays the "
               "path through them and reports the course (turns, tacks) then")
         return EXIT_OK
-    counted = "gates" if mission.race is None or (mission.race.laps == 1 and all(
-        isinstance(it, GateSpec) for it in mission.race.items)) else "items to pass"
+    race = mission.race
+    counted = ("gates" if race is None or (race.laps == 1 and race.noun == "gates")
+               else "items to pass")
     print(f"{args.mission}: ok: {mission.path_kind} path, {len(mission.gates)} {counted}, "
           f"{mission.boat.model} boat, control at {mission.rate_hz:g} Hz")
     for line in course_lines(mission) + _feasibility(mission):
@@ -95,8 +95,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
                     progress=Progress(f"simulating {mission.name}"))
     summary = traj.summary(0)
     race = mission.race
-    noun = "gates" if race is None or all(isinstance(it, GateSpec) for it in race.items) \
-        else "items"
+    noun = "gates" if race is None else race.noun
     print(f"  {mission.name}: {summary.ending(noun)}")
     for line in summary.lines():
         print(f"  {line}")

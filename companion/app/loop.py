@@ -47,7 +47,7 @@ from companion.core.gates import GateTracker
 from companion.core.geo import LocalFrame
 from companion.core.law import SAFE_RUDDER, SAFE_SAIL, BoatState, Command, control_step
 from companion.core.metrics import RunMetrics, Running, RunSummary
-from companion.core.race import GateSpec, RaceCourse
+from companion.core.race import RaceCourse
 from companion.core.tacking import (
     BEAT,
     MODES,
@@ -571,7 +571,8 @@ def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: Clock,
     if _mission_over(flight, now):
         flight.result.ended = True
         summary = flight.metrics.summary()
-        flight.result.reason = (summary.ending(_noun(flight)) if summary is not None
+        noun = flight.race.noun if flight.race is not None else "gates"
+        flight.result.reason = (summary.ending(noun) if summary is not None
                                 else "duration reached")
         return "over", now
     return "steered", now
@@ -752,13 +753,6 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
         "tack": None if flight.tack is None else _code(flight.tack.tack),
         "stale": 0,
     }
-
-
-def _noun(flight: _Flight) -> str:
-    """What the course's items are called: gates, or items when some are marks."""
-    race = flight.race
-    return "gates" if race is None or all(isinstance(it, GateSpec) for it in race.items) \
-        else "items"
 
 
 def _mission_over(flight: _Flight, now: float) -> bool:

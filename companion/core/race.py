@@ -40,6 +40,7 @@ import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -158,7 +159,7 @@ class RaceCourse:
         the lead-out)."""
         k = np.minimum(np.asarray(next_item, dtype=int), self.count)
         end = self._bounds_table()[k, 1] + 1
-        pts, units = self._points()
+        pts, units = self._path_points
         e1, e2 = pts[end, 0], pts[end, 1]
         t1, t2 = units[end, 0], units[end, 1]
         c1, c2, *_ = self.field_for(next_item, hint).foot(x1, x2)
@@ -167,10 +168,17 @@ class RaceCourse:
         out = at_end & past & (k < self.count - 1)
         return bool(out) if type(next_item) is int else out
 
-    def _points(self) -> tuple[np.ndarray, np.ndarray]:
+    @cached_property
+    def _path_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """(points, unit tangents) of the path's points: ``missed`` reads them every cycle."""
         gates = self.field.gates
         pts = np.array([g.center for g in gates], dtype=float)
         return pts, np.array([g.unit for g in gates], dtype=float)
+
+    @property
+    def noun(self) -> str:
+        """What a person calls the course's items: "gates", or "items" when some are marks."""
+        return "gates" if all(isinstance(it, GateSpec) for it in self.items) else "items"
 
     def describe(self, judge: int) -> str:
         """How a person reads judge ``judge`` (0-based): 'gate 2/6', 'mark 1/3 (port)', with
