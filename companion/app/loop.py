@@ -484,8 +484,7 @@ class _Flight:
         self.tracker = GateTracker(self.race.judges, lookahead=1)
         self.metrics = RunMetrics(self.race, self.race.count)
         if self.tacking is not None:
-            self.corridor = Corridor.from_gates(self.race.corridor_gates,
-                                                self.mission.sailing.corridor)
+            self.corridor = corridor_for(self.mission, self.race)
 
     def course_field(self) -> VectorField:
         """The field to follow now: the part of the course ahead, or the mission's field."""

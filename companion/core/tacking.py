@@ -47,6 +47,7 @@ from companion.core.guidance import (
     initial_tack_state,
     sheet_trim,
 )
+from companion.core.race import RaceCourse
 
 __all__ = [
     "BEAT",
@@ -96,6 +97,8 @@ def tacking_for(mission: _Sailed) -> TackingParams | None:
     return TackingParams(no_go=mission.sailing.no_go)
 
 
-def corridor_for(mission: _Sailed) -> Corridor:
-    """The corridor around the mission's path, narrowing to each of its gates."""
-    return Corridor.from_gates(mission.gates, mission.sailing.corridor)
+def corridor_for(mission: _Sailed, race: RaceCourse | None = None) -> Corridor:
+    """The corridor around the mission's path, narrowing to each of its gates; on a race
+    course (``race``: the one flown, its approach laid), to what each item aims at."""
+    gates = mission.gates if race is None else race.corridor_gates
+    return Corridor.from_gates(gates, mission.sailing.corridor)

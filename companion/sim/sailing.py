@@ -118,10 +118,8 @@ def mission_legs(mission: Mission) -> tuple[list[Leg], TackingParams | None]:
         return legs(course, mission.wind, zeta + 1e-9, zeta), None
     model = make_model(mission.boat.model, dict(mission.boat.params))
     speeds = boat_speeds(model, float(mission.wind.speed), mission.gains, params)
-    corridor = (corridor_for(mission) if race is None
-                else Corridor.from_gates(race.corridor_gates, mission.sailing.corridor))
     return legs(course, mission.wind, params.no_go, params.close_hauled, speeds,
-                corridor), params
+                corridor_for(mission, race)), params
 
 
 def feasibility_lines(mission: Mission) -> list[str]:

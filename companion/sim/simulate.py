@@ -28,7 +28,6 @@ from companion.core.law import BoatState, ControlGains, control_step
 from companion.core.metrics import RunSummary, summarize
 from companion.core.race import RaceCourse
 from companion.core.tacking import (  # the mission's guidance: the loop's too
-    Corridor,
     TackingParams,
     corridor_for,
     guided_step,
@@ -150,8 +149,7 @@ class _Run:
         self.cmds: list[tuple] = []
         self.next_gate = [self.tracker.next_gate.copy()]
         if params is not None:
-            self.corridor = (corridor_for(mission) if race is None else
-                             Corridor.from_gates(race.corridor_gates, mission.sailing.corridor))
+            self.corridor = corridor_for(mission, race)
             x = self.x
             self.tack_state = initial_tack_state(BoatState(x[0], x[1], x[2], x[3]), wind.toward)
             self.modes, self.tacks = [self.tack_state.mode], [self.tack_state.tack]
