@@ -186,7 +186,12 @@ def test_offboard_setpoints_steer_the_boat_and_both_directions_are_in_the_tlog(t
             link.set_mode("OFFBOARD")  # already there: nothing to do
             with pytest.raises(LinkError, match="ACRO"):
                 link.set_mode("ACRO")  # not something MAVSDK can do
+            released_at = time.time()
             link.release()
+            # a slow end-mode switch: the safe stream holds Offboard past COM_OF_LOSS_T (1 s of
+            # the board's time, 0.25 s here), so PX4's failsafe never races the switch
+            time.sleep(0.75)
+            assert link.telemetry().mode == "OFFBOARD"
             link.set_mode("HOLD")
             assert link.telemetry().mode == "HOLD" != link.manual_mode  # the loop would stop
             link.set_mode("MANUAL")  # DO_SET_MODE with PX4's main mode 1
@@ -224,11 +229,20 @@ def test_offboard_setpoints_steer_the_boat_and_both_directions_are_in_the_tlog(t
     # PX4 custom modes: HOLD = AUTO (4) / LOITER (3) through Action; MANUAL 1; OFFBOARD 6
     modes = [(m.msg.param2, m.msg.param3) for m in _commands(frames, mavlink.MAV_CMD_DO_SET_MODE)]
     assert list(dict.fromkeys(modes)) == [(4, 3), (1, 0), (6, 0)]
-    offboard = _commands(frames, mavlink.MAV_CMD_DO_SET_MODE)[-1]
+    hold, manual, offboard = (next(m for m in _commands(frames, mavlink.MAV_CMD_DO_SET_MODE)
+                                   if (m.msg.param2, m.msg.param3) == mode)
+                              for mode in ((4, 3), (1, 0), (6, 0)))
     assert offboard.msg.param1 == mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    # released in Offboard: safe setpoints, unbroken, until the board reported HOLD; then none
+    held_at = min(f.t for f in _px4_heartbeats(frames) if _main_mode(f.msg) == 4)
+    kept = [(t, r, s) for t, r, s, _ in sp if released_at <= t < held_at]
+    assert kept and all((r, s) == (0.0, 1.0) for _, r, s in kept)
+    assert kept[-1][0] - kept[0][0] > 0.7 and hold.t > kept[0][0] + 0.7
+    assert max(b[0] - a[0] for a, b in pairwise(kept)) < KEEPALIVE + 0.1
+    assert not [t for t, *_ in sp if held_at + 0.3 < t < manual.t]
     # the stream ran again before the switch to Offboard, for the lead
-    before = [t for t, _, _, _ in sp if t < offboard.t]
-    assert offboard.t - min(t for t in before if t > sp[first_release - 1][0]) > 0.9
+    lead = [t for t, *_ in sp if manual.t < t < offboard.t]
+    assert offboard.t - min(lead) > 0.9
 
 
 @pytest.mark.parametrize("record", [False, True])
@@ -367,7 +381,7 @@ def test_px4_silent_autopilot_safe_setpoints_then_the_stream_stops(tmp_path):
     out = flight.stdout
     safe_at = out.index("old: rudder centred, sail eased")
     assert out.index("telemetry lost", safe_at) < out.index(
-        "Offboard setpoints stopped after a safe one (rudder centred, sail eased)", safe_at)
+        OffboardOutput.released, safe_at)
     frames = read_tlog(tmp_path / "run.tlog")
     last_in = max(f.t for f in frames if not f.ours)
     after = [(r, s) for t, r, s, _ in _setpoints(frames) if t > last_in]
@@ -390,8 +404,7 @@ def test_px4_pilot_mode_change_one_release_and_nothing_after(tmp_path):
             lambda gcs: gcs.command(mavlink.MAV_CMD_DO_SET_MODE,
                                     mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 5, 0))  # ACRO
     assert proc.returncode == 3, out
-    assert ("pilot took over (mode ACRO): Offboard setpoints stopped after a safe one (rudder "
-            "centred, sail eased)" in out)
+    assert f"pilot took over (mode ACRO): {OffboardOutput.released}" in out
     assert centred.time_usec / 1e6 - switched < 2.0  # ACRO's sticks: the rudder centred
     frames = read_tlog(tmp_path / "run.tlog")
     acro_seen = min(f.t for f in _px4_heartbeats(frames) if _main_mode(f.msg) == 5)
@@ -418,15 +431,17 @@ def test_px4_sigterm_hands_back_to_hold_and_leaves_a_complete_log(tmp_path):
         out = "".join(lines) + proc.communicate(timeout=30)[0]
     assert proc.returncode == 0, out
     assert "SIGTERM: stopping" in out
-    assert "stopped: Offboard setpoints stopped after a safe one (rudder centred, sail eased)" \
-        in out and "switched to HOLD" in out
+    assert f"stopped: {OffboardOutput.released}" in out and "switched to HOLD" in out
     frames = read_tlog(tmp_path / "run.tlog")
     sp = _setpoints(frames)
     assert sp[-1][1:3] == (0.0, 1.0)
     hold = _commands(frames, mavlink.MAV_CMD_DO_SET_MODE)[-1]
     assert (hold.msg.param2, hold.msg.param3) == (4, 3)  # then HOLD (AUTO.LOITER)
-    assert hold.t >= sp[-1][0]  # and the stream had stopped: nothing after the safe one
-    assert any(_main_mode(f.msg) == 4 and f.t > hold.t for f in _px4_heartbeats(frames))
+    # safe setpoints until the board reported HOLD (a lost or slow switch never lets PX4's
+    # offboard-loss failsafe in first), then none
+    held_at = min(f.t for f in _px4_heartbeats(frames) if _main_mode(f.msg) == 4 and f.t > hold.t)
+    assert all((r, s) == (0.0, 1.0) for t, r, s, _ in sp if t >= hold.t)
+    assert sp[-1][0] < held_at + 0.3
     record = read_record(tmp_path / "run.csv")
     assert record.columns["next_gate"][-1] >= 1  # the record runs to the signal
     assert (tmp_path / "summary.txt").read_text().startswith("paper-slalom: stopped")
@@ -485,7 +500,7 @@ def test_the_output_sets_the_steering_mode_and_what_a_release_leaves():
         "udpin://127.0.0.1:14540", output="actuator")
     assert (offboard.output, offboard.manual_mode) == ("offboard", "OFFBOARD")
     assert (actuator.output, actuator.manual_mode) == ("actuator", "MANUAL")
-    assert "stopped after a safe one" in offboard.released
+    assert "until PX4 leaves Offboard" in offboard.released
     assert actuator.released == "actuators left safe (rudder centred, sail eased)"
     assert OffboardOutput.note is None and "does not time out" in ActuatorOutput.note
     with pytest.raises(LinkError, match="unknown PX4 output 'servo': one of offboard, actuator"):
@@ -583,7 +598,7 @@ def test_actuator_commands_one_in_flight_both_values_in_it_the_newest_waits():
 def test_an_actuator_refusal_is_a_link_error_at_the_next_send_and_the_release_still_goes():
     direct = _Direct()
     out = ActuatorOutput(direct, 1, lambda: 0.0, lambda _line: None)
-    out.release()
+    out.release(steering=True)
     assert not direct.sent  # never commanded: nothing to leave safe
     out.send(0.5, -1.0)
     direct.wait_sent(1)
@@ -592,12 +607,12 @@ def test_an_actuator_refusal_is_a_link_error_at_the_next_send_and_the_release_st
     with pytest.raises(LinkError, match=r"the autopilot refused to set the rudder and sail "
                                         r"\(DO_SET_ACTUATOR\): MAV_RESULT_DENIED"):
         out.send(0.5, -1.0)
-    out.release()  # sent even after the refusal
+    out.release(steering=False)  # sent even after the refusal, in any mode
     direct.wait_sent(2)
     assert direct.values() == [(0.5, -1.0), (0.0, 1.0)]
     direct.answer()
     assert out.close()  # nothing in flight: at once
-    out.release()
+    out.release(steering=True)
     assert len(direct.sent) == 2  # closed: nothing more goes out
 
 

@@ -361,11 +361,12 @@ class Px4Link:
     def release(self) -> None:
         """Hand back, and leave rudder centred and sail eased.
 
-        Offboard: one safe setpoint, then the stream stops. Out of Offboard (the pilot took
-        over) PX4 ignores it, and nothing follows it; in Offboard the end-mode switch that
-        follows leaves Offboard, and if it does not come, PX4 does after COM_OF_LOSS_T (to
-        COM_OBL_RC_ACT). If the companion dies without this (SIGKILL, a crash, power), PX4's
-        failsafe takes the boat COM_OF_LOSS_T after the last setpoint.
+        Offboard: in Offboard, safe setpoints stream until the end-mode switch that follows
+        is seen through (then they stop), or the link closes; if the switch does not come,
+        PX4 leaves Offboard COM_OF_LOSS_T after the close (to COM_OBL_RC_ACT). Out of Offboard
+        (the pilot took over) one safe setpoint, which PX4 ignores, and nothing after it. If
+        the companion dies without this (SIGKILL, a crash, power), PX4's failsafe takes the
+        boat COM_OF_LOSS_T after the last setpoint.
 
         Actuator: PX4 has no override to hand back and keeps a DO_SET_ACTUATOR value until the
         next one, so the safe values are queued (sent even after a failure :meth:`send`
@@ -374,7 +375,7 @@ class Px4Link:
         boat is disarmed. Either way nothing is sent if the companion never commanded.
         """
         if self._output is not None and not self._closing:
-            self._output.release()
+            self._output.release(steering=self._box.get().mode == self.manual_mode)
 
     # --- the autopilot's stored mission, and what ground stations show ----------------
     def download_mission(self, timeout: float = 10.0) -> list[Waypoint]:

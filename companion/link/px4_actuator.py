@@ -175,10 +175,11 @@ class ActuatorOutput:
         self._actuators.check()
         self._actuators.set(rudder, sail)
 
-    def release(self) -> None:
+    def release(self, steering: bool) -> None:
         """The safe values, queued and never waited for (a lost command is resent until
         :meth:`close`, which waits at most ``CLOSE_WAIT`` for it), even after a failure
-        :meth:`send` reported; nothing if the companion never commanded the actuators."""
+        :meth:`send` reported, in any mode (PX4 keeps them in every one); nothing if the
+        companion never commanded the actuators."""
         if self._actuators.commanded:
             self._actuators.set(*SAFE)
 

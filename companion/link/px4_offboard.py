@@ -17,8 +17,10 @@ Offboard page).
 The stream is the companion's alone: between the loop's commands it repeats the last one for
 at most ``HOLD_LAST`` seconds, then safe values (rudder centred, sail eased); when nothing
 has called the link for ``SILENT_AFTER`` seconds (a hung loop in a live process) it stops, so
-PX4's failsafe acts then too. MAVSDK's Offboard plugin is not used: it resends the last
-setpoint at 20 Hz from its own thread for as long as the process lives, a hung loop included.
+PX4's failsafe acts then too. The hand-back streams safe values until the board reports the
+end mode, so the switch never races the failsafe. MAVSDK's Offboard plugin is not used: it
+resends the last setpoint at 20 Hz from its own thread for as long as the process lives, a
+hung loop included.
 
 SET_ACTUATOR_CONTROL_TARGET in Offboard drives the outputs on PX4 v1.13 only
 (``mavlink_receiver.cpp``, offboard_control_mode.actuator). PX4 v1.14 and later dropped the
@@ -136,6 +138,16 @@ class Setpoints:
             self._cond.notify_all()
             return was
 
+    def keep_safe(self) -> None:
+        """Safe values from now on, sent now and streamed until :meth:`stop` (nothing if it
+        is not streaming); a failed send is left for the next :meth:`stream`, not raised."""
+        with self._cond:
+            if self._values is None or self._closed:
+                return
+            self._set(*SAFE, safe=True)
+            self._send()
+            self._cond.notify_all()
+
     def close(self) -> None:
         """Nothing is sent after this (before MAVSDK is destroyed)."""
         with self._cond:
@@ -201,7 +213,7 @@ class OffboardOutput:
     name = "offboard"
     steering_mode = "OFFBOARD"
     main_mode = MAIN_OFFBOARD
-    released = "Offboard setpoints stopped after a safe one (rudder centred, sail eased)"
+    released = "safe Offboard setpoints (rudder centred, sail eased) until PX4 leaves Offboard"
     note: str | None = None  # nothing to warn of: PX4 times the setpoints out
 
     def __init__(self, direct: Any, target_system: int,
@@ -211,9 +223,17 @@ class OffboardOutput:
     def send(self, rudder: float, sail: float) -> None:
         self._setpoints.stream(rudder, sail, safe=(rudder, sail) == SAFE)
 
-    def release(self) -> None:
-        """One safe setpoint, then the stream stops (nothing if it never streamed)."""
-        self._setpoints.stop(last=SAFE)
+    def release(self, steering: bool) -> None:
+        """Still in Offboard: safe setpoints, streamed until :meth:`stop` (the end-mode switch
+        seen through) or :meth:`close`. A stream that stopped before the switch would race
+        it against PX4's offboard-loss failsafe, COM_OF_LOSS_T later, and a lost or slow
+        command would lose: the boat would end in COM_OBL_RC_ACT's mode, not the end mode.
+        Out of Offboard (the pilot's mode): one safe setpoint, then nothing. Nothing at all if
+        it never streamed."""
+        if steering:
+            self._setpoints.keep_safe()
+        else:
+            self._setpoints.stop(last=SAFE)
 
     def lead(self) -> None:
         """Before switching to Offboard or arming in it: safe setpoints for ``OFFBOARD_LEAD``
