@@ -89,14 +89,19 @@ def test_out_of_irons_once_the_bow_is_out_of_the_padded_zone_and_the_speed_back(
     assert timed_out.mode == FOLLOW
 
 
-def test_into_irons_from_any_mode_on_the_tack_toward_the_path():
-    for mode in (FOLLOW, BEAT, RETURN):
-        # slow, bow 20 deg off the wind to port of the eye, 3 m left of the path: the tack
-        # toward the path is q = -1 (its close-hauled course, -55 deg, closes on it)
-        s = _seen(x2=3.0, heading_deg=20.0, speed=0.1)
+def test_into_irons_on_the_tack_toward_the_path_or_beating_on_the_tack_it_was_making():
+    # slow, bow 20 deg off the wind to port of the eye, 3 m left of the path: the tack
+    # toward the path is q = -1 (its close-hauled course, -55 deg, closes on it)
+    s = _seen(x2=3.0, heading_deg=20.0, speed=0.1)
+    assert tack_toward_path(P, s) == -1.0
+    for mode in (FOLLOW, RETURN):
         into = recover(P, s, _ts(mode, tack=1.0))
         assert (into.mode, into.tack, into.timer) == (RECOVER, -1.0, 0.0)
-        assert tack_toward_path(P, s) == -1.0
+    # beating, stopped in a tack to q = +1: it bears away onto that tack, not back, or the
+    # next cycle's beat would ask for the same tack again and stop in it again
+    for tack in (1.0, -1.0):
+        into = recover(P, s, _ts(BEAT, tack=tack))
+        assert (into.mode, into.tack, into.timer) == (RECOVER, tack, 0.0)
     assert recover(P, _seen(heading_deg=70.0, speed=0.1), _ts(BEAT)).mode == BEAT  # bow clear
     assert recover(P, _seen(heading_deg=20.0, speed=0.3), _ts(BEAT)).mode == BEAT  # moving
     on_path = _seen(x2=0.0, heading_deg=-20.0, speed=0.1)
@@ -170,6 +175,36 @@ def test_beating_near_a_gate_holds_a_fetching_tack_tacks_on_the_layline_and_aims
     assert clear.gate_clear and clear.to_gate < 0.0
     assert beating_tack(P, clear, _ts(BEAT, 1.0), gate, 0) == -1.0
     assert target_heading(P, clear, _ts(BEAT, -1.0)) == clear.bearing
+
+
+def test_a_gate_only_one_tack_goes_through_is_reached_by_climbing_to_its_layline():
+    # the gate's way is 70 deg off the wind's eye: q = +1 (55 deg) goes through its line,
+    # q = -1 (-55 deg) would cross it backwards
+    one_way = Corridor.from_gates((Gate((10.0, 0.0), 4.0, math.radians(70.0)),))
+    below = _seen(x1=6.0, x2=-1.0, corridor=one_way)  # q's course passes 2.8 m to leeward
+    assert below.view.near and not below.gate_clear
+    assert beating_tack(P, below, _ts(BEAT, 1.0), one_way, 0) == -1.0  # climb
+    assert beating_tack(P, below, _ts(BEAT, -1.0), one_way, 0) == -1.0  # climbing: held
+    # climbing outside the corridor, the layline not reached: the edge waits
+    out = _seen(x1=5.0, x2=-3.5, corridor=one_way)
+    assert out.e < -out.view.half_width
+    assert beating_tack(P, out, _ts(BEAT, -1.0), NO_GATES, 0) == 1.0  # the edge, as a rule
+    assert beating_tack(P, out, _ts(BEAT, -1.0), one_way, 0) == -1.0
+    # on the layline (+55 deg from a tack's length on goes through the gate): back to q
+    layline = _seen(x1=7.0, x2=-1.0, corridor=one_way)
+    assert beating_tack(P, layline, _ts(BEAT, -1.0), one_way, 0) == 1.0
+    assert beating_tack(P, layline, _ts(BEAT, 1.0), one_way, 0) == 1.0  # and fetching: held
+    # a gate both tacks go through (its way 20 deg off the eye): no climb, the layline rules
+    two_way = Corridor.from_gates((Gate((10.0, 0.0), 4.0, math.radians(20.0)),))
+    assert beating_tack(P, _seen(x1=6.0, x2=-1.0, corridor=two_way), _ts(BEAT, 1.0), two_way,
+                        0) == 1.0
+    # a mark's line runs on beside the leg: far across it (outside 45 deg of its way) no climb
+    u, n = (math.cos(math.radians(70.0)), math.sin(math.radians(70.0))), (
+        -math.sin(math.radians(70.0)), math.cos(math.radians(70.0)))
+    far = _seen(x1=10.0 - 2.0 * u[0] + 10.0 * n[0], x2=-2.0 * u[1] + 10.0 * n[1],
+                corridor=one_way)  # 2 m before the line, 10 m across, q's course 9.5 m off
+    assert far.view.near and abs(far.view.across) > far.view.along + far.view.half_gate
+    assert beating_tack(P, far, _ts(BEAT, 1.0), one_way, 0) == 1.0
 
 
 def test_tack_decision_picks_the_beating_or_the_following_tack():

@@ -188,14 +188,16 @@ def test_a_boat_that_starts_anywhere_sails_the_course(model, start, tmp_path):
     assert first > 5.0
 
 
-@pytest.mark.e2e  # 72 boats for 1,500 s: half a minute, out of the fast subset
-@pytest.mark.xfail(strict=True, reason="not yet in every wind: from 240 deg (all three speeds) "
-                   "the leg from the windward mark to the leeward gate lies 49 deg off the wind "
-                   "and the beat's one tack passes 3 m beside the gate (issue 14, left open)")
-def test_the_windward_leeward_in_every_wind_of_a_sweep():
+@pytest.mark.e2e  # 72 boats for 1,500 s: half a minute each, out of the fast subset
+@pytest.mark.parametrize("name", ["windward-leeward", "loop"])
+def test_a_course_that_comes_back_in_every_wind_of_a_sweep(name):
+    """From 240 deg the windward-leeward's leg to the leeward gate is a beat that only one
+    tack goes through the gate on, and the loop has such legs in six winds: they pass by
+    climbing to the gate's layline, and by bearing away onto the tack a stopped tack was
+    making."""
     from companion.sim.sweep import sweep
 
-    result = sweep(load_mission(MISSIONS / "windward-leeward.yaml"), directions=24,
+    result = sweep(load_mission(MISSIONS / f"{name}.yaml"), directions=24,
                    speeds=(2.0, 3.0, 4.0))
     missed = [(float(d), float(v)) for i, d in enumerate(result.directions)
               for j, v in enumerate(result.speeds) if result.passed[i, j] != result.gates]

@@ -35,7 +35,11 @@ half-width there (:class:`companion.core.corridor.Corridor`). Modes (:class:`Mod
   whose course crosses the gate, and tacks on the layline: when the other tack's course,
   from where a tack begun now would end (``tack_lead`` further on), crosses the gate within
   the corridor's width there; once the gate's centre bears outside the padded zone it steers
-  straight for it. Back to ``FOLLOW`` once the field is outside the padded zone,
+  straight for it. A gate whose way lies so far off the wind that only one tack goes through
+  its line: below that tack's layline (its course passes the gate to leeward, meeting the
+  gate's line outside the corridor's half-width where the boat is) the boat tacks away and
+  climbs, past the corridor's edge if need be, until the layline rule tacks it back.
+  Back to ``FOLLOW`` once the field is outside the padded zone,
   |alpha| >= zeta_b: the band zeta..zeta_b is the hysteresis.
 * ``RETURN``: following, but outside the corridor (after a beat the boat may be metres off the
   path, and the paper's field pulls it back at only k = 0.1 1/s): head for the path at the
@@ -43,8 +47,9 @@ half-width there (:class:`companion.core.corridor.Corridor`). Modes (:class:`Mod
   that heading is in the no-go zone.
 * ``RECOVER`` (out of irons): entered from any mode when the speed collapses (v < v_stall)
   with the bow inside the padded zone (|bow| < zeta_b). Bear away on the tack toward the path
-  to ``eye + q (zeta_b + bear_away)``, the sail let fly while the bow is in the no-go zone so
-  that the boat makes sternway, the rudder reversed while it does
+  (beating: on the tack it was making, so a tack that stopped half-way is finished, not
+  undone to be tried again) to ``eye + q (zeta_b + bear_away)``, the sail let fly while the
+  bow is in the no-go zone so that the boat makes sternway, the rudder reversed while it does
   (:func:`companion.core.law.rudder_angle`); resume (``FOLLOW``, which goes on at once to
   ``BEAT`` or ``RETURN`` as needed) once the bow is out of the padded zone and the speed back
   to v_resume, or ``recover_timeout`` after that in a wind too light for it.
@@ -225,7 +230,10 @@ def recover(params: TackingParams, s: Situation, ts: TackState) -> TackState:
     """Out of irons: back to FOLLOW once the bow is out of the padded zone and the speed back
     to ``resume_speed`` (or ``recover_timeout`` after it began). Into irons, from any other
     mode: RECOVER when the speed collapses (< ``stall_speed``) with the bow inside the padded
-    zone, on the tack toward the path (:func:`tack_toward_path`)."""
+    zone, on the tack toward the path (:func:`tack_toward_path`), or beating on the tack it
+    had: stopped in a tack, it bears away onto the new one. Turned back instead, the next
+    cycle's beat asks for the same tack again, and the boat stops in it again (the realistic
+    boat did, for minutes, below a gate's layline)."""
     m, zero, zb = s.m, s.zero, params.close_hauled
     mode, q, timer = ts.mode, ts.tack, ts.timer
     done = ((mode == _RECOVER) & (m.abs(s.bow) >= zb)
@@ -234,7 +242,8 @@ def recover(params: TackingParams, s: Situation, ts: TackState) -> TackState:
     timer = m.where(done, zero, timer)
     stall = (mode != _RECOVER) & (s.speed < params.stall_speed) & (m.abs(s.bow) < zb)
     return TackState(m.where(stall, zero + _RECOVER, mode),
-                     m.branch(stall, lambda: tack_toward_path(params, s), lambda: q),
+                     m.branch(stall & (mode != _BEAT), lambda: tack_toward_path(params, s),
+                              lambda: q),
                      m.where(stall, zero, timer))
 
 
@@ -296,7 +305,10 @@ def beating_tack(params: TackingParams, s: Situation, ts: TackState, corridor: C
     with the tack taking the boat further out) and on a gate's layline (the other tack's
     course, from where a tack begun now would end, crosses the gate within the corridor
     there), but not while this tack's course fetches the gate; toward a gate that bears
-    outside the padded zone (:func:`aims_at_gate`)."""
+    outside the padded zone (:func:`aims_at_gate`). A gate only one tack goes through, within
+    45 deg of its way: below that tack's layline by more than the corridor's half-width
+    here (so that, as the edge rule, the funnel times it), tack to climb; climbing, hold the
+    tack (the corridor's edge too) until the layline."""
     m, q, eye, zb, view, e = s.m, ts.tack, s.eye, params.close_hauled, s.view, s.e
     w = view.half_width
     lateral = m.sin(eye + q * zb - s.tau)  # the sign of the tack's de/dt
@@ -308,7 +320,19 @@ def beating_tack(params: TackingParams, s: Situation, ts: TackState, corridor: C
     fwd_o, at_o = _crossing(corridor.ahead(next_gate, ahead_1, ahead_2), eye - q * zb, m)
     fetches = view.near & fwd_q & (m.abs(at_q) <= view.half_gate)
     layline = view.near & fwd_o & (m.abs(at_o) <= view.inner)
-    q = m.where(m.where(fetches, False, outward | layline), -q, q)
+    # A gate only one tack goes through (its way is off the wind's axis): that tack, below its
+    # layline, passes the gate to leeward, and no other rule moves the boat up. Climb on the
+    # other tack until the layline rule tacks back; the corridor's edge waits meanwhile.
+    one_way_q = m.cos(eye - q * zb - view.direction) <= 0.1  # the other tack: not through
+    one_way_o = m.cos(eye + q * zb - view.direction) <= 0.1  # this tack: not through
+    # ... ahead within 45 deg of its way: a mark's line runs on beside the whole leg
+    cone = view.near & (m.abs(view.across) <= view.along + view.half_gate)
+    below_q = cone & fwd_q & one_way_q & (m.abs(at_q) > w) & (
+        q * m.sin(s.bearing - eye - q * zb) < 0.0)
+    climbing = cone & fwd_o & one_way_o & (m.abs(at_o) > view.inner) & (
+        q * m.sin(s.bearing - eye + q * zb) > 0.0)
+    tack = m.where(climbing, layline, outward | layline | below_q)
+    q = m.where(m.where(fetches, False, tack), -q, q)
     return m.where(aims_at_gate(s, ts.mode), m.where(s.to_gate < 0.0, -1.0, 1.0), q)
 
 
