@@ -103,6 +103,9 @@ def test_into_irons_on_the_tack_toward_the_path_or_beating_on_the_tack_it_was_ma
         into = recover(P, s, _ts(BEAT, tack=tack))
         assert (into.mode, into.tack, into.timer) == (RECOVER, tack, 0.0)
     assert recover(P, _seen(heading_deg=70.0, speed=0.1), _ts(BEAT)).mode == BEAT  # bow clear
+    # stopped 60 deg off the wind, outside the padded zone but inside the sector recovering
+    # bears away to (65 deg): in irons too, or nothing would trim the sail to start it
+    assert recover(P, _seen(heading_deg=60.0, speed=0.1), _ts(FOLLOW)).mode == RECOVER
     assert recover(P, _seen(heading_deg=20.0, speed=0.3), _ts(BEAT)).mode == BEAT  # moving
     on_path = _seen(x2=0.0, heading_deg=-20.0, speed=0.1)
     assert tack_toward_path(P, on_path) == -1.0  # on the path: the side the bow is on

@@ -188,6 +188,14 @@ def test_a_boat_that_starts_anywhere_sails_the_course(model, start, tmp_path):
     assert first > 5.0
 
 
+def test_the_figure_eight_from_rest_just_off_the_padded_zone(tmp_path):
+    """The wind from 120 deg: the mission's start, at rest, lies 56 deg off the wind, a degree
+    outside the padded zone. The paper's sheet stalls the sail there and the keel holds the
+    boat: it stayed still for the whole run until that counted as being in irons."""
+    tr, s = _flown(variant("figure-eight", tmp_path, wind_from=120))
+    assert s.all_gates and _all_in_order(tr), s.lines()
+
+
 @pytest.mark.e2e  # 72 boats for 1,500 s: half a minute each, out of the fast subset
 @pytest.mark.parametrize("name", ["windward-leeward", "loop"])
 def test_a_course_that_comes_back_in_every_wind_of_a_sweep(name):

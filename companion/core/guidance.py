@@ -46,13 +46,16 @@ half-width there (:class:`companion.core.corridor.Corridor`). Modes (:class:`Mod
   ``intercept`` angle, tau - sign(e) intercept, until back inside half the corridor; beat if
   that heading is in the no-go zone.
 * ``RECOVER`` (out of irons): entered from any mode when the speed collapses (v < v_stall)
-  with the bow inside the padded zone (|bow| < zeta_b). Bear away on the tack toward the path
-  (beating: on the tack it was making, so a tack that stopped half-way is finished, not
-  undone to be tried again) to ``eye + q (zeta_b + bear_away)``, the sail let fly while the
-  bow is in the no-go zone so that the boat makes sternway, the rudder reversed while it does
-  (:func:`companion.core.law.rudder_angle`); resume (``FOLLOW``, which goes on at once to
-  ``BEAT`` or ``RETURN`` as needed) once the bow is out of the padded zone and the speed back
-  to v_resume, or ``recover_timeout`` after that in a wind too light for it.
+  with the bow inside the padded zone or within ``bear_away`` of it (|bow| < zeta_b +
+  bear_away: stopped there, a sail sheeted by the paper's law stalls and the keel holds the
+  boat, the rudder cannot turn it, and nothing else would move it). Bear away on the tack
+  toward the path (beating: on the tack it was making, so a tack that stopped half-way is
+  finished, not undone to be tried again) to ``eye + q (zeta_b + bear_away)``, the sail let
+  fly while the bow is in the no-go zone so that the boat makes sternway, the rudder
+  reversed while it does (:func:`companion.core.law.rudder_angle`); resume (``FOLLOW``,
+  which goes on at once to ``BEAT`` or ``RETURN`` as needed) once the bow is out of the
+  padded zone and the speed back to v_resume, or ``recover_timeout`` after that in a wind
+  too light for it.
 
 Beating, returning and recovering, the turn-rate request is ``-turn_gain sawtooth(theta -
 target)`` (eq. 13 without the anticipation term: the target is a constant; the gain puts the
@@ -150,7 +153,7 @@ class TackingParams:
     intercept: float = math.radians(45.0)  # the angle to the path when returning to it
     turn_gain: float = 3.0  # [1/s]: omega_hat = -turn_gain sawtooth(theta - target)
     sail_ideal: float = math.radians(20.0)  # angle of attack of the apparent-wind trim
-    stall_speed: float = 0.2  # [m/s]: slower with the bow in the padded zone: in irons
+    stall_speed: float = 0.2  # [m/s]: slower with the bow near the padded zone: in irons
     resume_speed: float = 0.5  # [m/s]: out of irons once this fast with the bow out of it
     recover_timeout: float = 10.0  # [s] recovering: resume then even if still slow
     bear_away: float = math.radians(10.0)  # recovering: this beyond close-hauled
@@ -230,17 +233,18 @@ def recover(params: TackingParams, s: Situation, ts: TackState) -> TackState:
     """Out of irons: back to FOLLOW once the bow is out of the padded zone and the speed back
     to ``resume_speed`` (or ``recover_timeout`` after it began). Into irons, from any other
     mode: RECOVER when the speed collapses (< ``stall_speed``) with the bow inside the padded
-    zone, on the tack toward the path (:func:`tack_toward_path`), or beating on the tack it
-    had: stopped in a tack, it bears away onto the new one. Turned back instead, the next
-    cycle's beat asks for the same tack again, and the boat stops in it again (the realistic
-    boat did, for minutes, below a gate's layline)."""
+    zone or within ``bear_away`` of it, on the tack toward the path (:func:`tack_toward_path`),
+    or beating on the tack it had: stopped in a tack, it bears away onto the new one. Turned
+    back instead, the next cycle's beat asks for the same tack again, and the boat stops in it
+    again (the realistic boat did, for minutes, below a gate's layline)."""
     m, zero, zb = s.m, s.zero, params.close_hauled
     mode, q, timer = ts.mode, ts.tack, ts.timer
     done = ((mode == _RECOVER) & (m.abs(s.bow) >= zb)
             & ((s.speed >= params.resume_speed) | (timer >= params.recover_timeout)))
     mode = m.where(done, zero + _FOLLOW, mode)
     timer = m.where(done, zero, timer)
-    stall = (mode != _RECOVER) & (s.speed < params.stall_speed) & (m.abs(s.bow) < zb)
+    stall = ((mode != _RECOVER) & (s.speed < params.stall_speed)
+             & (m.abs(s.bow) < zb + params.bear_away))
     return TackState(m.where(stall, zero + _RECOVER, mode),
                      m.branch(stall & (mode != _BEAT), lambda: tack_toward_path(params, s),
                               lambda: q),
