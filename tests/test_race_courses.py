@@ -211,6 +211,8 @@ def test_a_course_that_comes_back_in_every_wind_of_a_sweep(name):
               for j, v in enumerate(result.speeds) if result.passed[i, j] != result.gates]
     assert result.passed.shape == (24, 3) and result.gates == 6
     assert not missed, "\n".join(result.table())
+    noun = "items" if name == "windward-leeward" else "gates"  # a mark is not a gate
+    assert result.table()[-1] == f"all {noun} in 72 of 72 winds"
 
 
 # -- bad input: one line, exit 2 -----------------------------------------------------------------

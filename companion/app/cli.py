@@ -178,30 +178,36 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if args.plot:
         from companion.app.plot import plot_sweep
 
-        plot_sweep(result, args.plot, course_deg=_course_deg(mission),
+        course_deg, course_label = _course_deg(mission)
+        plot_sweep(result, args.plot, course_deg=course_deg, course_label=course_label,
                    title=f"{mission.name} ({mission.boat.model} boat, at most "
                          f"{result.mission.end.duration:g} s): the wind from each compass "
-                         f"direction; all gates in {int((result.passed == result.gates).sum())}"
+                         f"direction; all {result.noun} in "
+                         f"{int((result.passed == result.gates).sum())}"
                          f" of {result.passed.size} winds")
         print(f"  wrote {args.plot}")
     return EXIT_OK if bool((result.passed == result.gates).all()) else EXIT_MISSED
 
 
-def _course_deg(mission: Mission) -> float | None:
-    """The compass direction from the first gate to the last (None with fewer than 2)."""
+def _course_deg(mission: Mission) -> tuple[float | None, str]:
+    """The compass direction the course runs toward, and what to call it: from the first gate
+    to the last ("course ahead"), on a race course from the first item to the second ("first
+    leg": its last item may lie beside its first); None with fewer than 2 gates."""
     import math
 
     from companion.core.fields import SineSlalomField
     from companion.core.frames import DEFAULT_X1_BEARING_DEG, heading_to_compass
 
     if len(mission.gates) < 2:
-        return None
-    (a1, a2), (b1, b2) = mission.gates[0].center, mission.gates[-1].center
+        return None, ""
+    race = mission.race is not None
+    (a1, a2), (b1, b2) = mission.gates[0].center, mission.gates[1 if race else -1].center
     heading = math.atan2(b2 - a2, b1 - a1)
     if isinstance(mission.field, SineSlalomField):  # the slalom's own axis
         heading = 0.0 if mission.field.direction > 0 else math.pi
     bearing = mission.origin.x1_bearing_deg if mission.origin else DEFAULT_X1_BEARING_DEG
-    return math.degrees(float(heading_to_compass(heading, bearing)))
+    return (math.degrees(float(heading_to_compass(heading, bearing))),
+            "first\nleg" if race else "course\nahead")
 
 
 def _cmd_missions(args: argparse.Namespace) -> int:

@@ -218,12 +218,12 @@ def _spans(t: np.ndarray, on: np.ndarray) -> list[tuple[float, float]]:
 
 
 def plot_sweep(result, out: str | Path, title: str | None = None,
-               course_deg: float | None = None) -> None:
+               course_deg: float | None = None, course_label: str = "course\nahead") -> None:
     """The wind rose of a :class:`companion.sim.sweep.Sweep`: for each direction the wind
     comes from (compass, north up, clockwise) and each speed, the gates passed (left) and the
     time to the last gate (right; a missed gate leaves a gap and a cross on the rim).
     ``course_deg``: the compass direction the course runs toward, drawn dashed (a wind from
-    there is dead ahead)."""
+    there is dead ahead) and labelled ``course_label``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -239,6 +239,8 @@ def plot_sweep(result, out: str | Path, title: str | None = None,
         time = np.append(result.time[:, j], result.time[0, j])
         ax_g.plot(theta, passed, "o-", color=color, ms=4, lw=1.2, label=f"{speed:g} m/s")
         ax_t.plot(theta, time, "o-", color=color, ms=4, lw=1.2, label=f"{speed:g} m/s")
+    noun = result.noun
+    a_miss = "a gate missed" if noun == "gates" else "an item missed"
     finite = result.time[np.isfinite(result.time)]
     top = 1.08 * float(finite.max()) if finite.size else 1.0
     ax_t.set_ylim(0, top)
@@ -247,15 +249,15 @@ def plot_sweep(result, out: str | Path, title: str | None = None,
         if len(missed):
             ax_t.plot(np.radians(result.directions[missed]), np.full(len(missed), 0.97 * top),
                       "X", color=color, mec="tab:red", mew=1.2, ms=8, ls="none",
-                      label=f"{result.speeds[j]:g} m/s: a gate missed", clip_on=False)
+                      label=f"{result.speeds[j]:g} m/s: {a_miss}", clip_on=False)
     ax_g.set_ylim(0, result.gates + 0.5)
     ax_g.set_yticks(range(0, result.gates + 1, max(1, result.gates // 3)))
-    for ax, what in ((ax_g, f"gates passed (of {result.gates})"),
-                     (ax_t, "time to the last gate [s]")):
+    for ax, what in ((ax_g, f"{noun} passed (of {result.gates})"),
+                     (ax_t, f"time to the last {noun[:-1]} [s]")):
         if course_deg is not None:
             top = ax.get_ylim()[1]
             ax.plot([math.radians(course_deg)] * 2, [0, top], "--", color="gray", lw=1)
-            ax.annotate("course\nahead", (math.radians(course_deg), 0.82 * top),
+            ax.annotate(course_label, (math.radians(course_deg), 0.82 * top),
                         color="gray", fontsize=8, ha="center", va="center",
                         bbox={"fc": "white", "ec": "none", "alpha": 0.7, "pad": 1})
         ax.set_theta_zero_location("N")

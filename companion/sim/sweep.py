@@ -34,12 +34,17 @@ class Sweep:
     tacks: np.ndarray  # (d, s)
     recoveries: np.ndarray  # (d, s)
 
+    @property
+    def noun(self) -> str:
+        """What the course's items are called: "gates", or "items" when some are marks."""
+        return self.mission.race.noun if self.mission.race is not None else "gates"
+
     def table(self) -> list[str]:
         """The sweep as text: a row per direction, a column per speed (gates passed, time to
         the last gate, tacks; "-" for a time: a gate missed within the mission's duration)."""
         cell = 22  # "   " gates(5) " " time(7) " " tacks(5)
         lines = ["from [deg]" + "".join(f"{f'{s:g} m/s':>{cell}}" for s in self.speeds),
-                 " " * 10 + f"   gates {'time':>7} {'tacks':>5}" * len(self.speeds)]
+                 " " * 10 + f"   {self.noun} {'time':>7} {'tacks':>5}" * len(self.speeds)]
         for i, d in enumerate(self.directions):
             row = f"{d:>10g}"
             for j in range(len(self.speeds)):
@@ -49,7 +54,7 @@ class Sweep:
                 row += f"   {n:>2d}/{self.gates:<2d} {when:>7} {tacks:5d}"
             lines.append(row)
         ok = int((self.passed == self.gates).sum())
-        lines.append(f"all gates in {ok} of {self.passed.size} winds")
+        lines.append(f"all {self.noun} in {ok} of {self.passed.size} winds")
         return lines
 
 
