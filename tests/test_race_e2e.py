@@ -33,14 +33,15 @@ def test_a_loop_started_beside_its_lead_out(model, wind_from, tmp_path):
     assert _items(flight) == [f"gate {i}/6" for i in range(1, 7)]
 
 
-def test_a_figure_eight_passes_its_start_line_twice_in_order(tmp_path):
-    flight = fly(str(variant("figure-eight", tmp_path, model="ardupilot")), tmp_path / "out")
+@pytest.mark.parametrize("model", ["realistic", "ardupilot"])
+def test_a_figure_eight_passes_its_start_line_twice_in_order(model, tmp_path):
+    flight = fly(str(variant("figure-eight", tmp_path, model=model)), tmp_path / "out")
     _all(flight, 8)
     assert _items(flight) == [f"gate {i}/8" for i in range(1, 9)]
 
 
 @pytest.mark.parametrize(("model", "wind_from"), [("realistic", 0), ("ardupilot", 270),
-                                                  ("realistic", 135)])
+                                                  ("realistic", 135), ("realistic", 240)])
 def test_a_windward_leeward_of_two_laps(model, wind_from, tmp_path):
     flight = fly(str(variant("windward-leeward", tmp_path, model=model, wind_from=wind_from)),
                  tmp_path / "out")
