@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from companion.core.fields import LineField
 from companion.core.gates import GateTracker
 from companion.core.metrics import BATCH, RunMetrics, Running, summarize
 from companion.mission import load_mission
@@ -144,3 +145,23 @@ def test_running_equals_the_whole_series(values: list[float]) -> None:
     assert r.pstdev == pytest.approx(statistics.pstdev(values), rel=1e-9, abs=1e-15)
     assert (r.lo, r.hi) == (min(values), max(values))
     assert r.max_deviation == pytest.approx(max(abs(v - mean) for v in values), rel=1e-9)
+
+
+def test_two_gates_passed_in_one_move_both_count_and_a_jumped_one_is_missed():
+    """The live loop hands on its tracker's events: two gates close together, passed in one
+    cycle, are both passed; a gate the tracker looked past (a race course's lookahead) is
+    missed. Without the events, a jump of two counts only the gate before the new count."""
+    line = LineField((0.0, 0.0), (100.0, 0.0))
+    told, guessed = RunMetrics(line, 3), RunMetrics(line, 3)
+    for metrics, passes in ((told, (0, 1)), (guessed, None)):
+        metrics.add(0.0, 0.0, 0.0, 3.0, 0)
+        metrics.add(0.1, 0.3, 0.0, 3.0, 2, passes)
+        metrics.add(0.2, 0.6, 0.0, 3.0, 3, None if passes is None else (2,))
+    assert told.summary().gates_passed == (0, 1, 2) and told.summary().gates_missed == ()
+    assert guessed.summary().gates_missed == (0,)
+    looked_past = RunMetrics(line, 3)
+    looked_past.add(0.0, 0.0, 0.0, 3.0, 0)
+    looked_past.add(0.1, 0.3, 0.0, 3.0, 2, (1,))
+    summary = looked_past.summary()
+    assert summary.gates_passed == (1,) and summary.gates_missed == (0, 2)
+    assert summary.time_to_last_gate is None

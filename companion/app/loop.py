@@ -724,9 +724,11 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
     the cross-track distance (Newton on the foot point, dearer than the law): the record's
     writer and the ground report work it out from the position, off the cycle."""
     mission, tracker, race = flight.mission, flight.tracker, flight.race
+    passes: list[int] = []
     if flight.last_pos is not None:
         x1, x2 = flight.last_pos
-        for _, g in tracker.update(x1, x2, state.x1, state.x2, now):
+        passes = [g for _, g in tracker.update(x1, x2, state.x1, state.x2, now)]
+        for g in passes:
             what = (f"gate {g + 1}/{len(mission.gates)} passed" if race is None
                     else f"{race.describe(g)} {race.verb(g)}")
             on_event(Event(f"{what} at t = {now:.1f} s", INFO))
@@ -737,7 +739,7 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
             tracker.skip()
     flight.last_pos = (state.x1, state.x2)
     flight.metrics.add(now, _one(state.x1), _one(state.x2), _one(state.speed),
-                       tracker.next_of())
+                       tracker.next_of(), passes)
     flight.result.cycles += 1
     return {
         "t_s": now, "x1_m": _one(state.x1), "x2_m": _one(state.x2),

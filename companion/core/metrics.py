@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -200,16 +201,28 @@ class RunMetrics:
         moving past it next is no pass."""
         self._skipped.add(gate)
 
-    def add(self, t: float, x1: float, x2: float, speed: float, next_gate: int) -> None:
-        """One sample: time [s], position [m], speed [m/s], the gate expected next."""
+    def add(self, t: float, x1: float, x2: float, speed: float, next_gate: int,
+            passes: Sequence[int] | None = None) -> None:
+        """One sample: time [s], position [m], speed [m/s], the gate expected next, and the
+        gates passed in the move to it if the caller knows them (a tracker's events). Without
+        them the count moving on is the pass of the gate before ``next_gate``, and the ones
+        jumped over are missed; with them, two gates passed in one move both count."""
         if next_gate > self._next:
             self._next = next_gate
-            if next_gate - 1 not in self._skipped:  # the ones jumped over are missed
-                self.passed.append(next_gate - 1)
-                if self.first_at is None:
-                    self.first_at = t
-                if next_gate >= self.gates:
-                    self.last_at = t
+            if passes is None:
+                passes = () if next_gate - 1 in self._skipped else (next_gate - 1,)
+            for gate in sorted(passes):
+                self._pass(gate, t)
+        self._sample(t, x1, x2, speed, next_gate)
+
+    def _pass(self, gate: int, t: float) -> None:
+        self.passed.append(gate)
+        if self.first_at is None:
+            self.first_at = t
+        if gate >= self.gates - 1:
+            self.last_at = t
+
+    def _sample(self, t: float, x1: float, x2: float, speed: float, next_gate: int) -> None:
         if not self._speed.n:
             self._t0 = t
         self._t = t
