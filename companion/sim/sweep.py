@@ -33,6 +33,8 @@ class Sweep:
     time: np.ndarray  # (d, s) [s] to the last gate, NaN if one was missed
     tacks: np.ndarray  # (d, s)
     recoveries: np.ndarray  # (d, s)
+    # (d, s): not every gate, but none missed either: the mission's duration ended first
+    out_of_time: np.ndarray | None = None
 
     @property
     def noun(self) -> str:
@@ -55,6 +57,12 @@ class Sweep:
             lines.append(row)
         ok = int((self.passed == self.gates).sum())
         lines.append(f"all {self.noun} in {ok} of {self.passed.size} winds")
+        late = 0 if self.out_of_time is None else int(self.out_of_time.sum())
+        if late:
+            duration = self.mission.end.duration
+            lines.append(f"in {late} of the other {self.passed.size - ok} the {duration:g} s "
+                         f"ran out before the last {self.noun[:-1]}, none missed: "
+                         "--duration S flies longer")
         return lines
 
 
@@ -80,6 +88,9 @@ def sweep(mission: Mission, directions: int = 12, speeds: Sequence[float] | None
     starts = np.repeat(start_states(mission), boats, axis=0)
     traj = simulate(mission, starts, wind=wind, progress=progress)
     passed = np.isfinite(traj.pass_time).sum(axis=1)
+    # the gates passed are the first ones, up to the count: none was missed on the way
+    in_order = np.isfinite(traj.pass_time).cumprod(axis=1).sum(axis=1) == passed
+    out_of_time = in_order & (passed < len(mission.gates))
     time = np.where(passed == len(mission.gates), np.nanmax(traj.pass_time, axis=1)
                     if len(mission.gates) else 0.0, np.nan)
     if traj.mode is not None and traj.tack is not None:
@@ -91,4 +102,4 @@ def sweep(mission: Mission, directions: int = 12, speeds: Sequence[float] | None
     shape = d_grid.shape
     return Sweep(mission, dirs, spd, len(mission.gates), passed.reshape(shape),
                  time.reshape(shape), tacks.reshape(shape).astype(int),
-                 recoveries.reshape(shape).astype(int))
+                 recoveries.reshape(shape).astype(int), out_of_time.reshape(shape))
