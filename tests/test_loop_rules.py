@@ -11,8 +11,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pytest
+import yaml
 
-from companion.app.loop import FlightResult, LoopSettings, WallClock, fly
+from companion.app.loop import INFO, WARNING, FlightResult, LoopSettings, WallClock, fly
 from companion.app.records import COLUMNS, read_record, write_record
 from companion.app.run import board_pwm_map
 from companion.core.frames import heading_to_compass
@@ -679,3 +680,47 @@ def test_a_mission_with_the_rudder_and_the_sail_on_one_channel_is_refused(tmp_pa
 def test_everything_silent_is_telemetry_lost_not_the_heartbeat():
     r = run(Boat(silent=lambda t: t > 1.05, beats=lambda t: t < 0.5), mission=short(duration=10))
     assert r.result.reason.startswith("telemetry lost (3.")
+
+
+# --- a race course: an item missed ------------------------------------------------------------
+
+@dataclass
+class StraightBoat(Boat):
+    """Sails along x2 = 0 toward +x1, whatever it is told."""
+
+    def position(self, t: float) -> tuple[float, float, float]:
+        return self.x1 + self.speed * t, 0.0, 0.0
+
+
+@pytest.mark.parametrize(("centers", "missed", "passed"), [
+    # gate 2 30 m beside the line: gate 3, on it, is passed first (the tracker looks one
+    # ahead), which leaves gate 2 missed
+    (((0, 0), (40, 30), (80, 0), (120, 0)), (1,), (0, 2, 3)),
+    # gates 2 and 3 beside it: the boat leaves gate 2's part of the course 10 m past its end
+    # (BEYOND_M), and gate 4 passed first leaves gate 3 missed
+    (((0, 0), (40, 30), (80, 30), (120, 0), (160, 0)), (1, 2), (0, 3, 4)),
+], ids=["looked past", "left behind"])
+def test_an_item_the_boat_sails_past_is_said_missed_at_once_and_the_next_ones_count(
+        centers, missed, passed, tmp_path):
+    """Whatever it is told, the boat sails a straight line that misses some gates: each is
+    said missed (a WARNING to the ground station) as the boat leaves it behind, before the
+    next gate passed, and the summary has them missed and the others passed."""
+    path = tmp_path / "beside.yaml"
+    path.write_text(yaml.safe_dump({
+        "name": "beside", "path": {"kind": "through_gates"},
+        "gates": [{"center": list(c), "width_m": 5, "direction_deg": 0} for c in centers],
+        "wind": {"speed_mps": 3, "from_compass_deg": 0}, "boat": {"model": "paper"},
+        "end": {"after_last_gate": True, "linger_s": 2, "duration_s": 150}}))
+    r = run(StraightBoat(), mission=load_mission(path))
+    n = len(centers)
+    said = [(str(e), getattr(e, "severity", None)) for e in r.events]
+    told = [(text.split(" at t = ")[0], severity) for text, severity in said
+            if text.startswith("gate ") and " at t = " in text]
+    want = sorted([(f"gate {g + 1}/{n} missed", WARNING) for g in missed]
+                  + [(f"gate {g + 1}/{n} passed", INFO) for g in passed],
+                  key=lambda item: int(item[0].split()[1].split("/")[0]))
+    assert told == want
+    assert all("sailing on to the next" in text for text, _ in said if " missed at " in text)
+    assert r.result.completed and r.result.summary is not None
+    assert r.result.summary.gates_passed == passed
+    assert r.result.summary.gates_missed == missed

@@ -15,7 +15,7 @@ import yaml
 from companion.core.gate_path import GatePathField
 from companion.core.gates import Gate, GateTracker
 from companion.core.marks import PORT, STARBOARD, Mark, rounding
-from companion.core.race import CourseItemError, GateSpec, lay_race
+from companion.core.race import BEYOND_M, CourseItemError, GateSpec, lay_race
 from companion.mission import load_mission
 from companion.sim.simulate import simulate
 from tests.race import BOATS, MISSIONS, variant
@@ -213,6 +213,30 @@ def test_a_course_that_comes_back_in_every_wind_of_a_sweep(name):
     assert not missed, "\n".join(result.table())
     noun = "items" if name == "windward-leeward" else "gates"  # a mark is not a gate
     assert result.table()[-1] == f"all {noun} in 72 of 72 winds"
+
+
+def test_an_item_is_missed_once_the_boat_is_beyond_its_window_by_more_than_beyond_m():
+    race = load_mission(MISSIONS / "windward-leeward.yaml").race
+    assert race is not None
+    pts, units = race._path_points
+    for item in range(race.count - 1):
+        end = race.window(item)[1] + 1
+        (e1, e2), (t1, t2) = pts[end], units[end]
+        side = (-t2 * 0.5, t1 * 0.5)  # half a metre beside the path: the foot is still the end
+
+        def at(d, e1=e1, e2=e2, t1=t1, t2=t2, side=side):
+            return e1 + d * t1 + side[0], e2 + d * t2 + side[1]
+        assert race.missed(item, *at(BEYOND_M + 1.0)), item
+        assert not race.missed(item, *at(BEYOND_M - 1.0)), item
+        assert not race.missed(item + 1, *at(BEYOND_M + 1.0)) or item + 1 == race.count - 1
+        # a batch of these boats says the same, boat by boat
+        x1, x2 = zip(*(at(d) for d in (BEYOND_M + 1.0, BEYOND_M - 1.0)), strict=True)
+        assert race.missed(np.array([item, item]), np.array(x1), np.array(x2)).tolist() == [
+            True, False]
+    # the last item never: its window runs on into the lead-out
+    last_end = len(race.field.controls) - 1
+    far = pts[last_end] + 50.0 * units[last_end]
+    assert not race.missed(race.count - 1, *far)
 
 
 # -- bad input: one line, exit 2 -----------------------------------------------------------------

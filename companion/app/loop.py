@@ -718,6 +718,13 @@ def _time_cycle(flight: _Flight, wall: float, cpu: float) -> None:
     flight.wall_prev = wall
 
 
+def _missed(flight: _Flight, gate: int, now: float) -> Event:
+    """What the run says of a gate (or item) left behind without passing it."""
+    what = (f"gate {gate + 1}/{len(flight.mission.gates)}" if flight.race is None
+            else flight.race.describe(gate))
+    return Event(f"{what} missed at t = {now:.1f} s: sailing on to the next", WARNING)
+
+
 def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cmd: Command,
                    out: Actuation, on_event: Callable[[str], None]) -> Row:
     """Advance the gates along the move since the last cycle; the cycle's record row, without
@@ -727,14 +734,17 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
     passes: list[int] = []
     if flight.last_pos is not None:
         x1, x2 = flight.last_pos
+        expected = tracker.next_of()
         passes = [g for _, g in tracker.update(x1, x2, state.x1, state.x2, now)]
         for g in passes:
+            for jumped in range(expected, g):  # a later gate passed first: these were missed
+                on_event(_missed(flight, jumped, now))
+            expected = max(expected, g + 1)
             what = (f"gate {g + 1}/{len(mission.gates)} passed" if race is None
                     else f"{race.describe(g)} {race.verb(g)}")
             on_event(Event(f"{what} at t = {now:.1f} s", INFO))
         if race is not None and race.missed(tracker.next_of(), state.x1, state.x2, flight.hint):
-            on_event(Event(f"{race.describe(tracker.next_of())} missed at t = {now:.1f} s: "
-                           "sailing on to the next", WARNING))
+            on_event(_missed(flight, tracker.next_of(), now))
             flight.metrics.skip(tracker.next_of())
             tracker.skip()
     flight.last_pos = (state.x1, state.x2)

@@ -162,9 +162,11 @@ class RaceCourse:
         pts, units = self._path_points
         e1, e2 = pts[end, 0], pts[end, 1]
         t1, t2 = units[end, 0], units[end, 1]
+        past = (np.asarray(x1) - e1) * t1 + (np.asarray(x2) - e2) * t2 > BEYOND_M
+        if type(next_item) is int and not (past and next_item < self.count - 1):
+            return False  # one boat, not past the end: no foot point to look for
         c1, c2, *_ = self.field_for(next_item, hint).foot(x1, x2)
         at_end = np.hypot(c1 - e1, c2 - e2) < 1e-6
-        past = (np.asarray(x1) - e1) * t1 + (np.asarray(x2) - e2) * t2 > BEYOND_M
         out = at_end & past & (k < self.count - 1)
         return bool(out) if type(next_item) is int else out
 
