@@ -341,3 +341,4 @@ def test_a_killed_companion_leaves_only_overrides_that_expire(tmp_path):
     assert steered.servo1_raw != 1500
     assert neutral.time_usec / 1e6 - killed_at <= 3.0 + 0.5  # RC_OVERRIDE_TIME, sim seconds
     assert later.servo1_raw == 1500  # and it stays with the radio
+

@@ -13,7 +13,16 @@ import numpy as np
 import pytest
 import yaml
 
-from companion.app.loop import INFO, WARNING, FlightResult, LoopSettings, WallClock, fly
+from companion.app.loop import (
+    INFO,
+    RESEND_S,
+    WARNING,
+    FlightResult,
+    LockstepClock,
+    LoopSettings,
+    WallClock,
+    fly,
+)
 from companion.app.records import COLUMNS, read_record, write_record
 from companion.app.run import board_pwm_map
 from companion.core.frames import heading_to_compass
@@ -724,3 +733,58 @@ def test_an_item_the_boat_sails_past_is_said_missed_at_once_and_the_next_ones_co
     assert r.result.completed and r.result.summary is not None
     assert r.result.summary.gates_passed == passed
     assert r.result.summary.gates_missed == missed
+
+
+# --- lockstep: one command per state --------------------------------------------------------
+
+def _lockstep_link(position_at: float) -> FakeLink:
+    link = FakeLink()
+    link.box.update(position_at=position_at, attitude_at=position_at, boot_time=10.0,
+                    latitude_deg=48.0, longitude_deg=-4.0, yaw_ned=0.0, position_ready=True)
+    return link
+
+
+def _answer_after(link: FakeLink, delay: float, boot_time: float) -> threading.Thread:
+    def answer() -> None:
+        time.sleep(delay)
+        now = time.monotonic()
+        link.box.update(position_at=now, attitude_at=now, boot_time=boot_time)
+    thread = threading.Thread(target=answer)
+    thread.start()
+    return thread
+
+
+def test_lockstep_waits_for_a_late_answer_rather_than_cycle_again_on_the_same_state():
+    """The SITL's answer comes 0.3 s late, longer than the 0.15 s a re-send used to wait: the
+    wait ends with it, not before (a second cycle on the old state would step the SITL twice
+    on one state)."""
+    link = _lockstep_link(time.monotonic())
+    clock = LockstepClock(link, patience=1.0)
+    assert clock.now() == 0.0  # the autopilot's time, from its first position
+    late = _answer_after(link, 0.3, 10.1)
+    clock.wait_until(0.1, link, threading.Event(), fresh_after=link.telemetry())
+    late.join()
+    assert clock.now() == pytest.approx(0.1)
+
+
+def test_lockstep_silent_the_wait_ends_once_the_telemetry_is_stale_then_a_cycle_a_resend():
+    """No answer: the wait ends once the newest telemetry is ``patience`` old (the loop's
+    staleness rules then act), and with it already that old, after RESEND_S each time (no
+    busy loop); a mode the pilot chose ends it at once."""
+    link = _lockstep_link(time.monotonic() - 0.6)
+    clock = LockstepClock(link, patience=0.8)
+    clock.now()
+    clock.wait_until(0.1, link, threading.Event(), fresh_after=link.telemetry())
+    assert clock.age(link.telemetry()) >= 0.8 and clock.now() == 0.0
+    began = time.monotonic()
+    clock.wait_until(0.1, link, threading.Event(), fresh_after=link.telemetry())
+    assert time.monotonic() - began >= RESEND_S
+    switch = threading.Timer(0.1, lambda: link.box.update(mode="ACRO"))
+    fresh = _lockstep_link(time.monotonic())
+    link.box.update(position_at=fresh.box.get().position_at,
+                    attitude_at=fresh.box.get().attitude_at)
+    switch.start()
+    clock.wait_until(0.1, link, threading.Event(), fresh_after=link.telemetry())
+    switch.join()
+    assert link.telemetry().mode == "ACRO"
+    assert clock.age(link.telemetry()) < 0.8  # it ended for the mode, not for the age

@@ -66,7 +66,8 @@ def _measure(options: CalibrateOptions, link: Link, settings: LoopSettings,
         if options.wind else None
     lo = options.link
     link.request_rates(10.0)
-    clock = LockstepClock(link) if lo.lockstep else WallClock(lo.speedup)
+    clock = (LockstepClock(link, patience=settings.stale_after) if lo.lockstep
+             else WallClock(lo.speedup))
     start_fresh(link, clock, settings.stale_after / 2, lo.lockstep)
     samples = manoeuvre(link, LocalFrame(origin), wind, clock, session.stop, on_event=say,
                         staleness=settings.staleness(say), health_grace=settings.health_grace)

@@ -363,13 +363,24 @@ class WallClock(_LinkAges):
         return arrived + (2.0 - PHASE_SLACK) * period if math.isfinite(arrived) else t
 
 
+RESEND_S = 0.15  # [s wall] lockstep, the SITL silent: the shortest wait between two cycles
+
+
 class LockstepClock(_LinkAges):
     """Mission time is the autopilot's time of its newest position (a lockstep SITL); ages
-    stay in wall seconds, so a lockstep peer that stops answering is stale."""
+    stay in wall seconds, so a lockstep peer that stops answering is stale.
+
+    A lockstep SITL steps once per command it serves, so the loop sends one command per
+    state: it waits for the SITL's answer until the newest telemetry is ``patience`` wall
+    seconds old (the loop's ``stale_after``, when its staleness rules act), not a fixed
+    re-send time. A re-send after a fixed 0.15 s found a loaded machine's late answer still
+    on its way: the SITL then stepped twice on one state, the commands slid against the
+    physics, and one run in three of the realistic boat missed a gate by a metre."""
 
     def __init__(self, link: Link, monotonic: Callable[[], float] = time.monotonic,
-                 scale: float = 1.0):
+                 scale: float = 1.0, patience: float = 1.0):
         self._link, self._monotonic, self.scale = link, monotonic, scale
+        self.patience = patience
         self._t0: float | None = None
 
     def _boot(self, tel: Telemetry) -> float:
@@ -390,12 +401,19 @@ class LockstepClock(_LinkAges):
     def wait_until(self, t: float, link: Link, stop: threading.Event,
                    fresh_after: Telemetry | None = None, opens: float = -math.inf) -> None:
         # the SITL's time reaches t only once served: its telemetry for t is the fresh one;
-        # a refused sample is the SITL's answer too (its time never reaches the box)
-        deadline = self._monotonic() + 0.15  # then re-send: a lost packet
+        # a refused sample is the SITL's answer too (its time never reaches the box), and a
+        # mode the pilot chose is for the loop to see at once
+        start = self._monotonic()
+        entry = link.telemetry()
         refused_at = fresh_after.refused_at if fresh_after is not None else math.inf
         poll = 0.005 if fresh_after is not None and fresh_after.distrust else 0.05
-        while not stop.is_set() and self.now() < t - 1e-6 and self._monotonic() < deadline:
-            if link.telemetry().refused_at > refused_at:
+        while not stop.is_set() and self.now() < t - 1e-6:
+            tel = link.telemetry()
+            if tel.refused_at > refused_at or tel.mode != entry.mode:
+                return
+            # no answer: the loop's staleness rules take over once the telemetry is old (at
+            # most one cycle per RESEND_S then, the safe command among them)
+            if self._monotonic() - start >= RESEND_S and self.age(tel) >= self.patience:
                 return
             link.wait_telemetry(t - 1e-6 + (self._t0 or 0.0), poll)
 

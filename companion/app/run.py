@@ -111,7 +111,8 @@ def _fly(options: RunOptions, mission: Mission, link: Link, frame: LocalFrame,
                         f"can be switched to here ({', '.join(link.end_modes)})")
     preflight(link, lo.arm, lo.timeout, lo.lockstep, lo.mode_policy, session.stop)
     link.request_rates(min(25.0, mission.rate_hz))
-    clock = LockstepClock(link) if lo.lockstep else WallClock(lo.speedup)
+    clock = (LockstepClock(link, patience=settings.stale_after) if lo.lockstep
+             else WallClock(lo.speedup))
     start_fresh(link, clock, settings.stale_after / 2, lo.lockstep)
     say(f"flying {mission.name}: {len(mission.gates)} gates, {mission.rate_hz:g} Hz, "
         f"{'lockstep' if lo.lockstep else f'x{lo.speedup:g} clock'}")
