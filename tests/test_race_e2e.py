@@ -25,7 +25,8 @@ def _all(flight, total: int) -> None:
     assert "missed" not in flight.summary()["gates passed"]
 
 
-@pytest.mark.parametrize(("model", "wind_from"), [("realistic", 180), ("ardupilot", 0)])
+@pytest.mark.parametrize(("model", "wind_from"), [("realistic", 180), ("realistic", 0),
+                                                  ("ardupilot", 0)])
 def test_a_loop_started_beside_its_lead_out(model, wind_from, tmp_path):
     flight = fly(str(variant("loop", tmp_path, model=model, wind_from=wind_from)),
                  tmp_path / "out")
