@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
 import pytest
 
+from companion.app.records import read_record
 from tests.e2e import fly
 from tests.race import variant
 
@@ -58,3 +60,11 @@ def test_a_boat_that_starts_anywhere(model, start, tmp_path):
     flight = fly(str(variant("windward-leeward", tmp_path, model=model, start=start)),
                  tmp_path / "out")
     _all(flight, 6)
+    # the record's distances are to the course the boat sails, its approach included: on the
+    # way to the first gate it stays near it, within the tacking corridor's 10 m and a tack's
+    # overshoot when it beats (measured to the course as written, the boat 200 m away would
+    # have been 150 m and more off)
+    record = read_record(tmp_path / "out" / "run.csv").columns
+    approach = record["next_gate"] == 0
+    assert approach.sum() > 50
+    assert float(np.nanmax(record["cross_track_m"][approach])) < 15.0

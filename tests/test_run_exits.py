@@ -40,7 +40,7 @@ def fake_run(monkeypatch):
     monkeypatch.setattr(run_module, "start_fresh", lambda *a, **k: None)
     monkeypatch.setattr(run_module, "_frame", lambda mission: None)
 
-    def fly(mission, link, frame, clock, settings, stop, on_event, on_row):
+    def fly(mission, link, frame, clock, settings, stop, on_event, on_row, on_course=None):
         result = FlightResult(reason="stopped", handed_back=False, summary=None)
         result.handed_back = hand_back(link, settings.end_mode, result.reason, on_event)
         return result

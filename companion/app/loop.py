@@ -485,6 +485,7 @@ class _Flight:
     # (None until then, and for the paper's fields), and the foot point the next continues
     race: RaceCourse | None = None
     hint: tuple | None = None
+    on_course: Callable[[RaceCourse], None] | None = None  # told the course once laid
 
     def __post_init__(self) -> None:
         self.metrics = RunMetrics(self.mission.field, len(self.mission.gates))
@@ -499,6 +500,8 @@ class _Flight:
         if race is None or self.race is not None:
             return
         self.race = race.approach_from(x1, x2)
+        if self.on_course is not None:
+            self.on_course(self.race)
         self.tracker = GateTracker(self.race.judges, lookahead=1)
         self.metrics = RunMetrics(self.race, self.race.count)
         if self.tacking is not None:
@@ -520,13 +523,16 @@ def fly(
     stop: threading.Event,
     on_event: Callable[[str], None] = print,
     on_row: Callable[[Row], None] | None = None,
+    on_course: Callable[[RaceCourse], None] | None = None,
 ) -> FlightResult:
     """Fly ``mission`` through ``link`` until it ends, the pilot takes over, the telemetry is
-    lost or ``stop`` is set. The link must be open, in the steering mode."""
+    lost or ``stop`` is set. The link must be open, in the steering mode. ``on_course``: a
+    race course as laid from where the boat is, once (the distances of ``on_row``'s rows
+    are to it)."""
     period = 1.0 / mission.rate_hz
     flight = _Flight(mission, FlightResult(reason="", handed_back=False, summary=None),
                      GateTracker(mission.gates), end_at=mission.end.duration,
-                     staleness=settings.staleness(on_event))
+                     staleness=settings.staleness(on_event), on_course=on_course)
     t_next = clock.now()
     while True:
         clock.wait_until(t_next, link, stop, fresh_after=flight.used, opens=t_next - period)

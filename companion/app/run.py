@@ -34,6 +34,7 @@ from companion.app.session import (  # noqa: F401 - tests/test_loop_rules.py tak
 from companion.argtypes import InputError
 from companion.core.geo import DEFAULT_ORIGIN, LocalFrame
 from companion.core.marks import Mark
+from companion.core.race import RaceCourse
 from companion.link.base import Link, LinkError
 from companion.link.board_channels import board_pwm_map
 from companion.mission import SAILBOATS, Mission, MissionError, load_mission, placed
@@ -61,14 +62,17 @@ def fly_run(options: RunOptions, mission: Mission, key: bytes | None) -> int:
     records = Records(out, options.max_record_mb)
     with Session("run", records) as session:
         link = session.open(lambda: open_link(options.link, mission, str(out / "run.tlog"), key))
+        followed = _Followed(mission)
         report = session.ground_report(gates=len(mission.gates),
-                                       cross_track=_cross_track(mission))
+                                       cross_track=followed.cross_track())
         recorded_as = mission.source  # the mission file the record names
         if mission.gates_pending:  # before anything that could change the board
             mission, recorded_as = _lay_autopilot_course(link, mission, out, options, report)
+            followed = _Followed(mission)
+            report.cross_track = followed.cross_track()
         frame = _frame(mission)
         session.stage = COMMANDING
-        result = _fly(options, mission, link, frame, session, report, recorded_as)
+        result = _fly(options, mission, link, frame, session, report, recorded_as, followed)
     if session.exit is not None:
         return session.exit
     records.finish(mission, result, options.plot)
@@ -102,7 +106,8 @@ def _settings(options: RunOptions, mission: Mission) -> LoopSettings:
 
 
 def _fly(options: RunOptions, mission: Mission, link: Link, frame: LocalFrame,
-         session: Session, report: GroundReport, recorded_as: str) -> FlightResult:
+         session: Session, report: GroundReport, recorded_as: str,
+         followed: _Followed) -> FlightResult:
     """Pre-flight, then the flight with its record; the session's stage moves on once the
     flight has handed back (or the pilot has the boat)."""
     lo, settings = options.link, _settings(options, mission)
@@ -118,9 +123,10 @@ def _fly(options: RunOptions, mission: Mission, link: Link, frame: LocalFrame,
         f"{'lockstep' if lo.lockstep else f'x{lo.speedup:g} clock'}")
     assert session.records.out is not None
     with RecordWriter(session.records.out / "run.csv", recorded_as,
-                      cross_track=_cross_track(mission)) as record:
+                      cross_track=followed.cross_track()) as record:
         result = fly(mission, link, frame, clock, settings, session.stop,
-                     on_event=report.event, on_row=_on_row(record, report, session.records))
+                     on_event=report.event, on_row=_on_row(record, report, session.records),
+                     on_course=followed.laid)
         session.stage = AFTER  # handed back, or the pilot has it: nothing more is sent
     return result
 
@@ -153,16 +159,28 @@ def _frame(mission: Mission) -> LocalFrame:
     return LocalFrame(origin)
 
 
-def _cross_track(mission: Mission) -> CrossTrack | None:
-    """The distance to the mission's path (a race course: to the part of it a boat that
-    expects the row's next item follows); None while the course is still the autopilot's to
-    give (no field yet)."""
-    field, race = mission.field, mission.race
-    if race is not None:
-        return lambda x1, x2, next_item: float(race.cross_track(x1, x2, next_item))
-    if field is None:
-        return None
-    return lambda x1, x2, _: float(field.cross_track(x1, x2))
+class _Followed:
+    """The course the records' and the ground report's distances are measured to: the
+    mission's, and a race course as the loop lays it from where the boat is (:meth:`laid`,
+    its approach included), or the distances of a boat sailing its approach would be
+    measured to a lead-in it never sails."""
+
+    def __init__(self, mission: Mission) -> None:
+        self.field, self.race = mission.field, mission.race
+
+    def laid(self, race: RaceCourse) -> None:
+        self.race = race
+
+    def cross_track(self) -> CrossTrack | None:
+        """The distance to the path (a race course: to the part of it a boat that expects the
+        row's next item follows); None while the course is still the autopilot's to give."""
+        return None if self.field is None and self.race is None else self._distance
+
+    def _distance(self, x1: float, x2: float, next_item: int) -> float:
+        if self.race is not None:
+            return float(self.race.cross_track(x1, x2, next_item))
+        assert self.field is not None
+        return float(self.field.cross_track(x1, x2))
 
 
 def _say_feasibility(mission: Mission) -> None:
@@ -185,7 +203,7 @@ def _lay_autopilot_course(link: Link, mission: Mission, out: Path, options: RunO
              if isinstance(it, Mark)}  # by the buoy's place in the list the file keeps
     recorded_as = _save_course(out, source, buoys, _width(laid), marks,
                                course.clearance if course else None)
-    report.gates, report.cross_track = len(laid.gates), _cross_track(laid)
+    report.gates = len(laid.gates)
     return laid, recorded_as
 
 
