@@ -168,7 +168,8 @@ def _rss_kb(pid: int) -> float | None:
 
 
 class _RowCount:
-    """Rows of a record written so far: the lines its writer has flushed (every 0.5 s)."""
+    """Rows of a record written so far: the lines its writer has flushed (every
+    companion.link.writer.PERIOD)."""
 
     def __init__(self, path: Path):
         self.path, self.rows, self._at = path, -2, 0  # the header's two lines

@@ -1,6 +1,7 @@
 """The ArduPilot link's own framing and receive path, against pymavlink, over loopback UDP:
-the RC override it frames by hand is byte for byte pymavlink's; the receive path decodes only
-what it uses, yet logs every frame; the stream requests name only what the link uses."""
+the RC override and the heartbeat it frames by hand are byte for byte pymavlink's; the receive
+path decodes only what it uses, yet logs every frame; the stream requests name only what the
+link uses."""
 
 from __future__ import annotations
 
@@ -49,6 +50,24 @@ def test_the_hand_framed_override_is_pymavlinks(wire, channels, target):
     msg = reference.parse_char(sent)
     assert msg.get_type() == "RC_CHANNELS_OVERRIDE"
     assert [getattr(msg, f"chan{i}_raw") for i in range(1, 9)] == values
+
+
+def test_the_hand_framed_heartbeat_is_pymavlinks(wire):
+    link, rx = wire
+    seq = link.conn.mav.seq
+    link._transport.heartbeat()
+    sent = rx.recv(300)
+    reference = mavutil.mavlink.MAVLink(None, srcSystem=255, srcComponent=191)
+    reference.seq = seq
+    expected = reference.heartbeat_encode(
+        mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+        mavlink.MAV_STATE_ACTIVE).pack(reference)
+    assert sent == expected
+    assert link.conn.mav.seq == (seq + 1) % 256
+    msg = reference.parse_char(sent)
+    assert (msg.get_type(), msg.type, msg.autopilot, msg.system_status, msg.mavlink_version) == (
+        "HEARTBEAT", mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID,
+        mavlink.MAV_STATE_ACTIVE, 3)
 
 
 def test_an_override_out_of_range_is_a_link_error(wire):

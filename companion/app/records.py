@@ -58,7 +58,7 @@ class RecordWriter:
     """Queues each row as it comes; the background writer (:mod:`companion.link.writer`)
     formats and writes them in batches off the control loop, and :meth:`close` writes the
     rest, so a run stopped by SIGTERM keeps every row and one killed outright all but its
-    last half second."""
+    last batch (:data:`companion.link.writer.PERIOD`)."""
 
     def __init__(self, path: str | Path, mission_path: str,
                  cross_track: CrossTrack | None = None):

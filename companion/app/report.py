@@ -26,7 +26,7 @@ import numbers
 import queue
 import threading
 from collections.abc import Callable, Mapping
-from typing import Literal
+from typing import Any, Literal
 
 from companion.app.loop import INFO, NOTICE, WARNING, Event
 from companion.app.records import CrossTrack
@@ -40,9 +40,10 @@ XTRACK, NEXT_GATE = "xtrack", "nextgate"  # NAMED_VALUE_FLOAT names (10 characte
 PREFIX = "slalom: "
 ERROR = 3  # MAV_SEVERITY; INFO, NOTICE and WARNING: the loop's (its events carry theirs)
 QUEUE_SIZE = 64
-# what the sending thread is given: a STATUSTEXT (text, severity), a NAMED_VALUE_FLOAT (name,
-# value), or None: stop
-_Message = tuple[Literal["status"], str, int] | tuple[Literal["value"], str, float] | None
+# what the sending thread is given: a STATUSTEXT (text, severity), NAMED_VALUE_FLOATs ((name,
+# value) pairs: a period's together, one wake-up of the thread), or None: stop
+_Message = (tuple[Literal["status"], str, int]
+            | tuple[Literal["values"], tuple[tuple[str, float], ...]] | None)
 
 
 def severity_of(text: str, released: str) -> int | None:
@@ -119,9 +120,9 @@ class GroundReport:
             x1, x2 = _number(row.get("x1_m")), _number(row.get("x2_m"))
             xtrack = (float(self.cross_track(x1, x2, next_gate)) if self.cross_track is not None
                       and math.isfinite(x1) and math.isfinite(x2) else math.nan)
-        if math.isfinite(xtrack):  # a stale cycle's row has no state: nothing to show
-            self._put(("value", XTRACK, xtrack))
-        self._put(("value", NEXT_GATE, 0.0 if done else float(next_gate + 1)))
+        gate = (NEXT_GATE, 0.0 if done else float(next_gate + 1))
+        # a stale cycle's row has no state: no distance to show
+        self._put(("values", ((XTRACK, xtrack), gate) if math.isfinite(xtrack) else (gate,)))
 
     def close(self, timeout: float = 2.0) -> None:
         """Send what is queued (for at most ``timeout`` seconds), then stop."""
@@ -136,18 +137,22 @@ class GroundReport:
     def _put(self, item: _Message) -> None:
         try:
             self._queue.put_nowait(item)
-        except queue.Full:
-            self.dropped += 1
+        except queue.Full:  # counted as messages: a period's values are one item
+            self.dropped += len(item[1]) if item is not None and item[0] == "values" else 1
 
     def _send_all(self) -> None:
         while (item := self._queue.get()) is not None:
-            try:
-                if item[0] == "status":
-                    self.link.status(item[1], item[2])
-                else:
-                    self.link.named_value(item[1], item[2])
-            except Exception:  # a link gone: the run itself notices and says so
-                self.failed += 1
+            if item[0] == "status":
+                self._send(self.link.status, item[1], item[2])
+            else:
+                for name, value in item[1]:
+                    self._send(self.link.named_value, name, value)
+
+    def _send(self, send: Callable[[str, Any], None], *args: Any) -> None:
+        try:
+            send(*args)
+        except Exception:  # a link gone: the run itself notices and says so
+            self.failed += 1
 
 
 def _number(value: object) -> float:

@@ -189,6 +189,7 @@ class ArduPilotLink:
         return self._box.get()
 
     def wait_telemetry(self, after_boot_time: float, timeout: float) -> Telemetry:
+        self._receiver.resume()
         return self._box.wait_position(after_boot_time, timeout)
 
     def wait_fresh(self, after_position_at: float, after_attitude_at: float,
@@ -201,18 +202,24 @@ class ArduPilotLink:
             return self._box.wait_fresh(after_position_at, after_attitude_at, timeout)
         return got
 
+    # what waits on the board's answers resumes the receive thread first: the loop's thread
+    # may have parked it (ardupilot_receive)
     def request_rates(self, hz: float) -> None:
+        self._receiver.resume()
         self._protocol.request_rates(hz)
 
     def read_param(self, name: str, timeout: float = 0.3, tries: int = 10) -> float | None:
+        self._receiver.resume()
         return self._protocol.read_param(name, timeout, tries)
 
     def download_mission(self, timeout: float = 10.0, retry: float = 0.5) -> list[Waypoint]:
+        self._receiver.resume()
         return self._protocol.download_mission(timeout, retry)
 
     def set_mode(self, mode: str, timeout: float = 3.0) -> None:
         if mode not in ROVER_MODES:
             raise LinkError(f"unknown Rover mode {mode!r} (known: {', '.join(ROVER_MODES)})")
+        self._receiver.resume()
         self._protocol.command_wait(
             mavlink.MAV_CMD_DO_SET_MODE,
             (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, ROVER_MODES[mode]), timeout,
@@ -226,6 +233,7 @@ class ArduPilotLink:
         self._override({self.pwm.rudder.number: self.pwm.rudder.trim,
                         self.pwm.sail.number: self.pwm.sail.trim})
         time.sleep(0.1)
+        self._receiver.resume()
         self._protocol.command_wait(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), timeout,
                                     "arm")
 

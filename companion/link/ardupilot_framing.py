@@ -1,7 +1,8 @@
 """MAVLink 2 framing done by the ArduPilot link itself, on its two hot paths, bytes only.
 
-Out: RC_CHANNELS_OVERRIDE goes out every control cycle, so it is framed here rather than
-through pymavlink's generic encoder; MAVLink 2 drops the extension channels 9-18 (zeros) from
+Out: RC_CHANNELS_OVERRIDE goes out every control cycle, and the HEARTBEAT every second from a
+thread that wakes for nothing else, so both are framed here rather than through pymavlink's
+generic encoder; MAVLink 2 drops the extension channels 9-18 (zeros) of the override from
 the payload. In: GLOBAL_POSITION_INT and ATTITUDE come at the control rate, and a UDP datagram
 holding one unsigned MAVLink 2 frame of either (the usual case) is unpacked here without
 pymavlink's message objects. Everything else is pymavlink's, made selective by
@@ -20,7 +21,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
 __all__ = ["FAST", "RC_IGNORE", "RC_RELEASE", "crc", "decode_only", "fast_fields",
-           "rc_override_frame", "whole_frame_id"]
+           "heartbeat_frame", "rc_override_frame", "whole_frame_id"]
 
 mavlink = mavutil.mavlink
 RC_IGNORE, RC_RELEASE = 65535, 0  # RC_CHANNELS_OVERRIDE, channels 1-8
@@ -29,6 +30,10 @@ _V2_HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, s
 _CRC = struct.Struct("<H")
 _RC_ID = mavlink.MAVLINK_MSG_ID_RC_CHANNELS_OVERRIDE
 _RC_CRC_EXTRA = bytes([mavlink.MAVLink_rc_channels_override_message.crc_extra])
+# custom_mode, type, autopilot, base_mode, system_status, mavlink_version
+_HEARTBEAT_PAYLOAD = struct.Struct("<IBBBBB")
+_HEARTBEAT_ID = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+_HEARTBEAT_CRC_EXTRA = bytes([mavlink.MAVLink_heartbeat_message.crc_extra])
 _V2_MAGIC = 0xFD
 # id -> (payload struct in wire order, CRC extra byte, the fields the link reads)
 FAST: dict[int, tuple[struct.Struct, bytes, tuple[int, ...]]] = {}
@@ -55,12 +60,24 @@ def rc_override_frame(values: Sequence[int], target: tuple[int, int], seq: int,
     """The unsigned MAVLink 2 frame of RC_CHANNELS_OVERRIDE for channels 1-8 ``values``, to
     ``target`` (system, component), numbered ``seq``, from ``source`` (system, component);
     byte for byte pymavlink's. struct.error for a value out of range."""
-    payload = _RC_PAYLOAD.pack(*values, *target)
+    return _v2_frame(_RC_ID, _RC_CRC_EXTRA, _RC_PAYLOAD.pack(*values, *target), seq, source)
+
+
+def heartbeat_frame(mav_type: int, autopilot: int, system_status: int, seq: int,
+                    source: tuple[int, int]) -> bytearray:
+    """The unsigned MAVLink 2 frame of a HEARTBEAT (custom mode and base mode 0), numbered
+    ``seq``, from ``source`` (system, component); byte for byte pymavlink's."""
+    payload = _HEARTBEAT_PAYLOAD.pack(0, mav_type, autopilot, 0, system_status, 3)
+    return _v2_frame(_HEARTBEAT_ID, _HEARTBEAT_CRC_EXTRA, payload, seq, source)
+
+
+def _v2_frame(msg_id: int, extra: bytes, payload: bytes, seq: int,
+              source: tuple[int, int]) -> bytearray:
     payload = payload.rstrip(b"\0") or b"\0"  # MAVLink 2 sends no trailing zeros
     frame = bytearray(_V2_HEADER.pack(_V2_MAGIC, len(payload), 0, 0, seq, *source,
-                                      _RC_ID & 0xFFFF, _RC_ID >> 16))
+                                      msg_id & 0xFFFF, msg_id >> 16))
     frame += payload
-    frame += _CRC.pack(crc(frame[1:], _RC_CRC_EXTRA))
+    frame += _CRC.pack(crc(frame[1:], extra))
     return frame
 
 

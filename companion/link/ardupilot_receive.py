@@ -5,7 +5,9 @@ telemetry (:meth:`Receiver.wait_fresh`): then the loop's thread drains the socke
 the receive thread stays parked for ``LOOP_RECEIVES_FOR`` after, for the next wait. The
 datagrams that complete a state are thus handled and acted on in one wake-up of one thread,
 not handed across threads (each wake-up costs more than the law). Whoever drains holds
-``receiving``.
+``receiving``. Anything that then waits on what the board answers (an ack, a parameter, a
+mode) calls :meth:`Receiver.resume` first: the receive thread is back at once, so the park
+can be long and the parked thread wakes about once per ``LOOP_RECEIVES_FOR``, not per cycle.
 
 A drain parses with pymavlink (its framing and checks, for decoded messages, without its
 per-message bookkeeping), made selective: only the messages the link uses are decoded, the
@@ -39,9 +41,10 @@ mavlink = mavutil.mavlink
 _PUBLISH_EVERY = 8  # messages: a receive thread that never runs dry still publishes
 # [s] the receive thread stays parked this long after a wait_fresh ends, for the next: the
 # loop's thread receives while it waits, and another thread on the socket would only add its
-# wake-ups. Anything else that waits on the receiving (an ack, a parameter, a mission item)
-# is served at most this much later.
-LOOP_RECEIVES_FOR = 0.25
+# wake-ups (a parked thread wakes once per this, to see whether the park goes on). Whatever
+# waits on the board's answers resumes it at once (Receiver.resume); only what nobody waits
+# for (the .tlog, the autopilot's texts) waits this long after the loop stops receiving.
+LOOP_RECEIVES_FOR = 1.0
 
 
 class Receiver:
@@ -58,6 +61,7 @@ class Receiver:
         self._loop_receives_until = -math.inf
         self._wake: tuple[int, int] | None = None  # a pipe: gets the receive thread out of select
         self._stop = threading.Event()
+        self._resumed = threading.Event()  # ends a park early: resume(), stop()
         self._thread: threading.Thread | None = None
 
     def start(self) -> None:
@@ -70,6 +74,7 @@ class Receiver:
     def stop(self) -> None:
         """The thread joined, the pipe closed (the connection is the transport's)."""
         self._stop.set()
+        self._resumed.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
         if self._wake is not None:
@@ -81,7 +86,8 @@ class Receiver:
         while not self._stop.is_set():
             parked = self._loop_receives_until - time.monotonic()
             if parked > 0:  # the loop receives in wait_fresh
-                self._stop.wait(parked)
+                self._resumed.wait(parked)
+                self._resumed.clear()
                 continue
             try:
                 with self.receiving:
@@ -90,6 +96,12 @@ class Receiver:
                         self._wait_readable(0.25, wake=self._wake[0])
             except (OSError, ValueError):
                 time.sleep(0.05)
+
+    def resume(self) -> None:
+        """The receive thread back at once from a park (before a wait on the board's answer:
+        the loop's thread no longer receives)."""
+        self._loop_receives_until = -math.inf
+        self._resumed.set()
 
     def wait_fresh(self, fresh: Callable[[], bool], timeout: float) -> bool | None:
         """Drain in the calling thread until ``fresh()`` or ``timeout`` [s]; whether it got
@@ -105,13 +117,16 @@ class Receiver:
                 return fresh()
         try:
             while True:
-                self.drain()
+                # fresh already (the receive thread's doing), else the socket is waited on
+                # first: a drain before the wait would find it empty, after the cycle that
+                # used the newest state
                 if fresh():
                     return True
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     return False
                 self._wait_readable(remaining)
+                self.drain()
         except (OSError, ValueError):  # the receive thread takes over, with its retries
             self._loop_receives_until = -math.inf
             return fresh()
@@ -148,10 +163,13 @@ class Receiver:
         got, handled = False, 0
         while True:
             data = conn.recv(mav.bytes_needed())
+            if not data and mav.buf_len() == 0:  # dry, and nothing half-parsed
+                self._tel.publish()
+                return got
             if data and conn.first_byte:
                 conn.auto_mavlink_version(data)
                 mav = self._selective_parser()
-            if self._fast and mav.buf_len() == 0 and data and self.datagram(data):
+            if self._fast and data and mav.buf_len() == 0 and self.datagram(data):
                 got = True  # a whole frame, nothing half-parsed in pymavlink
             else:
                 msg = mav.parse_char(data)

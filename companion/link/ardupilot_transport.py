@@ -18,7 +18,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil
 
-from companion.link.ardupilot_framing import rc_override_frame
+from companion.link.ardupilot_framing import heartbeat_frame, rc_override_frame
 from companion.link.base import LinkError
 from companion.link.signing import signing_problem, signing_timestamp
 from companion.link.tlog import TlogWriter
@@ -73,14 +73,23 @@ class Transport:
     def send_override(self, values: Sequence[int], target: tuple[int, int]) -> None:
         """RC_CHANNELS_OVERRIDE of channels 1-8, framed by the link (pymavlink's own when
         signing or on MAVLink 1)."""
-        mav = self.conn.mav
-        if mav.signing.sign_outgoing or mavlink.WIRE_PROTOCOL_VERSION != "2.0":
+        if not self._frames_itself():
             self.send("rc_channels_override_send", *target, *values)
             return
+        self._send_framed(lambda seq, source: rc_override_frame(values, target, seq, source))
+
+    def _frames_itself(self) -> bool:
+        """Whether the link frames what it sends often: unsigned MAVLink 2."""
+        return (not self.conn.mav.signing.sign_outgoing
+                and mavlink.WIRE_PROTOCOL_VERSION == "2.0")
+
+    def _send_framed(self, frame_of: Callable[[int, tuple[int, int]], bytearray]) -> None:
+        """``frame_of(seq, (system, component))`` sent as pymavlink would send it, its sequence
+        number and counts kept; LinkError if it cannot go out."""
+        mav = self.conn.mav
         try:
             with self.lock:
-                frame = rc_override_frame(values, target, mav.seq,
-                                          (mav.srcSystem, mav.srcComponent))
+                frame = frame_of(mav.seq, (mav.srcSystem, mav.srcComponent))
                 self.conn.write(frame)
                 mav.seq = (mav.seq + 1) % 256
                 mav.total_packets_sent += 1
@@ -112,8 +121,12 @@ class Transport:
     def heartbeat(self) -> None:
         """One MAV_TYPE_ONBOARD_CONTROLLER heartbeat, the signing time kept up first."""
         self._keep_signing_time()
-        self.send("heartbeat_send", mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
-                  mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE)
+        kind, autopilot = mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID
+        if not self._frames_itself():
+            self.send("heartbeat_send", kind, autopilot, 0, 0, mavlink.MAV_STATE_ACTIVE)
+            return
+        self._send_framed(lambda seq, source: heartbeat_frame(
+            kind, autopilot, mavlink.MAV_STATE_ACTIVE, seq, source))
 
     def _keep_signing_time(self) -> None:
         """Never behind the wall clock, as MAVProxy does: pymavlink adds one per frame only,
