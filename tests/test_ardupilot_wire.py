@@ -149,6 +149,45 @@ def test_only_the_messages_it_uses_are_decoded_but_all_are_logged(tmp_path, drai
     assert link.bad_frames == 0
 
 
+def test_the_status_messages_unpacked_by_the_link_read_as_pymavlink_reads_them(tmp_path):
+    """HEARTBEAT, WIND, EKF_STATUS_REPORT and GPS_RAW_INT, one whole frame a datagram (as a
+    board sends them), are unpacked by the link itself and give the telemetry pymavlink's
+    decoding gives (the same frames behind one another in one datagram); another system's
+    heartbeat is ignored on both paths alike."""
+    board = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    other = mavutil.mavlink.MAVLink(None, srcSystem=7, srcComponent=1)
+    frames = [  # the first autopilot heard is the one served: the board, then another
+        board.heartbeat_encode(mavlink.MAV_TYPE_SURFACE_BOAT, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                               mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 0, 4, 3).pack(board),
+        other.heartbeat_encode(mavlink.MAV_TYPE_SURFACE_BOAT, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                               0, 4, 4, 3).pack(other),
+        board.global_position_int_encode(1500, 483904000, -44861000, 0, 0, 120, -50, 0,
+                                         9000).pack(board),
+        board.wind_encode(250.0, 3.5, 0.0).pack(board),
+        board.ekf_status_report_encode(0x3A7, 0.1, 0.2, 0.1, 0.1, 0.0).pack(board),
+        board.gps_raw_int_encode(0, 2, 483904000, -44861000, 0, 100, 100, 0, 0, 8).pack(board),
+    ]
+    seen = {}
+    for path, datagrams in (("link", frames), ("pymavlink", [b"".join(frames)])):
+        (tmp_path / path).mkdir()
+        link = _receiving_link(tmp_path / path)
+        try:
+            decoded = _feed(link, datagrams, True)
+        finally:
+            link.conn.close()
+            link._transport.tlog.close()
+        seen[path] = (decoded, link.telemetry(), link.target_system)
+    (mine, tel, system), (theirs, reference, ref_system) = seen["link"], seen["pymavlink"]
+    assert mine == [] and len(theirs) == len(frames)  # none decoded by pymavlink on its own
+    assert (tel.mode, tel.armed, system) == ("MANUAL", True, 1) == (
+        reference.mode, reference.armed, ref_system)
+    assert (tel.wind_speed, tel.wind_from_compass_deg) == (3.5, 250.0) == (
+        reference.wind_speed, reference.wind_from_compass_deg)
+    assert tel.unhealthy == reference.unhealthy
+    assert "EKF horizontal position not good" in tel.unhealthy and "GPS 2D fix" in tel.unhealthy
+    assert tel.unhealthy_since == reference.unhealthy_since == 1.5
+
+
 def test_a_corrupt_or_foreign_datagram_changes_nothing(tmp_path):
     link = _receiving_link(tmp_path)
     heartbeat, _, position, _ = _board_frames()
@@ -248,26 +287,28 @@ class _LiveBoard:
         self.conn.close()
 
 
-def test_the_waiting_thread_receives_and_the_receive_thread_takes_over_after():
+def test_the_waiting_thread_receives_and_the_receive_thread_takes_over_after(monkeypatch):
     """wait_fresh handles the position and attitude in the calling thread (one wake-up, not a
     hand-over between threads), and returns False on time when none come; afterwards the
     receive thread takes the socket back, so a mode change is still acknowledged."""
     import threading
     import time
 
+    from companion.link.ardupilot_telemetry import ArduPilotTelemetry
     from companion.link.urls import free_udp_port
 
+    handled_in: list[str] = []
+    position = ArduPilotTelemetry.position
+
+    def spy(self, *args):
+        handled_in.append(threading.current_thread().name)
+        position(self, *args)
+
+    # on the class, before the link is made: its receive path takes its handlers once
+    monkeypatch.setattr(ArduPilotTelemetry, "position", spy)
     port = free_udp_port()
     link = ArduPilotLink(f"udpin:127.0.0.1:{port}")
     board = _LiveBoard(port)
-    handled_in: list[str] = []
-    position = link._telemetry.position
-
-    def spy(*args):
-        handled_in.append(threading.current_thread().name)
-        position(*args)
-
-    link._telemetry.position = spy
     try:
         link.open(timeout=5.0)
         before = link.telemetry()

@@ -3,9 +3,10 @@
 Out: RC_CHANNELS_OVERRIDE goes out every control cycle, and the HEARTBEAT every second from a
 thread that wakes for nothing else, so both are framed here rather than through pymavlink's
 generic encoder; MAVLink 2 drops the extension channels 9-18 (zeros) of the override from
-the payload. In: GLOBAL_POSITION_INT and ATTITUDE come at the control rate, and a UDP datagram
-holding one unsigned MAVLink 2 frame of either (the usual case) is unpacked here without
-pymavlink's message objects. Everything else is pymavlink's, made selective by
+the payload. In: GLOBAL_POSITION_INT and ATTITUDE come at the control rate, the board's word on
+its position (EKF_STATUS_REPORT, GPS_RAW_INT), its wind and its HEARTBEAT every second or so,
+and a UDP datagram holding one unsigned MAVLink 2 frame of any of them (the usual case) is
+unpacked here without pymavlink's message objects. Everything else is pymavlink's, made selective by
 :func:`decode_only`.
 """
 
@@ -40,7 +41,12 @@ FAST: dict[int, tuple[struct.Struct, bytes, tuple[int, ...]]] = {}
 for _cls, _fields in (
         (mavlink.MAVLink_global_position_int_message,
          ("time_boot_ms", "lat", "lon", "vx", "vy", "hdg")),
-        (mavlink.MAVLink_attitude_message, ("time_boot_ms", "yaw", "yawspeed"))):
+        (mavlink.MAVLink_attitude_message, ("time_boot_ms", "yaw", "yawspeed")),
+        (mavlink.MAVLink_heartbeat_message, ("autopilot", "custom_mode", "base_mode")),
+        (mavlink.MAVLink_ekf_status_report_message,
+         ("flags", "velocity_variance", "pos_horiz_variance", "compass_variance")),
+        (mavlink.MAVLink_gps_raw_int_message, ("fix_type",)),
+        (mavlink.MAVLink_wind_message, ("direction", "speed"))):
     if all(f in _cls.ordered_fieldnames for f in _fields):  # else pymavlink decodes them
         FAST[_cls.id] = (_cls.unpacker, bytes([_cls.crc_extra]),
                          tuple(_cls.ordered_fieldnames.index(f) for f in _fields))

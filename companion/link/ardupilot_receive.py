@@ -54,6 +54,9 @@ class Receiver:
                  handlers: dict[int, Handler], clock: Callable[[], float]) -> None:
         self._transport, self._tel, self._clock = transport, telemetry, clock
         self._handlers = handlers
+        # what datagram() unpacks itself (ardupilot_framing.FAST), by message id
+        self._unpacked = {msg_id: on for msg_id, on in telemetry.fast_handlers().items()
+                          if msg_id in FAST}
         self.noise = FrameNoise()  # corrupt frames, or junk between frames: said on close
         self._decoding: Any = None  # the pymavlink parser made selective
         self._fast = False  # datagrams unpacked here: UDP, no signing
@@ -206,25 +209,26 @@ class Receiver:
 
     def datagram(self, data: bytes) -> bool:
         """Handle a datagram that is one whole unsigned MAVLink 2 frame of a message the link
-        does not use or of a fast one, as the pymavlink path would; False for anything else
-        (left to pymavlink)."""
+        does not use or of one it unpacks itself (``ardupilot_framing.FAST``), as the
+        pymavlink path would; False for anything else (left to pymavlink)."""
         msg_id = whole_frame_id(data)
         if msg_id is None:
             return False
-        if msg_id not in self._handlers:  # logged only
-            self.noise.good()
+        on = self._unpacked.get(msg_id)
+        if on is None:
+            if msg_id in self._handlers:  # pymavlink decodes it
+                return False
+            self.noise.good()  # logged only
             self._transport.record(data)
             return True
-        if msg_id not in FAST:
-            return False
-        on: Callable[..., None] = (self._tel.attitude if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE
-                                   else self._tel.position)
         fields = fast_fields(data, msg_id)
         if fields is None:
             self.noise.corrupt()
             return True
         self.noise.good()
         self._transport.record(data)
-        if data[5] == self._tel.target.system:
+        if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:  # any system's: it may be the first
+            on(data[5], data[6], *fields, self._clock())
+        elif data[5] == self._tel.target.system:
             on(*fields, self._clock())
         return True

@@ -75,13 +75,31 @@ class ArduPilotTelemetry:
             mavlink.MAVLINK_MSG_ID_STATUSTEXT: self.on_statustext,
         }
 
+    def fast_handlers(self) -> dict[int, Callable[..., None]]:
+        """The handlers of what the receive path unpacks itself (``ardupilot_framing.FAST``):
+        they take the fields FAST picks, then the time of arrival; the heartbeat's takes the
+        frame's source system and component first."""
+        return {
+            mavlink.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
+            mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.position,
+            mavlink.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
+            mavlink.MAVLINK_MSG_ID_WIND: self.wind,
+            mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: self.ekf_status,
+            mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_fix,
+        }
+
     def publish(self) -> None:
         self.intake.publish()
 
     def on_heartbeat(self, msg: Any, now: float) -> None:
-        if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID or msg.get_srcComponent() != 1:
+        self.heartbeat(msg.get_srcSystem(), msg.get_srcComponent(), msg.autopilot,
+                       msg.custom_mode, msg.base_mode, now)
+
+    def heartbeat(self, sysid: int, component: int, autopilot: int, custom_mode: int,
+                  base_mode: int, now: float) -> None:
+        """A HEARTBEAT's source and fields."""
+        if autopilot == mavlink.MAV_AUTOPILOT_INVALID or component != 1:
             return  # ground stations, companions, other components
-        sysid = msg.get_srcSystem()
         if not self.target.locked:
             self.target.system, self.target.locked = sysid, True
         elif sysid != self.target.system:
@@ -90,8 +108,8 @@ class ArduPilotTelemetry:
                 self._log(f"another vehicle (system {sysid}) is on {self._url}: ignored, this "
                           f"link serves system {self.target.system}")
             return
-        mode = mavutil.mode_mapping_rover.get(msg.custom_mode, f"MODE{msg.custom_mode}")
-        armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        mode = mavutil.mode_mapping_rover.get(custom_mode, f"MODE{custom_mode}")
+        armed = bool(base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         self.intake.pending.update(heartbeat_at=now, mode=mode, armed=armed)
 
     def on_global_position_int(self, msg: Any, now: float) -> None:
@@ -124,22 +142,36 @@ class ArduPilotTelemetry:
             intake.pending.update(attitude_at=now, yaw_ned=fix.yaw_ned, yaw_rate_ned=yawspeed)
 
     def on_ekf_status_report(self, msg: Any, now: float) -> None:
+        self.ekf_status(msg.flags, msg.velocity_variance, msg.pos_horiz_variance,
+                        msg.compass_variance, now)
+
+    def ekf_status(self, flags: int, velocity_variance: float, pos_horiz_variance: float,
+                   compass_variance: float, now: float) -> None:
+        """EKF_STATUS_REPORT's fields."""
         self.intake.health("ekf", ekf_position_fault(
-            msg.flags, msg.velocity_variance, msg.pos_horiz_variance, msg.compass_variance,
+            flags, velocity_variance, pos_horiz_variance, compass_variance,
             self.intake.current("armed")))
 
     def on_gps_raw_int(self, msg: Any, now: float) -> None:
-        self.intake.health("gps", gps_fix_fault(msg.fix_type))
+        self.gps_fix(msg.fix_type, now)
+
+    def gps_fix(self, fix_type: int, now: float) -> None:
+        """GPS_RAW_INT's fix type."""
+        self.intake.health("gps", gps_fix_fault(fix_type))
 
     def on_local_position_ned(self, msg: Any, now: float) -> None:
         if not self.box.get().position_ready:  # once: the waiters want the change only
             self.intake.pending["position_ready"] = True  # sent once the EKF is ready
 
     def on_wind(self, msg: Any, now: float) -> None:
-        if not (math.isfinite(msg.speed) and math.isfinite(msg.direction)):
+        self.wind(msg.direction, msg.speed, now)
+
+    def wind(self, direction: float, speed: float, now: float) -> None:
+        """WIND's fields (deg the wind comes from, m/s)."""
+        if not (math.isfinite(speed) and math.isfinite(direction)):
             return  # refused: a NaN wind would reach the sail
-        self.intake.pending.update(wind_at=now, wind_speed=msg.speed,
-                                   wind_from_compass_deg=msg.direction % 360.0)
+        self.intake.pending.update(wind_at=now, wind_speed=speed,
+                                   wind_from_compass_deg=direction % 360.0)
 
     def on_statustext(self, msg: Any, now: float) -> None:
         self.statustext.append(msg.text)
