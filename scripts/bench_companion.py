@@ -271,8 +271,9 @@ def _mark(ok: bool) -> str:
 
 def _print_cpu(runs: dict[float, list[Run]], floor_s: float) -> None:
     """The companion's process CPU at each rate beside this machine's floor for the same loop
-    (scripts/io_floor.py, run right after it: the same wake-ups and system calls, telemetry
-    at the rate the companion asks of the board, no work), and the ratio."""
+    (scripts/io_floor.py, run right after it: the same wake-ups and system calls against a
+    peer that wakes as the SITL does, the streams the companion asks of the board at the rates
+    it asks, no work), and the ratio."""
     print(f"companion process CPU beside the floor (scripts/io_floor.py), start-up excluded, "
           f"target <= {TARGET_CPU_RATIO:g}x the floor:")
     for rate, flown in runs.items():

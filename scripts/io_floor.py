@@ -2,29 +2,47 @@
 """This machine's floor for the companion's live loop: the same wake-ups and system calls, no
 work. Prints figures, asserts nothing.
 
-A peer process plays the board: every 1/``telemetry`` s it sends two 40-byte datagrams (the
-size of a MAVLink 2 GLOBAL_POSITION_INT and ATTITUDE), back to back. The loop does what the
-companion's loop does on the wall clock and nothing more: it waits on its socket until both
-have come or its tick (1/``rate`` s) passes, drains the socket, and sends one 40-byte datagram
-back (an RC_CHANNELS_OVERRIDE's size). Its thread's CPU time (user + system) per wall second is
-the figure: what any program driving the link this way pays here before it parses a byte or
-runs the law. Run: ``python scripts/io_floor.py [--seconds 10] [--rate 50] [--telemetry 25]``.
+A peer process plays the board as the benchmark's board (the built-in SITL) behaves: a loop of
+physics steps every ``STEP`` s that waits on its socket between steps, so that it wakes for
+every datagram the loop sends as well as for its steps; at each step it sends what falls due,
+back to back: the position and attitude every 1/``telemetry`` s (GLOBAL_POSITION_INT and
+ATTITUDE, what the loop runs on), and what the companion asks for besides and acts on, at the
+rates it asks for them: the board's HEARTBEAT (1 Hz: its mode, its liveness), WIND (1 Hz),
+EKF_STATUS_REPORT and GPS_RAW_INT (2 Hz: its word on its position). Each is a datagram of its
+MAVLink 2 size.
+
+The loop does what the companion's process must do on the wall clock and nothing more, in one
+thread: it waits on its socket until a tick's position and attitude have both come or its tick
+(1/``rate`` s) passes, drains the socket, and sends the RC override (a datagram of its size);
+once a second it also sends what the companion must send that often (its HEARTBEAT, and the
+ground report's two NAMED_VALUE_FLOATs) and writes its two records (the .tlog and the CSV), one
+write each. Its thread's CPU time (user + system) per wall second is the figure: what any
+program driving the link this way pays here before it parses a byte or runs the law. Run:
+``python scripts/io_floor.py [--seconds 10] [--rate 50] [--telemetry 25]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import select
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 
 __all__ = ["Floor", "measure"]
 
-FRAME = 40  # bytes of each datagram, either way
+STEP = 0.01  # [s] the SITL's physics step: the board's process wakes this often
+# MAVLink 2 sizes [bytes] of what the board sends
+POSITION, ATTITUDE, HEARTBEAT, WIND, EKF, GPS = 40, 40, 21, 24, 34, 42
+# [s] the streams the companion asks for besides the position and attitude, and their sizes
+OTHERS = ((1.0, HEARTBEAT), (1.0, WIND), (0.5, EKF), (0.5, GPS))
+OVERRIDE, OUR_HEARTBEAT, NAMED_VALUE = 30, 21, 30  # what the companion sends [bytes]
+RECORDS = (2000, 1200)  # [bytes] written per second at 10 Hz: the .tlog and the CSV
 
 
 @dataclass(frozen=True)
@@ -39,22 +57,44 @@ def _thread_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
+def _drain(sock: socket.socket) -> None:
+    try:
+        while True:
+            sock.recv(512)
+    except BlockingIOError:
+        pass
+
+
 def _peer(port: int, telemetry_hz: float, seconds: float) -> None:
-    """The board: two datagrams every 1/telemetry_hz s; what comes back is read and dropped."""
+    """The board: a step every STEP s, waiting on its socket in between; at each step what is
+    due, position and attitude first (tagged b"p" and b"a"); what comes back is read and
+    dropped."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.connect(("127.0.0.1", port))
     sock.setblocking(False)
-    start, k = time.monotonic(), 0
-    while time.monotonic() - start < seconds:
-        k += 1
-        time.sleep(max(0.0, start + k / telemetry_hz - time.monotonic()))
-        sock.send(b"p" * FRAME)
-        sock.send(b"a" * FRAME)
-        try:
-            while True:
-                sock.recv(512)
-        except BlockingIOError:
-            pass
+    streams = [(1.0 / telemetry_hz, (b"p" * POSITION, b"a" * ATTITUDE)),
+               *((every, (b"o" * size,)) for every, size in OTHERS)]
+    due = [0.0] * len(streams)
+    start, steps = time.monotonic(), 0
+    while (t := steps * STEP) < seconds:
+        while (wait := start + t - time.monotonic()) > 0:
+            if select.select([sock], [], [], wait)[0]:
+                _drain(sock)
+        for i, (every, frames) in enumerate(streams):
+            if t + 1e-9 >= due[i]:
+                due[i] += every
+                for frame in frames:
+                    sock.send(frame)
+        steps += 1
+
+
+def _once_a_second(sock: socket.socket, records: list[int], rate_hz: float) -> None:
+    """What the companion sends and writes once a second besides its overrides."""
+    sock.send(b"h" * OUR_HEARTBEAT)
+    sock.send(b"x" * NAMED_VALUE)
+    sock.send(b"g" * NAMED_VALUE)
+    for fd, size in zip(records, RECORDS, strict=True):
+        os.write(fd, b"r" * round(size * rate_hz / 10.0))
 
 
 def measure(seconds: float = 10.0, rate_hz: float = 50.0, telemetry_hz: float = 25.0) -> Floor:
@@ -63,6 +103,9 @@ def measure(seconds: float = 10.0, rate_hz: float = 50.0, telemetry_hz: float = 
     sock.bind(("127.0.0.1", 0))
     peer = subprocess.Popen([sys.executable, __file__, "--peer", str(sock.getsockname()[1]),
                              "--telemetry", str(telemetry_hz), "--seconds", str(seconds + 3)])
+    folder = tempfile.TemporaryDirectory()
+    records = [os.open(os.path.join(folder.name, name), os.O_WRONLY | os.O_CREAT)
+               for name in ("run.tlog", "run.csv")]
     try:
         if not select.select([sock], [], [], 10.0)[0]:
             raise RuntimeError("the peer process sent nothing within 10 s")
@@ -71,24 +114,27 @@ def measure(seconds: float = 10.0, rate_hz: float = 50.0, telemetry_hz: float = 
         period, fd = 1.0 / rate_hz, sock.fileno()
         cycles, t_next, t0, cpu0 = 0, time.monotonic() + period, 0.0, 0.0
         warm_until = time.monotonic() + 1.0
-        end = warm_until + seconds
+        end, second = warm_until + seconds, warm_until
         while True:
             now = time.monotonic()
             if t0 == 0.0 and now >= warm_until:
                 t0, cpu0, cycles = now, _thread_cpu(), 0
             if now >= end:
                 break
-            got = 0
-            while got < 2 and (wait := t_next - time.monotonic()) > 0:
+            got: set[bytes] = set()
+            while len(got) < 2 and (wait := t_next - time.monotonic()) > 0:
                 if select.select([fd], [], [], wait)[0]:
                     try:
                         while True:
-                            sock.recv(512)
-                            got += 1
+                            got.add(sock.recv(512)[:1])
                     except BlockingIOError:
                         pass
-            sock.send(b"o" * FRAME)
+                    got &= {b"p", b"a"}
+            sock.send(b"o" * OVERRIDE)
             cycles += 1
+            if now >= second:
+                _once_a_second(sock, records, rate_hz)
+                second += 1.0
             t_next += period
             if t_next < time.monotonic():  # late: skip, as the companion's loop does
                 t_next = time.monotonic() + period
@@ -97,6 +143,9 @@ def measure(seconds: float = 10.0, rate_hz: float = 50.0, telemetry_hz: float = 
         peer.kill()
         peer.wait()
         sock.close()
+        for record in records:
+            os.close(record)
+        folder.cleanup()
     return Floor(cpu / wall * 100, cpu / max(cycles, 1) * 1e6, cycles / wall)
 
 
