@@ -189,8 +189,8 @@ class TelemetryBox:
     def update(self, **changes) -> None:
         """A new snapshot with ``changes``; every receive path calls it, so it copies the
         snapshot's fields rather than re-running the dataclass's ``__init__`` (``replace``)."""
-        unknown = changes.keys() - _TELEMETRY_FIELDS
-        if unknown:
+        if not _TELEMETRY_FIELDS.issuperset(changes):  # no set made in the usual case
+            unknown = changes.keys() - _TELEMETRY_FIELDS
             raise TypeError(f"Telemetry has no field {sorted(unknown)[0]!r}")
         with self._cond:
             new = object.__new__(Telemetry)  # a fresh frozen instance, filled before anyone

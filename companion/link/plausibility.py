@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from companion.core.frames import wrap_pi
 
@@ -57,8 +58,9 @@ class Bounds:
     heading_slack: float = math.radians(20.0)  # [rad] compass noise
 
 
-@dataclass(frozen=True)
-class PositionFix:
+# The samples are named tuples, not frozen dataclasses: one of each is made for every position
+# and attitude received, and a tuple is made in one step (a frozen dataclass sets each field)
+class PositionFix(NamedTuple):
     """A position sample as the link received it, before it is judged."""
     boot_time: float  # [s] the autopilot's time of the sample
     latitude_deg: float
@@ -67,8 +69,7 @@ class PositionFix:
     velocity_east: float = 0.0  # [m/s]
 
 
-@dataclass(frozen=True)
-class AttitudeFix:
+class AttitudeFix(NamedTuple):
     """A heading sample as the link received it, before it is judged."""
     boot_time: float  # [s] the autopilot's time of the sample
     yaw_ned: float  # [rad] clockwise from north
@@ -91,16 +92,15 @@ def _backwards(last_time: float, new_time: float) -> str | None:
 
 def position_fault(last: PositionFix | None, new: PositionFix, bounds: Bounds) -> str | None:
     """Why ``new`` cannot be believed after the accepted ``last``, or None if it can."""
-    values = (new.boot_time, new.latitude_deg, new.longitude_deg, new.velocity_north,
-              new.velocity_east)
-    if not all(math.isfinite(v) for v in values):
+    if not all(map(math.isfinite, new)):
         return "a field is NaN or infinite"
     if new.latitude_deg == 0.0 and new.longitude_deg == 0.0:
         return "latitude and longitude both 0 (no position)"
     if not (-90.0 <= new.latitude_deg <= 90.0 and -180.0 <= new.longitude_deg <= 180.0):
         return "latitude or longitude out of range"
-    if math.hypot(new.velocity_north, new.velocity_east) > 2 * bounds.max_speed:
-        return f"speed {math.hypot(new.velocity_north, new.velocity_east):.1f} m/s"
+    speed = math.hypot(new.velocity_north, new.velocity_east)
+    if speed > 2 * bounds.max_speed:
+        return f"speed {speed:.1f} m/s"
     if last is None:
         return None
     if why := _backwards(last.boot_time, new.boot_time):
@@ -114,7 +114,7 @@ def position_fault(last: PositionFix | None, new: PositionFix, bounds: Bounds) -
 
 def attitude_fault(last: AttitudeFix | None, new: AttitudeFix, bounds: Bounds) -> str | None:
     """Why the heading ``new`` cannot be believed after the accepted ``last``, or None."""
-    if not all(math.isfinite(v) for v in (new.boot_time, new.yaw_ned, new.yaw_rate_ned)):
+    if not all(map(math.isfinite, new)):
         return "a field is NaN or infinite"
     if last is None:
         return None
