@@ -32,10 +32,7 @@ from typing import Any
 
 __all__ = ["PERIOD", "QueuedFile", "RecordPolicy", "recording"]
 
-# [s] between the writer's batches: each batch wakes the thread and writes every open file,
-# and a wake-up costs more here than the rows it writes; a process killed outright (power
-# lost) loses at most this much of its records
-PERIOD = 1.0
+PERIOD = 0.5  # [s] between the writer's batches
 
 
 class _Writer:
