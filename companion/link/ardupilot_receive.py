@@ -5,7 +5,9 @@ telemetry (:meth:`Receiver.wait_fresh`): then the loop's thread drains the socke
 the receive thread stays parked for ``LOOP_RECEIVES_FOR`` after, for the next wait. The
 datagrams that complete a state are thus handled and acted on in one wake-up of one thread,
 not handed across threads (each wake-up costs more than the law). Whoever drains holds
-``receiving``.
+``receiving``. Anything that then waits on what the board answers (an ack, a parameter, a
+mode) calls :meth:`Receiver.resume` first: the receive thread is back at once, so the park
+can be long and the parked thread wakes about once per ``LOOP_RECEIVES_FOR``, not per cycle.
 
 A drain parses with pymavlink (its framing and checks, for decoded messages, without its
 per-message bookkeeping), made selective: only the messages the link uses are decoded, the
@@ -39,9 +41,10 @@ mavlink = mavutil.mavlink
 _PUBLISH_EVERY = 8  # messages: a receive thread that never runs dry still publishes
 # [s] the receive thread stays parked this long after a wait_fresh ends, for the next: the
 # loop's thread receives while it waits, and another thread on the socket would only add its
-# wake-ups. Anything else that waits on the receiving (an ack, a parameter, a mission item)
-# is served at most this much later.
-LOOP_RECEIVES_FOR = 0.25
+# wake-ups (a parked thread wakes once per this, to see whether the park goes on). Whatever
+# waits on the board's answers resumes it at once (Receiver.resume); only what nobody waits
+# for (the .tlog, the autopilot's texts) waits this long after the loop stops receiving.
+LOOP_RECEIVES_FOR = 1.0
 
 
 class Receiver:
@@ -51,6 +54,9 @@ class Receiver:
                  handlers: dict[int, Handler], clock: Callable[[], float]) -> None:
         self._transport, self._tel, self._clock = transport, telemetry, clock
         self._handlers = handlers
+        # what datagram() unpacks itself (ardupilot_framing.FAST), by message id
+        self._unpacked = {msg_id: on for msg_id, on in telemetry.fast_handlers().items()
+                          if msg_id in FAST}
         self.noise = FrameNoise()  # corrupt frames, or junk between frames: said on close
         self._decoding: Any = None  # the pymavlink parser made selective
         self._fast = False  # datagrams unpacked here: UDP, no signing
@@ -58,6 +64,7 @@ class Receiver:
         self._loop_receives_until = -math.inf
         self._wake: tuple[int, int] | None = None  # a pipe: gets the receive thread out of select
         self._stop = threading.Event()
+        self._resumed = threading.Event()  # ends a park early: resume(), stop()
         self._thread: threading.Thread | None = None
 
     def start(self) -> None:
@@ -70,6 +77,7 @@ class Receiver:
     def stop(self) -> None:
         """The thread joined, the pipe closed (the connection is the transport's)."""
         self._stop.set()
+        self._resumed.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
         if self._wake is not None:
@@ -81,7 +89,8 @@ class Receiver:
         while not self._stop.is_set():
             parked = self._loop_receives_until - time.monotonic()
             if parked > 0:  # the loop receives in wait_fresh
-                self._stop.wait(parked)
+                self._resumed.wait(parked)
+                self._resumed.clear()
                 continue
             try:
                 with self.receiving:
@@ -90,6 +99,12 @@ class Receiver:
                         self._wait_readable(0.25, wake=self._wake[0])
             except (OSError, ValueError):
                 time.sleep(0.05)
+
+    def resume(self) -> None:
+        """The receive thread back at once from a park (before a wait on the board's answer:
+        the loop's thread no longer receives)."""
+        self._loop_receives_until = -math.inf
+        self._resumed.set()
 
     def wait_fresh(self, fresh: Callable[[], bool], timeout: float) -> bool | None:
         """Drain in the calling thread until ``fresh()`` or ``timeout`` [s]; whether it got
@@ -105,13 +120,16 @@ class Receiver:
                 return fresh()
         try:
             while True:
-                self.drain()
+                # fresh already (the receive thread's doing), else the socket is waited on
+                # first: a drain before the wait would find it empty, after the cycle that
+                # used the newest state
                 if fresh():
                     return True
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     return False
                 self._wait_readable(remaining)
+                self.drain()
         except (OSError, ValueError):  # the receive thread takes over, with its retries
             self._loop_receives_until = -math.inf
             return fresh()
@@ -148,10 +166,13 @@ class Receiver:
         got, handled = False, 0
         while True:
             data = conn.recv(mav.bytes_needed())
+            if not data and mav.buf_len() == 0:  # dry, and nothing half-parsed
+                self._tel.publish()
+                return got
             if data and conn.first_byte:
                 conn.auto_mavlink_version(data)
                 mav = self._selective_parser()
-            if self._fast and mav.buf_len() == 0 and data and self.datagram(data):
+            if self._fast and data and mav.buf_len() == 0 and self.datagram(data):
                 got = True  # a whole frame, nothing half-parsed in pymavlink
             else:
                 msg = mav.parse_char(data)
@@ -188,25 +209,26 @@ class Receiver:
 
     def datagram(self, data: bytes) -> bool:
         """Handle a datagram that is one whole unsigned MAVLink 2 frame of a message the link
-        does not use or of a fast one, as the pymavlink path would; False for anything else
-        (left to pymavlink)."""
+        does not use or of one it unpacks itself (``ardupilot_framing.FAST``), as the
+        pymavlink path would; False for anything else (left to pymavlink)."""
         msg_id = whole_frame_id(data)
         if msg_id is None:
             return False
-        if msg_id not in self._handlers:  # logged only
-            self.noise.good()
+        on = self._unpacked.get(msg_id)
+        if on is None:
+            if msg_id in self._handlers:  # pymavlink decodes it
+                return False
+            self.noise.good()  # logged only
             self._transport.record(data)
             return True
-        if msg_id not in FAST:
-            return False
-        on: Callable[..., None] = (self._tel.attitude if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE
-                                   else self._tel.position)
         fields = fast_fields(data, msg_id)
         if fields is None:
             self.noise.corrupt()
             return True
         self.noise.good()
         self._transport.record(data)
-        if data[5] == self._tel.target.system:
+        if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:  # any system's: it may be the first
+            on(data[5], data[6], *fields, self._clock())
+        elif data[5] == self._tel.target.system:
             on(*fields, self._clock())
         return True
