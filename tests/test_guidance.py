@@ -104,8 +104,16 @@ def test_into_irons_on_the_tack_toward_the_path_or_beating_on_the_tack_it_was_ma
         assert (into.mode, into.tack, into.timer) == (RECOVER, tack, 0.0)
     assert recover(P, _seen(heading_deg=70.0, speed=0.1), _ts(BEAT)).mode == BEAT  # bow clear
     # stopped 60 deg off the wind, outside the padded zone but inside the sector recovering
-    # bears away to (65 deg): in irons too, or nothing would trim the sail to start it
-    assert recover(P, _seen(heading_deg=60.0, speed=0.1), _ts(FOLLOW)).mode == RECOVER
+    # bears away to (65 deg), for recover_timeout: in irons too, or nothing would trim the
+    # sail to start it; it bears away on the side the bow is on, not through the wind
+    assert recover(P, _seen(heading_deg=60.0, speed=0.1), _ts(FOLLOW)).mode == FOLLOW
+    stopped = recover(P, _seen(x2=-3.0, heading_deg=-60.0, speed=0.1), _ts(FOLLOW, 1.0, 10.0))
+    assert (stopped.mode, stopped.tack) == (RECOVER, -1.0)
+    # timed out of a recovery there in too light a wind: it follows, and is not taken straight
+    # back (nor for recover_timeout after)
+    light = recover(P, _seen(heading_deg=60.0, speed=0.1), _ts(RECOVER, 1.0, 10.5))
+    assert (light.mode, light.timer) == (FOLLOW, 0.0)
+    assert recover(P, _seen(heading_deg=60.0, speed=0.1), _ts(FOLLOW, 1.0, 9.0)).mode == FOLLOW
     assert recover(P, _seen(heading_deg=20.0, speed=0.3), _ts(BEAT)).mode == BEAT  # moving
     on_path = _seen(x2=0.0, heading_deg=-20.0, speed=0.1)
     assert tack_toward_path(P, on_path) == -1.0  # on the path: the side the bow is on
@@ -201,6 +209,17 @@ def test_a_gate_only_one_tack_goes_through_is_reached_by_climbing_to_its_layline
     two_way = Corridor.from_gates((Gate((10.0, 0.0), 4.0, math.radians(20.0)),))
     assert beating_tack(P, _seen(x1=6.0, x2=-1.0, corridor=two_way), _ts(BEAT, 1.0), two_way,
                         0) == 1.0
+    # close to a gate crossed steeply, where a tack would land on the other tack's layline at
+    # once: no climb, or it would tack back the next cycle, and again (tested both ways round)
+    steep = Corridor.from_gates((Gate((20.0, 0.0), 4.0, math.radians(90.0)),))
+    near_line = _seen(x1=16.5, x2=-2.0, corridor=steep)
+    assert beating_tack(P, near_line, _ts(BEAT, 1.0), steep, 0) == 1.0
+    for x1 in np.arange(12.0, 20.0, 0.25):
+        for x2 in np.arange(-8.0, 0.0, 0.25):
+            seen = _seen(x1=float(x1), x2=float(x2), corridor=steep)
+            after = beating_tack(P, seen, _ts(BEAT, 1.0), steep, 0)
+            back = beating_tack(P, seen, _ts(BEAT, after), steep, 0)
+            assert back == after, (x1, x2)  # no tack-and-back from one place
     # a mark's line runs on beside the leg: far across it (outside 45 deg of its way) no climb
     u, n = (math.cos(math.radians(70.0)), math.sin(math.radians(70.0))), (
         -math.sin(math.radians(70.0)), math.cos(math.radians(70.0)))

@@ -38,6 +38,7 @@ from companion.link.px4 import (
     parse_url,
 )
 from companion.link.px4_actuator import Actuators
+from companion.link.px4_offboard import Setpoints
 from companion.mission import Origin, load_mission
 from tests.e2e import (
     MISSIONS,
@@ -600,7 +601,7 @@ def test_actuator_commands_one_in_flight_both_values_in_it_the_newest_waits():
 def test_an_actuator_refusal_is_a_link_error_at_the_next_send_and_the_release_still_goes():
     direct = _Direct()
     out = ActuatorOutput(direct, 1, lambda: 0.0, lambda _line: None)
-    out.release(steering=True)
+    out.release(lambda: True)
     assert not direct.sent  # never commanded: nothing to leave safe
     out.send(0.5, -1.0)
     direct.wait_sent(1)
@@ -609,12 +610,12 @@ def test_an_actuator_refusal_is_a_link_error_at_the_next_send_and_the_release_st
     with pytest.raises(LinkError, match=r"the autopilot refused to set the rudder and sail "
                                         r"\(DO_SET_ACTUATOR\): MAV_RESULT_DENIED"):
         out.send(0.5, -1.0)
-    out.release(steering=False)  # sent even after the refusal, in any mode
+    out.release(lambda: False)  # sent even after the refusal, in any mode
     direct.wait_sent(2)
     assert direct.values() == [(0.5, -1.0), (0.0, 1.0)]
     direct.answer()
     assert out.close()  # nothing in flight: at once
-    out.release(steering=True)
+    out.release(lambda: True)
     assert len(direct.sent) == 2  # closed: nothing more goes out
 
 
@@ -708,3 +709,42 @@ def test_px4_actuator_output_refused_is_a_link_error_at_the_next_send():
                     time.sleep(0.01)
         finally:
             link.close()
+
+
+class _Sink:
+    """MavlinkDirect's send_message: what the setpoint stream sends, in order."""
+
+    def __init__(self):
+        self.sent: list[tuple[float, float]] = []
+        self._lock = threading.Lock()
+
+    def send_message(self, message) -> None:
+        controls = json.loads(message.fields_json)["controls"]
+        with self._lock:
+            self.sent.append((controls[OFFBOARD_RUDDER], controls[OFFBOARD_SAIL]))
+
+    def count(self) -> int:
+        with self._lock:
+            return len(self.sent)
+
+
+def test_safe_setpoints_kept_for_the_end_mode_stop_once_the_board_leaves_offboard():
+    """Released in Offboard, the stream goes on with safe values (the end-mode switch comes
+    next); if the board leaves Offboard otherwise (the pilot's mode), it stops by itself within
+    a keep-alive, with nothing left for a later switch back to Offboard to pick up."""
+    sink, offboard = _Sink(), [True]
+    stream = Setpoints(sink, 1, time.monotonic, lambda _line: None)
+    try:
+        stream.stream(0.5, -1.0)
+        stream.keep_safe(lambda: offboard[0])
+        time.sleep(4 * KEEPALIVE)
+        kept = sink.count()
+        assert kept >= 3 and sink.sent[0] == (0.5, -1.0)
+        assert set(sink.sent[1:]) == {(0.0, 1.0)}  # safe ones only after the release
+        offboard[0] = False
+        time.sleep(2 * KEEPALIVE)
+        stopped = sink.count()
+        time.sleep(3 * KEEPALIVE)
+        assert sink.count() == stopped and not stream.streaming
+    finally:
+        stream.close()

@@ -763,8 +763,9 @@ def test_lockstep_waits_for_a_late_answer_rather_than_cycle_again_on_the_same_st
     assert clock.now() == 0.0  # the autopilot's time, from its first position
     late = _answer_after(link, 0.3, 10.1)
     clock.wait_until(0.1, link, threading.Event(), fresh_after=link.telemetry())
+    answered = clock.now()  # as the wait ended, before the answer's thread is joined
     late.join()
-    assert clock.now() == pytest.approx(0.1)
+    assert answered == pytest.approx(0.1)
 
 
 def test_lockstep_silent_the_wait_ends_once_the_telemetry_is_stale_then_a_cycle_a_resend():

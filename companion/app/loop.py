@@ -404,12 +404,13 @@ class LockstepClock(_LinkAges):
         # a refused sample is the SITL's answer too (its time never reaches the box), and a
         # mode the pilot chose is for the loop to see at once
         start = self._monotonic()
-        entry = link.telemetry()
+        # the mode the last cycle acted on: one the pilot chose since ends the wait at once
+        mode = (fresh_after if fresh_after is not None else link.telemetry()).mode
         refused_at = fresh_after.refused_at if fresh_after is not None else math.inf
         poll = 0.005 if fresh_after is not None and fresh_after.distrust else 0.05
         while not stop.is_set() and self.now() < t - 1e-6:
             tel = link.telemetry()
-            if tel.refused_at > refused_at or tel.mode != entry.mode:
+            if tel.refused_at > refused_at or tel.mode != mode:
                 return
             # no answer: the loop's staleness rules take over once the telemetry is old (at
             # most one cycle per RESEND_S then, the safe command among them)

@@ -243,10 +243,15 @@ def recover(params: TackingParams, s: Situation, ts: TackState) -> TackState:
             & ((s.speed >= params.resume_speed) | (timer >= params.recover_timeout)))
     mode = m.where(done, zero + _FOLLOW, mode)
     timer = m.where(done, zero, timer)
-    stall = ((mode != _RECOVER) & (s.speed < params.stall_speed)
-             & (m.abs(s.bow) < zb + params.bear_away))
+    in_zone = m.abs(s.bow) < zb
+    # beside the zone, only once stopped there recover_timeout in the mode: a boat that just
+    # timed out of a recovery in too light a wind follows for as long before trying again
+    beside = ((m.abs(s.bow) >= zb) & (m.abs(s.bow) < zb + params.bear_away)
+              & (timer >= params.recover_timeout))
+    stall = (mode != _RECOVER) & (s.speed < params.stall_speed) & (in_zone | beside)
     return TackState(m.where(stall, zero + _RECOVER, mode),
-                     m.branch(stall & (mode != _BEAT), lambda: tack_toward_path(params, s),
+                     m.branch(stall & (mode != _BEAT),
+                              lambda: m.where(in_zone, tack_toward_path(params, s), s.bow_side),
                               lambda: q),
                      m.where(stall, zero, timer))
 
@@ -303,6 +308,26 @@ def following_tack(params: TackingParams, s: Situation, ts: TackState) -> Num:
     return m.where(sailing, s.bow_side, ts.tack)
 
 
+def _beyond_layline(params: TackingParams, s: Situation, q: Num, corridor: Corridor,
+                    next_gate: GateIndex) -> Mask:
+    """Whether tack ``q``'s course, from where a tack to the other begun now would end,
+    meets the gate's line outside the corridor there: the layline rule of the other tack
+    would not tack back at once."""
+    m, eye, zb = s.m, s.eye, params.close_hauled
+    end_1 = s.x1 + params.tack_lead * m.cos(eye - q * zb)
+    end_2 = s.x2 + params.tack_lead * m.sin(eye - q * zb)
+    view = corridor.ahead(next_gate, end_1, end_2)
+    _, at = _crossing(view, eye + q * zb, m)
+    return _ends_before_line(params, s.view, eye - q * zb, m) & (m.abs(at) > view.inner)
+
+
+def _ends_before_line(params: TackingParams, view: GateView, heading: Num,
+                      m: Namespace) -> Mask:
+    """Whether a tack begun now onto ``heading`` ends (``tack_lead`` on) before the gate's
+    line: past it, the corridor's view from there is of the next gate, not this one."""
+    return view.along - params.tack_lead * m.cos(heading - view.direction) > 0.0
+
+
 def beating_tack(params: TackingParams, s: Situation, ts: TackState, corridor: Corridor,
                  next_gate: GateIndex) -> Num:
     """The tack beating: tack at the corridor's edges (only toward the path: past |e| > w
@@ -323,7 +348,8 @@ def beating_tack(params: TackingParams, s: Situation, ts: TackState, corridor: C
     ahead_2 = s.x2 + params.tack_lead * m.sin(eye + q * zb)
     fwd_o, at_o = _crossing(corridor.ahead(next_gate, ahead_1, ahead_2), eye - q * zb, m)
     fetches = view.near & fwd_q & (m.abs(at_q) <= view.half_gate)
-    layline = view.near & fwd_o & (m.abs(at_o) <= view.inner)
+    layline = (view.near & fwd_o & (m.abs(at_o) <= view.inner)
+               & _ends_before_line(params, view, eye + q * zb, m))
     # A gate only one tack goes through (its way is off the wind's axis): that tack, below its
     # layline, passes the gate to leeward, and no other rule moves the boat up. Climb on the
     # other tack until the layline rule tacks back; the corridor's edge waits meanwhile.
@@ -333,6 +359,10 @@ def beating_tack(params: TackingParams, s: Situation, ts: TackState, corridor: C
     cone = view.near & (m.abs(view.across) <= view.along + view.half_gate)
     below_q = cone & fwd_q & one_way_q & (m.abs(at_q) > w) & (
         q * m.sin(s.bearing - eye - q * zb) < 0.0)
+    # ... and not where the climbing tack's layline rule would tack straight back: from where
+    # a tack begun now ends (tack_lead on), this course already meets the gate's line within
+    # the corridor there (close to a gate crossed steeply the two tests overlap)
+    below_q = below_q & _beyond_layline(params, s, q, corridor, next_gate)
     climbing = cone & fwd_o & one_way_o & (m.abs(at_o) > view.inner) & (
         q * m.sin(s.bearing - eye + q * zb) > 0.0)
     tack = m.where(climbing, layline, outward | layline | below_q)

@@ -375,7 +375,7 @@ class Px4Link:
         boat is disarmed. Either way nothing is sent if the companion never commanded.
         """
         if self._output is not None and not self._closing:
-            self._output.release(steering=self._box.get().mode == self.manual_mode)
+            self._output.release(lambda: self._box.get().mode == self.manual_mode)
 
     # --- the autopilot's stored mission, and what ground stations show ----------------
     def download_mission(self, timeout: float = 10.0) -> list[Waypoint]:

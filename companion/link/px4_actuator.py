@@ -175,7 +175,7 @@ class ActuatorOutput:
         self._actuators.check()
         self._actuators.set(rudder, sail)
 
-    def release(self, steering: bool) -> None:
+    def release(self, steering: Callable[[], bool]) -> None:
         """The safe values, queued and never waited for (a lost command is resent until
         :meth:`close`, which waits at most ``CLOSE_WAIT`` for it), even after a failure
         :meth:`send` reported, in any mode (PX4 keeps them in every one); nothing if the

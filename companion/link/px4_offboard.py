@@ -85,6 +85,7 @@ class Setpoints:
         self._in_calls = 0
         self._closed = False
         self._failure: str | None = None  # a send that failed, for the next stream()
+        self._while: Callable[[], bool] | None = None  # kept safe: streamed while this holds
         self._thread: threading.Thread | None = None
         self.sent = 0
 
@@ -138,13 +139,15 @@ class Setpoints:
             self._cond.notify_all()
             return was
 
-    def keep_safe(self) -> None:
-        """Safe values from now on, sent now and streamed until :meth:`stop` (nothing if it
-        is not streaming); a failed send is left for the next :meth:`stream`, not raised."""
+    def keep_safe(self, while_: Callable[[], bool]) -> None:
+        """Safe values from now on, sent now and streamed until :meth:`stop`, or until
+        ``while_()`` no longer holds (the board has left Offboard: the pilot's mode); nothing
+        if it is not streaming. A failed send is left for the next :meth:`stream`."""
         with self._cond:
             if self._values is None or self._closed:
                 return
             self._set(*SAFE, safe=True)
+            self._while = while_
             self._send()
             self._cond.notify_all()
 
@@ -158,7 +161,7 @@ class Setpoints:
             self._thread.join(timeout=2.0)
 
     def _set(self, rudder: float, sail: float, safe: bool) -> None:
-        self._values, self._safe = (rudder, sail), safe
+        self._values, self._safe, self._while = (rudder, sail), safe, None
         self._stamp = max(self._stamp + 1, int(self._clock() * 1e6))
         self._set_at = self._clock()
 
@@ -198,6 +201,9 @@ class Setpoints:
                               "the Offboard setpoints stop, PX4 leaves Offboard after "
                               "COM_OF_LOSS_T (COM_OBL_RC_ACT)")
                     continue
+                if self._while is not None and not self._while():
+                    self._values = None  # kept safe for a switch the board made otherwise
+                    continue
                 if not self._safe and now - self._set_at > HOLD_LAST:
                     self._set(*SAFE, safe=True)  # the loop went quiet: safe values only
                 self._send()
@@ -223,15 +229,16 @@ class OffboardOutput:
     def send(self, rudder: float, sail: float) -> None:
         self._setpoints.stream(rudder, sail, safe=(rudder, sail) == SAFE)
 
-    def release(self, steering: bool) -> None:
-        """Still in Offboard: safe setpoints, streamed until :meth:`stop` (the end-mode switch
-        seen through) or :meth:`close`. A stream that stopped before the switch would race
+    def release(self, steering: Callable[[], bool]) -> None:
+        """Still in Offboard (``steering()``): safe setpoints, streamed until :meth:`stop`
+        (the end-mode switch seen through), :meth:`close`, or the board leaving Offboard
+        otherwise (the pilot's mode). A stream that stopped before the switch would race
         it against PX4's offboard-loss failsafe, COM_OF_LOSS_T later, and a lost or slow
         command would lose: the boat would end in COM_OBL_RC_ACT's mode, not the end mode.
         Out of Offboard (the pilot's mode): one safe setpoint, then nothing. Nothing at all if
         it never streamed."""
-        if steering:
-            self._setpoints.keep_safe()
+        if steering():
+            self._setpoints.keep_safe(steering)
         else:
             self._setpoints.stop(last=SAFE)
 

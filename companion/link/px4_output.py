@@ -49,9 +49,9 @@ class Px4Output(Protocol):
     def send(self, rudder: float, sail: float) -> None:
         """The values, now; LinkError if the output cannot deliver them."""
 
-    def release(self, steering: bool) -> None:
-        """Leave the outputs safe, as the hand-back does; ``steering``: the board is still in
-        :attr:`steering_mode` (the end-mode switch follows)."""
+    def release(self, steering: Callable[[], bool]) -> None:
+        """Leave the outputs safe, as the hand-back does; ``steering()``: whether the board is
+        still in :attr:`steering_mode` (then the end-mode switch follows)."""
 
     def lead(self) -> None:
         """What PX4 needs before the switch to :attr:`steering_mode` or arming in it."""

@@ -33,7 +33,8 @@ class Sweep:
     time: np.ndarray  # (d, s) [s] to the last gate, NaN if one was missed
     tacks: np.ndarray  # (d, s)
     recoveries: np.ndarray  # (d, s)
-    # (d, s): not every gate, but none missed either: the mission's duration ended first
+    # (d, s): not every gate, those passed the first ones in order: the mission's duration
+    # ended first (or a slalom's boat went past a gate and never reached another)
     out_of_time: np.ndarray | None = None
 
     @property
@@ -61,8 +62,8 @@ class Sweep:
         if late:
             duration = self.mission.end.duration
             lines.append(f"in {late} of the other {self.passed.size - ok} the {duration:g} s "
-                         f"ran out before the last {self.noun[:-1]}, none missed: "
-                         "--duration S flies longer")
+                         f"ran out before the last {self.noun[:-1]}, those so far passed in "
+                         "order: --duration S flies longer")
         return lines
 
 
