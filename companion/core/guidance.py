@@ -46,10 +46,11 @@ half-width there (:class:`companion.core.corridor.Corridor`). Modes (:class:`Mod
   ``intercept`` angle, tau - sign(e) intercept, until back inside half the corridor; beat if
   that heading is in the no-go zone.
 * ``RECOVER`` (out of irons): entered from any mode when the speed collapses (v < v_stall)
-  with the bow inside the padded zone or within ``bear_away`` of it (|bow| < zeta_b +
-  bear_away: stopped there, a sail sheeted by the paper's law stalls and the keel holds the
-  boat, the rudder cannot turn it, and nothing else would move it). Bear away on the tack
-  toward the path (beating: on the tack it was making, so a tack that stopped half-way is
+  with the bow inside the padded zone, or within ``bear_away`` beside it once stopped there
+  ``recover_timeout`` in its mode (a sail sheeted by the paper's law stalls there and the
+  keel holds the boat; the wait lets a recovery that timed out in too light a wind follow
+  before it tries again). Bear away on the tack toward the path (beside the zone: on the
+  bow's side; beating: on the tack it was making, so a tack that stopped half-way is
   finished, not undone to be tried again) to ``eye + q (zeta_b + bear_away)``, the sail let
   fly while the bow is in the no-go zone so that the boat makes sternway, the rudder
   reversed while it does (:func:`companion.core.law.rudder_angle`); resume (``FOLLOW``,
@@ -233,8 +234,9 @@ def recover(params: TackingParams, s: Situation, ts: TackState) -> TackState:
     """Out of irons: back to FOLLOW once the bow is out of the padded zone and the speed back
     to ``resume_speed`` (or ``recover_timeout`` after it began). Into irons, from any other
     mode: RECOVER when the speed collapses (< ``stall_speed``) with the bow inside the padded
-    zone or within ``bear_away`` of it, on the tack toward the path (:func:`tack_toward_path`),
-    or beating on the tack it had: stopped in a tack, it bears away onto the new one. Turned
+    zone (or within ``bear_away`` beside it, ``recover_timeout`` in the mode), on the tack
+    toward the path (:func:`tack_toward_path`; beside the zone the bow's side), or beating on
+    the tack it had: stopped in a tack, it bears away onto the new one. Turned
     back instead, the next cycle's beat asks for the same tack again, and the boat stops in it
     again (the realistic boat did, for minutes, below a gate's layline)."""
     m, zero, zb = s.m, s.zero, params.close_hauled
