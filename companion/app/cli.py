@@ -94,9 +94,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     traj = simulate(mission, starts, anticipation=anticipation,
                     progress=Progress(f"simulating {mission.name}"))
     summary = traj.summary(0)
-    race = mission.race
-    noun = "gates" if race is None else race.noun
-    print(f"  {mission.name}: {summary.ending(noun)}")
+    print(f"  {mission.name}: {summary.ending(mission.noun)}")
     for line in summary.lines():
         print(f"  {line}")
     if traj.boats > 1:

@@ -595,8 +595,7 @@ def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: Clock,
     if _mission_over(flight, now):
         flight.result.ended = True
         summary = flight.metrics.summary()
-        noun = flight.race.noun if flight.race is not None else "gates"
-        flight.result.reason = (summary.ending(noun) if summary is not None
+        flight.result.reason = (summary.ending(flight.mission.noun) if summary is not None
                                 else "duration reached")
         return "over", now
     return "steered", now
@@ -743,11 +742,17 @@ def _time_cycle(flight: _Flight, wall: float, cpu: float) -> None:
     flight.wall_prev = wall
 
 
+def _item(flight: _Flight, gate: int) -> str:
+    """How the run names a gate (or item), 0-based ``gate``: 'gate 2/6', 'lap 2/2, mark 2/3
+    (port)'."""
+    return (f"gate {gate + 1}/{len(flight.mission.gates)}" if flight.race is None
+            else flight.race.describe(gate))
+
+
 def _missed(flight: _Flight, gate: int, now: float) -> Event:
     """What the run says of a gate (or item) left behind without passing it."""
-    what = (f"gate {gate + 1}/{len(flight.mission.gates)}" if flight.race is None
-            else flight.race.describe(gate))
-    return Event(f"{what} missed at t = {now:.1f} s: sailing on to the next", WARNING)
+    return Event(f"{_item(flight, gate)} missed at t = {now:.1f} s: sailing on to the next",
+                 WARNING)
 
 
 def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cmd: Command,
@@ -755,7 +760,7 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
     """Advance the gates along the move since the last cycle; the cycle's record row, without
     the cross-track distance (Newton on the foot point, dearer than the law): the record's
     writer and the ground report work it out from the position, off the cycle."""
-    mission, tracker, race = flight.mission, flight.tracker, flight.race
+    tracker, race = flight.tracker, flight.race
     passes: list[int] = []
     if flight.last_pos is not None:
         x1, x2 = flight.last_pos
@@ -765,9 +770,8 @@ def _gates_and_row(flight: _Flight, now: float, state: BoatState, wind: Wind, cm
             for jumped in range(expected, g):  # a later gate passed first: these were missed
                 on_event(_missed(flight, jumped, now))
             expected = max(expected, g + 1)
-            what = (f"gate {g + 1}/{len(mission.gates)} passed" if race is None
-                    else f"{race.describe(g)} {race.verb(g)}")
-            on_event(Event(f"{what} at t = {now:.1f} s", INFO))
+            verb = "passed" if race is None else race.verb(g)
+            on_event(Event(f"{_item(flight, g)} {verb} at t = {now:.1f} s", INFO))
         if race is not None and race.missed(tracker.next_of(), state.x1, state.x2, flight.hint):
             on_event(_missed(flight, tracker.next_of(), now))
             flight.metrics.skip(tracker.next_of())

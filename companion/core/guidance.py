@@ -310,17 +310,15 @@ def following_tack(params: TackingParams, s: Situation, ts: TackState) -> Num:
     return m.where(sailing, s.bow_side, ts.tack)
 
 
-def _beyond_layline(params: TackingParams, s: Situation, q: Num, corridor: Corridor,
-                    next_gate: GateIndex) -> Mask:
-    """Whether tack ``q``'s course, from where a tack to the other begun now would end,
-    meets the gate's line outside the corridor there: the layline rule of the other tack
-    would not tack back at once."""
+def _from_tack_end(params: TackingParams, s: Situation, q: Num, corridor: Corridor,
+                   next_gate: GateIndex) -> tuple[Mask, Num]:
+    """The other tack's course from where a tack begun now on tack ``q`` would end
+    (``tack_lead`` further on ``q``'s course): :func:`_crossing`'s (forward, where it meets
+    the gate's line). Tack ``q``'s layline is where it meets it within the corridor."""
     m, eye, zb = s.m, s.eye, params.close_hauled
-    end_1 = s.x1 + params.tack_lead * m.cos(eye - q * zb)
-    end_2 = s.x2 + params.tack_lead * m.sin(eye - q * zb)
-    view = corridor.ahead(next_gate, end_1, end_2)
-    _, at = _crossing(view, eye + q * zb, m)
-    return _ends_before_line(params, s.view, eye - q * zb, m) & (m.abs(at) > view.inner)
+    end_1 = s.x1 + params.tack_lead * m.cos(eye + q * zb)
+    end_2 = s.x2 + params.tack_lead * m.sin(eye + q * zb)
+    return _crossing(corridor.ahead(next_gate, end_1, end_2), eye - q * zb, m)
 
 
 def _ends_before_line(params: TackingParams, view: GateView, heading: Num,
@@ -345,10 +343,7 @@ def beating_tack(params: TackingParams, s: Situation, ts: TackState, corridor: C
     lateral = m.sin(eye + q * zb - s.tau)  # the sign of the tack's de/dt
     outward = ((e > w) & (lateral > 0.0)) | ((e < -w) & (lateral < 0.0))
     fwd_q, at_q = _crossing(view, eye + q * zb, m)
-    # the other tack's course from where a tack begun now would end: tack_lead further on
-    ahead_1 = s.x1 + params.tack_lead * m.cos(eye + q * zb)
-    ahead_2 = s.x2 + params.tack_lead * m.sin(eye + q * zb)
-    fwd_o, at_o = _crossing(corridor.ahead(next_gate, ahead_1, ahead_2), eye - q * zb, m)
+    fwd_o, at_o = _from_tack_end(params, s, q, corridor, next_gate)
     fetches = view.near & fwd_q & (m.abs(at_q) <= view.half_gate)
     layline = (view.near & fwd_o & (m.abs(at_o) <= view.inner)
                & _ends_before_line(params, view, eye + q * zb, m))
@@ -356,7 +351,7 @@ def beating_tack(params: TackingParams, s: Situation, ts: TackState, corridor: C
     # layline, passes the gate to leeward, and no other rule moves the boat up. Climb on the
     # other tack until the layline rule tacks back; the corridor's edge waits meanwhile.
     one_way_q = m.cos(eye - q * zb - view.direction) <= 0.1  # the other tack: not through
-    one_way_o = m.cos(eye + q * zb - view.direction) <= 0.1  # this tack: not through
+    one_way_o = m.where(fwd_q, False, True)  # this tack: not through
     # ... ahead within 45 deg of its way: a mark's line runs on beside the whole leg
     cone = view.near & (m.abs(view.across) <= view.along + view.half_gate)
     below_q = cone & fwd_q & one_way_q & (m.abs(at_q) > w) & (
@@ -364,7 +359,9 @@ def beating_tack(params: TackingParams, s: Situation, ts: TackState, corridor: C
     # ... and not where the climbing tack's layline rule would tack straight back: from where
     # a tack begun now ends (tack_lead on), this course already meets the gate's line within
     # the corridor there (close to a gate crossed steeply the two tests overlap)
-    below_q = below_q & _beyond_layline(params, s, q, corridor, next_gate)
+    _, at_back = _from_tack_end(params, s, -q, corridor, next_gate)
+    below_q = (below_q & _ends_before_line(params, view, eye - q * zb, m)
+               & (m.abs(at_back) > view.inner))
     climbing = cone & fwd_o & one_way_o & (m.abs(at_o) > view.inner) & (
         q * m.sin(s.bearing - eye + q * zb) > 0.0)
     tack = m.where(climbing, layline, outward | layline | below_q)

@@ -134,6 +134,11 @@ class Mission:
     race: RaceCourse | None = None
 
     @property
+    def noun(self) -> str:
+        """What a person calls the course's items: "gates", or "items" when some are marks."""
+        return "gates" if self.race is None else self.race.noun
+
+    @property
     def gates_pending(self) -> bool:
         """The gates come later, from the autopilot's stored mission: until
         :func:`companion.mission.course.with_buoys` lays them there are none, ``field`` is

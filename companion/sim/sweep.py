@@ -40,7 +40,7 @@ class Sweep:
     @property
     def noun(self) -> str:
         """What the course's items are called: "gates", or "items" when some are marks."""
-        return self.mission.race.noun if self.mission.race is not None else "gates"
+        return self.mission.noun
 
     def table(self) -> list[str]:
         """The sweep as text: a row per direction, a column per speed (gates passed, time to
