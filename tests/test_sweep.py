@@ -46,7 +46,7 @@ def test_sweep_table_and_figures():
     assert lines[0].split() == ["from", "[deg]", "2", "m/s", "3", "m/s"]
     assert lines[3].split()[:4] == ["90", "4/6", "-", str(result.tacks[1, 0])]
     assert lines[-2] == "all gates in 7 of 8 winds"
-    assert result.out_of_time is not None and result.out_of_time.sum() == 1
+    assert result.out_of_time.sum() == 1
     assert lines[-1] == ("in 1 of the other 1 the 400 s ran out before the last gate, those "
                          "so far passed in order: --duration S flies longer")
     # it ran out of time, it was not stuck: given 900 s it passes them all

@@ -35,7 +35,7 @@ class Sweep:
     recoveries: np.ndarray  # (d, s)
     # (d, s): not every gate, those passed the first ones in order: the mission's duration
     # ended first (or a slalom's boat went past a gate and never reached another)
-    out_of_time: np.ndarray | None = None
+    out_of_time: np.ndarray
 
     @property
     def noun(self) -> str:
@@ -58,7 +58,7 @@ class Sweep:
             lines.append(row)
         ok = int((self.passed == self.gates).sum())
         lines.append(f"all {self.noun} in {ok} of {self.passed.size} winds")
-        late = 0 if self.out_of_time is None else int(self.out_of_time.sum())
+        late = int(self.out_of_time.sum())
         if late:
             duration = self.mission.end.duration
             lines.append(f"in {late} of the other {self.passed.size - ok} the {duration:g} s "
@@ -89,7 +89,7 @@ def sweep(mission: Mission, directions: int = 12, speeds: Sequence[float] | None
     starts = np.repeat(start_states(mission), boats, axis=0)
     traj = simulate(mission, starts, wind=wind, progress=progress)
     passed = np.isfinite(traj.pass_time).sum(axis=1)
-    # the gates passed are the first ones, up to the count: none was missed on the way
+    # the gates passed are the first ones, up to the count, in order
     in_order = np.isfinite(traj.pass_time).cumprod(axis=1).sum(axis=1) == passed
     out_of_time = in_order & (passed < len(mission.gates))
     time = np.where(passed == len(mission.gates), np.nanmax(traj.pass_time, axis=1)
