@@ -4,7 +4,11 @@ ArduPilot obeys RC overrides only from its GCS system id (MAV_GCS_SYSID, formerl
 SYSID_MYGCS, default 255), so the companion speaks as that system id, from component 191
 (MAV_COMP_ID_ONBOARD_COMPUTER), with a MAV_TYPE_ONBOARD_CONTROLLER heartbeat at 1 Hz. An
 override lasts RC_OVERRIDE_TIME (3 s) on the board: if the companion dies, the channels fall
-back to the radio by themselves.
+back to the radio by themselves. While the rudder and sail are commanded (:meth:`send` every
+cycle, until :meth:`release`) the heartbeat goes out from the same thread, after the cycle's
+override once a second has passed since the last: its thread then sleeps, as a wake-up a
+second costs more than the heartbeat, and a loop that stops commanding stops the heartbeat
+too, so the board's GCS failsafe sees the companion as it is.
 
 The link is put together from parts of one job each: the connection and what goes out
 (:mod:`~companion.link.ardupilot_transport`, framing in
@@ -52,6 +56,7 @@ __all__ = ["COMPANION_COMPONENT", "LOOP_RECEIVES_FOR", "MAX_STREAM_HZ", "ROVER_M
 
 mavlink = mavutil.mavlink
 ROVER_MODES = {name: number for number, name in mavutil.mode_mapping_rover.items()}
+HEARTBEAT_PERIOD = 1.0  # [s] wall
 
 
 class ArduPilotLink:
@@ -87,6 +92,11 @@ class ArduPilotLink:
                                   clock)
         self._stop = threading.Event()
         self._heartbeats: threading.Thread | None = None
+        # the heartbeat's: when the last went out (wall), whether send() carries it, and what
+        # wakes its thread when that ends (release, close)
+        self._heartbeat_at = -math.inf
+        self._commanding = False
+        self._heartbeat_back = threading.Event()
         self._text_ids = TextIds()
         self._opened_at = clock()
 
@@ -169,13 +179,24 @@ class ArduPilotLink:
                       "over USB); give the key file of its passphrase")
 
     def _heartbeat(self) -> None:
+        """The heartbeat's thread: one a second, except while :meth:`send` carries it."""
         while not self._stop.is_set():
-            with contextlib.suppress(LinkError):  # the loop notices a dead link
-                self._transport.heartbeat()
-            self._stop.wait(1.0)
+            if self._commanding:
+                self._heartbeat_back.wait()
+                self._heartbeat_back.clear()
+                continue
+            self._send_heartbeat()
+            self._heartbeat_back.wait(HEARTBEAT_PERIOD)
+            self._heartbeat_back.clear()
+
+    def _send_heartbeat(self) -> None:
+        self._heartbeat_at = time.monotonic()
+        with contextlib.suppress(LinkError):  # the loop notices a dead link
+            self._transport.heartbeat()
 
     def close(self) -> None:
         self._stop.set()
+        self._heartbeat_back.set()
         if self._heartbeats is not None:
             self._heartbeats.join(timeout=2.0)
         self._receiver.stop()
@@ -247,15 +268,27 @@ class ArduPilotLink:
         self._transport.send_override(values, self._target.ids)
 
     def send(self, rudder: float, sail: float) -> Actuation:
+        """The override; the heartbeat after it once it is due (see the module)."""
         r, s = rudder_pwm(rudder, self.pwm), sail_pwm(sail, self.pwm)
         self._override({self.pwm.rudder.number: r, self.pwm.sail.number: s})
+        self._commanding = True
+        if time.monotonic() - self._heartbeat_at >= HEARTBEAT_PERIOD:
+            self._send_heartbeat()
         return Actuation(normalized_rudder(rudder), 2.0 * normalized_sail(sail) - 1.0, r, s)
 
     def send_safe(self) -> Actuation:
         return self.send(SAFE_RUDDER, SAFE_SAIL)
 
     def release(self) -> None:
-        self._override({self.pwm.rudder.number: RC_RELEASE, self.pwm.sail.number: RC_RELEASE})
+        """Every override released; the heartbeat's thread and the receive thread take over
+        again at once (no cycle carries the heartbeat or receives any more)."""
+        try:
+            self._override({self.pwm.rudder.number: RC_RELEASE,
+                            self.pwm.sail.number: RC_RELEASE})
+        finally:
+            self._commanding = False
+            self._heartbeat_back.set()
+            self._receiver.resume()
 
     # --- what ground stations show ----------------------------------------------------
     def status(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:

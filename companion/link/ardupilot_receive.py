@@ -38,13 +38,15 @@ from companion.link.noise import FrameNoise
 __all__ = ["LOOP_RECEIVES_FOR", "Receiver"]
 
 mavlink = mavutil.mavlink
+UDP_MAX_PACKET_LEN = mavutil.UDP_MAX_PACKET_LEN
 _PUBLISH_EVERY = 8  # messages: a receive thread that never runs dry still publishes
 # [s] the receive thread stays parked this long after a wait_fresh ends, for the next: the
 # loop's thread receives while it waits, and another thread on the socket would only add its
 # wake-ups (a parked thread wakes once per this, to see whether the park goes on). Whatever
-# waits on the board's answers resumes it at once (Receiver.resume); only what nobody waits
-# for (the .tlog, the autopilot's texts) waits this long after the loop stops receiving.
-LOOP_RECEIVES_FOR = 1.0
+# waits on the board's answers, and the release of the overrides that ends a flight, resume
+# it at once (Receiver.resume); only what nobody waits for (the .tlog, the autopilot's texts)
+# waits this long when the loop stops receiving otherwise.
+LOOP_RECEIVES_FOR = 5.0
 
 
 class Receiver:
@@ -163,9 +165,10 @@ class Receiver:
         """Parse and handle everything that has arrived; whether anything had."""
         conn = self._transport.conn
         mav = self._selective_parser()
+        recv = self._udp_recv if self._fast else conn.recv
         got, handled = False, 0
         while True:
-            data = conn.recv(mav.bytes_needed())
+            data = recv(mav.bytes_needed())
             if not data and mav.buf_len() == 0:  # dry, and nothing half-parsed
                 self._tel.publish()
                 return got
@@ -187,6 +190,24 @@ class Receiver:
             handled += 1
             if handled % _PUBLISH_EVERY == 0:
                 self._tel.publish()
+
+    def _udp_recv(self, _size: int) -> bytes:
+        """The next datagram, b"" when none is waiting: pymavlink's ``mavudp.recv`` without
+        what costs it per datagram (the wall clock read, an exception turned into an errno
+        test), the peer's address kept where its ``write`` sends."""
+        conn = self._transport.conn
+        try:
+            data, peer = conn.port.recvfrom(UDP_MAX_PACKET_LEN)
+        except (BlockingIOError, ConnectionRefusedError):
+            return b""
+        if conn.udp_server:
+            if peer not in conn.clients:
+                conn.clients.add(peer)
+            if conn.timeout > 0:  # only then does write() look at when a client was heard
+                conn.clients_last_alive[peer] = time.time()
+        elif conn.broadcast:
+            conn.last_address = peer
+        return data
 
     def _handle(self, msg: Any) -> bool:
         """One thing pymavlink parsed: logged, and handled if decoded; whether it was a

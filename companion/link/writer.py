@@ -32,7 +32,9 @@ from typing import Any
 
 __all__ = ["PERIOD", "QueuedFile", "RecordPolicy", "recording"]
 
-PERIOD = 0.5  # [s] between the writer's batches
+# [s] between the writer's batches: one wake-up a second (each costs this thread more than
+# the batch's writes), and a process killed outright loses at most this
+PERIOD = 1.0
 
 
 class _Writer:
