@@ -40,10 +40,14 @@ XTRACK, NEXT_GATE = "xtrack", "nextgate"  # NAMED_VALUE_FLOAT names (10 characte
 PREFIX = "slalom: "
 ERROR = 3  # MAV_SEVERITY; INFO, NOTICE and WARNING: the loop's (its events carry theirs)
 QUEUE_SIZE = 64
-# what the sending thread is given: a STATUSTEXT (text, severity), NAMED_VALUE_FLOATs ((name,
-# value) pairs: a period's together, one wake-up of the thread), or None: stop
+# where a live row's cross-track distance is to be measured from: (x1, x2, next gate), or None
+_Place = tuple[float, float, int] | None
+# what the sending thread is given: a STATUSTEXT (text, severity), a period's NAMED_VALUE_FLOATs
+# together, one wake-up of the thread (``nextgate``'s value, ``xtrack``'s or NaN, and where to
+# measure it from when the row came without it: Newton on the foot point, off the loop), or
+# None: stop
 _Message = (tuple[Literal["status"], str, int]
-            | tuple[Literal["values"], tuple[tuple[str, float], ...]] | None)
+            | tuple[Literal["values"], float, float, _Place] | None)
 
 
 def severity_of(text: str, released: str) -> int | None:
@@ -115,14 +119,12 @@ class GroundReport:
         self._next_at = t + self.period
         next_gate = int(_number(row["next_gate"]))  # 0-based; the count once all are passed
         done = self.gates is not None and next_gate >= self.gates
-        xtrack = _number(row.get("cross_track_m"))
-        if row.get("cross_track_m") is None:  # the live loop's: worked out here, once a period
+        xtrack, place = _number(row.get("cross_track_m")), None
+        if row.get("cross_track_m") is None:  # the live loop's: worked out by the thread
             x1, x2 = _number(row.get("x1_m")), _number(row.get("x2_m"))
-            xtrack = (float(self.cross_track(x1, x2, next_gate)) if self.cross_track is not None
-                      and math.isfinite(x1) and math.isfinite(x2) else math.nan)
-        gate = (NEXT_GATE, 0.0 if done else float(next_gate + 1))
-        # a stale cycle's row has no state: no distance to show
-        self._put(("values", ((XTRACK, xtrack), gate) if math.isfinite(xtrack) else (gate,)))
+            if self.cross_track is not None and math.isfinite(x1) and math.isfinite(x2):
+                place = (x1, x2, next_gate)
+        self._put(("values", 0.0 if done else float(next_gate + 1), xtrack, place))
 
     def close(self, timeout: float = 2.0) -> None:
         """Send what is queued (for at most ``timeout`` seconds), then stop."""
@@ -138,15 +140,22 @@ class GroundReport:
         try:
             self._queue.put_nowait(item)
         except queue.Full:  # counted as messages: a period's values are one item
-            self.dropped += len(item[1]) if item is not None and item[0] == "values" else 1
+            if item is not None and item[0] == "values":
+                self.dropped += 2 if math.isfinite(item[2]) or item[3] is not None else 1
+            else:
+                self.dropped += 1
 
     def _send_all(self) -> None:
         while (item := self._queue.get()) is not None:
             if item[0] == "status":
                 self._send(self.link.status, item[1], item[2])
-            else:
-                for name, value in item[1]:
-                    self._send(self.link.named_value, name, value)
+                continue
+            _, gate, xtrack, place = item
+            if place is not None and self.cross_track is not None:
+                xtrack = float(self.cross_track(*place))
+            if math.isfinite(xtrack):  # a stale cycle's row has no state: no distance to show
+                self._send(self.link.named_value, XTRACK, xtrack)
+            self._send(self.link.named_value, NEXT_GATE, gate)
 
     def _send(self, send: Callable[[str, Any], None], *args: Any) -> None:
         try:
