@@ -14,7 +14,9 @@ is printed beside its target:
   the loop's own) from 1 s after it starts flying to 1 s before the end, in % of one core,
   at 10 Hz and at 50 Hz, each beside this machine's floor for such a loop
   (scripts/io_floor.py, measured right after: a program doing only the same wake-ups and
-  system calls, and no work) and the ratio (target: 2x the floor or less);
+  system calls, and no work) and the ratio (target: 2x the floor or less), and beside the
+  floor with the least work of a cycle (``io_floor.py --work``: the two messages unpacked,
+  the law, the override framed, with the companion's own functions);
 * bandwidth: the MAVLink bytes of the flight in the .tlog, each direction, per second, at
   10 Hz and at 50 Hz (target from the autopilot at 10 Hz: 1.5 kB/s or less);
 * memory (``--memory``): the companion's RSS over a long lockstep run (a 400-gate paper
@@ -281,6 +283,7 @@ def _print_cpu(runs: dict[float, list[Run]], floor_s: float) -> None:
         loop = _median([r.loop_thread_pct for r in flown])
         telemetry = min(MAX_STREAM_HZ, rate)  # what the run asks of the board
         floor = io_floor.measure(floor_s, rate, telemetry)
+        least = io_floor.measure(floor_s, rate, telemetry, work=True)
         ratio = cpu / floor.cpu_pct if floor.cpu_pct > 0 else float("nan")
         of = f"median of {len(flown)} runs" if len(flown) > 1 else "one run"
         print(f"  {rate:g} Hz: companion {cpu:.2f}% of a core ({cpu / rate * 1e4:.0f} us per "
@@ -288,6 +291,10 @@ def _print_cpu(runs: dict[float, list[Run]], floor_s: float) -> None:
               f"floor {floor.cpu_pct:.2f}% ({floor.per_cycle_us:.0f} us per cycle, telemetry "
               f"at {telemetry:g} Hz) | {ratio:.1f}x the floor: "
               f"{_mark(ratio <= TARGET_CPU_RATIO)}")
+        print(f"        the floor with the least work of a cycle (io_floor.py --work: unpack, "
+              f"law, framing; no vetting, rules, gates or records) {least.cpu_pct:.2f}%, "
+              f"{least.cpu_pct / floor.cpu_pct:.1f}x the floor; the companion "
+              f"{cpu / least.cpu_pct:.1f}x that")
 
 
 def print_memory(mem: Memory) -> None:

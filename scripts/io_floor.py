@@ -17,8 +17,16 @@ thread: it waits on its socket until a tick's position and attitude have both co
 once a second it also sends what the companion must send that often (its HEARTBEAT, and the
 ground report's two NAMED_VALUE_FLOATs) and writes its two records (the .tlog and the CSV), one
 write each. Its thread's CPU time (user + system) per wall second is the figure: what any
-program driving the link this way pays here before it parses a byte or runs the law. Run:
-``python scripts/io_floor.py [--seconds 10] [--rate 50] [--telemetry 25]``.
+program driving the link this way pays here before it parses a byte or runs the law.
+
+With ``--work`` the loop also does the least a cycle of the companion can do, with the
+companion's own functions: the board sends real MAVLink 2 frames of its position and attitude,
+and each is unpacked and its CRC checked (``fast_fields``), the position taken to the mission
+frame (``LocalFrame.to_local``), the paper slalom's law run on it (``control_step``) and the
+override framed (``rc_override_frame``); no vetting, no safety rules, no gates, no records'
+contents. What that costs beside the floor is what any cycle in this language pays here on
+top of its I/O. Run: ``python scripts/io_floor.py [--seconds 10] [--rate 50] [--telemetry 25]
+[--work]``.
 """
 
 from __future__ import annotations
@@ -33,6 +41,10 @@ import sys
 import tempfile
 import time
 from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
 __all__ = ["Floor", "measure"]
 
@@ -65,14 +77,80 @@ def _drain(sock: socket.socket) -> None:
         pass
 
 
-def _peer(port: int, telemetry_hz: float, seconds: float) -> None:
+def _telemetry_frames() -> tuple[bytes, bytes]:
+    """Real MAVLink 2 frames of GLOBAL_POSITION_INT and ATTITUDE from system 1, a boat near
+    the paper slalom's start."""
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    mav = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    position = mav.global_position_int_encode(1000, 483904500, -44861000, 0, 0, 200, 150, 0,
+                                              9000).pack(mav)
+    attitude = mav.attitude_encode(1000, 0.01, 0.02, 1.2, 0.0, 0.0, 0.05).pack(mav)
+    return bytes(position), bytes(attitude)
+
+
+class _Work:
+    """The least a cycle of the companion does, with its own functions (``--work``)."""
+
+    def __init__(self) -> None:
+        from companion.core.geo import DEFAULT_ORIGIN, LocalFrame
+        from companion.core.law import BoatState, control_step
+        from companion.link.ardupilot_framing import (
+            FAST,
+            fast_fields,
+            rc_override_frame,
+            whole_frame_id,
+        )
+        from companion.mission import load_mission
+
+        self.fast_fields, self.whole_frame_id = fast_fields, whole_frame_id
+        self.state, self.control_step, self.frame_of = BoatState, control_step, rc_override_frame
+        mission = load_mission(ROOT / "missions" / "paper-slalom.yaml")
+        self.field, self.gains = mission.field, mission.gains
+        self.frame = LocalFrame(DEFAULT_ORIGIN)
+        self.ids = {id_: tag for id_, tag in ((33, b"p"), (30, b"a")) if id_ in FAST}
+        self.position: list = [0, 483904500, -44861000, 0, 0, 0]
+        self.attitude: list = [0, 1.2, 0.05]
+        self.seq = 0
+
+    def take(self, data: bytes) -> bytes:
+        """A datagram's tag (b"p", b"a", or its first byte), its fields kept."""
+        msg_id = self.whole_frame_id(data)
+        tag = self.ids.get(msg_id) if msg_id is not None else None
+        if tag is None:
+            return data[:1]
+        fields = self.fast_fields(data, msg_id)
+        if fields is not None:
+            if tag == b"p":
+                self.position = fields
+            else:
+                self.attitude = fields
+        return tag
+
+    def command(self) -> bytes:
+        """The cycle's law on the newest state, and its override framed."""
+        _, lat, lon, vx, vy, _ = self.position
+        x1, x2 = self.frame.to_local(lat * 1e-7, lon * 1e-7)
+        heading = 1.5707963267948966 - self.attitude[1]  # NED yaw -> mission frame (bearing 0)
+        state = self.state(x1=x1, x2=x2, heading=heading, speed=(vx * vx + vy * vy) ** 0.5 / 100)
+        cmd = self.control_step(self.field, self.gains, state, 0.5)
+        rudder = 1500 + round(400 * max(-1.0, min(1.0, float(cmd.rudder) / 0.785)))
+        sail = 1000 + round(1000 * float(cmd.sail) / 1.5707963267948966)
+        self.seq = (self.seq + 1) % 256
+        return bytes(self.frame_of((rudder, 65535, sail, 65535, 65535, 65535, 65535, 65535),
+                                       (1, 1), self.seq, (255, 191)))
+
+
+def _peer(port: int, telemetry_hz: float, seconds: float, real: bool = False) -> None:
     """The board: a step every STEP s, waiting on its socket in between; at each step what is
-    due, position and attitude first (tagged b"p" and b"a"); what comes back is read and
-    dropped."""
+    due, position and attitude first (tagged b"p" and b"a", or their real frames with
+    ``real``); what comes back is read and dropped."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.connect(("127.0.0.1", port))
     sock.setblocking(False)
-    streams = [(1.0 / telemetry_hz, (b"p" * POSITION, b"a" * ATTITUDE)),
+    telemetry = _telemetry_frames() if real else (b"p" * POSITION, b"a" * ATTITUDE)
+    streams = [(1.0 / telemetry_hz, telemetry),
                *((every, (b"o" * size,)) for every, size in OTHERS)]
     due = [0.0] * len(streams)
     start, steps = time.monotonic(), 0
@@ -97,12 +175,16 @@ def _once_a_second(sock: socket.socket, records: list[int], rate_hz: float) -> N
         os.write(fd, b"r" * round(size * rate_hz / 10.0))
 
 
-def measure(seconds: float = 10.0, rate_hz: float = 50.0, telemetry_hz: float = 25.0) -> Floor:
-    """Run the loop for ``seconds`` (after one second of warm-up) against a peer process."""
+def measure(seconds: float = 10.0, rate_hz: float = 50.0, telemetry_hz: float = 25.0,
+            work: bool = False) -> Floor:
+    """Run the loop for ``seconds`` (after one second of warm-up) against a peer process;
+    with ``work``, the least work of a cycle too (see the module)."""
+    cycle = _Work() if work else None
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     peer = subprocess.Popen([sys.executable, __file__, "--peer", str(sock.getsockname()[1]),
-                             "--telemetry", str(telemetry_hz), "--seconds", str(seconds + 3)])
+                             "--telemetry", str(telemetry_hz), "--seconds", str(seconds + 3),
+                             *(["--work"] if work else [])])
     folder = tempfile.TemporaryDirectory()
     records = [os.open(os.path.join(folder.name, name), os.O_WRONLY | os.O_CREAT)
                for name in ("run.tlog", "run.csv")]
@@ -126,11 +208,12 @@ def measure(seconds: float = 10.0, rate_hz: float = 50.0, telemetry_hz: float = 
                 if select.select([fd], [], [], wait)[0]:
                     try:
                         while True:
-                            got.add(sock.recv(512)[:1])
+                            data = sock.recv(512)
+                            got.add(data[:1] if cycle is None else cycle.take(data))
                     except BlockingIOError:
                         pass
                     got &= {b"p", b"a"}
-            sock.send(b"o" * OVERRIDE)
+            sock.send(b"o" * OVERRIDE if cycle is None else cycle.command())
             cycles += 1
             if now >= second:
                 _once_a_second(sock, records, rate_hz)
@@ -155,14 +238,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rate", type=float, default=50.0, help="the loop's rate [Hz]")
     parser.add_argument("--telemetry", type=float, default=25.0,
                         help="the board's position and attitude rate [Hz]")
+    parser.add_argument("--work", action="store_true",
+                        help="also the least work of a cycle: unpack, law, framing")
     parser.add_argument("--peer", type=int, help=argparse.SUPPRESS)  # the board's process
     args = parser.parse_args(argv)
     if args.peer is not None:
-        _peer(args.peer, args.telemetry, args.seconds)
+        _peer(args.peer, args.telemetry, args.seconds, real=args.work)
         return 0
-    floor = measure(args.seconds, args.rate, args.telemetry)
-    print(f"I/O floor of the loop at {args.rate:g} Hz, telemetry at {args.telemetry:g} Hz "
-          f"(the same wake-ups and system calls, no work): {floor.cpu_pct:.2f}% of a core, "
+    floor = measure(args.seconds, args.rate, args.telemetry, work=args.work)
+    what = ("the same wake-ups and system calls, and the least work of a cycle" if args.work
+            else "the same wake-ups and system calls, no work")
+    print(f"{'floor + least work' if args.work else 'I/O floor'} of the loop at {args.rate:g} "
+          f"Hz, telemetry at {args.telemetry:g} Hz ({what}): {floor.cpu_pct:.2f}% of a core, "
           f"{floor.per_cycle_us:.0f} us per cycle ({floor.cycles_per_s:.1f} cycles/s)")
     return 0
 
