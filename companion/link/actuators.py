@@ -29,7 +29,8 @@ from dataclasses import dataclass
 from companion.core.law import RUDDER_MAX, SAIL_MAX
 from companion.mission.model import Channel
 
-__all__ = ["Channel", "PwmMap", "normalized_rudder", "normalized_sail", "rudder_pwm", "sail_pwm"]
+__all__ = ["Channel", "PwmMap", "normalized_rudder", "normalized_sail", "pwm_of", "rudder_pwm",
+           "sail_pwm"]
 
 
 @dataclass(frozen=True, init=False)
@@ -87,8 +88,9 @@ def normalized_sail(sail: float) -> float:
     return _clamp(sail / SAIL_MAX, 0.0, 1.0)
 
 
-def _past_deadzone(fraction: float, ch: Channel, deadzone: int) -> int:
-    """-1..1 -> PWM with the dead zone stepped over: 0 is trim, +-epsilon just outside it."""
+def pwm_of(fraction: float, ch: Channel, deadzone: int) -> int:
+    """-1..1 (a normalized rudder, or sail) -> PWM [us] with the dead zone stepped over: 0 is
+    trim, +-epsilon just outside it."""
     if ch.reversed:
         fraction = -fraction
     if fraction > 0.0:
@@ -100,9 +102,9 @@ def _past_deadzone(fraction: float, ch: Channel, deadzone: int) -> int:
 
 def rudder_pwm(rudder: float, pwm: PwmMap) -> int:
     """The RC override [us] of a rudder angle [rad] through the board's channel map."""
-    return _past_deadzone(normalized_rudder(rudder), pwm.rudder, pwm.rudder_deadzone)
+    return pwm_of(normalized_rudder(rudder), pwm.rudder, pwm.rudder_deadzone)
 
 
 def sail_pwm(sail: float, pwm: PwmMap) -> int:
     """Sheet tight (u2 = 0) is trim, inside the dead zone; fully eased (pi/2) is max."""
-    return _past_deadzone(normalized_sail(sail), pwm.sail, pwm.sail_deadzone)
+    return pwm_of(normalized_sail(sail), pwm.sail, pwm.sail_deadzone)

@@ -35,13 +35,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
 from companion.core.law import SAFE_RUDDER, SAFE_SAIL
-from companion.link.actuators import (
-    PwmMap,
-    normalized_rudder,
-    normalized_sail,
-    rudder_pwm,
-    sail_pwm,
-)
+from companion.link.actuators import PwmMap, normalized_rudder, normalized_sail, pwm_of
 from companion.link.ardupilot_framing import RC_IGNORE, RC_RELEASE
 from companion.link.ardupilot_protocol import MAX_STREAM_HZ, Conversation
 from companion.link.ardupilot_receive import LOOP_RECEIVES_FOR, Receiver
@@ -269,12 +263,14 @@ class ArduPilotLink:
 
     def send(self, rudder: float, sail: float) -> Actuation:
         """The override; the heartbeat after it once it is due (see the module)."""
-        r, s = rudder_pwm(rudder, self.pwm), sail_pwm(sail, self.pwm)
-        self._override({self.pwm.rudder.number: r, self.pwm.sail.number: s})
+        turn, ease, pwm = normalized_rudder(rudder), normalized_sail(sail), self.pwm
+        r, s = pwm_of(turn, pwm.rudder, pwm.rudder_deadzone), pwm_of(ease, pwm.sail,
+                                                                      pwm.sail_deadzone)
+        self._override({pwm.rudder.number: r, pwm.sail.number: s})
         self._commanding = True
         if time.monotonic() - self._heartbeat_at >= HEARTBEAT_PERIOD:
             self._send_heartbeat()
-        return Actuation(normalized_rudder(rudder), 2.0 * normalized_sail(sail) - 1.0, r, s)
+        return Actuation(turn, 2.0 * ease - 1.0, r, s)
 
     def send_safe(self) -> Actuation:
         return self.send(SAFE_RUDDER, SAFE_SAIL)

@@ -36,6 +36,7 @@ _HEARTBEAT_PAYLOAD = struct.Struct("<IBBBBB")
 _HEARTBEAT_ID = mavlink.MAVLINK_MSG_ID_HEARTBEAT
 _HEARTBEAT_CRC_EXTRA = bytes([mavlink.MAVLink_heartbeat_message.crc_extra])
 _V2_MAGIC = 0xFD
+_MCRF4XX = getattr(mavlink, "mcrf4xx", None)  # pymavlink's C CRC (fastcrc), if installed
 # id -> (payload struct in wire order, CRC extra byte, the fields the link reads)
 FAST: dict[int, tuple[struct.Struct, bytes, tuple[int, ...]]] = {}
 for _cls, _fields in (
@@ -54,8 +55,8 @@ for _cls, _fields in (
 
 def crc(buf: bytes | bytearray, extra: bytes) -> int:
     """MAVLink's CRC-16/MCRF4XX of ``buf`` then its CRC-extra byte."""
-    if mavlink.mcrf4xx is not None:  # pymavlink's C implementation (fastcrc)
-        return int(mavlink.mcrf4xx(bytes(buf) + extra, 0xFFFF))
+    if _MCRF4XX is not None:  # pymavlink's C implementation (fastcrc)
+        return int(_MCRF4XX(extra, _MCRF4XX(buf, 0xFFFF)))
     acc = mavlink.x25crc(buf)
     acc.accumulate(extra)
     return int(acc.crc)

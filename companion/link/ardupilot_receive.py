@@ -165,10 +165,35 @@ class Receiver:
         """Parse and handle everything that has arrived; whether anything had."""
         conn = self._transport.conn
         mav = self._selective_parser()
-        recv = self._udp_recv if self._fast else conn.recv
+        if self._fast and not conn.first_byte and mav.buf_len() == 0:
+            return self._drain_datagrams(mav)
+        return self._drain_parsed(mav, conn.recv, False)
+
+    def _drain_datagrams(self, mav: Any) -> bool:
+        """The usual drain: UDP datagrams of one whole frame each, handled here, until one is
+        not (the rest then goes through pymavlink's parser)."""
         got, handled = False, 0
         while True:
-            data = recv(mav.bytes_needed())
+            data = self._udp_recv(0)
+            if not data:
+                self._tel.publish()
+                return got
+            got = True
+            if not self.datagram(data):  # pymavlink's parser takes it from here
+                return self._drain_parsed(mav, self._udp_recv, True, data)
+            handled += 1
+            if handled % _PUBLISH_EVERY == 0:
+                self._tel.publish()
+
+    def _drain_parsed(self, mav: Any, recv: Callable[[int], bytes], got: bool,
+                      first: bytes | None = None) -> bool:
+        """Drain through pymavlink's parser, from ``first`` if given (a datagram of one whole
+        frame still handled by :meth:`datagram` when nothing is half-parsed); whether anything
+        came."""
+        conn = self._transport.conn
+        handled = 0
+        while True:
+            data, first = (recv(mav.bytes_needed()) if first is None else first), None
             if not data and mav.buf_len() == 0:  # dry, and nothing half-parsed
                 self._tel.publish()
                 return got

@@ -76,20 +76,20 @@ class Transport:
         if not self._frames_itself():
             self.send("rc_channels_override_send", *target, *values)
             return
-        self._send_framed(lambda seq, source: rc_override_frame(values, target, seq, source))
+        self._send_framed(rc_override_frame, values, target)
 
     def _frames_itself(self) -> bool:
         """Whether the link frames what it sends often: unsigned MAVLink 2."""
         return (not self.conn.mav.signing.sign_outgoing
                 and mavlink.WIRE_PROTOCOL_VERSION == "2.0")
 
-    def _send_framed(self, frame_of: Callable[[int, tuple[int, int]], bytearray]) -> None:
-        """``frame_of(seq, (system, component))`` sent as pymavlink would send it, its sequence
-        number and counts kept; LinkError if it cannot go out."""
+    def _send_framed(self, frame_of: Callable[..., bytearray], *args: Any) -> None:
+        """``frame_of(*args, seq, (system, component))`` sent as pymavlink would send it, its
+        sequence number and counts kept; LinkError if it cannot go out."""
         mav = self.conn.mav
         try:
             with self.lock:
-                frame = frame_of(mav.seq, (mav.srcSystem, mav.srcComponent))
+                frame = frame_of(*args, mav.seq, (mav.srcSystem, mav.srcComponent))
                 self.conn.write(frame)
                 mav.seq = (mav.seq + 1) % 256
                 mav.total_packets_sent += 1
@@ -125,8 +125,7 @@ class Transport:
         if not self._frames_itself():
             self.send("heartbeat_send", kind, autopilot, 0, 0, mavlink.MAV_STATE_ACTIVE)
             return
-        self._send_framed(lambda seq, source: heartbeat_frame(
-            kind, autopilot, mavlink.MAV_STATE_ACTIVE, seq, source))
+        self._send_framed(heartbeat_frame, kind, autopilot, mavlink.MAV_STATE_ACTIVE)
 
     def _keep_signing_time(self) -> None:
         """Never behind the wall clock, as MAVProxy does: pymavlink adds one per frame only,
