@@ -58,10 +58,10 @@ class ControlGains:
     sail_exponent: float = 1.0  # q of the sail law
 
 
-@dataclass(frozen=True)
-class BoatState:
+class BoatState(NamedTuple):
     """What the law needs to know of the boat; fields are floats or same-shape numpy arrays
-    (one boat or a batch, see :mod:`companion.core.numeric`)."""
+    (one boat or a batch, see :mod:`companion.core.numeric`). Immutable; a NamedTuple rather
+    than a frozen dataclass, as :class:`Command`: the live loop makes one every cycle."""
 
     x1: Num  # [m], mission frame
     x2: Num  # [m]

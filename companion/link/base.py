@@ -11,7 +11,7 @@ import dataclasses
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 from companion.link.telemetry import Telemetry
 from companion.mission.plan_files import GLOBAL_FRAMES  # one reading of MAV_FRAME
@@ -37,14 +37,13 @@ class Stopped(Exception):
     """Ctrl-C or SIGTERM asked the companion to stop."""
 
 
-@dataclass(frozen=True)
-class Actuation:
+class Actuation(NamedTuple):
     """What one command asked of the actuators, in the same terms for every autopilot.
 
     ``rudder`` -1..1 of full rudder, positive turns clockwise; ``sail`` -1 sheet tight .. 1
     fully eased (what PX4 gets, as an Offboard setpoint's control or a DO_SET_ACTUATOR
     param). The PWM values are what an RC override carried [us], None where the autopilot
-    takes no PWM (PX4).
+    takes no PWM (PX4). Immutable; a NamedTuple: one is made every cycle.
     """
 
     rudder: float
@@ -181,10 +180,12 @@ class TelemetryBox:
     def __init__(self) -> None:
         self._tel = Telemetry()
         self._cond = threading.Condition()
+        self._waiting = 0  # threads in wait_for: an update with none wakes nobody
 
     def get(self) -> Telemetry:
-        with self._cond:
-            return self._tel
+        # no lock: a snapshot is complete before update() puts it here, and replacing the
+        # reference is one step, so a reader gets the old snapshot or the new one, whole
+        return self._tel
 
     def update(self, **changes) -> None:
         """A new snapshot with ``changes``; every receive path calls it, so it copies the
@@ -198,12 +199,17 @@ class TelemetryBox:
             fields.update(self._tel.__dict__)
             fields.update(changes)
             self._tel = new
-            self._cond.notify_all()
+            if self._waiting:
+                self._cond.notify_all()
 
     def wait_for(self, ready: Callable[[Telemetry], bool], timeout: float) -> bool:
         """Block until ``ready(snapshot)`` holds or ``timeout`` seconds pass; whether it holds."""
         with self._cond:
-            return self._cond.wait_for(lambda: ready(self._tel), timeout)
+            self._waiting += 1
+            try:
+                return self._cond.wait_for(lambda: ready(self._tel), timeout)
+            finally:
+                self._waiting -= 1
 
     def wait_position(self, after_boot_time: float, timeout: float) -> Telemetry:
         self.wait_for(lambda tel: tel.boot_time > after_boot_time, timeout)
