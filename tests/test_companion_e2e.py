@@ -65,6 +65,13 @@ def test_paper_slalom_every_gate_and_a_tlog_pymavlink_reads(paper_flight, tmp_pa
     ours_hb = [f.msg for f in frames if f.ours and f.msg.get_type() == "HEARTBEAT"]
     assert all(m.type == mavlink.MAV_TYPE_ONBOARD_CONTROLLER and m.get_srcComponent() == 191
                for m in ours_hb)
+    # while it steers the loop carries the heartbeat: never a second without one (1.5 s of
+    # slack for a loaded machine; the board's GCS failsafe waits 5 s)
+    steering = [f.t for f in _overrides(frames) if f.msg.chan1_raw not in (0, 65535)]
+    beats = [f.t for f in frames if f.ours and f.msg.get_type() == "HEARTBEAT"
+             and steering[0] < f.t < steering[-1]]
+    gaps = [b - a for a, b in itertools.pairwise([steering[0], *beats, steering[-1]])]
+    assert len(beats) >= (steering[-1] - steering[0]) - 2 and max(gaps) <= 1.5, gaps
     # the run ends handing back: the last override releases both channels, then HOLD
     last = _overrides(frames)[-1].msg
     assert (last.chan1_raw, last.chan3_raw) == (0, 0)
