@@ -32,9 +32,11 @@ from typing import Any
 
 __all__ = ["PERIOD", "QueuedFile", "RecordPolicy", "recording"]
 
-# [s] between the writer's batches: one wake-up a second (each costs this thread more than
-# the batch's writes), and a process killed outright loses at most this
-PERIOD = 1.0
+# [s] between the writer's batches: a failed write (a full card) is found, and said, this
+# late at most, and a process killed outright loses at most this. A second would save a
+# wake-up of this thread a second, but a fast SITL's batches would then be twice as big, and
+# a full card would lose a whole batch of them (tests/test_records_fail_safely.py)
+PERIOD = 0.5
 
 
 class _Writer:
