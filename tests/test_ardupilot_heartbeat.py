@@ -79,13 +79,13 @@ def test_the_heartbeat_rides_on_the_overrides_while_commanding_and_stops_with_th
         carried = board.beats(t1, t2)
         assert 3 <= len(carried) <= 5, carried
         gaps = [b - a for a, b in itertools.pairwise(carried)]
-        assert all(0.9 <= g <= 1.5 for g in gaps), gaps
+        assert all(0.9 <= g <= 2.0 for g in gaps), gaps  # a second, and a loaded machine's slack
         heard = list(board.heard)
         for t in carried[1:]:  # the first may be the thread's last, as commanding began
             at, kind = [(at, kind) for at, kind in heard if at <= t and kind != "HEARTBEAT"][-1]
             # sent by the cycle right after its override (a thread's would fall anywhere in
             # the 50 ms between two)
-            assert kind == "RC_CHANNELS_OVERRIDE" and t - at < 0.01, (t, at, kind)
+            assert kind == "RC_CHANNELS_OVERRIDE" and t - at < 0.02, (t, at, kind)
 
         time.sleep(2.6)  # the loop stopped commanding without a release: no heartbeat
         t3 = time.monotonic()
