@@ -1,7 +1,7 @@
 """The ArduPilot link's heartbeat against a pymavlink board over loopback UDP: 1 Hz from its
 own thread while nothing is commanded; carried by the overrides while the rudder and sail are
-(each right after a cycle's override, the thread asleep), so a loop that stops commanding
-stops it too; its thread again at once after the release."""
+(each right after a cycle's override, the thread looking only every HEARTBEAT_WATCH); taken
+back by its thread once the sends stop, before ArduPilot's GCS failsafe (5 s) could trip."""
 
 from __future__ import annotations
 
@@ -11,7 +11,13 @@ import time
 
 import pytest
 
-from companion.link.ardupilot import ArduPilotLink, mavlink, mavutil
+from companion.link.ardupilot import (
+    HEARTBEAT_OVERDUE,
+    HEARTBEAT_WATCH,
+    ArduPilotLink,
+    mavlink,
+    mavutil,
+)
 from companion.link.urls import free_udp_port
 
 
@@ -64,7 +70,7 @@ def _command(link: ArduPilotLink, seconds: float, rate_hz: float = 20.0) -> None
         time.sleep(1.0 / rate_hz)
 
 
-def test_the_heartbeat_rides_on_the_overrides_while_commanding_and_stops_with_them(board):
+def test_the_heartbeat_rides_on_the_overrides_and_its_thread_takes_it_back(board):
     link = ArduPilotLink(f"udpout:127.0.0.1:{board.port}")
     link.open(timeout=5.0)
     try:
@@ -74,27 +80,31 @@ def test_the_heartbeat_rides_on_the_overrides_while_commanding_and_stops_with_th
         assert 2 <= len(idle) <= 4, idle  # its own thread, once a second
 
         t1 = time.monotonic()
-        _command(link, 3.6)
+        _command(link, 5.6)
         t2 = time.monotonic()
-        carried = board.beats(t1, t2)
-        assert 3 <= len(carried) <= 5, carried
+        carried = board.beats(t1, t2)[1:]  # the first may be the thread's, as commanding began
+        assert 3 <= len(carried) <= 6, carried
         gaps = [b - a for a, b in itertools.pairwise(carried)]
         assert all(0.9 <= g <= 2.0 for g in gaps), gaps  # a second, and a loaded machine's slack
         heard = list(board.heard)
-        for t in carried[1:]:  # the first may be the thread's last, as commanding began
+        for t in carried:
             at, kind = [(at, kind) for at, kind in heard if at <= t and kind != "HEARTBEAT"][-1]
             # sent by the cycle right after its override (a thread's would fall anywhere in
             # the 50 ms between two)
             assert kind == "RC_CHANNELS_OVERRIDE" and t - at < 0.02, (t, at, kind)
 
-        time.sleep(2.6)  # the loop stopped commanding without a release: no heartbeat
+        time.sleep(4.5)  # the sends stopped without a release: the thread takes it back
         t3 = time.monotonic()
-        assert board.beats(t2 + 0.2, t3) == []
+        after = board.beats(t2, t3)
+        assert after, "no heartbeat once the sends stopped"
+        took_back = after[0] - carried[-1]
+        # not before the carried one is overdue (its thread slept), well before 5 s
+        assert HEARTBEAT_OVERDUE - 0.1 <= took_back <= HEARTBEAT_OVERDUE + HEARTBEAT_WATCH + 0.5, (
+            took_back)
+        assert all(0.8 <= g <= 1.5 for g in (b - a for a, b in itertools.pairwise(after))), after
 
         link.release()
         time.sleep(2.3)
-        back = board.beats(t3)
-        assert back and back[0] - t3 < 1.0, back  # its thread again, at once
-        assert 2 <= len(back) <= 4, back
+        assert 2 <= len(board.beats(t3)) <= 4  # its thread, once a second
     finally:
         link.close()

@@ -212,6 +212,27 @@ def test_the_report_works_out_the_cross_track_of_a_row_without_it():
     assert [v[2] for v in link.sent if v[1] == "nextgate"] == [1.0, 1.0, 2.0]
 
 
+
+def test_a_distance_that_fails_in_the_report_thread_loses_that_value_only():
+    """The report's thread works the distance out and sends the run's warnings: a distance
+    that raises (a course's bug) costs its own value, never the thread."""
+    def distance(x1: float, x2: float, _: int) -> float:
+        if x1 < 0.0:
+            raise ValueError("outside the course")
+        return abs(x2)
+
+    link = _SlowLink()
+    report = GroundReport(link, lambda text: None, period=1.0, gates=2, cross_track=distance)
+    report.row({"t_s": 0.0, "x1_m": -1.0, "x2_m": 3.5, "next_gate": 0})
+    report.row({"t_s": 1.0, "x1_m": 2.0, "x2_m": 0.5, "next_gate": 1})
+    report.event("telemetry 2.1 s old: rudder centred, sail eased")
+    report.close(timeout=5.0)
+    assert [v[2] for v in link.sent if v[1] == "xtrack"] == [0.5]
+    assert [v[2] for v in link.sent if v[1] == "nextgate"] == [1.0, 2.0]
+    assert [s[1] for s in link.sent if s[0] == "status"] == [
+        "slalom: telemetry 2.1 s old: rudder centred, sail eased"]
+    assert report.failed == 1
+
 # -- the SITL round-trips a mission ----------------------------------------------------------
 
 @pytest.mark.e2e

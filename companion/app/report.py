@@ -152,7 +152,10 @@ class GroundReport:
                 continue
             _, gate, xtrack, place = item
             if place is not None and self.cross_track is not None:
-                xtrack = float(self.cross_track(*place))
+                try:
+                    xtrack = float(self.cross_track(*place))
+                except Exception:  # this thread sends the run's warnings too: never lose it
+                    self.failed += 1
             if math.isfinite(xtrack):  # a stale cycle's row has no state: no distance to show
                 self._send(self.link.named_value, XTRACK, xtrack)
             self._send(self.link.named_value, NEXT_GATE, gate)

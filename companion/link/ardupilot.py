@@ -6,9 +6,10 @@ SYSID_MYGCS, default 255), so the companion speaks as that system id, from compo
 override lasts RC_OVERRIDE_TIME (3 s) on the board: if the companion dies, the channels fall
 back to the radio by themselves. While the rudder and sail are commanded (:meth:`send` every
 cycle, until :meth:`release`) the heartbeat goes out from the same thread, after the cycle's
-override once a second has passed since the last: its thread then sleeps, as a wake-up a
-second costs more than the heartbeat, and a loop that stops commanding stops the heartbeat
-too, so the board's GCS failsafe sees the companion as it is.
+override once a second has passed since the last: its own thread then wakes only every
+:data:`HEARTBEAT_WATCH` (a wake-up a second costs more than the heartbeat), and takes the
+heartbeat back if the sends have stopped meanwhile (a pre-flight wait between sticks-neutral
+commands, a stalled loop), so no gap reaches ArduPilot's FS_GCS_TIMEOUT (5 s).
 
 The link is put together from parts of one job each: the connection and what goes out
 (:mod:`~companion.link.ardupilot_transport`, framing in
@@ -51,6 +52,9 @@ __all__ = ["COMPANION_COMPONENT", "LOOP_RECEIVES_FOR", "MAX_STREAM_HZ", "ROVER_M
 mavlink = mavutil.mavlink
 ROVER_MODES = {name: number for number, name in mavutil.mode_mapping_rover.items()}
 HEARTBEAT_PERIOD = 1.0  # [s] wall
+# [s] wall: how often the heartbeat's thread looks while send() carries the heartbeat; it
+# takes it back once the carried one is HEARTBEAT_OVERDUE old: the longest gap is their sum
+HEARTBEAT_WATCH, HEARTBEAT_OVERDUE = 2.0, 1.5
 
 
 class ArduPilotLink:
@@ -87,7 +91,7 @@ class ArduPilotLink:
         self._stop = threading.Event()
         self._heartbeats: threading.Thread | None = None
         # the heartbeat's: when the last went out (wall), whether send() carries it, and what
-        # wakes its thread when that ends (release, close)
+        # wakes its thread at once (release, close)
         self._heartbeat_at = -math.inf
         self._commanding = False
         self._heartbeat_back = threading.Event()
@@ -175,11 +179,14 @@ class ArduPilotLink:
     def _heartbeat(self) -> None:
         """The heartbeat's thread: one a second, except while :meth:`send` carries it."""
         while not self._stop.is_set():
-            if self._commanding:
-                self._heartbeat_back.wait()
+            late = time.monotonic() - self._heartbeat_at
+            if self._commanding and late < HEARTBEAT_OVERDUE:
+                self._heartbeat_back.wait(HEARTBEAT_WATCH)
                 self._heartbeat_back.clear()
                 continue
-            self._send_heartbeat()
+            self._commanding = False  # the sends stopped (or never carried it): this thread's
+            if late >= 0.9 * HEARTBEAT_PERIOD:  # (a timed wait may end a little early)
+                self._send_heartbeat()
             self._heartbeat_back.wait(HEARTBEAT_PERIOD)
             self._heartbeat_back.clear()
 
