@@ -3,7 +3,8 @@
 The companion speaks as ArduPilot's GCS system id (MAV_GCS_SYSID, formerly SYSID_MYGCS,
 default 255: ArduPilot obeys RC overrides only from it), from component 191
 (MAV_COMP_ID_ONBOARD_COMPUTER). Everything sent goes through one lock (pymavlink's sequence
-numbers and signing timestamps are not thread-safe) and into the .tlog, if there is one.
+numbers and signing timestamps are not thread-safe) and into the .tlog, if there is one, before
+it is written (so an answer is never recorded before the request that caused it).
 """
 
 from __future__ import annotations
@@ -53,9 +54,8 @@ class Transport:
         if self.signing_key is not None:  # unsigned frames are refused, whatever they are
             self.conn.setup_signing(self.signing_key, sign_outgoing=True,
                                     allow_unsigned_callback=lambda _mav, _msg_id: False)
-        if self._tlog_path:
-            tlog = self.tlog = TlogWriter(self._tlog_path)
-            self.conn.mav.set_send_callback(lambda msg: tlog.write(msg.get_msgbuf()))
+        if self._tlog_path:  # every frame sent is recorded by send(), _write or send_to_gcs
+            self.tlog = TlogWriter(self._tlog_path)
 
     def record(self, frame: bytes | bytearray) -> None:
         """A frame received or sent, into the .tlog if there is one."""
@@ -63,10 +63,13 @@ class Transport:
             self.tlog.write(frame)
 
     def send(self, method: str, *args: Any) -> None:
-        """pymavlink's ``conn.mav.<method>(*args)``; LinkError if it cannot go out."""
+        """pymavlink's ``conn.mav.<method>(*args)`` (a ``..._send``): packed by pymavlink,
+        recorded and written as :meth:`_write` does; LinkError if it cannot go out."""
+        mav = self.conn.mav
+        encode = getattr(mav, method.removesuffix("_send") + "_encode")
         try:
             with self.lock:
-                getattr(self.conn.mav, method)(*args)
+                self._write(mav, encode(*args).pack(mav))
         except (OSError, struct.error) as exc:  # a serial port gone, a value out of range
             raise LinkError(f"cannot send on {self.url}: {exc}") from None
 
@@ -89,14 +92,20 @@ class Transport:
         mav = self.conn.mav
         try:
             with self.lock:
-                frame = frame_of(*args, mav.seq, (mav.srcSystem, mav.srcComponent))
-                self.conn.write(frame)
-                mav.seq = (mav.seq + 1) % 256
-                mav.total_packets_sent += 1
-                mav.total_bytes_sent += len(frame)
+                self._write(mav, frame_of(*args, mav.seq, (mav.srcSystem, mav.srcComponent)))
         except (OSError, struct.error) as exc:  # a serial port gone, a value out of range
             raise LinkError(f"cannot send on {self.url}: {exc}") from None
+
+    def _write(self, mav: Any, frame: bytes | bytearray) -> None:
+        """One frame out as pymavlink's ``send`` writes it, its counts kept, and into the .tlog
+        first: the board's answer can come back, and be recorded by the receiving thread,
+        before ``write`` returns (a frame that then fails to go out is in the .tlog with the
+        LinkError that follows)."""
         self.record(frame)
+        self.conn.write(frame)
+        mav.seq = (mav.seq + 1) % 256
+        mav.total_packets_sent += 1
+        mav.total_bytes_sent += len(frame)
 
     def send_to_gcs(self, msg: Any, vehicle: int) -> None:
         """``msg`` from the vehicle's system id ``vehicle`` and this companion's component, as
@@ -112,11 +121,10 @@ class Transport:
                 packer.signing = self.conn.mav.signing  # signed alike, one timestamp
                 frame = msg.pack(packer)
                 packer.seq = (packer.seq + 1) % 256
+                self.record(frame)  # first, as _write does
                 self.conn.write(frame)
         except (OSError, struct.error) as exc:
             self._log(f"could not send {msg.get_type()} for the ground station: {exc}")
-            return
-        self.record(frame)
 
     def heartbeat(self) -> None:
         """One MAV_TYPE_ONBOARD_CONTROLLER heartbeat, the signing time kept up first."""
