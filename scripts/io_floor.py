@@ -94,10 +94,13 @@ class _Work:
     """The least a cycle of the companion does, with its own functions (``--work``)."""
 
     def __init__(self) -> None:
+        from companion.core.frames import compass_to_heading
         from companion.core.geo import DEFAULT_ORIGIN, LocalFrame
         from companion.core.law import BoatState, control_step
+        from companion.link.actuators import PwmMap, rudder_pwm, sail_pwm
+        from companion.link.ardupilot import mavlink
         from companion.link.ardupilot_framing import (
-            FAST,
+            RC_IGNORE,
             fast_fields,
             rc_override_frame,
             whole_frame_id,
@@ -106,10 +109,12 @@ class _Work:
 
         self.fast_fields, self.whole_frame_id = fast_fields, whole_frame_id
         self.state, self.control_step, self.frame_of = BoatState, control_step, rc_override_frame
+        self.heading_of, self.rudder_pwm, self.sail_pwm = compass_to_heading, rudder_pwm, sail_pwm
         mission = load_mission(ROOT / "missions" / "paper-slalom.yaml")
         self.field, self.gains = mission.field, mission.gains
-        self.frame = LocalFrame(DEFAULT_ORIGIN)
-        self.ids = {id_: tag for id_, tag in ((33, b"p"), (30, b"a")) if id_ in FAST}
+        self.frame, self.pwm, self.ignore = LocalFrame(DEFAULT_ORIGIN), PwmMap(), RC_IGNORE
+        self.ids = {mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: b"p",
+                    mavlink.MAVLINK_MSG_ID_ATTITUDE: b"a"}
         self.position: list = [0, 483904500, -44861000, 0, 0, 0]
         self.attitude: list = [0, 1.2, 0.05]
         self.seq = 0
@@ -132,14 +137,14 @@ class _Work:
         """The cycle's law on the newest state, and its override framed."""
         _, lat, lon, vx, vy, _ = self.position
         x1, x2 = self.frame.to_local(lat * 1e-7, lon * 1e-7)
-        heading = 1.5707963267948966 - self.attitude[1]  # NED yaw -> mission frame (bearing 0)
+        heading = self.heading_of(self.attitude[1], self.frame.x1_bearing_deg)
         state = self.state(x1=x1, x2=x2, heading=heading, speed=(vx * vx + vy * vy) ** 0.5 / 100)
         cmd = self.control_step(self.field, self.gains, state, 0.5)
-        rudder = 1500 + round(400 * max(-1.0, min(1.0, float(cmd.rudder) / 0.785)))
-        sail = 1000 + round(1000 * float(cmd.sail) / 1.5707963267948966)
+        channels = [self.ignore] * 8
+        channels[self.pwm.rudder.number - 1] = self.rudder_pwm(float(cmd.rudder), self.pwm)
+        channels[self.pwm.sail.number - 1] = self.sail_pwm(float(cmd.sail), self.pwm)
         self.seq = (self.seq + 1) % 256
-        return bytes(self.frame_of((rudder, 65535, sail, 65535, 65535, 65535, 65535, 65535),
-                                       (1, 1), self.seq, (255, 191)))
+        return bytes(self.frame_of(channels, (1, 1), self.seq, (255, 191)))
 
 
 def _peer(port: int, telemetry_hz: float, seconds: float, real: bool = False) -> None:

@@ -1,12 +1,12 @@
 """MAVLink 2 framing done by the ArduPilot link itself, on its two hot paths, bytes only.
 
-Out: RC_CHANNELS_OVERRIDE goes out every control cycle, and the HEARTBEAT every second from a
-thread that wakes for nothing else, so both are framed here rather than through pymavlink's
-generic encoder; MAVLink 2 drops the extension channels 9-18 (zeros) of the override from
-the payload. In: GLOBAL_POSITION_INT and ATTITUDE come at the control rate, the board's word on
-its position (EKF_STATUS_REPORT, GPS_RAW_INT), its wind and its HEARTBEAT every second or so,
-and a UDP datagram holding one unsigned MAVLink 2 frame of any of them (the usual case) is
-unpacked here without pymavlink's message objects. Everything else is pymavlink's, made selective by
+Out: RC_CHANNELS_OVERRIDE goes out every control cycle, and the HEARTBEAT every second after
+one of them, so both are framed here rather than through pymavlink's generic encoder;
+MAVLink 2 drops the extension channels 9-18 (zeros) of the override from the payload. In:
+GLOBAL_POSITION_INT and ATTITUDE come at the control rate, the board's word on its position
+(EKF_STATUS_REPORT, GPS_RAW_INT), its wind and its HEARTBEAT every second or so, and a UDP
+datagram holding one unsigned MAVLink 2 frame of any of them (the usual case) is unpacked here
+without pymavlink's message objects. Everything else is pymavlink's, made selective by
 :func:`decode_only`.
 """
 
