@@ -1,16 +1,24 @@
 """The ArduPilot link's own framing and receive path, against pymavlink, over loopback UDP:
 the RC override and the heartbeat it frames by hand are byte for byte pymavlink's; the receive
 path decodes only what it uses, yet logs every frame; the stream requests name only what the
-link uses."""
+link uses; the heartbeat rides on the overrides while the boat is steered."""
 
 from __future__ import annotations
 
+import itertools
 import math
 import socket
+import time
 
 import pytest
 
-from companion.link.ardupilot import ArduPilotLink, mavlink, mavutil
+from companion.link.ardupilot import (
+    HEARTBEAT_OVERDUE,
+    HEARTBEAT_WATCH,
+    ArduPilotLink,
+    mavlink,
+    mavutil,
+)
 from companion.link.base import LinkError
 
 
@@ -254,7 +262,8 @@ def test_a_refused_interval_falls_back_to_the_group_and_turns_the_rest_down():
 
 class _LiveBoard:
     """A board over real UDP (pymavlink): heartbeats at 20 Hz in its mode, COMMAND_LONGs
-    acknowledged (DO_SET_MODE switches it), and a position plus an attitude on ``report()``."""
+    acknowledged (DO_SET_MODE switches it), a position plus an attitude on ``report()``, and
+    what it hears kept in order with the time each frame arrived (``heard``)."""
 
     def __init__(self, port: int):
         import threading
@@ -262,19 +271,30 @@ class _LiveBoard:
         self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
                                                source_component=1, dialect="ardupilotmega")
         self.mode, self.stop = 0, threading.Event()  # 0: MANUAL
+        self.heard: list[tuple[float, str]] = []
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
 
     def _run(self) -> None:
+        next_beat = 0.0
         while not self.stop.is_set():
-            self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_SURFACE_BOAT,
-                                         mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                                         mavlink.MAV_MODE_FLAG_SAFETY_ARMED, self.mode, 4)
-            msg = self.conn.recv_match(type="COMMAND_LONG", blocking=True, timeout=0.05)
-            if msg is not None:
+            if time.monotonic() >= next_beat:
+                self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_SURFACE_BOAT,
+                                             mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                             mavlink.MAV_MODE_FLAG_SAFETY_ARMED, self.mode, 4)
+                next_beat = time.monotonic() + 0.05
+            msg = self.conn.recv_match(blocking=True, timeout=0.05)
+            if msg is None or msg.get_type() == "BAD_DATA":
+                continue
+            self.heard.append((time.monotonic(), msg.get_type()))
+            if msg.get_type() == "COMMAND_LONG":
                 if msg.command == mavlink.MAV_CMD_DO_SET_MODE:
                     self.mode = int(msg.param2)
                 self.conn.mav.command_ack_send(msg.command, mavlink.MAV_RESULT_ACCEPTED)
+
+    def beats(self, start: float, end: float = math.inf) -> list[float]:
+        """When the link's heartbeats arrived, between ``start`` and ``end``."""
+        return [t for t, kind in list(self.heard) if kind == "HEARTBEAT" and start <= t < end]
 
     def report(self, ms: int) -> None:
         self.conn.mav.global_position_int_send(ms, 483904000, -44861000, 0, 0, 120, -50, 0,
@@ -321,6 +341,62 @@ def test_the_waiting_thread_receives_and_the_receive_thread_takes_over_after(mon
         assert link.telemetry().boot_time == 2.0
         link.set_mode("HOLD", timeout=3.0)  # the ack and the heartbeat, by the receive thread
         assert link.telemetry().mode == "HOLD"
+    finally:
+        link.close()
+        board.close()
+
+
+def _command(link: ArduPilotLink, seconds: float, rate_hz: float = 20.0) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        link.send(0.1, 0.5)
+        time.sleep(1.0 / rate_hz)
+
+
+def test_the_heartbeat_rides_on_the_overrides_and_its_thread_takes_it_back():
+    """1 Hz from its own thread while nothing is commanded; carried by the overrides while
+    the rudder and sail are (each right after a cycle's override, the thread looking only
+    every HEARTBEAT_WATCH); taken back by its thread once the sends stop, before ArduPilot's
+    GCS failsafe (5 s) could trip."""
+    from companion.link.urls import free_udp_port
+
+    port = free_udp_port()
+    link = ArduPilotLink(f"udpin:127.0.0.1:{port}")
+    board = _LiveBoard(port)
+    try:
+        link.open(timeout=5.0)
+        t0 = time.monotonic()
+        time.sleep(2.6)
+        idle = board.beats(t0)
+        assert 2 <= len(idle) <= 4, idle  # its own thread, once a second
+
+        t1 = time.monotonic()
+        _command(link, 5.6)
+        t2 = time.monotonic()
+        carried = board.beats(t1, t2)[1:]  # the first may be the thread's, as commanding began
+        assert 3 <= len(carried) <= 6, carried
+        gaps = [b - a for a, b in itertools.pairwise(carried)]
+        assert all(0.9 <= g <= 2.0 for g in gaps), gaps  # a second, and a loaded machine's slack
+        heard = list(board.heard)
+        for t in carried:
+            at, kind = [(at, kind) for at, kind in heard if at <= t and kind != "HEARTBEAT"][-1]
+            # sent by the cycle right after its override (a thread's would fall anywhere in
+            # the 50 ms between two)
+            assert kind == "RC_CHANNELS_OVERRIDE" and t - at < 0.02, (t, at, kind)
+
+        time.sleep(4.5)  # the sends stopped without a release: the thread takes it back
+        t3 = time.monotonic()
+        after = board.beats(t2, t3)
+        assert after, "no heartbeat once the sends stopped"
+        took_back = after[0] - carried[-1]
+        # not before the carried one is overdue (its thread slept), well before 5 s
+        assert HEARTBEAT_OVERDUE - 0.1 <= took_back <= HEARTBEAT_OVERDUE + HEARTBEAT_WATCH + 0.5, (
+            took_back)
+        assert all(0.8 <= g <= 1.5 for g in (b - a for a, b in itertools.pairwise(after))), after
+
+        link.release()
+        time.sleep(2.3)
+        assert 2 <= len(board.beats(t3)) <= 4  # its thread, once a second
     finally:
         link.close()
         board.close()
