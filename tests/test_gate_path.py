@@ -137,7 +137,7 @@ def test_curvature_is_bounded_by_the_turn_radius():
     assert np.abs(kappa).max() == pytest.approx(FIELDS["slalom"].max_curvature(), rel=1e-3)
 
 
-def test_a_turn_too_tight_names_the_gates_and_the_radius():
+def test_a_turn_too_tight_lists_every_tight_segment_the_tightest_first():
     with pytest.raises(TurnTooTight) as err:
         _field(radius=6.0)  # the slalom's tightest leg, gates 2 to 3, needs 5.17 m
     assert (err.value.first, err.value.second, err.value.allowed) == (2, 3, 6.0)
@@ -145,7 +145,11 @@ def test_a_turn_too_tight_names_the_gates_and_the_radius():
     assert "the turn from gate 2 to gate 3 needs a radius of 5.17 m" in str(err.value)
     with pytest.raises(TurnTooTight) as close:  # two buoys 1.5 m apart, side by side
         _field([(0.0, 0.0), (10.0, 0.0), (10.5, 1.5), (20.0, 0.0)], 2.0)
-    assert (close.value.first, close.value.second) == (0, 1) and close.value.needed < 2.0
+    turns = close.value.turns
+    assert len(turns) >= 2 and {(0, 1), (1, 2)} <= {t[:2] for t in turns}
+    assert [t[2] for t in turns] == sorted(t[2] for t in turns)  # the tightest first
+    assert turns[0] == (close.value.first, close.value.second, close.value.needed)
+    assert close.value.needed < 2.0
 
 
 def test_gates_at_one_place_are_refused():

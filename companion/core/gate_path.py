@@ -54,7 +54,8 @@ from companion.core.gates import Gate
 from companion.core.numeric import SCALAR, xp
 
 __all__ = ["DEFAULT_GAIN", "SAME_PLACE_M", "CoincidentGates", "GatePathField", "TurnTooTight",
-           "default_directions"]
+           "check_places", "default_directions", "fit_segments", "knot_curvatures",
+           "segment_lengths"]
 
 DEFAULT_GAIN = 0.3  # g [1/m]: the heading correction is atan(g e) off the curve's tangent
 SAME_PLACE_M = 0.5  # [m]: two gate centres closer than this are one place (GPS scale)
@@ -75,12 +76,22 @@ class CoincidentGates(ValueError):
 
 
 class TurnTooTight(ValueError):
-    """The curve between two gates turns tighter than the boat can."""
+    """The curve between two gates turns tighter than the boat can. ``turns``: every such
+    segment as (first, second, needed radius [m]), the tightest first; ``first``, ``second``
+    and ``needed`` are the tightest one's."""
 
-    def __init__(self, first: int, second: int, needed: float, allowed: float):
+    def __init__(self, first: int, second: int, needed: float, allowed: float,
+                 turns: Sequence[tuple[int, int, float]] = ()):
         self.first, self.second, self.needed, self.allowed = first, second, needed, allowed
+        self.turns = tuple(turns) or ((first, second, needed),)
         super().__init__(f"the turn from gate {first} to gate {second} needs a radius of "
                          f"{needed:.2f} m; the boat turns no tighter than {allowed:g} m")
+
+    @classmethod
+    def of(cls, turns: Sequence[tuple[int, int, float]], allowed: float) -> TurnTooTight:
+        """The error for ``turns``, given the tightest first."""
+        first, second, needed = turns[0]
+        return cls(first, second, needed, allowed, turns)
 
 
 def default_directions(centres: Sequence[tuple[float, float]]) -> list[float]:
@@ -150,6 +161,72 @@ def _circle_curvature(p: tuple[float, float], t: tuple[float, float], q: tuple[f
     return 2.0 * (cross if forward else -cross) / (d * d)
 
 
+def knot_curvatures(gates: Sequence[Gate], curvatures: Sequence[float | None] | None = None
+                    ) -> np.ndarray:
+    """The curvature [1/m, positive turning left] of the curve at each gate: the one
+    prescribed (``curvatures``, None where not), else the mean of the two circles through the
+    gate, tangent to its direction, and through each neighbour's centre; 0 at the ends."""
+    kappa = np.zeros(len(gates))
+    for i in range(1, len(gates) - 1):
+        p, t = gates[i].center, gates[i].unit
+        kappa[i] = 0.5 * (_circle_curvature(p, t, gates[i - 1].center, forward=False)
+                          + _circle_curvature(p, t, gates[i + 1].center, forward=True))
+    for i, k in enumerate(curvatures or ()):
+        if k is not None:
+            kappa[i] = float(k)
+    return kappa
+
+
+def check_places(gates: Sequence[Gate]) -> None:
+    """Raise :class:`CoincidentGates` for the first two successive gates at one place."""
+    centres = np.array([g.center for g in gates], dtype=float)
+    gaps = np.hypot(*np.diff(centres, axis=0).T)
+    close = np.flatnonzero(gaps < SAME_PLACE_M)
+    if len(close):
+        raise CoincidentGates(int(close[0]), int(close[0]) + 1, float(gaps[close[0]]))
+
+
+def segment_lengths(controls: np.ndarray, samples: int = 64) -> np.ndarray:
+    """[m] the length of each segment of ``controls`` (n, 6, 2), from ``samples`` chords."""
+    pts = np.einsum("kn,skc->snc", _hermite(np.linspace(0.0, 1.0, samples + 1))[0], controls)
+    return np.hypot(*np.diff(pts, axis=1).transpose(2, 0, 1)).sum(axis=1)
+
+
+_FIT_CHUNK = 64  # segments fitted at once: (64, 27 tangent lengths, 201 samples) stays small
+
+
+def fit_segments(gates: Sequence[Gate], curvatures: Sequence[float | None] | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(controls (n - 1, 6, 2), largest |curvature| [1/m] of each segment): the quintic
+    between each two successive gates, its tangent lengths (a fraction of the chord from
+    ``_LAMBDAS``) chosen to make its largest curvature smallest, ties going to the chord's
+    own length. Vectorised over segments: linear in their number."""
+    centres = np.array([g.center for g in gates], dtype=float)
+    units = np.array([g.unit for g in gates], dtype=float)
+    kappa = knot_curvatures(gates, curvatures)
+    normals = np.stack([-units[:, 1], units[:, 0]], axis=1)
+    chords = np.hypot(*np.diff(centres, axis=0).T)
+    basis = _hermite(_CHECK_U)
+    out = np.empty((len(chords), 6, 2))
+    worst_all = np.empty(len(chords))
+    tie = 1e-9 * np.abs(_LAMBDAS - 1.0)
+    for a in range(0, len(chords), _FIT_CHUNK):
+        i = np.arange(a, min(a + _FIT_CHUNK, len(chords)))
+        length = _LAMBDAS[None, :, None] * chords[i, None, None]  # (m, 27, 1)
+        tries = np.empty((len(i), len(_LAMBDAS), 6, 2))
+        tries[:, :, 0] = centres[i, None]
+        tries[:, :, 1] = length * units[i, None]
+        tries[:, :, 2] = (kappa[i, None, None] * length**2) * normals[i, None]
+        tries[:, :, 3] = (kappa[i + 1, None, None] * length**2) * normals[i + 1, None]
+        tries[:, :, 4] = length * units[i + 1, None]
+        tries[:, :, 5] = centres[i + 1, None]
+        worst = np.abs(_curvatures(tries, basis)).max(axis=2)  # (m, 27)
+        best = np.argmin(worst + tie, axis=1)
+        out[i] = tries[np.arange(len(i)), best]
+        worst_all[i] = worst[np.arange(len(i)), best]
+    return out, worst_all
+
+
 @dataclass(frozen=True, eq=False)
 class GatePathField:
     """The field around a smooth curve through ``gates`` (see the module docstring).
@@ -196,32 +273,14 @@ class GatePathField:
             raise ValueError("a path through gates needs at least 2 gates")
         if not min_turn_radius > 0.0 or not gain > 0.0:
             raise ValueError("min_turn_radius and gain must be positive")
-        for i in range(len(gates) - 1):
-            d = math.dist(gates[i].center, gates[i + 1].center)
-            if d < SAME_PLACE_M:
-                raise CoincidentGates(i, i + 1, d)
-        tangents = [g.unit for g in gates]
-        kappa = [0.0] * len(gates)
-        for i in range(1, len(gates) - 1):
-            p, t = gates[i].center, tangents[i]
-            kappa[i] = 0.5 * (_circle_curvature(p, t, gates[i - 1].center, forward=False)
-                              + _circle_curvature(p, t, gates[i + 1].center, forward=True))
-        for i, k in enumerate(curvatures or ()):
-            if k is not None:
-                kappa[i] = float(k)
-        basis = _hermite(_CHECK_U)
-        segments = []
-        for i in range(len(gates) - 1):
-            p0, p1 = gates[i].center, gates[i + 1].center
-            chord = math.dist(p0, p1)
-            tries = np.array([_segment_controls(p0, tangents[i], kappa[i], p1, tangents[i + 1],
-                                                kappa[i + 1], lam * chord) for lam in _LAMBDAS])
-            worst = np.abs(_curvatures(tries, basis)).max(axis=1)
-            best = int(np.argmin(worst + 1e-9 * np.abs(_LAMBDAS - 1.0)))  # ties: lambda ~ 1
-            if worst[best] * min_turn_radius > 1.0 + 1e-9:
-                raise TurnTooTight(i, i + 1, 1.0 / worst[best], min_turn_radius)
-            segments.append(tries[best])
-        return cls(gates, float(min_turn_radius), float(gain), np.array(segments))
+        check_places(gates)
+        controls, worst = fit_segments(gates, curvatures)
+        tight = np.flatnonzero(worst * min_turn_radius > 1.0 + 1e-9)
+        if len(tight):
+            order = tight[np.argsort(-worst[tight], kind="stable")]  # the tightest first
+            raise TurnTooTight.of([(int(i), int(i) + 1, 1.0 / float(worst[i])) for i in order],
+                                  min_turn_radius)
+        return cls(gates, float(min_turn_radius), float(gain), controls)
 
     def __post_init__(self) -> None:
         c = self.controls

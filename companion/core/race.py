@@ -52,13 +52,17 @@ from companion.core.gate_path import (
     CoincidentGates,
     GatePathField,
     TurnTooTight,
+    check_places,
     default_directions,
+    fit_segments,
+    segment_lengths,
 )
 from companion.core.gates import Gate
+from companion.core.legs import BULB_GROWTH, Knot, bulb, straight_legs
 from companion.core.marks import PORT, STARBOARD, Mark, rounding
 
 __all__ = ["APPROACH_BEHIND_M", "BEYOND_M", "PORT", "STARBOARD", "CourseItemError", "GateSpec",
-           "Mark", "RaceCourse", "lay_race"]
+           "Mark", "RaceCourse", "WideTurn", "lay_race"]
 
 APPROACH_BEHIND_M = 15.0  # [m] at least: the approach joins a gate's axis this far behind it
 BEYOND_M = 10.0  # [m]: this far past the end of its window, the boat has missed the item
@@ -67,6 +71,7 @@ BEYOND_M = 10.0  # [m]: this far past the end of its window, the boat has missed
 AIM_FRACTION = 0.6
 _CONE = 0.25  # behind the first gate within atan(0.25) = 14 deg of its axis: the lead-in will do
 _TRIES = 4  # an approach that turns too tight is laid again wider, this many times
+_WIDE_TRIES = 5  # a bulb the boat cannot turn is laid larger, this many times
 
 
 class CourseItemError(ValueError):
@@ -105,6 +110,7 @@ class RaceCourse:
     min_turn_radius: float
     gain: float
     approach: int = 0  # points of the path before the first item's
+    wide: tuple[WideTurn, ...] = ()  # the turns sailed wide, in course order
     _views: dict[int, GatePathField] = dataclasses.field(default_factory=dict, repr=False)
     _bounds: list[np.ndarray] = dataclasses.field(default_factory=list, repr=False)
 
@@ -239,27 +245,110 @@ def lay_race(items: Sequence[Item], laps: int = 1, min_turn_radius: float = 2.0,
         if approach and plan.points[0].width == 0.0 and len(approach) == 1:
             # a first mark: its tangent point moved with the boat, the way to it with it
             approach = [_toward(start, plan.points[0].center)]
-    points = (*approach, *plan.points)
-    curvatures = [None] * len(approach) + plan.curvatures
-    keys = tuple(len(approach) + k for k in plan.keys)
+    knots = [Knot(g, None, -1, i) for i, g in enumerate(approach)] + [
+        Knot(g, c, plan.owners[i], len(approach) + i)
+        for i, (g, c) in enumerate(zip(plan.points, plan.curvatures, strict=True))]
     try:
-        path = GatePathField.through(points, min_turn_radius, gain, curvatures)
+        path, full, wide = _lay_path(knots, min_turn_radius, gain)
     except CoincidentGates as exc:
-        a, b = (plan.owner(i - len(approach)) for i in (exc.first, exc.second))
+        a, b = exc.first, exc.second
         raise CourseItemError("same_place", _in_lap(items, (b, a)),
                               f"{name(b)} is at the same place as {name(a)} "
                               f"({exc.distance:.2f} m apart, less than {SAME_PLACE_M:g} m)",
                               b // len(items)) from None
     except TurnTooTight as exc:
-        a, b = (plan.owner(i - len(approach)) for i in (exc.first, exc.second))
-        where = (f"the approach to {name(b)}" if a < 0
-                 else f"the turn from {name(a)} to {name(b)}" if a != b
-                 else f"the turn round {name(a)}")
-        raise CourseItemError("turn", _in_lap(items, (a, b)),
-                              f"{where} needs a radius of {exc.needed:.2f} m, tighter than the "
-                              f"boat's {exc.allowed:g} m", b // len(items)) from None
+        turns = [(a, b, needed) for a, b, needed in exc.turns]
+        a, b = turns[0][0], turns[0][1]
+        listed = "; ".join(f"{_where(name, x, y)} needs {r:.2f} m" for x, y, r in turns[:5])
+        more = f" and {len(turns) - 5} more" if len(turns) > 5 else ""
+        raise CourseItemError("turn", _in_lap(items, tuple(x for t in turns for x in t[:2])),
+                              f"{len(turns)} turn{'s' * (len(turns) != 1)} tighter than the "
+                              f"boat's {exc.allowed:g} m, the tightest first: {listed}{more}",
+                              max(b, 0) // len(items)) from None
+    index = {k.laid: i for i, k in enumerate(full) if k.laid >= 0}
+    keys = tuple(index[len(approach) + k] for k in plan.keys)
+    first = index[len(approach)] if plan.points else 0
     return RaceCourse(items, laps, path, tuple(plan.judges), keys, tuple(plan.corridor),
-                      float(min_turn_radius), float(gain), len(approach))
+                      float(min_turn_radius), float(gain), first, wide=tuple(wide))
+
+
+def _where(name: Callable[[int], str], a: int, b: int) -> str:
+    """Where a turn is, for a person: 'the turn from gate 1 to gate 2', 'the turn round mark
+    3', 'the approach to gate 1'."""
+    return (f"the approach to {name(b)}" if a < 0 else f"the turn from {name(a)} to {name(b)}"
+            if a != b else f"the turn round {name(a)}")
+
+
+@dataclass(frozen=True)
+class WideTurn:
+    """A turn tighter than the boat can make, sailed wide (a bulb past it, :func:`bulb`):
+    between judges ``after`` and ``before`` (-1: the approach), and the path it adds [m]
+    over the turn as it would be laid tight."""
+
+    after: int
+    before: int
+    extra_m: float
+    needed_m: float  # [m] the radius the tight turn would need
+
+
+def _lay_path(knots: list[Knot], radius: float, gain: float
+              ) -> tuple[GatePathField, list[Knot], list[WideTurn]]:
+    """The path through ``knots``: straight legs between them (:func:`straight_legs`), and a
+    bulb on every turn the boat cannot make, laid wider until it can (at most
+    :data:`_WIDE_TRIES` times). Raises :class:`CoincidentGates` (owners' judges in
+    ``first``/``second``) and :class:`TurnTooTight` (turns as judges) when it cannot."""
+    try:
+        check_places([k.gate for k in knots])
+    except CoincidentGates as exc:
+        raise CoincidentGates(knots[exc.first].owner, knots[exc.second].owner,
+                              exc.distance) from None
+    base = straight_legs(knots, radius)
+    tight_controls, worst = fit_segments([k.gate for k in base], [k.curvature for k in base])
+    scales: dict[int, float] = {}
+    needed: dict[int, float] = {}
+    failing = np.flatnonzero(worst * radius > 1.0 + 1e-9)
+    for _ in range(_WIDE_TRIES):
+        for b in dict.fromkeys(int(i) for i in failing):
+            scales[b] = scales[b] * BULB_GROWTH if b in scales else 1.0
+            needed.setdefault(b, 1.0 / float(worst[b]))
+        full, of_base = _with_bulbs(base, scales, radius)
+        gates = [k.gate for k in full]
+        controls, full_worst = fit_segments(gates, [k.curvature for k in full])
+        bad = np.flatnonzero(full_worst * radius > 1.0 + 1e-9)
+        if not len(bad):
+            break
+        failing = of_base[bad]
+    else:
+        order = bad[np.argsort(-full_worst[bad], kind="stable")]
+        raise TurnTooTight.of([(full[int(i)].owner, full[int(i) + 1].owner,
+                                1.0 / float(full_worst[int(i)])) for i in order], radius)
+    check_places(gates)
+    path = GatePathField(tuple(gates), float(radius), float(gain), controls)
+    if not scales:
+        return path, full, []
+    lengths, tight = segment_lengths(controls), segment_lengths(tight_controls)
+    wide = []
+    for b in sorted(scales):
+        extra = float(lengths[of_base == b].sum() - tight[b])
+        wide.append(WideTurn(base[b].owner, base[b + 1].owner, extra, needed[b]))
+    return path, full, wide
+
+
+def _with_bulbs(base: list[Knot], scales: dict[int, float], radius: float
+                ) -> tuple[list[Knot], np.ndarray]:
+    """``base`` with a bulb after each knot in ``scales`` (its size), and per segment of the
+    result the segment of ``base`` it is part of."""
+    full: list[Knot] = []
+    of_base: list[int] = []
+    for i, k in enumerate(base):
+        full.append(k)
+        of_base.append(i)
+        if i in scales:
+            gates, curvatures = bulb(k.gate, base[i + 1].gate, radius, scales[i])
+            for g, c in zip(gates, curvatures, strict=True):
+                full.append(Knot(g, c, k.owner))
+                of_base.append(i)
+    return full, np.array(of_base[:-1] if of_base else [], dtype=int)
 
 
 def _namer(items: Sequence[Item], label: Callable[[int], str] | None
