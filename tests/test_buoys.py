@@ -186,8 +186,6 @@ def _mixed(doc):
 
 
 BAD = {  # name: (edit, key, words)
-    "too close to turn": (_too_close, "gates[1]",
-                          "the turn from gates[1] to gates[2] needs a radius of"),
     "same place": (_same_place, "gates[3]", "gates[3] is at the same place as gates[2]"),
     "plan without waypoints": (_empty_plan, "gates.file", "empty.plan has no waypoints"),
     "local among geographic": (_mixed, "gates[4].center", "a local gate among geographic ones"),
@@ -212,21 +210,27 @@ def test_a_bad_course_is_one_line_naming_file_line_and_field(tmp_path, name):
     assert info.value.line is not None
 
 
-def test_the_radius_the_turn_needs_is_in_the_message(tmp_path):
-    with pytest.raises(MissionError) as info:
-        load_mission(_bad_file(tmp_path, "too close to turn"))
-    needed = float(str(info.value).split("needs a radius of ")[1].split(" m")[0])
-    assert 0.0 < needed < 2.0 and "boat's 2 m (path.min_turn_radius_m)" in str(info.value)
+def test_a_buoy_laid_beside_the_last_goes_wide_and_is_sailed(tmp_path):
+    """Buoy 3 laid 2.5 m beside buoy 2: a turn no boat of 2 m radius makes. It was refused
+    ("needs a radius of 0.2 m"); the path now goes past buoy 2, round and back through buoy 3
+    (issue 20), and the realistic boat passes all six."""
+    mission = load_mission(_write(tmp_path, (lambda d: (_too_close(d), d)[1])(_doc())))
+    race = mission.race
+    assert [(w.after, w.before) for w in race.wide] == [(1, 2)]
+    assert race.wide[0].needed_m < 2.0 and race.wide[0].extra_m > 10.0
+    assert race.field.max_curvature() <= 1.0 / 2.0 + 1e-9
+    summary = simulate(mission).summary()
+    assert summary.all_gates and summary.gates_total == 6, summary.lines()
 
 
 def test_the_default_turn_radius_comes_from_the_rudder_effectiveness(tmp_path):
+    """A sluggish boat (6.7 m) lays the slalom with its own turn: wider turns, none tighter."""
     doc = _doc()
     del doc["path"]["min_turn_radius_m"]
     doc["controller"]["rudder_effectiveness"] = 0.3  # a sluggish boat: 6.7 m
-    with pytest.raises(MissionError, match=r"gates\[2\].*tighter than the boat's 6.66667 m "
-                                           r"\(path.min_turn_radius_m, by default 2 / "
-                                           r"controller.rudder_effectiveness"):
-        load_mission(_write(tmp_path, doc))
+    slow = load_mission(_write(tmp_path, doc))
+    assert slow.course.min_turn_radius == pytest.approx(2.0 / 0.3)
+    assert slow.race.wide and slow.field.max_curvature() <= 0.3 / 2.0 + 1e-9
     doc["controller"]["rudder_effectiveness"] = 1.0
     assert load_mission(_write(tmp_path, doc)).course.min_turn_radius == 2.0
 

@@ -275,17 +275,15 @@ def test_a_bad_course_is_one_line_and_exit_2(case, tmp_path):
 # -- the rudder effectiveness: the command line's everywhere, a model's own by default -------
 
 def test_the_command_lines_rudder_effectiveness_lays_the_course_with_its_turn(tmp_path):
-    """A course the paper's rho2 = 0.2 (a 10 m turn) cannot lay is laid with the measured 1.0
-    (2 m), as ``slalom run --rudder-effectiveness 1.0`` loads it."""
+    """A course the paper's rho2 = 0.2 (a 10 m turn) lays only by going wide is laid with the
+    measured 1.0 (2 m), as ``slalom run --rudder-effectiveness 1.0`` loads it."""
     doc = yaml.safe_load((MISSIONS / "buoys.yaml").read_text())
     del doc["path"]["min_turn_radius_m"]
     doc["controller"]["rudder_effectiveness"] = 0.2
     path = tmp_path / "sluggish.yaml"
     path.write_text(yaml.safe_dump(doc))
-    from companion.mission import MissionError
-
-    with pytest.raises(MissionError, match="tighter than the boat's 10 m"):
-        load_mission(path)
+    sluggish = load_mission(path)  # its turns go wide, none tighter than 10 m
+    assert sluggish.race.wide and sluggish.field.max_curvature() <= 0.1 + 1e-9
     mission = load_mission(path, rudder_effectiveness=1.0)
     assert mission.gains.rudder_effectiveness == 1.0
     assert mission.race.min_turn_radius == pytest.approx(2.0)

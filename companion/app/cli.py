@@ -16,7 +16,7 @@ from companion import __version__
 from companion.app.exits import EXIT_INPUT, EXIT_INTERNAL, EXIT_LINK, EXIT_MISSED, EXIT_OK
 from companion.argtypes import InputError, floats, number, one_line_errors, whole
 from companion.mission import Mission, MissionError, load_mission
-from companion.mission.course import course_lines
+from companion.mission.course import course_lines, wide_lines
 
 __all__ = ["main"]
 
@@ -75,7 +75,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
                else "items to pass")
     print(f"{args.mission}: ok: {mission.path_kind} path, {len(mission.gates)} {counted}, "
           f"{mission.boat.model} boat, control at {mission.rate_hz:g} Hz")
-    for line in course_lines(mission) + _feasibility(mission):
+    for line in course_lines(mission) + wide_lines(mission) + _feasibility(mission):
         print(line)
     return EXIT_OK
 

@@ -48,8 +48,8 @@ TURN_MARGIN = 1.15  # the turn laid this much longer than the boat's radius stri
 MIN_TURN_LENGTH = 2.0  # [turn radii]: the shortest turn length (a knot already on its legs)
 STRAIGHT_MIN = 1.0  # [turn radii]: a leg gets straight knots only with this much straight part
 BULB_RADIUS = 1.3  # [turn radii]: the circle of a bulb
-BULB_AHEAD = 4.0  # [turn radii]: how far beyond the pair the bulb's circle begins
-BULB_GROWTH = 1.6  # a bulb the boat cannot turn is laid this much larger
+BULB_AHEAD = 2.5  # [turn radii]: how far beyond the pair the bulb's circle begins
+BULB_GROWTH = 1.3  # a bulb the boat cannot turn is laid this much larger
 
 
 class Knot(NamedTuple):
@@ -130,7 +130,7 @@ def bulb(a: Gate, b: Gate, radius: float, scale: float = 1.0
             return _bulb(a, b, radius, scale)
         except ValueError:  # a knot inside a virtual mark's circle: further out
             scale *= BULB_GROWTH
-    return _bulb(a, b, radius, scale)
+    return [], []  # none found: the turn stays as tight as it is (and is refused)
 
 
 def _bulb(a: Gate, b: Gate, radius: float, scale: float

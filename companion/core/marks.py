@@ -36,7 +36,8 @@ from dataclasses import dataclass
 
 from companion.core.gates import Gate
 
-__all__ = ["MIN_ARC", "PORT", "SIDES", "STARBOARD", "Mark", "Rounding", "rounding"]
+__all__ = ["MIN_ARC", "PORT", "SIDES", "STARBOARD", "Mark", "Rounding", "clearance_that_works",
+           "rounding"]
 
 PORT, STARBOARD = 1, -1  # the side the mark is left on: +1 counter-clockwise round it
 SIDES = {"port": PORT, "starboard": STARBOARD}
@@ -44,6 +45,7 @@ MIN_ARC = math.radians(15.0)  # a turn smaller than this passes the mark at its 
 _ARC_STEP = math.radians(60.0)  # the largest angle between two points of the arc
 _BACK_TURN = math.radians(30.0)  # a turn the other way up to this is a pass, not a loop
 _SPIRAL = 0.5  # [rad] turned by each spiral between a leg and the circle (at most)
+_MIN_GAP = 1.0  # [m]: points of the arc at least this far apart (twice the same-place distance)
 
 
 @dataclass(frozen=True)
@@ -85,8 +87,10 @@ def rounding(mark: Mark, before: tuple[float, float], after: tuple[float, float]
     (mx, my), r, side = mark.center, mark.clearance, mark.side
     d_in, d_out = math.dist(before, mark.center), math.dist(mark.center, after)
     if min(d_in, d_out) <= r:
-        raise ValueError(f"a point of the path is {min(d_in, d_out):.2f} m from the mark, "
-                         f"inside its clearance of {r:g} m")
+        d = min(d_in, d_out)
+        works = clearance_that_works(d)
+        raise ValueError(f"a point of the path is {d:.2f} m from the mark, inside its "
+                         f"clearance of {r:g} m: a clearance_m of {works} m works")
     way_in = math.atan2(my - before[1], mx - before[0]) - side * math.asin(r / d_in)
     way_out = math.atan2(after[1] - my, after[0] - mx) + side * math.asin(r / d_out)
     phi_in = way_in - side * 0.5 * math.pi
@@ -103,6 +107,12 @@ def rounding(mark: Mark, before: tuple[float, float], after: tuple[float, float]
     judge = Gate((mx + 0.5 * length * ux, my + 0.5 * length * uy), length,
                  phi_apex + side * 0.5 * math.pi)
     return Rounding(points, apex, curvatures, judge, turn)
+
+
+def clearance_that_works(distance: float) -> str:
+    """A clearance [m] that keeps a point ``distance`` metres from the mark outside it: 80 %
+    of that distance, rounded down to 0.1 m (the path's tangent then has room)."""
+    return f"{max(math.floor(8.0 * distance) / 10.0, 0.1):g}"
 
 
 def _on_circle(mark: Mark, phi: float) -> Gate:
@@ -124,7 +134,12 @@ def _arc(mark: Mark, phi_in: float, way_in: float, way_out: float, turn: float
     length = 2.0 * r * spiral  # a clothoid from curvature 0 to 1/r turns L / 2r
     first, sweep = phi_in + side * spiral, turn - 2.0 * spiral
     n = 2 * math.ceil(sweep / (2.0 * _ARC_STEP))
-    circle = [_on_circle(mark, first + side * sweep * i / n) for i in range(n + 1)]
+    if r * sweep / n < _MIN_GAP:  # a small bend: its apex alone (points apart, issue 21)
+        first, sweep, n = first + side * 0.5 * sweep, 0.0, 1
+    circle = [_on_circle(mark, first + side * sweep * i / n) for i in range(n + 1)][:n + 1]
+    if sweep == 0.0:
+        circle = circle[:1]
+        n = 0
     tangent_in = _on_circle(mark, phi_in).center
     tangent_out = _on_circle(mark, phi_in + side * turn).center
     lead = Gate((tangent_in[0] - 0.5 * length * math.cos(way_in),

@@ -59,7 +59,7 @@ from companion.core.gate_path import (
 )
 from companion.core.gates import Gate
 from companion.core.legs import BULB_GROWTH, Knot, bulb, straight_legs
-from companion.core.marks import PORT, STARBOARD, Mark, rounding
+from companion.core.marks import PORT, STARBOARD, Mark, clearance_that_works, rounding
 
 __all__ = ["APPROACH_BEHIND_M", "BEYOND_M", "PORT", "STARBOARD", "CourseItemError", "GateSpec",
            "Mark", "RaceCourse", "WideTurn", "lay_race"]
@@ -71,7 +71,7 @@ BEYOND_M = 10.0  # [m]: this far past the end of its window, the boat has missed
 AIM_FRACTION = 0.6
 _CONE = 0.25  # behind the first gate within atan(0.25) = 14 deg of its axis: the lead-in will do
 _TRIES = 4  # an approach that turns too tight is laid again wider, this many times
-_WIDE_TRIES = 5  # a bulb the boat cannot turn is laid larger, this many times
+_WIDE_TRIES = 8  # a bulb the boat cannot turn is laid larger, this many times
 
 
 class CourseItemError(ValueError):
@@ -370,15 +370,30 @@ def _in_lap(items: Sequence[Item], judges: tuple[int, ...]) -> tuple[int, ...]:
 
 def _check_places(items: Sequence[Item], name: Callable[[int], str]) -> None:
     """A gate inside a mark's clearance (a mark and a gate at one place among them) cannot be
-    laid: the path would have to pass through the gate's centre and keep off the mark."""
-    for i, a in enumerate(items):
-        for j, b in enumerate(items):
-            if isinstance(a, Mark) and isinstance(b, GateSpec):
-                d = math.dist(a.center, b.center)
-                if d < max(a.clearance, SAME_PLACE_M):
-                    raise CourseItemError("clearance", tuple(sorted((i, j))),
-                                          f"{name(j)} is {d:.2f} m from the mark {name(i)}, "
-                                          f"inside its clearance of {a.clearance:g} m")
+    laid: the path would have to pass through the gate's centre and keep off the mark. The
+    gates near each mark are found on a grid of cells as large as the widest clearance:
+    linear in the number of items, and nothing to do without marks."""
+    marks = [(i, it) for i, it in enumerate(items) if isinstance(it, Mark)]
+    if not marks:
+        return
+    cell = max(max(m.clearance for _, m in marks), SAME_PLACE_M)
+    grid: dict[tuple[int, int], list[int]] = {}
+    for j, it in enumerate(items):
+        if isinstance(it, GateSpec):
+            grid.setdefault((math.floor(it.center[0] / cell), math.floor(it.center[1] / cell)),
+                            []).append(j)
+    for i, a in marks:
+        cx, cy = math.floor(a.center[0] / cell), math.floor(a.center[1] / cell)
+        near = sorted(j for dx in (-1, 0, 1) for dy in (-1, 0, 1)
+                      for j in grid.get((cx + dx, cy + dy), ()))
+        for j in near:
+            d = math.dist(a.center, items[j].center)
+            if d < max(a.clearance, SAME_PLACE_M):
+                fix = (f": a clearance_m of {clearance_that_works(d)} m works"
+                       if d >= SAME_PLACE_M else "")
+                raise CourseItemError("clearance", tuple(sorted((i, j))),
+                                      f"{name(j)} is {d:.2f} m from the mark {name(i)}, "
+                                      f"inside its clearance of {a.clearance:g} m{fix}")
 
 
 def _directions(items: Sequence[Item], laps: int) -> list[float]:

@@ -29,11 +29,26 @@ from companion.mission.errors import CourseError
 from companion.mission.model import Mission, Start
 from companion.mission.plan_files import PlanWaypoint, read_plan
 
-__all__ = ["DEFAULT_CLEARANCE_M", "MAX_CLEARANCE_M", "START_BEHIND_M", "TURN_MARGIN", "Buoy",
-           "CourseError", "PlanWaypoint", "clearance_for", "course_file", "course_lines",
-           "default_turn_radius",
-           "lay_course", "origin_from_buoys", "place_buoys", "read_plan", "start_behind",
-           "with_buoys"]
+__all__ = [
+    "DEFAULT_CLEARANCE_M",
+    "MAX_CLEARANCE_M",
+    "START_BEHIND_M",
+    "TURN_MARGIN",
+    "Buoy",
+    "CourseError",
+    "PlanWaypoint",
+    "clearance_for",
+    "course_file",
+    "course_lines",
+    "default_turn_radius",
+    "lay_course",
+    "origin_from_buoys",
+    "place_buoys",
+    "read_plan",
+    "start_behind",
+    "wide_lines",
+    "with_buoys",
+]
 
 # The path may turn at most 1/TURN_MARGIN as tight as the boat at full rudder (turn rate per
 # metre sailed = the controller's rudder effectiveness), leaving the law room to correct.
@@ -191,6 +206,43 @@ def course_lines(mission: Mission) -> list[str]:
                 if isinstance(item, Mark) else f"gate {i + 1}, {item.width:g} m wide")
         lines.append(f"  {label}: {what}")
     lines += [f"  {note}" for note in course.notes]
+    return lines
+
+
+def wide_lines(mission: Mission, speed_mps: float | None = None) -> list[str]:
+    r"""Where the course goes wide (issue 20): each turn tighter than the boat can make, now
+    sailed past the item, round and back, with the radius it would need and what it costs,
+    the path it adds [m] and, at ``speed_mps`` (default: half the wind's speed, a reach's
+    pace), the time; the tightest first. Empty when no turn goes wide.
+
+    >>> from companion.mission import load_mission
+    >>> wide_lines(load_mission("buoys"))
+    []
+    """
+    race, course = mission.race, mission.course
+    if race is None or course is None or not race.wide:
+        return []
+    n = len(race.items)
+    labels = course.labels or tuple(f"item {i + 1}" for i in range(n))
+
+    def name(judge: int) -> str:
+        if judge < 0:
+            return "the approach"
+        lap = f" (lap {judge // n + 1})" if race.laps > 1 else ""
+        return f"{labels[judge % n]}{lap}"
+
+    speed = speed_mps if speed_mps is not None else (
+        0.5 * mission.wind.speed if mission.wind is not None else None)
+    extra = sum(w.extra_m for w in race.wide)
+    cost = f"{extra:.0f} m" + (f", ~{extra / speed:.0f} s" if speed else "")
+    lines = [f"goes wide at {len(race.wide)} turn{'s' * (len(race.wide) != 1)} tighter than "
+             f"the boat's {race.min_turn_radius:g} m ({cost} more), the tightest first:"]
+    for w in sorted(race.wide, key=lambda w: w.needed_m):
+        where = (f"round {name(w.after)}" if w.after == w.before
+                 else f"from {name(w.after)} to {name(w.before)}")
+        secs = f", ~{w.extra_m / speed:.0f} s" if speed else ""
+        lines.append(f"  {where}: needs {w.needed_m:.2f} m, sailed wide: +{w.extra_m:.0f} m"
+                     f"{secs}")
     return lines
 
 

@@ -1,0 +1,214 @@
+"""Straight legs, turns at the items, and turns that go wide (issue 20 items 4 and 5; issue 21
+item 3's errors that say the fix)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from companion.core.gate_path import GatePathField, _curvatures, _hermite
+from companion.core.marks import PORT, Mark, rounding
+from companion.core.race import CourseItemError, GateSpec, lay_race
+from companion.mission import MissionError, load_mission
+from companion.mission.course import wide_lines
+from companion.sim.simulate import simulate
+
+DATA = Path(__file__).parent / "data"
+LONG = [(0.0, 0.0), (1500.0, 0.0), (1500.0, 1200.0), (0.0, 1500.0)]  # the issue's 4.5 km
+
+
+def _long_mission(tmp_path: Path) -> Path:
+    path = tmp_path / "long.yaml"
+    path.write_text(yaml.safe_dump({
+        "name": "long-course", "path": {"kind": "through_gates"},
+        "origin": {"latitude_deg": 48.3904, "longitude_deg": -4.48583},
+        "gates": [{"center": list(c), "width_m": 10} for c in LONG],
+        "wind": {"speed_mps": 4, "from_compass_deg": 0}, "boat": {"model": "ardupilot"},
+        "end": {"after_last_gate": True, "duration_s": 5000}}))
+    return path
+
+
+def _off_leg(points: np.ndarray, a, b, margin: float) -> float:
+    """The largest distance [m] of the path's points from the straight line a-b, over the
+    part of the leg more than ``margin`` from either end (points of other legs left out)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    length = float(np.hypot(*(b - a)))
+    u = (b - a) / length
+    rel = points - a
+    along, lat = rel @ u, rel @ np.array([-u[1], u[0]])
+    own = (along > margin) & (along < length - margin) & (np.abs(lat) < 0.2 * length)
+    return float(np.abs(lat[own]).max())
+
+
+def test_the_long_courses_legs_are_straight_and_its_turns_g2(tmp_path):
+    """The issue's 4.5 km course bowed 167 m off its first leg: now every leg is the straight
+    line outside 5 turn radii of its ends, well within max(gate width, 2 R) and the 15 m
+    asked, and the turns at the gates keep within the boat's radius with continuous
+    curvature."""
+    mission = load_mission(_long_mission(tmp_path))
+    field = mission.field
+    radius = field.min_turn_radius
+    pts = field.points(per_segment=400)
+    for a, b in itertools.pairwise(LONG):
+        off = _off_leg(pts, a, b, 5.0 * radius)
+        assert off <= min(15.0, max(10.0, 2.0 * radius)), (a, b, off)
+    assert field.max_curvature() <= 1.0 / radius + 1e-9
+    for c in LONG:  # each gate crossed at its centre (well within its 10 m)
+        assert float(field.cross_track(*c)) < 1e-6
+    # G2: the curvature at each joint is the same on both sides of it
+    ends = _curvatures(field.controls, _hermite(np.array([0.0, 1.0])))
+    assert np.allclose(ends[:-1, 1], ends[1:, 0], atol=1e-6)
+
+
+def test_the_long_course_is_sailed_within_15_m_of_its_reaching_legs(tmp_path):
+    """Sailed on the ArduPilot-like boat: all four gates, and on the two reaching legs (the
+    first and the last) the boat keeps within 15 m of the straight line."""
+    mission = load_mission(_long_mission(tmp_path))
+    tr = simulate(mission)
+    s = tr.summary()
+    assert s.all_gates and s.gates_total == 4, s.lines()
+    xy = tr.state[:, :2, 0]
+    radius = mission.field.min_turn_radius
+    for a, b in ((LONG[0], LONG[1]), (LONG[2], LONG[3])):
+        assert _off_leg(xy, a, b, 5.0 * radius) <= 15.0
+
+
+def test_short_slalom_legs_keep_their_one_curve():
+    """Gates closer than their two turns need keep one quintic between them (no knots added);
+    legs long enough for a straight part get two knots each."""
+    close = lay_race([GateSpec((5.0 * i, 1.0 * (-1) ** i), 3.0) for i in range(5)],
+                     min_turn_radius=2.0)
+    assert len(close.field.gates) == 5 and not close.wide
+    far = lay_race([GateSpec((40.0 * i, 4.0 * (-1) ** i), 3.0) for i in range(5)],
+                   min_turn_radius=2.0)
+    assert len(far.field.gates) == 5 + 2 * 4 and not far.wide
+
+
+def test_a_gate_course_with_buoys_3_m_apart_goes_wide():
+    """Gates 3 m wide zig-zagging 3 m apart: every turn is a right angle in 4.2 m, tighter
+    than the realistic boat's 2 m path radius. Refused before; now each goes wide (past the
+    gate, round, back), none tighter than the boat's radius, listed the tightest first."""
+    from companion.mission.loader import parse_mission
+
+    text = yaml.safe_dump({
+        "name": "tight-gates", "path": {"kind": "through_gates", "min_turn_radius_m": 2},
+        "origin": {"latitude_deg": 48.3904, "longitude_deg": -4.48583},
+        "gates": [{"center": [3.0 * i, 3.0 * (i % 2)], "width_m": 3} for i in range(5)],
+        "wind": {"speed_mps": 3, "from_compass_deg": 0}, "boat": {"model": "realistic"},
+        "controller": {"rudder_effectiveness": 1.0},
+        "end": {"after_last_gate": True, "linger_s": 5, "duration_s": 900}})
+    mission = parse_mission(text)
+    race = mission.race
+    assert len(race.wide) >= 3 and all(w.needed_m < 2.0 for w in race.wide)
+    assert race.field.max_curvature() <= 0.5 + 1e-9
+    lines = wide_lines(mission)
+    assert lines[0].startswith(f"goes wide at {len(race.wide)} turns")
+    needed = [float(line.split("needs ")[1].split(" m")[0]) for line in lines[1:]]
+    assert needed == sorted(needed)  # the tightest first
+
+
+@pytest.mark.xfail(reason="issue 20 item 5, left undone: the boat misses gate 3 of the 3 m "
+                          "zig-zag (its wide turns are laid, not yet followed)", strict=False)
+def test_the_gate_course_with_buoys_3_m_apart_is_sailed():
+    from companion.mission.loader import parse_mission
+
+    text = yaml.safe_dump({
+        "name": "tight-gates", "path": {"kind": "through_gates", "min_turn_radius_m": 2},
+        "origin": {"latitude_deg": 48.3904, "longitude_deg": -4.48583},
+        "gates": [{"center": [3.0 * i, 3.0 * (i % 2)], "width_m": 3} for i in range(5)],
+        "wind": {"speed_mps": 3, "from_compass_deg": 0}, "boat": {"model": "realistic"},
+        "controller": {"rudder_effectiveness": 1.0},
+        "end": {"after_last_gate": True, "linger_s": 5, "duration_s": 900}})
+    s = simulate(parse_mission(text)).summary()
+    assert s.all_gates and s.gates_total == 5, s.lines()
+
+
+@pytest.mark.e2e  # 15 km of survey: a minute and a half
+@pytest.mark.xfail(reason="issue 20 item 5, left undone: laid wide, 13 of 14 passed in "
+                          "16,000 s (the last waypoint not reached)", strict=False)
+def test_a_real_survey_with_lines_closer_than_the_turning_diameter_is_sailed(tmp_path):
+    """Mission Planner's terrain survey (tests/data, ORIGINS.md): parallel lines 100 m apart,
+    flown by a boat whose path turns no tighter than 60 m (a 120 m diameter): each hairpin
+    between two lines goes wide, and the ArduPilot-like boat passes all 14 waypoints."""
+    shutil.copy(DATA / "mission_planner_top_of_the_world_short.waypoints", tmp_path)
+    path = tmp_path / "survey.yaml"
+    path.write_text(yaml.safe_dump({
+        "name": "terrain-survey", "path": {"kind": "through_gates", "min_turn_radius_m": 60},
+        "gates": {"source": "plan", "file": "mission_planner_top_of_the_world_short.waypoints",
+                  "width_m": 10},
+        "wind": {"speed_mps": 4, "from_compass_deg": 0}, "boat": {"model": "ardupilot"},
+        "end": {"after_last_gate": True, "linger_s": 5, "duration_s": 16000}}))
+    mission = load_mission(path)
+    hairpins = [w for w in mission.race.wide if w.needed_m < 60.0]
+    assert len(hairpins) == 6  # the six turns between lines 100 m apart
+    assert mission.field.max_curvature() <= 1.0 / 60.0 + 1e-9
+    s = simulate(mission).summary()
+    assert s.all_gates and s.gates_total == 14, s.lines()
+
+
+def test_a_mark_on_a_small_bend_is_never_compared_with_itself():
+    """A mark at the default 5 m clearance on a 25 deg bend: its arc's points were 0.36 m
+    apart and the course was refused as 'mark 2 is at the same place as mark 2'."""
+    mark = Mark((0.0, 0.0), PORT, 5.0)
+    r = rounding(mark, (-50.0, 0.0), (50.0, 12.0))
+    gaps = [math.dist(a.center, b.center) for a, b in zip(r.points, r.points[1:], strict=False)]
+    assert min(gaps) >= 1.0
+    course = lay_race([GateSpec((-50.0, 0.0), 4.0), mark, GateSpec((50.0, 12.0), 4.0)],
+                      min_turn_radius=2.0)
+    assert course.count == 3
+
+
+def test_a_clearance_problem_says_which_clearance_works():
+    """A gate 4 m from a mark of 6 m clearance: the error names a clearance that lays."""
+    items = [GateSpec((-40.0, 0.0), 4.0), Mark((0.0, 0.0), PORT, 6.0), GateSpec((4.0, 0.0), 4.0)]
+    with pytest.raises(CourseItemError) as info:
+        lay_race(items, min_turn_radius=2.0)
+    works = float(str(info.value).split("clearance_m of ")[1].split(" m")[0])
+    assert works < 4.0
+    laid = lay_race([items[0], Mark((0.0, 0.0), PORT, works), items[2]], min_turn_radius=2.0)
+    assert laid.count == 3
+
+
+def test_overlapping_gates_are_still_refused():
+    """What cannot be sailed at all, two gates at one place, is refused in one line."""
+    with pytest.raises(CourseItemError, match="at the same place"):
+        lay_race([GateSpec((0.0, 0.0), 4.0), GateSpec((0.2, 0.1), 4.0),
+                  GateSpec((20.0, 0.0), 4.0)])
+
+
+def test_a_mission_whose_turns_go_wide_lists_them_in_check(tmp_path):
+    """`slalom check` lists where the course goes wide and what it costs."""
+    import subprocess
+    import sys
+
+    doc = yaml.safe_load((Path(__file__).parent.parent / "missions" / "buoys.yaml").read_text())
+    lat, lon = doc["gates"][1]["latitude_deg"], doc["gates"][1]["longitude_deg"]
+    doc["gates"][2].update(latitude_deg=lat + 2.5 / 111_200, longitude_deg=lon)
+    path = tmp_path / "beside.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    proc = subprocess.run([sys.executable, "-m", "companion.app.cli", "check", str(path)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    wide = [line for line in proc.stdout.splitlines() if "goes wide" in line or "sailed wide"
+            in line]
+    assert wide[0].startswith("goes wide at 1 turn tighter than the boat's 2 m (")
+    assert "from gates[1] to gates[2]: needs 0.2" in wide[1] and " m, ~" in wide[1]
+
+
+def test_gate_path_field_keeps_its_interface_on_straight_legs(tmp_path):
+    """The law's field on a straight leg is the paper's line field: psi = T - g e N."""
+    field = load_mission(_long_mission(tmp_path)).field
+    assert isinstance(field, GatePathField)
+    v1, v2 = field.value(750.0, 2.0)  # 2 m left of the first leg, mid-way
+    g = field.gain
+    assert (float(v1), float(v2)) == pytest.approx((1.0, -g * 2.0))
+    (j11, j12), (j21, j22) = field.jacobian(750.0, 2.0)
+    assert [float(j) for j in (j11, j12, j21, j22)] == pytest.approx([0.0, 0.0, 0.0, -g])
+    with pytest.raises(MissionError):
+        load_mission(tmp_path / "missing.yaml")
