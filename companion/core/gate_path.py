@@ -486,8 +486,11 @@ class GatePathField:
         t1, t2 = dx / speed, dy / speed
         k = (dx * ddy - dy * ddx) / (speed * speed * speed)
         d2 = (p1 - x) ** 2 + (p2 - y) ** 2
-        for (c, t), sign, reached in ((self._lead_in, -1.0, lo == 0),
-                                      (self._lead_out, 1.0, hi == last)):
+        hinted = self._hint is not None  # a continuation: a ray only from the curve's end
+        ends = ((lo == 0) & (seg == 0), (hi == last) & (seg == last)) if hinted else (
+            lo == 0, hi == last)
+        for (c, t), sign, reached in ((self._lead_in, -1.0, ends[0]),
+                                      (self._lead_out, 1.0, ends[1])):
             along = (p1 - c[0]) * t[0] + (p2 - c[1]) * t[1]
             along = m.minimum(along, 0.0) if sign < 0 else m.maximum(along, 0.0)
             rx, ry = c[0] + along * t[0], c[1] + along * t[1]
