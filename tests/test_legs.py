@@ -221,3 +221,35 @@ def test_gate_path_field_keeps_its_interface_on_straight_legs(tmp_path):
     assert [float(j) for j in (j11, j12, j21, j22)] == pytest.approx([0.0, 0.0, 0.0, -g])
     with pytest.raises(MissionError):
         load_mission(tmp_path / "missing.yaml")
+
+
+def test_the_picture_draws_marks_as_marks_the_legs_and_where_the_course_goes_wide(tmp_path):
+    """Issue 20 item 8: a mark is a buoy with its clearance's circle in its side's colour,
+    the legs are drawn straight from item to item, and a wide turn is drawn over the path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from companion.app.plot import _draw_items, plot_run
+    from companion.mission.loader import parse_mission
+
+    fig, ax = plt.subplots()
+    race = load_mission("windward-leeward").race
+    _draw_items(ax, race)
+    labels = [line.get_label() for line in ax.get_lines()]
+    circles = [p for p in ax.patches if type(p).__name__ == "Circle"]
+    assert "legs" in labels and "goes wide" not in labels
+    assert len(circles) == 1 and circles[0].radius == 6.0  # the windward mark, 6 m clear
+    assert any("2 port, 6 m clear" in t.get_text() for t in ax.texts)
+    plt.close(fig)
+    mission = parse_mission(_hairpin_gates(0))
+    fig, ax = plt.subplots()
+    _draw_items(ax, mission.race)
+    assert "goes wide" in [line.get_label() for line in ax.get_lines()]
+    assert any(t.get_text().startswith("wide +") for t in ax.texts)
+    plt.close(fig)
+    tr = simulate(mission)
+    out = tmp_path / "wide.png"
+    plot_run(mission, tr.t, tr.state[:, 0, 0], tr.state[:, 1, 0], out)
+    assert out.stat().st_size > 10_000

@@ -1,5 +1,7 @@
 """The picture of a run, as the paper's Figure 4 shows it (path, gates, trajectory, wind
-arrow), with the cross-track error over time under it; for a boat that tacks, the beats, the
+arrow), with the cross-track error over time under it; a course of gates and marks drawn as
+such (marks as buoys with their side and clearance, the legs' straight lines, the turns that
+go wide); for a boat that tacks, the beats, the
 tacks and the recoveries from irons marked on it. And the wind rose of a sweep. Draws to PNG
 files, headless.
 
@@ -23,6 +25,9 @@ from companion.app import records
 from companion.core.fields import LineField, SineSlalomField, VanDerPolField
 from companion.core.frames import Wind
 from companion.core.gate_path import GatePathField
+from companion.core.gates import Gate
+from companion.core.marks import PORT, STARBOARD, Mark
+from companion.core.race import RaceCourse
 from companion.core.tacking import BEAT, RECOVER  # the record's ``mode`` column
 from companion.mission import Mission
 
@@ -157,11 +162,11 @@ def _draw_course(ax: Axes, mission: Mission, x1: np.ndarray, x2: np.ndarray,
         lo, hi = min(lo, g.center[0]), max(hi, g.center[0])
     margin = 0.05 * (hi - lo + 1.0)
     _draw_path(ax, mission, lo - margin, hi + margin, x2)
-    for i, gate in enumerate(mission.gates):
-        (l1, l2), (r1, r2) = gate.ends
-        ax.plot([l1, r1], [l2, r2], color="tab:blue", lw=3, solid_capstyle="round")
-        ax.annotate(str(i + 1), gate.center, textcoords="offset points", xytext=(4, 6),
-                    color="tab:blue", fontsize=8)
+    if mission.race is not None:
+        _draw_items(ax, mission.race)
+    else:
+        for i, gate in enumerate(mission.gates):
+            _draw_gate(ax, gate, str(i + 1))
     ax.plot(x1, x2, color="black", lw=1.2, label="boat")
     ax.plot(x1[0], x2[0], "o", color="black", ms=4)
     if mission.wind is not None:
@@ -171,6 +176,62 @@ def _draw_course(ax: Axes, mission: Mission, x1: np.ndarray, x2: np.ndarray,
     ax.set_ylabel("x2 [m]")
     ax.set_title(title or mission.name)
     ax.grid(alpha=0.3)
+
+
+def _draw_gate(ax: Axes, gate: Gate, label: str) -> None:
+    (l1, l2), (r1, r2) = gate.ends
+    ax.plot([l1, r1], [l2, r2], color="tab:blue", lw=3, solid_capstyle="round")
+    ax.annotate(label, gate.center, textcoords="offset points", xytext=(4, 6),
+                color="tab:blue", fontsize=8)
+
+
+# a mark left to port is drawn red, to starboard green: the colours of a boat's side lights
+_SIDE_COLOURS = {PORT: "tab:red", STARBOARD: "tab:green"}
+
+
+def _draw_items(ax: Axes, race: RaceCourse) -> None:
+    """A course's items as what they are (issue 20): the legs' straight lines from item to
+    item (dashed), each gate as its line, each mark as a buoy with its clearance's circle in
+    the colour of the side it is left on (port red, starboard green) and an arrow round it
+    the way it is rounded; and the path of each turn that goes wide drawn over in gold."""
+    items = race.items
+    centres = np.array([it.center for it in items] + ([items[0].center] if race.laps > 1
+                                                      else []), dtype=float)
+    ax.plot(centres[:, 0], centres[:, 1], "--", color="gray", lw=0.9, label="legs")
+    for i, item in enumerate(items):
+        if isinstance(item, Mark):
+            _draw_mark(ax, item, f"{i + 1} {item.side_name}")
+        else:
+            _draw_gate(ax, race.judges[i], str(i + 1))
+    per = 60
+    pts = race.field.points(per_segment=per)
+    for k, wide in enumerate(race.wide):
+        a = 0 if wide.after < 0 else race.keys[wide.after]
+        b = race.keys[wide.before]
+        part = pts[a * per:b * per + 1]
+        ax.plot(part[:, 0], part[:, 1], color="goldenrod", lw=2.4, alpha=0.8,
+                label="goes wide" if k == 0 else None)
+        mid = part[len(part) // 2]
+        ax.annotate(f"wide +{wide.extra_m:.0f} m", (float(mid[0]), float(mid[1])),
+                    textcoords="offset points", xytext=(4, -10), color="goldenrod",
+                    fontsize=7)
+
+
+def _draw_mark(ax: Axes, mark: Mark, label: str) -> None:
+    import matplotlib.patches as patches
+
+    colour = _SIDE_COLOURS[mark.side]
+    (cx, cy), r = mark.center, mark.clearance
+    ax.add_patch(patches.Circle((cx, cy), r, fill=False, ls=":", color=colour, lw=1.2))
+    ax.plot(cx, cy, "o", color=colour, mec="black", mew=0.6, ms=8, ls="none")
+    # the way round: an arrow along the circle, counter-clockwise for port
+    a0, a1 = 0.25 * math.pi, 0.25 * math.pi + mark.side * 0.6 * math.pi
+    ax.annotate("", xy=(cx + r * math.cos(a1), cy + r * math.sin(a1)),
+                xytext=(cx + r * math.cos(a0), cy + r * math.sin(a0)),
+                arrowprops={"arrowstyle": "-|>", "color": colour, "lw": 1.2,
+                            "connectionstyle": f"arc3,rad={0.4 * mark.side}"})
+    ax.annotate(f"{label}, {r:g} m clear", (cx, cy), textcoords="offset points",
+                xytext=(6, 6), color=colour, fontsize=8)
 
 
 def _draw_error(ax: Axes, t: np.ndarray, cross_track: np.ndarray,
