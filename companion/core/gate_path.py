@@ -142,11 +142,15 @@ def _segment_controls(p0, t0, k0, p1, t1, k1, length: float) -> np.ndarray:
 
 def _curvatures(controls: np.ndarray, basis: np.ndarray) -> np.ndarray:
     """Signed curvature of a segment at the basis' u (controls (..., 6, 2))."""
-    d = np.einsum("kn,...kc->...nc", basis[1], controls)
-    dd = np.einsum("kn,...kc->...nc", basis[2], controls)
-    cross = d[..., 0] * dd[..., 1] - d[..., 1] * dd[..., 0]
-    speed = np.hypot(d[..., 0], d[..., 1])
-    return cross / np.maximum(speed, 1e-12) ** 3
+    # six multiply-adds over the basis (no BLAS: its threads cost more than they give on
+    # arrays of this shape, and contend with the simulation's)
+    c = controls[..., None]  # (..., 6, 2, 1)
+    d1 = sum(c[..., k, 0, :] * basis[1][k] for k in range(6))
+    d2 = sum(c[..., k, 1, :] * basis[1][k] for k in range(6))
+    dd1 = sum(c[..., k, 0, :] * basis[2][k] for k in range(6))
+    dd2 = sum(c[..., k, 1, :] * basis[2][k] for k in range(6))
+    speed2 = np.maximum(d1 * d1 + d2 * d2, 1e-24)
+    return (d1 * dd2 - d2 * dd1) / (speed2 * np.sqrt(speed2))
 
 
 def _circle_curvature(p: tuple[float, float], t: tuple[float, float], q: tuple[float, float],
@@ -192,7 +196,11 @@ def segment_lengths(controls: np.ndarray, samples: int = 64) -> np.ndarray:
     return np.hypot(*np.diff(pts, axis=1).transpose(2, 0, 1)).sum(axis=1)
 
 
-_FIT_CHUNK = 64  # segments fitted at once: (64, 27 tangent lengths, 201 samples) stays small
+_FIT_CHUNK = 256  # segments fitted at once: (256, 27 tangent lengths, 41 samples) stays small
+# the tangent lengths are searched on a coarse grid of the curve, then the few best of them
+# compared on the fine one (a length the coarse grid misjudges by a little is still among them)
+_SEARCH_U = np.linspace(0.0, 1.0, 41)
+_REFINE = 4
 
 
 def fit_segments(gates: Sequence[Gate], curvatures: Sequence[float | None] | None = None
@@ -200,18 +208,30 @@ def fit_segments(gates: Sequence[Gate], curvatures: Sequence[float | None] | Non
     """(controls (n - 1, 6, 2), largest |curvature| [1/m] of each segment): the quintic
     between each two successive gates, its tangent lengths (a fraction of the chord from
     ``_LAMBDAS``) chosen to make its largest curvature smallest, ties going to the chord's
-    own length. Vectorised over segments: linear in their number."""
+    own length: searched on 41 points of each curve, the best few compared on 201.
+    Vectorised over segments: linear in their number."""
     centres = np.array([g.center for g in gates], dtype=float)
     units = np.array([g.unit for g in gates], dtype=float)
     kappa = knot_curvatures(gates, curvatures)
     normals = np.stack([-units[:, 1], units[:, 0]], axis=1)
     chords = np.hypot(*np.diff(centres, axis=0).T)
-    basis = _hermite(_CHECK_U)
+    basis, coarse = _hermite(_CHECK_U), _hermite(_SEARCH_U)
     out = np.empty((len(chords), 6, 2))
-    worst_all = np.empty(len(chords))
+    worst_all = np.zeros(len(chords))
     tie = 1e-9 * np.abs(_LAMBDAS - 1.0)
-    for a in range(0, len(chords), _FIT_CHUNK):
-        i = np.arange(a, min(a + _FIT_CHUNK, len(chords)))
+    # a straight leg (both ends along the chord, curvature 0 at both) is the chord itself
+    # with tangents of its length: nothing to search (most of a long course's segments)
+    along = np.diff(centres, axis=0) / np.maximum(chords, 1e-12)[:, None]
+    straight = ((kappa[:-1] == 0.0) & (kappa[1:] == 0.0)
+                & (np.einsum("ij,ij->i", units[:-1], along) > 1.0 - 1e-12)
+                & (np.einsum("ij,ij->i", units[1:], along) > 1.0 - 1e-12))
+    line = np.flatnonzero(straight)
+    out[line, 0], out[line, 5] = centres[line], centres[line + 1]
+    out[line, 1] = out[line, 4] = chords[line, None] * units[line]
+    out[line, 2] = out[line, 3] = 0.0
+    todo = np.flatnonzero(~straight)
+    for a in range(0, len(todo), _FIT_CHUNK):
+        i = todo[a:a + _FIT_CHUNK]
         length = _LAMBDAS[None, :, None] * chords[i, None, None]  # (m, 27, 1)
         tries = np.empty((len(i), len(_LAMBDAS), 6, 2))
         tries[:, :, 0] = centres[i, None]
@@ -220,10 +240,14 @@ def fit_segments(gates: Sequence[Gate], curvatures: Sequence[float | None] | Non
         tries[:, :, 3] = (kappa[i + 1, None, None] * length**2) * normals[i + 1, None]
         tries[:, :, 4] = length * units[i + 1, None]
         tries[:, :, 5] = centres[i + 1, None]
-        worst = np.abs(_curvatures(tries, basis)).max(axis=2)  # (m, 27)
-        best = np.argmin(worst + tie, axis=1)
+        rough = np.abs(_curvatures(tries, coarse)).max(axis=2) + tie  # (m, 27)
+        few = np.argsort(rough, axis=1, kind="stable")[:, :_REFINE]  # the likeliest lengths
+        rows = np.arange(len(i))[:, None]
+        worst = np.abs(_curvatures(tries[rows, few], basis)).max(axis=2)  # (m, _REFINE)
+        pick = np.argmin(worst + tie[few], axis=1)
+        best = few[np.arange(len(i)), pick]
         out[i] = tries[np.arange(len(i)), best]
-        worst_all[i] = worst[np.arange(len(i)), best]
+        worst_all[i] = worst[np.arange(len(i)), pick]
     return out, worst_all
 
 

@@ -304,51 +304,78 @@ def _lay_path(knots: list[Knot], radius: float, gain: float
                               exc.distance) from None
     base = straight_legs(knots, radius)
     tight_controls, worst = fit_segments([k.gate for k in base], [k.curvature for k in base])
+    # the path is laid as chunks, one per segment of ``base``: its first knot and the bulb's
+    # knots after it; a round lays again only the chunks a new or larger bulb touches (its
+    # own and its neighbours', whose end curvatures it changes): linear in the course's size
+    chunks: list[list[Knot]] = [[k] for k in base[:-1]]
+    fitted = [(tight_controls[i:i + 1], worst[i:i + 1]) for i in range(len(chunks))]
     scales: dict[int, float] = {}
     needed: dict[int, float] = {}
-    failing = np.flatnonzero(worst * radius > 1.0 + 1e-9)
+    failing = sorted(set(np.flatnonzero(worst * radius > 1.0 + 1e-9).tolist()))
     for _ in range(_WIDE_TRIES):
-        for b in dict.fromkeys(int(i) for i in failing):
+        if not failing:
+            break
+        for b in failing:
             scales[b] = scales[b] * BULB_GROWTH if b in scales else 1.0
             needed.setdefault(b, 1.0 / float(worst[b]))
-        full, of_base = _with_bulbs(base, scales, radius)
-        gates = [k.gate for k in full]
-        controls, full_worst = fit_segments(gates, [k.curvature for k in full])
-        bad = np.flatnonzero(full_worst * radius > 1.0 + 1e-9)
-        if not len(bad):
-            break
-        failing = of_base[bad]
-    else:
-        order = bad[np.argsort(-full_worst[bad], kind="stable")]
-        raise TurnTooTight.of([(full[int(i)].owner, full[int(i) + 1].owner,
-                                1.0 / float(full_worst[int(i)])) for i in order], radius)
+            chunks[b] = [base[b]] + [Knot(g, c, base[b].owner) for g, c in zip(
+                *bulb(base[b].gate, base[b + 1].gate, radius, scales[b]), strict=True)]
+        touched = sorted({c for b in failing for c in (b - 1, b, b + 1)
+                          if 0 <= c < len(chunks)})
+        _refit(base, chunks, fitted, touched)
+        failing = [c for c in touched if (fitted[c][1] * radius > 1.0 + 1e-9).any()]
+    if failing:
+        turns = [(k.owner, (chunks[c] + [base[c + 1]])[j + 1].owner, 1.0 / float(w))
+                 for c in failing for j, (k, w) in enumerate(zip(chunks[c], fitted[c][1],
+                                                                 strict=True))
+                 if w * radius > 1.0 + 1e-9]
+        raise TurnTooTight.of(sorted(turns, key=lambda t: t[2]), radius)
+    full = [k for chunk in chunks for k in chunk] + [base[-1]]
+    gates = [k.gate for k in full]
     check_places(gates)
+    controls = np.concatenate([c for c, _ in fitted])
     path = GatePathField(tuple(gates), float(radius), float(gain), controls)
     if not scales:
         return path, full, []
-    lengths, tight = segment_lengths(controls), segment_lengths(tight_controls)
-    wide = []
-    for b in sorted(scales):
-        extra = float(lengths[of_base == b].sum() - tight[b])
-        wide.append(WideTurn(base[b].owner, base[b + 1].owner, extra, needed[b]))
+    tight = segment_lengths(tight_controls)
+    wide = [WideTurn(base[b].owner, base[b + 1].owner,
+                     float(segment_lengths(fitted[b][0]).sum() - tight[b]), needed[b])
+            for b in sorted(scales)]
     return path, full, wide
 
 
-def _with_bulbs(base: list[Knot], scales: dict[int, float], radius: float
-                ) -> tuple[list[Knot], np.ndarray]:
-    """``base`` with a bulb after each knot in ``scales`` (its size), and per segment of the
-    result the segment of ``base`` it is part of."""
-    full: list[Knot] = []
-    of_base: list[int] = []
-    for i, k in enumerate(base):
-        full.append(k)
-        of_base.append(i)
-        if i in scales:
-            gates, curvatures = bulb(k.gate, base[i + 1].gate, radius, scales[i])
-            for g, c in zip(gates, curvatures, strict=True):
-                full.append(Knot(g, c, k.owner))
-                of_base.append(i)
-    return full, np.array(of_base[:-1] if of_base else [], dtype=int)
+def _refit(base: list[Knot], chunks: list[list[Knot]],
+           fitted: list[tuple[np.ndarray, np.ndarray]], touched: list[int]) -> None:
+    """Lay the chunks ``touched`` again (in place in ``fitted``), in one fit: each run of
+    successive chunks with the knot before it and the two after, so that the curvature at
+    each of its knots comes from its true neighbours."""
+    runs: list[list[int]] = []
+    for c in touched:
+        if runs and c == runs[-1][-1] + 1:
+            runs[-1].append(c)
+        else:
+            runs.append([c])
+    listed: list[Knot] = []
+    keep: list[tuple[int, list[int]]] = []  # (offset of the run's first chunk, its chunks)
+    for run in runs:
+        first, last = run[0], run[-1]
+        if first > 0:
+            listed.append(chunks[first - 1][-1])
+        keep.append((len(listed), run))
+        for c in run:
+            listed += chunks[c]
+        listed.append(base[last + 1])
+        if last + 1 < len(chunks):
+            after = chunks[last + 1]
+            listed.append(after[1] if len(after) > 1 else base[last + 2])
+    with np.errstate(divide="ignore", invalid="ignore"):  # runs' joints: never kept
+        controls, worst = fit_segments([k.gate for k in listed], [k.curvature for k in listed])
+    for offset, run in keep:
+        at = offset
+        for c in run:
+            n = len(chunks[c])
+            fitted[c] = (controls[at:at + n], worst[at:at + n])
+            at += n
 
 
 def _namer(items: Sequence[Item], label: Callable[[int], str] | None
