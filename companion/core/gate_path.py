@@ -6,8 +6,9 @@ what the boat can turn, and a vector field around it behind the same
 :class:`~companion.core.fields.VectorField` interface, so the anticipation term of eq. 13 works
 unchanged.
 
-**The curve.** Between two successive gates it is a quintic Hermite segment: it leaves gate i
-at its centre along its direction with curvature k_i and reaches gate i+1 the same way, so the
+**The curve.** Between two successive gates (or points of the path: a course's straight legs
+and wide turns add some, :mod:`companion.core.legs`) it is a quintic Hermite segment: it
+leaves gate i at its centre along its direction with curvature k_i and reaches gate i+1 the same way, so the
 whole curve has continuous tangent and curvature (G2). The curvature at an inner gate is the
 mean of the two circles through the gate, tangent to its direction, and through each
 neighbour's centre; at the first and last gate it is 0, where the curve joins two straight

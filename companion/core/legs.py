@@ -20,11 +20,11 @@ radius times the largest curvature of the same turn laid with L = 1 (with a marg
 is on the straight line; L is at most a few radii for turns up to 90 deg off the chord.
 
 **Turns that go wide** (:func:`bulb`). Two knots whose segment turns tighter than the boat can
-(a hairpin between survey lines closer than the turning diameter, gates a few metres apart)
-are joined through a bulb: past the second... the path goes on past the first knot, onto a
-circle of radius ``rho`` (a little more than the boat's radius) beyond the pair, on the side
-away from the turn, round it, and back into the second knot (a keyhole turn). Laid wider by
-:data:`BULB_GROWTH` until the boat can turn it.
+(a hairpin between survey lines closer than the turning diameter, a buoy a few metres beside
+the last) are joined through a loop instead: the path goes on past the first knot, rounds one
+or two *virtual marks* (circles a little wider than the boat's radius, laid as a mark's arc
+is, :func:`~companion.core.marks.rounding`) on the outside, and comes back into the second
+knot (a keyhole). A loop the boat still cannot turn is laid :data:`BULB_GROWTH` times larger.
 
 Pure: no I/O. Linear in the number of knots.
 """
