@@ -11,11 +11,11 @@ and wide turns add some, :mod:`companion.core.legs`) it is a quintic Hermite seg
 leaves gate i at its centre along its direction with curvature k_i and reaches gate i+1 the
 same way, so the whole curve has continuous tangent and curvature (G2). The curvature at an
 inner gate is the mean of the two circles through the gate, tangent to its direction, and
-through each neighbour's centre; at the first and last gate it is 0, where the curve joins two straight
-rays: the lead-in behind the first gate and the lead-out past the last. The tangent lengths
-of each segment are chosen to make its largest curvature smallest. A gate without a direction
-of its own is crossed along the chord from its previous to its next neighbour (the first and
-last along their only chord).
+through each neighbour's centre; at the first and last gate it is 0, where the curve joins
+two straight rays: the lead-in behind the first gate and the lead-out past the last. The
+tangent lengths of each segment are chosen to make its largest curvature smallest. A gate
+without a direction of its own is crossed along the chord from its previous to its next
+neighbour (the first and last along their only chord).
 
 **The field.** With s the foot point of p on the curve (the nearest point), T and N the unit
 tangent and left normal there, kappa the curvature and e = (p - c(s)) . N the signed distance,
