@@ -204,20 +204,23 @@ _SEARCH_U = np.linspace(0.0, 1.0, 41)
 _REFINE = 4
 
 
-def fit_segments(gates: Sequence[Gate], curvatures: Sequence[float | None] | None = None
+def fit_segments(gates: Sequence[Gate], curvatures: Sequence[float | None] | None = None,
+                 only: np.ndarray | None = None, fine: bool = True
                  ) -> tuple[np.ndarray, np.ndarray]:
     """(controls (n - 1, 6, 2), largest |curvature| [1/m] of each segment): the quintic
     between each two successive gates, its tangent lengths (a fraction of the chord from
     ``_LAMBDAS``) chosen to make its largest curvature smallest, ties going to the chord's
-    own length: searched on 41 points of each curve, the best few compared on 201.
-    Vectorised over segments: linear in their number."""
+    own length: searched on 41 points of each curve, the best few compared on 201 (not with
+    ``fine`` False: then the coarse search's, a few per cent under). ``only``: the indices of
+    the segments wanted (the others are left zero). Vectorised over segments: linear in
+    their number."""
     centres = np.array([g.center for g in gates], dtype=float)
     units = np.array([g.unit for g in gates], dtype=float)
     kappa = knot_curvatures(gates, curvatures)
     normals = np.stack([-units[:, 1], units[:, 0]], axis=1)
     chords = np.hypot(*np.diff(centres, axis=0).T)
     basis, coarse = _hermite(_CHECK_U), _hermite(_SEARCH_U)
-    out = np.empty((len(chords), 6, 2))
+    out = np.zeros((len(chords), 6, 2))
     worst_all = np.zeros(len(chords))
     tie = 1e-9 * np.abs(_LAMBDAS - 1.0)
     # a straight leg (both ends along the chord, curvature 0 at both) is the chord itself
@@ -231,6 +234,8 @@ def fit_segments(gates: Sequence[Gate], curvatures: Sequence[float | None] | Non
     out[line, 1] = out[line, 4] = chords[line, None] * units[line]
     out[line, 2] = out[line, 3] = 0.0
     todo = np.flatnonzero(~straight)
+    if only is not None:
+        todo = np.intersect1d(todo, only)
     for a in range(0, len(todo), _FIT_CHUNK):
         i = todo[a:a + _FIT_CHUNK]
         length = _LAMBDAS[None, :, None] * chords[i, None, None]  # (m, 27, 1)
@@ -242,6 +247,11 @@ def fit_segments(gates: Sequence[Gate], curvatures: Sequence[float | None] | Non
         tries[:, :, 4] = length * units[i + 1, None]
         tries[:, :, 5] = centres[i + 1, None]
         rough = np.abs(_curvatures(tries, coarse)).max(axis=2) + tie  # (m, 27)
+        if not fine:
+            best = np.argmin(rough, axis=1)
+            out[i] = tries[np.arange(len(i)), best]
+            worst_all[i] = rough[np.arange(len(i)), best]
+            continue
         few = np.argsort(rough, axis=1, kind="stable")[:, :_REFINE]  # the likeliest lengths
         rows = np.arange(len(i))[:, None]
         worst = np.abs(_curvatures(tries[rows, few], basis)).max(axis=2)  # (m, _REFINE)

@@ -84,7 +84,8 @@ def turn_lengths(knots: Sequence[Knot], radius: float) -> np.ndarray:
                     Gate((q[0] + a_out[0], q[1] + a_out[1]), 0.0,
                          math.atan2(a_out[1], a_out[0]))]
         curv += [0.0, 0.0 if i in (0, n - 1) else None, 0.0]
-    _, worst = fit_segments(triples, curv)
+    halves = np.sort(np.concatenate([3 * np.arange(len(free)), 3 * np.arange(len(free)) + 1]))
+    _, worst = fit_segments(triples, curv, only=halves, fine=False)  # the margin covers it
     per = np.maximum(worst[0::3], worst[1::3])  # the two halves of each turn, L = 1
     out[free] = radius * np.maximum(TURN_MARGIN * per, MIN_TURN_LENGTH)
     return out

@@ -134,7 +134,8 @@ def lay_course(
         if exc.kind == "turn":
             hint = ("give the mark a larger clearance_m, or move the items apart"
                     if any(isinstance(items[i], Mark) for i in exc.items)
-                    else "move the buoys apart or give their bearing_deg")
+                    else "move the buoys apart, or a smaller radius if the boat turns "
+                         "tighter")  # a fix any source allows (a plan file has no bearings)
             raise CourseError(index, f"{exc.message} ({radius_key}): {hint}") from None
         raise CourseError(index, exc.message) from None
 
