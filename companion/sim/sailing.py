@@ -3,6 +3,10 @@ mission's feasibility report built from it (:mod:`companion.core.feasibility`).
 
 * the polar: the steady speed sailing straight (rudder centred) at each angle off the wind
   with the law's sheet (:func:`companion.core.law.sail_opening`), from 1 m/s, after a minute;
+* the best-trim polar (:func:`best_polar`, a :class:`companion.core.polar.Polar`): the
+  steady speed holding each heading off the wind (rudder centred) at every fixed sheet from
+  0 to 90 deg, the fastest kept, and the pace bound of a mission's course from it
+  (:func:`mission_pace_bound`, :mod:`companion.core.pace`);
 * the beat: the no-go-aware guidance (:func:`companion.core.tacking.guided_step`, the
   simulator's) beats up a straight path dead into the wind in two corridors, 4 m and 16 m
   wide; each run's time per metre made good is ``1 / (v_cb cos zeta_b) + c n`` with n its own
@@ -29,7 +33,9 @@ from companion.core.feasibility import (
 )
 from companion.core.fields import SineSlalomField
 from companion.core.frames import DEFAULT_X1_BEARING_DEG, Wind
-from companion.core.law import BoatState, ControlGains, sail_opening
+from companion.core.law import SAIL_MAX, BoatState, ControlGains, sail_opening
+from companion.core.pace import pace_bound
+from companion.core.polar import Polar
 from companion.core.tacking import (
     BEAT,
     Corridor,
@@ -41,7 +47,8 @@ from companion.mission import SAILBOATS, Mission
 from companion.sim.models import BoatModel, make_model, rk4_step
 from companion.sim.simulate import corridor_for, tacking_for
 
-__all__ = ["boat_speeds", "feasibility_lines", "mission_legs"]
+__all__ = ["best_polar", "boat_speeds", "course_points", "feasibility_lines", "mission_legs",
+           "mission_pace_bound", "mission_polar"]
 
 _ANGLES = np.radians(np.arange(0.0, 181.0, 5.0))
 _WIDTHS = (2.0, 8.0)  # [m] the two corridors' half-widths of the beat runs
@@ -58,6 +65,74 @@ def _polar(model: BoatModel, wind: Wind, gains: ControlGains) -> np.ndarray:
     for _ in range(600):  # 60 s
         x = rk4_step(model, x, u, wind, 0.1)
     return np.maximum(np.asarray(x[3], dtype=float), 0.0)
+
+
+_POLAR_STEP_DEG = 1.0  # [deg] between the best polar's true wind angles
+_SHEET_STEP_DEG = 1.0  # [deg] between the sheets it tries
+_POLAR_S = 40.0  # [s] each heading held; the boats settle within a few seconds
+_POLAR_DT = 0.2  # [s] (RK4; 0.1 changes no speed outside the no-go zone by 0.01 m/s)
+
+
+@functools.lru_cache(maxsize=16)
+def best_polar(model: BoatModel, wind_speed: float) -> Polar:
+    """The steady best-trim polar of ``model`` in ``wind_speed`` [m/s]: each true wind angle
+    every degree from 0 to 180 held (rudder centred: the models keep their heading), each
+    fixed sheet every degree from 0 to 90, from the wind's own speed (so that the fastest
+    steady state is the one reached), after 40 s; the fastest sheet kept. One batch of
+    16,471 boats, about two seconds; cached. Inside the realistic boat's no-go zone the
+    speeds left (a few tenths of a m/s) are the keel's stiction chattering, not headway."""
+    twa = np.radians(np.arange(0.0, 180.0 + 1e-9, _POLAR_STEP_DEG))
+    sheets = np.radians(np.arange(0.0, 90.0 + 1e-9, _SHEET_STEP_DEG))
+    a_grid, s_grid = (g.ravel() for g in np.meshgrid(twa, sheets, indexing="ij"))
+    wind = Wind(float(wind_speed), math.pi)  # toward -x1: the eye is +x1, theta = TWA
+    start = tuple(np.full(a_grid.shape, c) for c in
+                  model.initial_state(0.0, 0.0, 0.0, float(wind_speed)))
+    x = (start[0], start[1], a_grid.copy(), *start[3:])
+    u = (np.zeros_like(a_grid), s_grid)
+    for _ in range(round(_POLAR_S / _POLAR_DT)):
+        x = rk4_step(model, x, u, wind, _POLAR_DT)
+    speed = np.maximum(np.asarray(x[3], dtype=float), 0.0).reshape(len(twa), len(sheets))
+    best = np.argmax(speed, axis=1)  # the tightest sheet among equals (argmax: the first)
+    v = speed[np.arange(len(twa)), best]
+    # the apparent wind there, off the bow: velocity - wind in the boat frame
+    ax = v + wind_speed * np.cos(twa)
+    ay = wind_speed * np.sin(twa)
+    awa = np.abs(np.arctan2(ay, ax))
+    sheet = np.minimum(sheets[best], SAIL_MAX)
+    return Polar(float(wind_speed), tuple(float(a) for a in twa), tuple(float(s) for s in v),
+                 tuple(float(s) for s in sheet), tuple(float(a) for a in awa))
+
+
+def mission_polar(mission: Mission, wind_speed: float | None = None) -> Polar | None:
+    """The best polar of the mission's boat in its wind (or ``wind_speed``); None for a boat
+    with no sail or a mission with no wind."""
+    if wind_speed is None and mission.wind is not None:
+        wind_speed = float(mission.wind.speed)
+    if mission.boat.model not in SAILBOATS or wind_speed is None:
+        return None
+    return best_polar(make_model(mission.boat.model, dict(mission.boat.params)),
+                      float(wind_speed))
+
+
+def course_points(mission: Mission) -> list[tuple[float, float]]:
+    """The items' positions [m] in sailing order (every lap): gate centres, mark positions."""
+    race = mission.race
+    if race is None:
+        return [g.center for g in mission.gates]
+    n = len(race.items)
+    return [race.items[j % n].center for j in range(race.count)]
+
+
+def mission_pace_bound(mission: Mission, wind: Wind | None = None) -> float | None:
+    """T_bound [s] of the mission's course (first item to last) in its wind (or ``wind``,
+    floats), from its boat's best polar (:mod:`companion.core.pace`); None without one."""
+    wind = wind or mission.wind
+    if wind is None or len(mission.gates) < 2:
+        return None
+    polar = mission_polar(mission, float(wind.speed))
+    if polar is None:
+        return None
+    return pace_bound(course_points(mission), float(wind.toward), polar)
 
 
 def _beat(model: BoatModel, wind_speed: float, gains: ControlGains, params: TackingParams,

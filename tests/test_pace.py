@@ -1,0 +1,100 @@
+"""Polars and the pace bound (issue 20): the steady best-trim polar of the built-in boats from
+their models, the speed made good along a leg, and the bound of a course against the
+simulator. Offline, no process."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from companion.core.frames import Wind
+from companion.core.pace import pace, pace_bound, pace_legs
+from companion.mission import load_mission
+from companion.mission.model import BoatSpec
+from companion.sim.models import make_model, rk4_step
+from companion.sim.sailing import best_polar, course_points, mission_pace_bound
+from companion.sim.simulate import simulate
+
+
+def _steady(model_name: str, twa: float, sheet: float, wind_speed: float = 3.0) -> float:
+    """The speed after a minute holding ``twa`` off the wind at a fixed sheet, one boat."""
+    model, wind = make_model(model_name), Wind(wind_speed, math.pi)
+    x = model.initial_state(0.0, 0.0, twa, wind_speed)
+    for _ in range(600):
+        x = rk4_step(model, x, (0.0, sheet), wind, 0.1)
+    return float(x[3])
+
+
+@pytest.mark.parametrize("model", ["realistic", "ardupilot"])
+@pytest.mark.parametrize("twa_deg", [60, 90, 135])
+def test_the_polar_is_the_fastest_steady_speed_over_the_sheets(model, twa_deg):
+    polar = best_polar(make_model(model), 3.0)
+    i = polar.angles.index(min(polar.angles, key=lambda a: abs(a - math.radians(twa_deg))))
+    twa, best, sheet = polar.angles[i], polar.speeds[i], polar.sheets[i]
+    # one boat, simulated on its own at the polar's sheet, makes the polar's speed ...
+    assert _steady(model, twa, sheet) == pytest.approx(best, abs=0.01)
+    # ... and 10 deg either way of it (within the sheet's range) is slower
+    for other in (sheet - math.radians(10.0), sheet + math.radians(10.0)):
+        if 0.0 <= other <= math.pi / 2:
+            assert _steady(model, twa, other) < best
+
+
+def test_the_ardupilot_boat_beats_best_near_42_deg_not_at_no_go_plus_10():
+    """The issue's figure: the best VMG upwind at about 42 deg (1.16 m/s in 3 m/s), against
+    1.06 at the guidance's 55 deg."""
+    polar = best_polar(make_model("ardupilot"), 3.0)
+    angle, vmg = polar.best_beat()
+    assert 38.0 <= math.degrees(angle) <= 46.0
+    at_55 = polar.speed(math.radians(55.0)) * math.cos(math.radians(55.0))
+    assert vmg > at_55 + 0.05
+    # the polar's own apparent wind: forward of the true wind upwind, aft of it downwind
+    assert all(a <= t + 1e-9 for a, t in zip(polar.apparent, polar.angles, strict=True))
+
+
+def test_made_good_is_the_legs_own_speed_on_a_reach_and_the_beat_upwind():
+    polar = best_polar(make_model("ardupilot"), 3.0)
+    fastest = polar.angles[int(np.argmax(polar.speeds))]  # a reach: straight is best
+    good, heading = polar.made_good(fastest)
+    assert good == pytest.approx(max(polar.speeds)) and heading == pytest.approx(fastest)
+    beam = math.radians(90.0)  # near it, within a percent of its own speed (never below)
+    good, heading = polar.made_good(beam)
+    assert polar.speed(beam) <= good <= 1.01 * polar.speed(beam)
+    good, heading = polar.made_good(0.0)  # dead upwind: on the beating angle
+    assert (good, abs(heading)) == pytest.approx(polar.best_beat()[::-1])
+    good_s, heading_s = polar.made_good(-math.radians(20.0))  # either side alike
+    good_p, heading_p = polar.made_good(math.radians(20.0))
+    assert good_s == pytest.approx(good_p) and heading_s == pytest.approx(-heading_p)
+
+
+def test_the_bound_adds_each_legs_length_over_its_speed_made_good():
+    polar = best_polar(make_model("realistic"), 3.0)
+    toward = -math.pi / 2  # the wind from +x2
+    points = [(0.0, 0.0), (200.0, 0.0), (200.0, 150.0), (0.0, 0.0)]
+    found = pace_legs(points, toward, polar)
+    assert [leg.direct for leg in found][1] is False  # dead upwind: on two tacks
+    assert found[0].time == pytest.approx(200.0 / polar.made_good(math.pi / 2)[0])
+    assert found[0].time <= 200.0 / polar.speed(math.pi / 2)
+    assert found[1].time == pytest.approx(150.0 / polar.best_beat()[1])
+    assert pace_bound(points, toward, polar) == pytest.approx(sum(leg.time for leg in found))
+    assert math.isnan(pace(math.nan, 10.0)) and pace(20.0, 10.0) == 2.0
+
+
+@pytest.mark.parametrize("model", ["realistic", "ardupilot"])
+@pytest.mark.parametrize("name", ["windward-leeward", "loop", "realistic-slalom"])
+def test_no_run_beats_the_bound(name, model):
+    """A lower bound: the simulated boat, in several winds, never sails faster than it."""
+    mission = replace(load_mission(name), boat=BoatSpec(model, {}))
+    assert mission.wind is not None
+    points = course_points(mission)
+    assert len(points) == (mission.race.count if mission.race else len(mission.gates))
+    for from_deg in (0.0, 90.0, 200.0):
+        wind = Wind.from_compass(float(mission.wind.speed), from_deg)
+        bound = mission_pace_bound(mission, wind)
+        assert bound is not None and bound > 0.0
+        traj = simulate(mission, wind=wind)
+        passed = traj.pass_time[0]
+        if np.isfinite(passed).all():
+            assert passed[-1] - passed[0] > bound
