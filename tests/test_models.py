@@ -1,12 +1,25 @@
 """The plant models: the paper's sailboat behaves as a sailboat, RK4 converges, one = batch."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from companion.core.frames import Wind
-from companion.sim.models import DubinsCar, PaperSailboat, rk4_step
+from companion.core.frames import Current, Wind
+from companion.mission import Origin, load_mission
+from companion.mission.loader import MissionError, parse_mission, placed
+from companion.sim.models import (
+    DubinsCar,
+    InCurrent,
+    PaperSailboat,
+    make_model,
+    rk4_step,
+    wind_over_water,
+    with_current,
+)
+from companion.sim.simulate import simulate
+from tests.sitl_process import ROOT
 
 WIND = Wind(2.0, -math.pi / 2)  # 2 m/s toward -x2, the paper's case
 
@@ -80,3 +93,95 @@ def test_dubins_car_turns_at_the_commanded_rate():
     assert x[3] == 1.0  # constant speed
     radius = 1.0 / 0.1
     assert math.hypot(x[0], x[1] - radius) == pytest.approx(radius, rel=1e-6)
+
+
+# --- water that moves: a current over every model (issue 22, item 6) ----------------------
+
+CROSS = Current(0.5, 0.0)  # 0.5 m/s setting along +x1, across the paper's wind (toward -x2)
+MODELS = ("paper", "realistic", "ardupilot", "dubins")
+
+
+def _ground(model, x0, u, wind, current, seconds, dt=0.05):
+    return _sail(InCurrent(model, current), x0, u, wind, seconds, dt)
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_a_boat_holding_its_heading_drifts_at_the_currents_velocity(name):
+    """Galilean: in a uniform current the water and the boat in it move together. The boat
+    in current c under the wind w over the ground sails through the water exactly as a boat
+    in still water under the wind w - c; over the ground it is that track plus c t."""
+    boat = make_model(name)
+    x0, u, seconds = boat.initial_state(0.0, 0.0, 0.4, 1.0), (0.0, 0.7), 20.0
+    c1, c2 = CROSS.components
+    in_current = np.array(_ground(boat, x0, u, WIND, CROSS, seconds))
+    still = np.array(_sail(boat, x0, u, wind_over_water(WIND, CROSS), seconds))
+    assert in_current[2:] == pytest.approx(still[2:], abs=1e-9)  # heading, speed: the water's
+    assert in_current[0] - still[0] == pytest.approx(c1 * seconds, abs=1e-9)
+    assert in_current[1] - still[1] == pytest.approx(c2 * seconds, abs=1e-9)
+
+
+def test_a_boat_at_rest_in_calm_air_goes_where_the_water_goes():
+    boat = PaperSailboat()
+    current = Current.from_compass(0.3, toward_compass_deg=45.0)  # setting north-east
+    x = _ground(boat, boat.initial_state(0.0, 0.0, 1.0, 0.0), (0.0, 0.0), Wind(0.0, 0.0),
+                current, 10.0)
+    assert (x[0], x[1]) == pytest.approx((3.0 / math.sqrt(2), 3.0 / math.sqrt(2)), abs=1e-9)
+    assert x[2] == 1.0
+
+
+def test_the_sail_sees_the_wind_over_the_water():
+    """A boat at rest in a current setting down the wind at the wind's speed feels no air at
+    all: no thrust; against it, twice the wind."""
+    boat = PaperSailboat()
+    x, u = (0.0, 0.0, 0.0, 0.0), (0.0, 0.6)  # beam on to the paper's wind
+    with_the_wind = InCurrent(boat, Current(2.0, -math.pi / 2)).derivative(x, u, WIND)
+    assert with_the_wind[3] == pytest.approx(0.0, abs=1e-12)
+    against = InCurrent(boat, Current(2.0, math.pi / 2)).derivative(x, u, WIND)[3]
+    double = boat.derivative(x, u, Wind(4.0, -math.pi / 2))[3]
+    assert against == pytest.approx(double)
+
+
+def test_a_still_current_is_the_same_model_and_the_paper_slalom_bit_identical():
+    boat = PaperSailboat()
+    assert with_current(boat, None) is boat
+    assert with_current(boat, Current(0.0, 1.0)) is boat
+    mission = load_mission(ROOT / "missions" / "paper-slalom.yaml")
+    plain = simulate(mission)
+    still = simulate(replace(mission, current=Current(0.0, 1.0)))
+    assert np.array_equal(plain.state, still.state)
+    assert plain.summary().all_gates
+
+
+def test_the_guidance_under_a_cross_current_keeps_every_gate_of_the_paper_slalom():
+    """A 0.2 m/s current across the path: the field-following law still takes every gate (it
+    steers on where the boat is, wherever the water put it), with a larger cross-track
+    error than in still water."""
+    mission = load_mission(ROOT / "missions" / "paper-slalom.yaml")
+    still = simulate(mission).summary()
+    across = simulate(replace(mission, current=Current(0.2, math.pi / 2))).summary()
+    assert across.all_gates
+    assert across.cross_track_rms > still.cross_track_rms
+
+
+def test_the_mission_current_is_a_compass_set_re_expressed_with_the_frame():
+    text = (ROOT / "missions" / "paper-slalom.yaml").read_text()
+    mission = parse_mission(text + "current:\n  speed_mps: 0.4\n  toward_compass_deg: 90\n")
+    assert mission.current is not None
+    assert mission.current.components == pytest.approx((0.4, 0.0))  # east is +x1
+    turned = placed(mission, Origin(48.0, -4.5, x1_bearing_deg=0.0))  # +x1 north now
+    assert turned.current is not None
+    assert turned.current.toward_compass_deg(0.0) == pytest.approx(90.0)
+    assert turned.current.components == pytest.approx((0.0, -0.4), abs=1e-12)  # east = -x2
+    assert parse_mission(text).current is None
+
+
+@pytest.mark.parametrize(("section", "says"), [
+    ("current:\n  speed_mps: -1\n  toward_compass_deg: 0\n", "current.speed_mps: must be between"),
+    ("current:\n  speed_mps: 1\n", "current.toward_compass_deg: is required"),
+    ("current:\n  speed_mps: 1\n  from_compass_deg: 0\n", "current.toward_compass_deg"),
+])
+def test_a_bad_current_is_one_line_naming_the_field(section, says):
+    text = (ROOT / "missions" / "paper-slalom.yaml").read_text()
+    with pytest.raises(MissionError, match=says) as err:
+        parse_mission(text + section, "m.yaml")
+    assert "\n" not in str(err.value) and str(err.value).startswith("m.yaml")

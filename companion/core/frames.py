@@ -10,6 +10,9 @@ Three conventions meet in this project; every angle's name says which one it is 
 * **Wind**: sailors and ArduPilot give the direction the wind comes *from*
   (``wind_from_compass_deg``); the model of paper eq. 20 wants the direction it blows *toward*
   in the mission frame (``wind_toward_rad``).
+* **Current** (a river, a tide): charts and the mission file give the direction the water
+  sets *toward* (``toward_compass_deg``, a sailor's "set"); ArduPilot's ``SIM_TIDE_DIR`` the
+  direction it comes *from*. The models want it *toward* in the mission frame.
 
 The mission frame is tied to the compass by ``x1_bearing_deg``, the compass bearing of +x1
 (90 = east, the default).
@@ -34,6 +37,7 @@ from companion.core.numeric import Num
 
 __all__ = [
     "DEFAULT_X1_BEARING_DEG",
+    "Current",
     "Wind",
     "apparent_wind_angle_deg",
     "compass_deg",
@@ -304,3 +308,44 @@ class Wind(Generic[N]):
     def from_compass_deg(self, x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> float:
         """The direction the wind comes FROM, compass degrees in [0, 360)."""
         return float(wind_toward_to_from(self.toward, x1_bearing_deg))
+
+
+@dataclass(frozen=True)
+class Current:
+    """The water's velocity over the ground (a river, a tide) in the mission frame: its speed
+    and the direction it sets TOWARD, as charts give a tidal stream's set and drift.
+
+    >>> c = Current.from_compass(0.5, toward_compass_deg=0.0)  # 0.5 m/s setting north
+    >>> [round(v, 9) for v in c.components], round(c.toward_compass_deg(), 6)
+    ([0.0, 0.5], 0.0)
+    """
+
+    speed: float  # [m/s]
+    toward: float  # [rad], mission frame: the direction the water moves TOWARD
+
+    @classmethod
+    def from_compass(cls, speed: float, toward_compass_deg: float,
+                     x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> Current:
+        return cls(float(speed), compass_to_heading(math.radians(toward_compass_deg),
+                                                    x1_bearing_deg))
+
+    @classmethod
+    def from_ardupilot(cls, speed: float, from_compass_deg: float,
+                       x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> Current:
+        """ArduPilot's ``SIM_TIDE_SPEED`` and ``SIM_TIDE_DIR``, the direction the tide comes
+        FROM (``SIM_Sailboat.cpp``: its velocity is ``-speed (cos dir, sin dir)`` north, east)."""
+        return cls.from_compass(speed, from_compass_deg + 180.0, x1_bearing_deg)
+
+    def toward_compass_deg(self, x1_bearing_deg: float = DEFAULT_X1_BEARING_DEG) -> float:
+        """The direction the water sets TOWARD, compass degrees in [0, 360)."""
+        return float(np.degrees(heading_to_compass(self.toward, x1_bearing_deg)))
+
+    @property
+    def components(self) -> tuple[float, float]:
+        """(c1, c2) [m/s]: the current along x1 and x2."""
+        return self.speed * math.cos(self.toward), self.speed * math.sin(self.toward)
+
+    @property
+    def still(self) -> bool:
+        """No current: the models run exactly as without one."""
+        return self.speed == 0.0

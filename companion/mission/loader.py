@@ -19,7 +19,7 @@ from typing import Any, Literal, cast, overload
 import yaml
 
 from companion.core.fields import LineField, SineSlalomField, VanDerPolField, VectorField
-from companion.core.frames import DEFAULT_X1_BEARING_DEG, Wind
+from companion.core.frames import DEFAULT_X1_BEARING_DEG, Current, Wind
 from companion.core.gate_path import DEFAULT_GAIN, GatePathField
 from companion.core.gates import GATE_PLACES, Gate, sine_gates
 from companion.core.law import ControlGains
@@ -232,10 +232,14 @@ def placed(mission: Mission, origin: Origin) -> Mission:
     wind = mission.wind
     if wind is not None:
         wind = Wind.from_compass(wind.speed, wind.from_compass_deg(old), origin.x1_bearing_deg)
+    current = mission.current
+    if current is not None:  # a compass direction too
+        current = Current.from_compass(current.speed, current.toward_compass_deg(old),
+                                       origin.x1_bearing_deg)
     course = mission.course
     if mission.gates_pending and course is not None:  # the buoys, once known, are laid in
         course = replace(course, origin_from_gates=False)  # this frame, where they are
-    return replace(mission, origin=origin, wind=wind, course=course)
+    return replace(mission, origin=origin, wind=wind, course=course, current=current)
 
 
 def load_mission(path: str | Path | Traversable,
@@ -307,6 +311,7 @@ def _build(doc: _Located, rudder_effectiveness: float | None = None) -> Mission:
     boat_doc.finish()
     origin = _origin(doc.section("origin", required=False))
     wind = _wind(doc.section("wind", required=boat.model in SAILBOATS), origin)
+    current = _current(doc.section("current", required=False), origin)
     rate, gains = _controller(doc, boat, rudder_effectiveness)
 
     course, race = None, None
@@ -335,7 +340,8 @@ def _build(doc: _Located, rudder_effectiveness: float | None = None) -> Mission:
                    field=cast(VectorField, field_), gates=gates,
                    wind=wind, boat=boat, gains=gains, rate_hz=rate, start=start, end=end,
                    step=step, seed=seed, origin=origin, companion=companion,
-                   sailing=sailing, description=description, course=course, race=race)
+                   sailing=sailing, description=description, course=course, race=race,
+                   current=current)
 
 
 def _wind(doc: _Located | None, origin: Origin | None) -> Wind | None:
@@ -347,6 +353,19 @@ def _wind(doc: _Located | None, origin: Origin | None) -> Wind | None:
     wind = Wind.from_compass(speed, doc.number("from_compass_deg", low=-360, high=360), bearing)
     doc.finish()
     return wind
+
+
+def _current(doc: _Located | None, origin: Origin | None) -> Current | None:
+    """The ``current`` section: the water's speed and the compass direction it sets TOWARD
+    (a chart's set and drift), in the mission frame; a speed of 0 is still water."""
+    if doc is None:
+        return None
+    bearing = origin.x1_bearing_deg if origin else DEFAULT_X1_BEARING_DEG
+    speed = doc.number("speed_mps", low=0.0, high=10.0)
+    current = Current.from_compass(speed, doc.number("toward_compass_deg", low=-360, high=360),
+                                   bearing)
+    doc.finish()
+    return current
 
 
 def _controller(doc: _Located, boat: BoatSpec, rudder_effectiveness: float | None

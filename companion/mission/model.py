@@ -12,7 +12,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from companion.core.fields import VectorField
-from companion.core.frames import Wind
+from companion.core.frames import Current, Wind
 from companion.core.gates import Gate
 from companion.core.geo import Origin
 from companion.core.law import ControlGains
@@ -132,6 +132,9 @@ class Mission:
     # the course of gates and marks, laps and progress, for a ``through_gates`` path (its
     # ``field`` is ``field``, its ``judges`` are ``gates``); None for the paper's fields
     race: RaceCourse | None = None
+    # the water's own motion (``current:``, the simulators only: on real water it is what it
+    # is); None: still water
+    current: Current | None = None
 
     @property
     def noun(self) -> str:

@@ -5,7 +5,9 @@ u1 [rad, positive turns clockwise], sail u2 [rad, max sheet angle]).
 
 The equations, read from the source (``Sailboat::update``; constants from the constructor and
 the header: sail_area 1, steering_angle_max 35 deg, turning_circle 1.8 m, mass 2 kg), with the
-wind and the waves as the SITL leaves them by default (no tide, no waves, no motor):
+wind and the waves as the SITL leaves them by default (no waves, no motor; its tide,
+``SIM_TIDE_SPEED`` and ``SIM_TIDE_DIR``, is :class:`companion.sim.models.InCurrent` over this
+model, as ``SIM_Sailboat.cpp`` adds it to the velocity through the water):
 
 * Apparent wind: ``velocity - wind`` (where the air comes from relative to the boat), speed W
   and angle awa off the bow.
@@ -22,7 +24,8 @@ wind and the waves as the SITL leaves them by default (no tide, no waves, no mot
   ``d = 1.8 sin(35 deg) / sin(s 35 deg)`` for the steering s in -1..1, i.e.
   ``yaw_rate = 2 v sin(35 s deg) / (1.8 sin 35 deg)`` rad/s clockwise, at once (no lag), and
   **reversed when v < 0** (the rudder works backwards in sternway). The velocity turns with
-  the hull (``accel_body.y += yaw_rate * speed``): no leeway, so x1dot = v cos theta.
+  the hull (``accel_body.y += yaw_rate * speed``): no leeway, so x1dot = v cos theta through
+  the water.
 * Steering: the companion's rudder u1 reaches the board as ``s = u1 / (pi/4)`` (the
   normalised RC output of :mod:`companion.link.actuators`), the sheet as the sail angle u2.
 

@@ -12,6 +12,20 @@ Every model has one shape, so the offline simulator, the SITL and the tests trea
   batch through :func:`companion.core.numeric.xp`;
 * ``inputs(command) -> u``: which part of the law's :class:`~companion.core.law.Command` drives it.
 
+Water that moves (a river, a tide: :class:`~companion.core.frames.Current`, (c1, c2) over the
+ground) is one wrapper over any model, :class:`InCurrent`, with the same contract: each
+model's equations are through the water, and
+
+    x1dot = v cos theta + c1,   x2dot = v sin theta + c2        over the ground
+
+while the sail is given the wind over the water, ``wind - current`` (as a vector): the air
+the sail meets relative to the boat is the wind over the ground less the boat's velocity over
+the ground, ``w - (v_water + c) = (w - c) - v_water``, which is what every model computes from
+its wind and its speed through the water. ArduPilot's ``SIM_Sailboat.cpp`` does the same with
+its tide (``velocity_ef = velocity_ef_water + tide_velocity_ef``, the apparent wind from
+``velocity_ef``). Heading, turning and speed through the water are the current's to leave
+alone: a uniform current carries the water and the boat in it together.
+
 Source: Le Gallic, Tillet, Le Bars, Jaulin, "Tight Slalom Control for Sailboat Robots", IRSC
 2018, eq. 2 and eq. 20 (rho1 = 0.003, rho2 = 0.2, rho3 = 3).
 """
@@ -23,11 +37,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
-from companion.core.frames import Wind
+from companion.core.frames import Current, Wind
 from companion.core.law import Command
 from companion.core.numeric import Rows, rk4, xp
 
-__all__ = ["BoatModel", "DubinsCar", "PaperSailboat", "make_model", "rk4_step"]
+__all__ = ["BoatModel", "DubinsCar", "InCurrent", "PaperSailboat", "make_model", "rk4_step",
+           "wind_over_water", "with_current"]
 
 
 @runtime_checkable
@@ -119,6 +134,64 @@ class PaperSailboat:
 
     def initial_state(self, x1: float, x2: float, theta: float, v: float) -> tuple[float, ...]:
         return float(x1), float(x2), float(theta), float(v)
+
+
+def wind_over_water(wind: Wind, current: Current) -> Wind:
+    """The wind as the water (and a boat at rest in it) feels it: the wind over the ground
+    less the current, as vectors; floats or a wind per boat.
+
+    >>> w = wind_over_water(Wind(2.0, 0.0), Current(0.5, math.pi))  # current against the wind
+    >>> round(w.speed, 9), abs(round(w.toward, 9))
+    (2.5, 0.0)
+    """
+    m = xp(wind.speed, wind.toward)
+    c1, c2 = current.components
+    w1 = wind.speed * m.cos(wind.toward) - c1
+    w2 = wind.speed * m.sin(wind.toward) - c2
+    return Wind(m.hypot(w1, w2), m.arctan2(w2, w1))
+
+
+@dataclass(frozen=True)
+class InCurrent:
+    """``boat`` in water that moves at ``current`` over the ground (the module docstring): the
+    boat's equations through the water, its velocity over the ground that plus the current,
+    its sail in the wind over the water. Same contract as every model.
+
+    >>> boat = InCurrent(DubinsCar(), Current(0.5, math.pi / 2))  # a current setting along +x2
+    >>> [round(float(d), 9) for d in boat.derivative((0.0, 0.0, 0.0, 1.0), (0.0, 0.0),
+    ...                                                 Wind(0.0, 0.0))]
+    [1.0, 0.5, 0.0, 0.0]
+    """
+
+    boat: BoatModel
+    current: Current
+
+    @property
+    def name(self) -> str:
+        return self.boat.name
+
+    @property
+    def n_states(self) -> int:
+        return self.boat.n_states
+
+    def derivative(self, x: Rows, u: Rows, wind: Wind) -> Rows:
+        c1, c2 = self.current.components
+        d = self.boat.derivative(x, u, wind_over_water(wind, self.current))
+        return (d[0] + c1, d[1] + c2, *d[2:])  # x1dot = v cos theta + c1, x2dot = v sin theta + c2
+
+    def inputs(self, command: Command) -> Rows:
+        return self.boat.inputs(command)
+
+    def initial_state(self, x1: float, x2: float, theta: float, v: float) -> tuple[float, ...]:
+        return self.boat.initial_state(x1, x2, theta, v)
+
+
+def with_current(boat: BoatModel, current: Current | None) -> BoatModel:
+    """``boat`` in ``current``; the boat itself (the very same equations, bit for bit) when
+    there is none or it is still."""
+    if current is None or current.still:
+        return boat
+    return InCurrent(boat, current)
 
 
 def rk4_step(model: BoatModel, x: Rows, u: Rows, wind: Wind, dt: float) -> Any:

@@ -14,8 +14,9 @@ the boat backwards, the hull drag opposes the motion either way, and the yaw rat
 sin(2 u1), changes sign with v (the rudder works backwards). The keel's loss is a drag: it
 opposes the motion, and at rest it holds the boat (like friction) unless the sail's force
 alone overcomes it ahead or astern: a boat stopped across the wind with its sheet in stays
-stopped (it would drift sideways, which this model does not have), one head to wind drifts
-back.
+stopped (it would drift sideways, which this model does not have: no leeway), one head to
+wind drifts back. Its velocity is through the water; a current is added over it by
+:class:`companion.sim.models.InCurrent`.
 
 The sail: W and awa are the apparent wind speed and its angle off the bow (0 = head to wind).
 The sheet lets the boom out to at most u2; the sail weathervanes (angle of attack 0) while

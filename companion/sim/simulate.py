@@ -35,7 +35,7 @@ from companion.core.tacking import (  # the mission's guidance: the loop's too
     tacking_for,
 )
 from companion.mission import Mission
-from companion.sim.models import BoatModel, make_model, rk4_step
+from companion.sim.models import BoatModel, make_model, rk4_step, with_current
 
 __all__ = ["Trajectory", "corridor_for", "simulate", "start_states", "tacking_for"]
 
@@ -99,15 +99,17 @@ def simulate(
     and ``gains`` override the mission's boat and controller; ``tacking``: True the mission's
     guidance (:func:`tacking_for`), False the paper's law alone, or settings to use;
     ``wind`` overrides the mission's, its speed and direction floats or arrays (boats,): one
-    wind per boat, for a sweep of winds in one batch."""
+    wind per boat, for a sweep of winds in one batch. The mission's current, if any, carries
+    every boat (:class:`companion.sim.models.InCurrent`)."""
     gains = gains or mission.gains
     if anticipation is not None:
         gains = replace(gains, anticipation=anticipation)
     starts = start_states(mission) if starts is None else np.atleast_2d(starts)
     if wind is not None and starts.shape[0] == 1:  # one boat: stay on the fast scalar path
         wind = Wind(float(np.ravel(wind.speed)[0]), float(np.ravel(wind.toward)[0]))
-    run = _Run(mission, model or make_model(mission.boat.model, dict(mission.boat.params)),
-               gains, starts, wind or mission.wind or _CALM,
+    boat = model or make_model(mission.boat.model, dict(mission.boat.params))
+    run = _Run(mission, with_current(boat, mission.current), gains, starts,
+               wind or mission.wind or _CALM,
                tacking_for(mission) if tacking is True else (tacking or None))
     cycles = int(np.ceil(mission.end.duration / run.period - 1e-9))
     for cycle in range(cycles):
