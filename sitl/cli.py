@@ -71,6 +71,10 @@ def _wind_check(v: list[float]) -> str | None:
     return None if v[0] >= 0 else "wind speed must be >= 0"
 
 
+def _current_check(v: list[float]) -> str | None:
+    return None if v[0] >= 0 else "current speed must be >= 0"
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``slalom sitl``, in the order --help lists them."""
     _add_world_arguments(p)
@@ -94,6 +98,12 @@ def _add_world_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--wind", type=floats(2, "SPEED,FROM_DEG", _wind_check), default=(2.0, 0.0),
         metavar="SPEED,FROM_DEG", help="true wind: m/s and the compass direction it comes FROM",
+    )  # fmt: skip
+    p.add_argument(
+        "--current", type=floats(2, "SPEED,TOWARD_DEG", _current_check), default=(0.0, 0.0),
+        metavar="SPEED,TOWARD_DEG",
+        help="water that moves (a river, a tide): m/s and the compass direction it sets TOWARD "
+        "(SIM_TIDE_SPEED, SIM_TIDE_DIR, which is FROM); default none",
     )  # fmt: skip
     p.add_argument("--model", choices=MODELS, default="paper", help="boat model (default paper)")
     p.add_argument(
@@ -216,6 +226,8 @@ def build_config(args: argparse.Namespace) -> SitlConfig:
         home=Home(lat, lon, alt, heading % 360.0),
         wind_speed=args.wind[0],
         wind_from_deg=args.wind[1] % 360.0,
+        current_speed=args.current[0],
+        current_toward_deg=args.current[1] % 360.0,
         model=model,
         start_speed=args.start_speed,
         speedup=args.speedup,

@@ -22,8 +22,8 @@ __all__ = ["cmd_demo", "sitl_options"]
 
 def sitl_options(mission: Mission, origin: Origin, autopilot: str, speedup: float,
                  lockstep: bool) -> list[str]:
-    """``slalom sitl`` options that put the boat at the mission's start, in its wind. It waits
-    there at rest, sheet tight, until the companion takes it."""
+    """``slalom sitl`` options that put the boat at the mission's start, in its wind and its
+    current. It waits there at rest, sheet tight, until the companion takes it."""
     from companion.core.frames import heading_to_compass
 
     frame = LocalFrame(origin)
@@ -35,6 +35,9 @@ def sitl_options(mission: Mission, origin: Origin, autopilot: str, speedup: floa
     if mission.wind is not None:
         argv += ["--wind", f"{mission.wind.speed:g},"
                            f"{mission.wind.from_compass_deg(origin.x1_bearing_deg):.3f}"]
+    if mission.current is not None and not mission.current.still:
+        argv += ["--current", f"{mission.current.speed:g},"
+                              f"{mission.current.toward_compass_deg(origin.x1_bearing_deg):.3f}"]
     for name, value in mission.boat.params.items():
         argv += ["--model-param", f"{name}={value:g}"]
     argv += ["--lockstep", "--lockstep-period", f"{1.0 / mission.rate_hz:g}"] if lockstep else [

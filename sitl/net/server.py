@@ -20,12 +20,14 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from companion.core.frames import Current
 from companion.core.geo import DEFAULT_ORIGIN
 from companion.link.signing import ACCEPTED_UNSIGNED, Verdict, Verifier
 from companion.sim.models import BoatModel, PaperSailboat
 from sitl.net.commands import CommandProtocol
 from sitl.net.corruption import Corruption
 from sitl.net.faults import Faults
+from sitl.net.fence import FenceGuard
 from sitl.net.host import Handlers
 from sitl.net.links import Links, LinkSpec, Message, Peer, parse_link
 from sitl.net.missions import MissionProtocol
@@ -39,7 +41,7 @@ from sitl.vehicle.messages import BoatView
 from sitl.vehicle.params import ParamTable
 from sitl.vehicle.profile import Profile
 from sitl.vehicle.px4 import Px4Board
-from sitl.vehicle.world import Home, WindModel, World
+from sitl.vehicle.world import X1_BEARING_DEG, Home, WindModel, World
 
 __all__ = ["BOARDS", "LinkSpec", "SitlConfig", "SitlServer", "parse_link"]
 
@@ -63,6 +65,8 @@ class SitlConfig:
     home: Home = field(default_factory=_default_home)
     wind_speed: float = 2.0  # [m/s]
     wind_from_deg: float = 0.0  # compass FROM
+    current_speed: float = 0.0  # [m/s] water that moves (a river, a tide): SIM_TIDE_SPEED
+    current_toward_deg: float = 0.0  # compass, the direction it sets TOWARD (SIM_TIDE_DIR: FROM)
     model: BoatModel = field(default_factory=PaperSailboat)
     start_speed: float = 0.0
     speedup: float = 1.0
@@ -92,9 +96,11 @@ def _world(config: SitlConfig, params: ParamTable) -> World:
         params["SIM_WIND_SPD"], params["SIM_WIND_DIR"], shift_t, shift_from,
         gust_a, gust_p, config.seed,
     )  # fmt: skip
+    current = Current.from_ardupilot(params["SIM_TIDE_SPEED"], params["SIM_TIDE_DIR"],
+                                     X1_BEARING_DEG)
     return World(
         config.model, config.home, wind, 1.0 / config.physics_hz, config.start_speed,
-        config.gps_dropout,
+        config.gps_dropout, current,
     )  # fmt: skip
 
 
@@ -111,7 +117,9 @@ class SitlServer:
         self.clock = clock
         self.log: Callable[[str], None] = log or (lambda text: print(text, flush=True))
         self.params = ParamTable(
-            {"SIM_WIND_SPD": config.wind_speed, "SIM_WIND_DIR": config.wind_from_deg},
+            {"SIM_WIND_SPD": config.wind_speed, "SIM_WIND_DIR": config.wind_from_deg,
+             "SIM_TIDE_SPEED": config.current_speed,
+             "SIM_TIDE_DIR": (config.current_toward_deg + 180.0) % 360.0},
             config.profile,
         )
         for name, value in config.params.items():
@@ -135,6 +143,9 @@ class SitlServer:
         self.param_protocol = ParamProtocol(self)
         self.missions = MissionProtocol(self, config.home)
         self.commands = CommandProtocol(self)
+        self.fence = FenceGuard(self) if FenceGuard.applies(self) else None
+        if self.fence is not None:
+            self.commands.commands |= self.fence.commands()
         self.loop = TimeLoop(self)
         self.handlers: Handlers = self._dispatch_table()
         self._set_signing(config.signing_key)
@@ -237,7 +248,9 @@ class SitlServer:
         return self.telemetry_out.build(msg_id, view)
 
     def board_tick(self) -> None:
-        """What the board does as time passes (PX4's offboard-loss failsafe), said."""
+        """What the board does as time passes (the fence, PX4's offboard-loss failsafe), said."""
+        if self.fence is not None:
+            self.fence.tick()
         note = self.vehicle.tick(self.world.t)
         if note is not None:
             self.log(f"SITL: {note.log}")

@@ -1,8 +1,9 @@
 """The board's parameter table, with ArduPilot's names and MAVLink types (:class:`ParamTable`).
 
 Both boards keep ArduPilot's names for what the SITL's hardware reads (``RCMAP_*``, ``RCn_*``,
-``SERVOn_*``, ``MODE_CH``, ``INITIAL_MODE``, ``SIM_WIND_*``); the PX4 profile adds PX4's
-offboard-loss parameters ``COM_OF_LOSS_T`` and ``COM_OBL_RC_ACT`` (``commander_params.yaml``).
+``SERVOn_*``, ``MODE_CH``, ``INITIAL_MODE``, ``SIM_WIND_*``, ``SIM_TIDE_*``, ``FENCE_*``); the
+PX4 profile adds PX4's offboard-loss parameters ``COM_OF_LOSS_T`` and ``COM_OBL_RC_ACT``
+(``commander_params.yaml``) and has no ``FENCE_*`` (PX4's geofence is GF_*).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from sitl.vehicle.fence import FENCE_PARAMS  # AC_Fence's, in the ArduPilot profile only
 from sitl.vehicle.profile import Profile
 
 __all__ = ["PARAM_ALIASES", "RC_CHANNELS", "SCHED_LOOP_RATE_HZ", "SERVO_CHANNELS", "SYSID",
@@ -110,6 +112,9 @@ _SAIL_AND_WIND: _Table = {
     "WNDVN_SPEED_TYPE": (10, _INT8),
     "SIM_WIND_SPD": (0.0, _REAL32),
     "SIM_WIND_DIR": (0.0, _REAL32),  # the direction the wind comes FROM, compass degrees
+    # ArduPilot's SITL tide (SIM_Sailboat.cpp): its speed, and the direction it comes FROM
+    "SIM_TIDE_SPEED": (0.0, _REAL32),
+    "SIM_TIDE_DIR": (0.0, _REAL32),
     "SIM_SPEEDUP": (1.0, _REAL32),
 }
 # PX4's names and defaults (commander_params.yaml), in the PX4 profile only
@@ -121,7 +126,7 @@ _PX4_OFFBOARD: _Table = {
 
 def _default_params(profile: Profile = Profile.ARDUPILOT) -> _Table:
     p = _identity_params(profile) | _rc_params() | _servo_params() | _SAIL_AND_WIND
-    return p | _PX4_OFFBOARD if profile is Profile.PX4 else p
+    return p | _PX4_OFFBOARD if profile is Profile.PX4 else p | FENCE_PARAMS
 
 
 class ParamTable:

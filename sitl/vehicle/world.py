@@ -1,6 +1,11 @@
 """The simulated world of the SITL: one boat model at a fixed physics step, the wind with its
 scripted faults, and the geodetic view the vehicle's sensors report. No sockets, no clock.
 
+A current (a river, a tide: ``SIM_TIDE_SPEED`` and ``SIM_TIDE_DIR``, ArduPilot's names) carries
+the boat (:class:`companion.sim.models.InCurrent`): the velocity the GPS reports is over the
+ground, the hull's through the water plus the current; the wind vane's apparent wind is the
+air over the boat, the wind less that velocity over the ground.
+
 Frames (decided with the core, see ``companion/core/frames.py``): the world is the mission frame
 with its origin at home, x1 = east, x2 = north (``X1_BEARING_DEG`` = 90); latitude/longitude
 come from its NED components by pymap3d's ENU conversion; yaw is reported NED (clockwise from
@@ -25,15 +30,15 @@ import pymap3d
 
 from companion.core.frames import (
     DEFAULT_X1_BEARING_DEG,
+    Current,
     Wind,
     apparent_wind_angle_deg,
     compass_to_heading,
     heading_rate_to_yaw_rate,
     heading_to_compass,
     mission_to_ned,
-    velocity_to_ned,
 )
-from companion.sim.models import BoatModel, rk4_step
+from companion.sim.models import BoatModel, rk4_step, with_current
 from sitl.vehicle.messages import BoatView
 
 __all__ = ["X1_BEARING_DEG", "Home", "WindModel", "World"]
@@ -91,8 +96,11 @@ class World:
         dt: float = 0.01,
         start_speed: float = 0.0,
         gps_dropout: tuple[float, float] | None = None,
+        current: Current | None = None,
     ) -> None:
-        self.model = model
+        # the water's motion, if any, carries the boat (InCurrent); still water: the model
+        self.current = current if current is not None and not current.still else None
+        self.model = with_current(model, self.current)
         self.home = home
         self.wind = wind
         self.dt = dt
@@ -146,10 +154,15 @@ class World:
         lat, lon, alt = self._geodetic()
         speed, from_deg = self.wind.at(self.t)
         wind = Wind.from_compass(speed, from_deg, X1_BEARING_DEG)
-        # air velocity over the boat (blowing toward), mission frame
-        ax = wind.speed * math.cos(wind.toward) - v * math.cos(theta)
-        ay = wind.speed * math.sin(wind.toward) - v * math.sin(theta)
-        vn, ve = velocity_to_ned(v, theta, X1_BEARING_DEG)
+        # the boat's velocity over the ground: through the water along the hull, plus the
+        # current; the air over the boat (blowing toward, mission frame) is the wind less it
+        g1, g2 = v * math.cos(theta), v * math.sin(theta)
+        if self.current is not None:
+            c1, c2 = self.current.components
+            g1, g2 = g1 + c1, g2 + c2
+        ax = wind.speed * math.cos(wind.toward) - g1
+        ay = wind.speed * math.sin(wind.toward) - g2
+        vn, ve = mission_to_ned(g1, g2, X1_BEARING_DEG)
         return BoatView(
             t=self.t,
             lat_deg=lat,
