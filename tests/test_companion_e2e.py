@@ -215,6 +215,7 @@ def test_pilot_mode_change_stops_every_override(tmp_path):
                                                 lambda gcs: gcs.set_mode(1))  # ACRO
     assert proc.returncode == 3, out
     assert "pilot took over (mode ACRO): overrides released" in out
+    assert "taken by          the pilot (mode ACRO)" in out  # its own line in the summary
     assert radio.time_usec / 1e6 - switched < 2.0  # heartbeat (1 Hz) + one cycle, not 3 s
     frames = read_tlog(tmp_path / "run.tlog")
     acro_seen = min(f.t for f in frames if not f.ours and f.msg.get_type() == "HEARTBEAT"

@@ -12,7 +12,8 @@ rules below still run every period when it is late. Each cycle hands its record 
 are running ones (:class:`companion.core.metrics.RunMetrics`, :class:`Running`), so a run of
 any length flies in the same memory. Safety rules, in order, every cycle:
 
-1. the pilot switched away from the steering mode -> stop commanding at once, send nothing
+1. the board left the steering mode (the pilot switched, or the autopilot took the boat by
+   itself: a fence breach, a failsafe, said as such) -> stop commanding at once, send nothing
    more (the autopilot is in charge);
 2. telemetry older than ``stale_after`` -> rudder centred, sail eased;
    older than ``stale_after + release_after`` -> release every override and hand back; so
@@ -40,6 +41,7 @@ from typing import Literal, NotRequired, Protocol, TypedDict, cast
 
 from numpy.typing import ArrayLike
 
+from companion.app.takeover import Takeover, takeover_of
 from companion.core.fields import VectorField
 from companion.core.frames import Wind
 from companion.core.gate_path import GatePathField
@@ -433,6 +435,7 @@ class FlightResult:
     compute: Running = field(default_factory=Running)
     refused: int = 0  # telemetry samples the link refused (implausible)
     stale_episodes: int = 0  # stale stages entered (old, refused or the autopilot's word)
+    taken: Takeover | None = None  # who took the boat out of the steering mode, if anyone
 
     @property
     def completed(self) -> bool:
@@ -440,7 +443,8 @@ class FlightResult:
         return self.ended
 
     def trust_lines(self) -> list[str]:
-        return [f"samples refused   {self.refused}",
+        taken = [] if self.taken is None else [self.taken.line]  # the pilot, or the board
+        return [*taken, f"samples refused   {self.refused}",
                 f"stale episodes    {self.stale_episodes}"]
 
     def timing_lines(self) -> list[str]:
@@ -603,10 +607,12 @@ def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: Clock,
 
 def _yield_to_pilot(link: Link, tel: Telemetry, result: FlightResult,
                     on_event: Callable[[str], None]) -> None:
-    """The pilot switched away from the steering mode: one release, nothing after it."""
+    """The board left the steering mode (the pilot switched, or the autopilot took the boat
+    by itself: :mod:`companion.app.takeover`): one release, nothing after it."""
     # one release gives the pilot the sticks now, not RC_OVERRIDE_TIME later; no command
-    # follows it, and no mode change: the pilot chose one
-    result.reason = f"pilot took over (mode {tel.mode})"
+    # follows it, and no mode change: the pilot, or the board, chose one
+    result.taken = takeover_of(tel)
+    result.reason = result.taken.reason
     with contextlib.suppress(LinkError, OSError):
         link.release()
     on_event(Event(f"{result.reason}: {link.released}; the companion stops commanding",

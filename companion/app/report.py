@@ -68,7 +68,8 @@ def severity_of(text: str, released: str) -> int | None:
     """
     if text.startswith("gate ") and " passed" in text:
         return INFO
-    if text.startswith(("pilot took over", "telemetry ", "hand-back incomplete")):
+    if text.startswith(("pilot took over", "the autopilot took", "telemetry ",
+                        "hand-back incomplete")):
         return WARNING
     if text.endswith(released) or text.startswith("switched to "):
         return NOTICE

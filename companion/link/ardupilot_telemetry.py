@@ -73,6 +73,7 @@ class ArduPilotTelemetry:
             mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: self.on_ekf_status_report,
             mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: self.on_gps_raw_int,
             mavlink.MAVLINK_MSG_ID_STATUSTEXT: self.on_statustext,
+            mavlink.MAVLINK_MSG_ID_FENCE_STATUS: self.on_fence_status,
         }
 
     def fast_handlers(self) -> dict[int, Callable[..., None]]:
@@ -175,4 +176,10 @@ class ArduPilotTelemetry:
 
     def on_statustext(self, msg: Any, now: float) -> None:
         self.statustext.append(msg.text)
+        self.intake.pending.update(board_text=msg.text, board_text_at=now)
         self._log(f"autopilot: {msg.text}")
+
+    def on_fence_status(self, msg: Any, now: float) -> None:
+        """FENCE_STATUS: whether the board's fence is breached (it says so on a breach, and
+        streams it while a fence is enabled)."""
+        self.intake.pending.update(fence_breached=bool(msg.breach_status), fence_status_at=now)

@@ -44,6 +44,12 @@ class Telemetry:
     # the autopilot's own word on its position (EKF_STATUS_REPORT, GPS fix; PX4's health)
     unhealthy: str = ""  # what it says is wrong; "" when its position is good
     unhealthy_since: float = math.nan  # the autopilot's time [s] (as boot_time) it began
+    # what the board says of a mode it takes by itself (companion.app.takeover): its newest
+    # STATUSTEXT, and its fence's state (FENCE_STATUS)
+    board_text: str = ""
+    board_text_at: float = -math.inf  # when it arrived
+    fence_breached: bool = False  # FENCE_STATUS.breach_status of the newest one
+    fence_status_at: float = -math.inf  # when the newest FENCE_STATUS arrived
 
     @property
     def has_position(self) -> bool:

@@ -10,6 +10,11 @@ enters them, and the board holds there (rudder centred, sail eased: it navigates
 its AUTO and GUIDED); SmartRTL cannot be entered (the board keeps no path), so its action falls
 to the next mode, as Rover's does without a path; Terminate disarms. The ArduPilot board only:
 PX4 has its own geofence parameters (GF_*), which this SITL does not have.
+
+A HEARTBEAT goes out at once with the mode the fence took: a real board shows it within a
+second (its 1 Hz heartbeat), and so does this SITL on its own time; in lockstep, where its
+heartbeat follows the wall clock and the companion's cycles may run simulated time many times
+faster, the boat would otherwise sail on in the new mode for many simulated seconds unseen.
 """
 
 from __future__ import annotations
@@ -132,6 +137,7 @@ class FenceGuard:
             if name == "RTL" and not vehicle.position_ready(self.server.world.t):
                 continue  # RTL needs a home: Rover then holds
             vehicle.set_mode(RoverMode[name])
+            self.server.heartbeat()  # the new mode at once (see the module docstring)
             return f"mode {name}"
         return "reported only"
 
