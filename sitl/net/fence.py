@@ -3,7 +3,9 @@ uploaded through the mission protocol (``MAV_MISSION_TYPE_FENCE``), ``MAV_CMD_DO
 the check at 10 Hz of simulated time and, on a new breach while armed, ArduPilot Rover's action:
 the mode change of ``FENCE_ACTION`` (Rover/fence.cpp), AC_Fence's STATUSTEXT ("Circle fence
 breached", NOTICE) and a FENCE_STATUS at once (``record_breach``). FENCE_STATUS also goes out
-once a second while a fence is enabled, as ArduPilot's extended-status stream carries it.
+once a second while a fence is enabled, as ArduPilot's extended-status stream carries it, and
+SYS_STATUS says the fence present, enabled and healthy (not breached) with
+MAV_SYS_STATUS_GEOFENCE, as ArduPilot's does (what MAVProxy's fence module shows).
 
 What this SITL does in the modes the action selects: RTL and LOITER are entered, as ArduPilot
 enters them, and the board holds there (rudder centred, sail eased: it navigates nowhere, as in
@@ -28,7 +30,7 @@ from sitl.net.commands import CommandHandler, Reply
 from sitl.net.links import Message, Peer
 from sitl.net.missions import GLOBAL_FRAMES, MissionItem
 from sitl.vehicle.ardupilot import ArduPilotBoard, RoverMode
-from sitl.vehicle.board import ACCEPTED, CommandResult
+from sitl.vehicle.board import ACCEPTED, CommandResult, Geofence
 from sitl.vehicle.fence import (
     CHECK_PERIOD_S,
     Fence,
@@ -107,6 +109,11 @@ class FenceGuard:
         self._zones_now()
         view = self.server.view()
         new = self.fence.check(view.north_m, view.east_m, int(t * 1000))
+        fence = self.fence
+        self.server.vehicle.geofence = Geofence(
+            present=bool(fence.present),
+            enabled=bool(fence.active) and fence.settings.action != 0,
+            breached=fence.breaches != 0)
         if new:
             self._breached(new)
         if self.fence.active and t + 1e-9 >= self._next_status:

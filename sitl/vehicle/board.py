@@ -75,6 +75,16 @@ class Notice:
     severity: int = mavlink.MAV_SEVERITY_CRITICAL
 
 
+@dataclass(frozen=True)
+class Geofence:
+    """What SYS_STATUS says of the board's fence (MAV_SYS_STATUS_GEOFENCE): present, enabled
+    (and not report-only), breached; set by :mod:`sitl.net.fence`."""
+
+    present: bool = False
+    enabled: bool = False
+    breached: bool = False
+
+
 @dataclass
 class _Override:
     pwm: int
@@ -97,6 +107,7 @@ class Vehicle:
         self._overrides: dict[int, _Override] = {}
         self._servo_direct: dict[int, int] = {}  # DO_SET_SERVO
         self._switch_position: int | None = None
+        self.geofence = Geofence()  # none until the board's fence says otherwise
 
     # ---- what each board says of its modes
     def select_mode_number(self, number: int) -> CommandResult:

@@ -82,9 +82,15 @@ def _sys_status(vehicle: Vehicle, view: BoatView, comm_errors: int) -> list[Mess
     m = mavlink
     gps_healthy = view.gps_ok and vehicle.position_ready(view.t)
     health = _SENSORS if gps_healthy else _SENSORS & ~m.MAV_SYS_STATUS_SENSOR_GPS
+    present, enabled = _SENSORS, _SENSORS
+    fence = vehicle.geofence  # AC_Fence::sys_status_present, _enabled, _failed
+    if fence.present:
+        present |= m.MAV_SYS_STATUS_GEOFENCE
+        enabled |= m.MAV_SYS_STATUS_GEOFENCE if fence.enabled else 0
+    health |= 0 if fence.breached else m.MAV_SYS_STATUS_GEOFENCE  # healthy unless breached
     errors_comm = min(comm_errors, 65535)
     return [m.MAVLink_sys_status_message(
-        _SENSORS, _SENSORS, health, 200, 12600, -1, -1, 0, errors_comm, 0, 0, 0, 0)]
+        present, enabled, health, 200, 12600, -1, -1, 0, errors_comm, 0, 0, 0, 0)]
 
 
 def _gps_raw_int(_vehicle: Vehicle, view: BoatView, _comm_errors: int) -> list[Message]:
