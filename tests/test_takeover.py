@@ -97,3 +97,17 @@ def test_a_companion_told_of_no_fence_meets_the_boards_own_fence_and_says_so(tmp
     overrides = [f.msg for f in frames if f.ours and f.t > rtl_seen
                  and f.msg.get_type() == "RC_CHANNELS_OVERRIDE"]
     assert overrides and (overrides[-1].chan1_raw, overrides[-1].chan3_raw) == (0, 0)
+
+
+def test_every_takeover_is_exit_status_3():
+    from companion.app.exits import EXIT_LINK
+    from companion.app.loop import FlightResult
+    from companion.app.run import _exit_of
+
+    for tel in (Telemetry(mode="RTL", heartbeat_at=1.0, fence_breached=True),
+                Telemetry(mode="HOLD", heartbeat_at=1.0, board_text="Failsafe: GCS",
+                          board_text_at=1.0),
+                Telemetry(mode="ACRO", heartbeat_at=1.0)):
+        taken = takeover_of(tel)
+        result = FlightResult(reason=taken.reason, handed_back=False, summary=None, taken=taken)
+        assert _exit_of(result) == EXIT_LINK, taken.reason
