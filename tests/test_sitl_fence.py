@@ -221,3 +221,46 @@ def test_a_current_sets_the_boat_at_its_velocity_over_the_ground():
             assert math.degrees(c.wait("ATTITUDE").yaw) == pytest.approx(90.0, abs=1e-3)
         finally:
             c.close()
+
+
+@pytest.mark.e2e
+def test_the_companion_against_the_sitl_in_the_missions_cross_current(tmp_path):
+    """The paper slalom in 0.2 m/s of water setting north, across its path: ``sitl_options``
+    passes the mission's current on (``--current``), the companion (which is not told of it)
+    takes every gate over MAVLink, off the path by about what the offline simulator says."""
+    from companion.mission import load_mission
+    from companion.sim.simulate import simulate
+    from tests.e2e import MISSIONS, fly
+
+    path = tmp_path / "paper-slalom-current.yaml"
+    path.write_text((MISSIONS / "paper-slalom.yaml").read_text()
+                    + "current:\n  speed_mps: 0.2\n  toward_compass_deg: 0\n")
+    offline = simulate(load_mission(path)).summary()
+    still = simulate(load_mission(MISSIONS / "paper-slalom.yaml")).summary()
+    flight = fly(str(path), tmp_path)
+    assert flight.returncode == 0, flight.stdout
+    assert flight.gates() == (8, 8)
+    assert flight.rms() > 2.0 * still.cross_track_rms  # the water sets it off the path
+    assert flight.rms() == pytest.approx(offline.cross_track_rms, abs=0.15)
+
+
+@pytest.mark.e2e
+def test_arming_is_refused_while_the_boat_is_outside_its_fence():
+    """The tide takes the boat, disarmed, out of a 25 m circle (no wind, 2 m/s setting
+    east): the board sees the breach disarmed, takes no action, and refuses to arm, as
+    ArduPilot's pre-arm check ("Vehicle breaching Circle fence")."""
+    args = ["--speedup", "10", "--ekf-settle", "1", "--home", f"{HOME[0]},{HOME[1]},0,90",
+            "--wind", "0,0", "--current", "2,90", "--param", "FENCE_ENABLE=1",
+            "--param", "FENCE_RADIUS=25"]
+    with SitlProcess(args) as sitl:
+        c = _client(sitl)
+        try:
+            status = c.wait("FENCE_STATUS", lambda msg: msg.breach_status == 1, timeout=30)
+            assert status.breach_count == 1
+            assert c.wait("HEARTBEAT").custom_mode == 0  # disarmed: still MANUAL
+            c.override(ch1=1500, ch3=1500)
+            ack = c.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            assert ack.result == m.MAV_RESULT_FAILED
+            c.wait("STATUSTEXT", lambda msg: msg.text == "Arm: Vehicle breaching Circle fence")
+        finally:
+            c.close()

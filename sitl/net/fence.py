@@ -113,7 +113,7 @@ class FenceGuard:
         self.server.vehicle.geofence = Geofence(
             present=bool(fence.present),
             enabled=bool(fence.active) and fence.settings.action != 0,
-            breached=fence.breaches != 0)
+            breached=fence.breaches != 0, arm_refusal=fence.pre_arm_failure())
         if new:
             self._breached(new)
         if self.fence.active and t + 1e-9 >= self._next_status:

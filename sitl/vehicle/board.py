@@ -83,6 +83,7 @@ class Geofence:
     present: bool = False
     enabled: bool = False
     breached: bool = False
+    arm_refusal: str | None = None  # AC_Fence::pre_arm_check's, if any
 
 
 @dataclass
@@ -276,6 +277,8 @@ class Vehicle:
         mode_failure = self.mode_arming_failure(t)
         if mode_failure is not None:
             return mode_failure
+        if self.geofence.arm_refusal is not None:
+            return self.geofence.arm_refusal
         roll, throttle = self.params.int("RCMAP_ROLL"), self.params.int("RCMAP_THROTTLE")
         if not self._neutral(roll, t):
             return f"Roll (RC{roll}) is not neutral"

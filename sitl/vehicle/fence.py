@@ -18,7 +18,8 @@ not breached already, or, for the circle, when the boat gets past a backup circl
 where it last breached (``AC_FENCE_CIRCLE_RADIUS_BACKUP_DISTANCE``). The board's action on a
 new breach while armed is :func:`action_modes`; the text said is AC_Fence's
 ``print_fence_message("breached", ...)``: "Circle fence breached", "Polygon fence breached",
-"Circle and Polygon fences breached" (MAV_SEVERITY_NOTICE).
+"Circle and Polygon fences breached" (MAV_SEVERITY_NOTICE). Arming is refused while enabled
+and breached (:meth:`Fence.pre_arm_failure`: "Vehicle breaching Circle fence").
 
 >>> fence = Fence(FenceSettings(enable=True, types=CIRCLE, action=1, radius=50.0, margin=2.0))
 >>> fence.check(0.0, 49.0), fence.check(0.0, 51.0), fence.check(0.0, 60.0), fence.breaches
@@ -36,7 +37,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 __all__ = ["CIRCLE", "FENCE_PARAMS", "GIVE_UP_DISTANCE", "POLYGON", "Fence", "FenceSettings",
-           "Zone", "action_modes", "breach_text", "zones_from_items"]
+           "Zone", "action_modes", "breach_text", "fence_names", "zones_from_items"]
 
 m = mavlink
 CIRCLE, POLYGON = 2, 4  # AC_FENCE_TYPE_CIRCLE, AC_FENCE_TYPE_POLYGON (FENCE_TYPE bits)
@@ -151,13 +152,19 @@ def zones_from_items(items: Sequence[tuple[int, float, float, float]]) -> tuple[
     return tuple(zones)
 
 
-def breach_text(fences: int) -> str:
-    """AC_Fence's ``print_fence_message("breached", fences)``."""
+def fence_names(fences: int) -> str:
+    """AC_Fence::get_fence_names: "Circle fence", "Circle and Polygon fences"."""
     names = [name for bit, name in _NAMES if fences & bit]
     if not names:
         return ""
     listed = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
-    return f"{listed} fence{'s' if len(names) > 1 else ''} breached"
+    return f"{listed} fence{'s' if len(names) > 1 else ''}"
+
+
+def breach_text(fences: int) -> str:
+    """AC_Fence's ``print_fence_message("breached", fences)``."""
+    names = fence_names(fences)
+    return f"{names} breached" if names else ""
 
 
 def action_modes(action: int, breach_distance: float) -> tuple[str, ...]:
@@ -208,6 +215,19 @@ class Fence:
     def active(self) -> int:
         """AC_Fence::get_enabled_fences."""
         return self.enabled & self.present
+
+    def pre_arm_failure(self) -> str | None:
+        """AC_Fence::pre_arm_check's refusal, if any (only with a fence enabled)."""
+        s = self.settings
+        if not (s.enable or self.enabled):
+            return None
+        if not self.present:
+            return "Fences enabled, but none selected"
+        if s.types & CIRCLE and s.radius < s.margin:
+            return "Circle FENCE_MARGIN is greater than FENCE_RADIUS"
+        if self.breaches:
+            return f"Vehicle breaching {fence_names(self.breaches)}"
+        return None
 
     def breach_distance(self, fences: int) -> float:
         """[m] the furthest the boat is past the lines of ``fences`` (negative: inside)."""
