@@ -5,7 +5,7 @@ companion told about no fence against the SITL with FENCE_ENABLE=1 and a small F
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import pytest
 
@@ -111,3 +111,18 @@ def test_every_takeover_is_exit_status_3():
         taken = takeover_of(tel)
         result = FlightResult(reason=taken.reason, handed_back=False, summary=None, taken=taken)
         assert _exit_of(result) == EXIT_LINK, taken.reason
+
+
+def test_the_px4_links_texts_tell_its_failsafe_from_a_pilot():
+    """PX4's offboard-loss failsafe says "Failsafe activated" (MAVSDK's status_text) as it
+    leaves Offboard for Hold: the failsafe took the boat."""
+    from types import SimpleNamespace
+
+    from tests.test_loop_trust import _px4
+
+    link, clock, on = _px4()
+    on["status_text"](SimpleNamespace(text="Failsafe activated"), None)
+    tel = link.telemetry()
+    assert (tel.board_text, tel.board_text_at) == ("Failsafe activated", clock.t)
+    taken = takeover_of(replace(tel, mode="HOLD", heartbeat_at=clock.t + 0.5))
+    assert taken.reason == "the autopilot took the boat in HOLD: failsafe (Failsafe activated)"

@@ -27,7 +27,7 @@ STREAMS = (("position", "on_position"), ("velocity_ned", "on_velocity"),
            ("attitude_euler", "on_attitude"),
            ("attitude_angular_velocity_body", "on_rates"), ("heading", "on_heading"),
            ("health", "on_health"), ("gps_info", "on_gps_info"), ("armed", "on_armed"),
-           ("flight_mode", "on_mode"), ("wind", "on_wind"))
+           ("flight_mode", "on_mode"), ("wind", "on_wind"), ("status_text", "on_status_text"))
 
 
 class Px4Telemetry:
@@ -134,6 +134,11 @@ class Px4Telemetry:
             speed, from_deg = wind_vector_from(w.wind_x_ned_m_s, w.wind_y_ned_m_s)
             self.box.update(wind_at=self._clock(), wind_speed=speed,
                             wind_from_compass_deg=from_deg)
+
+
+    def on_status_text(self, st: Any, _ud: Any = None) -> None:
+        """The board's newest text (a failsafe says so: companion.app.takeover)."""
+        self.box.update(board_text=str(st.text), board_text_at=self._clock())
 
 
 def _keep(_handle: Any) -> None:
