@@ -75,6 +75,17 @@ class Notice:
     severity: int = mavlink.MAV_SEVERITY_CRITICAL
 
 
+@dataclass(frozen=True)
+class Geofence:
+    """What SYS_STATUS says of the board's fence (MAV_SYS_STATUS_GEOFENCE): present, enabled
+    (and not report-only), breached; set by :mod:`sitl.net.fence`."""
+
+    present: bool = False
+    enabled: bool = False
+    breached: bool = False
+    arm_refusal: str | None = None  # AC_Fence::pre_arm_check's, if any
+
+
 @dataclass
 class _Override:
     pwm: int
@@ -97,6 +108,7 @@ class Vehicle:
         self._overrides: dict[int, _Override] = {}
         self._servo_direct: dict[int, int] = {}  # DO_SET_SERVO
         self._switch_position: int | None = None
+        self.geofence = Geofence()  # none until the board's fence says otherwise
 
     # ---- what each board says of its modes
     def select_mode_number(self, number: int) -> CommandResult:
@@ -265,6 +277,8 @@ class Vehicle:
         mode_failure = self.mode_arming_failure(t)
         if mode_failure is not None:
             return mode_failure
+        if self.geofence.arm_refusal is not None:
+            return self.geofence.arm_refusal
         roll, throttle = self.params.int("RCMAP_ROLL"), self.params.int("RCMAP_THROTTLE")
         if not self._neutral(roll, t):
             return f"Roll (RC{roll}) is not neutral"
