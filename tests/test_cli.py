@@ -169,3 +169,19 @@ def _alive(pid: int) -> bool:
             return stat.read().rpartition(")")[2].split()[0] != "Z"
     except FileNotFoundError:
         return False
+
+
+def test_a_closed_pipe_ends_check_quietly_with_141():
+    """``slalom check X | head -1``: the reader gone, the command ends with no message and
+    the status of a Unix tool killed by SIGPIPE (it said "Broken pipe" and exited 3)."""
+    import os
+
+    read, write = os.pipe()
+    os.close(read)  # the reader has gone before the first line is written
+    try:
+        proc = subprocess.run([sys.executable, "-m", "companion.app.cli", "check",
+                               str(MISSIONS / "windward-leeward.yaml")], stdout=write,
+                              stderr=subprocess.PIPE, text=True, timeout=120, cwd=ROOT)
+    finally:
+        os.close(write)
+    assert (proc.returncode, proc.stderr) == (141, "")

@@ -1,7 +1,7 @@
 """``slalom``: the command line. Thin: it parses, calls the core, prints and sets the exit code.
 
 Exit status: see :mod:`companion.app.exits` (0 done, 1 gates missed, 2 bad input, 3 link or
-autopilot, 4 internal error).
+autopilot, 4 internal error, 141 the output's reader went away).
 """
 
 from __future__ import annotations
@@ -13,7 +13,14 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from companion import __version__
-from companion.app.exits import EXIT_INPUT, EXIT_INTERNAL, EXIT_LINK, EXIT_MISSED, EXIT_OK
+from companion.app.exits import (
+    EXIT_INPUT,
+    EXIT_INTERNAL,
+    EXIT_LINK,
+    EXIT_MISSED,
+    EXIT_OK,
+    EXIT_PIPE,
+)
 from companion.argtypes import InputError, floats, number, one_line_errors, whole
 from companion.mission import Mission, MissionError, load_mission
 from companion.mission.course import course_lines
@@ -299,18 +306,34 @@ def _extensions():
     return (commands.register, *(ep.load() for ep in entry_points(group="slalom.commands")))
 
 
+def _quiet_stdout() -> None:
+    """Point stdout at the null device: Python flushes stdout once more at exit, and that
+    flush into the closed pipe would print "Exception ignored ... BrokenPipeError"."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # no file descriptor (a test's captured stdout)
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """The ``slalom`` command: parse ``argv`` and run the command; the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()  # here, where a closed pipe is caught, not in Python's exit
+        return code
     except MissionError as exc:
         print(exc, file=sys.stderr)
         return EXIT_INPUT
     except InputError as exc:
         print(f"slalom {args.command}: {exc}", file=sys.stderr)
         return EXIT_INPUT
+    except BrokenPipeError:  # the reader went away (| head): nothing to say, to no one
+        _quiet_stdout()
+        return EXIT_PIPE
     except OSError as exc:  # an output file that cannot be written, a device that vanished
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"slalom {args.command}: {where}{exc.strerror or exc}", file=sys.stderr)
