@@ -187,8 +187,9 @@ def _mixed(doc):
 
 BAD = {  # name: (edit, key, words)
     "too close to turn": (_too_close, "gates[1]",
-                          "the turn from gates[1] to gates[2] needs a radius of"),
-    "same place": (_same_place, "gates[3]", "gates[3] is at the same place as gates[2]"),
+                          "the turn from gates[1] (gate 2) to gates[2] (gate 3) needs a radius of"),
+    "same place": (_same_place, "gates[3]",
+                   "gates[3] (gate 4) is at the same place as gates[2] (gate 3)"),
     "plan without waypoints": (_empty_plan, "gates.file", "empty.plan has no waypoints"),
     "local among geographic": (_mixed, "gates[4].center", "a local gate among geographic ones"),
 }

@@ -23,6 +23,7 @@ from companion.mission import MissionError, load_mission
 from companion.mission.course import CourseError, PlanWaypoint
 from companion.mission.course import read_plan as read_plan_from_course
 from companion.mission.plan_files import HOME, NAV_WAYPOINT, Plan, read_plan
+from companion.mission.plan_items import BUOY_COMMANDS
 from tests.conftest import MISSIONS
 from tests.sitl_process import MAVPROXY, SitlProcess, start_mavproxy, stop_process
 
@@ -57,7 +58,15 @@ def _set_column(line: str, column: int, value: str) -> str:
 # name: (buoys, first buoy (lat, lon), its item, its line, the lines taken as home)
 REAL = {
     "ardupilot_rover_pause_continue.txt": (4, (40.0724230, -105.229806), 1, 3, (2,)),
-    "ardupilot_rover1.txt": (16, (40.071289, -105.230057), 2, 4, (2,)),
+    "ardupilot_rover1.txt": (17, (40.071289, -105.230057), 2, 4, (2,)),  # a LOITER_TURNS too
+    "ardupilot_balancebot1.txt": (15, (40.071186, -105.230064), 1, 3, (2,)),
+    "ardupilot_copter_loiterturns_mission.txt": (2, (-35.3624998, 149.165124), 3, 5, (2,)),
+    "ardupilot_plane_jumpcount.txt": (4, (-35.359585, 149.161392), 2, 4, (2,)),
+    "ardupilot_rover_camera_mission.txt": (3, (40.071968, -105.229782), 2, 4, (2,)),
+    "ardupilot_rover_gripper_mission.txt": (3, (40.071335, -105.229779), 1, 3, (2,)),
+    "ardupilot_rover_rtl.txt": (2, (40.071712, -105.229912), 1, 3, (2,)),
+    "ardupilot_rover_sprayer_mission.txt": (2, (40.071364, -105.230440), 1, 3, (2,)),
+    "mavsdk_mission_planner_sample.txt": (2, (47.3977992, 8.5454669), 2, 3, ()),  # a takeoff 1st
     "ardupilot_rtl_sailboat_short.txt": (2, (40.071712, -105.229912), 1, 3, (2,)),
     "mission_planner_top_of_the_world_short.waypoints": (14, (64.1641075, -139.8526684), 2, 4,
                                                          (2,)),
@@ -69,40 +78,61 @@ REAL = {
 }
 
 
+# name: the start of the one-line refusal
+REFUSED = {
+    "ardupilot_copter_spline_mission.txt": "ardupilot_copter_spline_mission.txt:9: item 7 is a "
+                                           "DO_JUMP to item 3, not back to the first buoy "
+                                           "(item 2)",
+}
+# a skipped item with a buoy's command says why it is none
+NOT_A_BUOY_WHY = ("at the same place as", "at no position of its own", "where the course ends",
+                  HOME)
+
+
 def test_every_waypoint_file_kept_is_checked():
-    assert sorted(REAL) == WPL_FILES
+    assert sorted(REAL | REFUSED) == WPL_FILES
 
 
-@pytest.mark.parametrize("name", WPL_FILES)
+@pytest.mark.parametrize("name", sorted(REAL))
 def test_real_waypoint_files(name):
     count, first, item, line, home = REAL[name]
     plan = read_plan(DATA / name)
     assert len(plan) == count
     assert _points(plan)[0] == pytest.approx(first, abs=1e-9)
-    assert (plan[0].item, plan[0].line, plan[0].command) == (item, line, NAV_WAYPOINT)
+    assert (plan[0].item, plan[0].line) == (item, line)
     assert plan.home_lines == home
     assert [w.item for w in plan] == sorted({w.item for w in plan})  # in order, none twice
 
 
-@pytest.mark.parametrize("name", WPL_FILES)
+@pytest.mark.parametrize("name", sorted(REFUSED))
+def test_real_waypoint_files_refused_in_one_line(name):
+    with pytest.raises(CourseError) as info:
+        read_plan(DATA / name)
+    assert str(info.value).startswith(REFUSED[name]) and "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("name", sorted(REAL))
 def test_read_as_pymavlink_reads_it_and_nothing_is_dropped(name):
     """pymavlink's MAVWPLoader (what MAVProxy's ``wp load`` uses) is the reference: every item
-    it loads is either a buoy here, at the same place, or in ``skipped``, with its command."""
+    it loads is either a buoy here, with a buoy's command at the same place, or in
+    ``skipped`` with its command (and, for a buoy's command, why it is none)."""
     loader = mavwp.MAVWPLoader()
     loaded = loader.load(str(DATA / name))
     plan = read_plan(DATA / name)
     assert len(plan) + len(plan.skipped) == loaded
     by_item = {w.item: ("wp", w.command, (w.latitude_deg, w.longitude_deg)) for w in plan}
-    by_item |= {s.item: ("skip", s.command, None) for s in plan.skipped}
+    by_item |= {s.item: ("skip", s.command, s.why) for s in plan.skipped}
     first = 0 if plan.home_lines else 1  # the items' numbers: from 0 with a home line
     assert sorted(by_item) == list(range(first, first + loaded))
     for index, w in enumerate(loader.wpoints):
         kind, command, where = by_item[index + first]
         home = index == 0 and bool(plan.home_lines)
-        assert kind == ("skip" if home or w.command != NAV_WAYPOINT else "wp")
-        assert command == w.command or (home and w.command == NAV_WAYPOINT)  # 0 read as 16
+        assert command == w.command or (home and w.command == 0)  # 0 read as 16
         if kind == "wp":
+            assert w.command in BUOY_COMMANDS
             assert where == pytest.approx((w.x, w.y), abs=1e-12)
+        elif w.command in BUOY_COMMANDS:
+            assert any(why in where for why in NOT_A_BUOY_WHY), where
 
 
 def test_a_qgroundcontrol_plan_its_other_items_listed():
@@ -139,7 +169,10 @@ def test_the_loops_come_back_where_they_started():
     assert _points(plan)[-1] == pytest.approx((home.wp(0).x, home.wp(0).y))  # back home
     rover1 = read_plan(DATA / "ardupilot_rover1.txt")
     assert math.dist(_points(rover1)[-1], _points(rover1)[0]) < 1e-3  # 100 m lap, ends ~at 1st
-    assert [s.command for s in rover1.skipped] == [16, 178, 178, 178, 18]
+    assert [s.command for s in rover1.skipped] == [16, 178, 178, 178]
+    # the LOITER_TURNS (item 19): a buoy, listed with its command
+    assert [(w.item, w.command) for w in rover1][-2:] == [(19, 18), (20, NAV_WAYPOINT)]
+    assert rover1.label(len(rover1) - 2) == "ardupilot_rover1.txt item 19 (NAV_LOITER_TURNS)"
 
 
 # -- the home line: ArduPilot's and Mission Planner's, not PX4's ---------------------------------
@@ -204,7 +237,7 @@ def test_a_plan_item_in_a_local_frame_is_refused(tmp_path):
     data = json.loads((DATA / "mavsdk_qgroundcontrol_sample.plan").read_text())
     data["mission"]["items"][5]["frame"] = 1
     (tmp_path / "local.plan").write_text(json.dumps(data))
-    with pytest.raises(CourseError, match=r"^local.plan: mission item 6: a waypoint in frame 1 "
+    with pytest.raises(CourseError, match=r"^local.plan: item 6: a waypoint in frame 1 "
                                           r"\(MAV_FRAME_LOCAL_NED\)"):
         read_plan(tmp_path / "local.plan")
 

@@ -167,8 +167,9 @@ def with_buoys(mission: Mission, buoys: Sequence[tuple[float, float]],
 
 def course_lines(mission: Mission) -> list[str]:
     r"""What ``slalom check`` says of a course through gates and marks: each item of the list,
-    named where it came from, as the gate or mark it became; the laps and the course's length;
-    and the items of a plan file that are not buoys. Empty for the paper's fields.
+    named where it came from, as the gate or mark it became (numbered on the course from 1);
+    the laps and the course's length; a plan file's items in its order, those that are not
+    buoys said so, a complex item's under a heading naming it. Empty for the paper's fields.
 
     >>> from companion.mission import load_mission
     >>> print("\n".join(course_lines(load_mission("windward-leeward"))))  # doctest: +ELLIPSIS
@@ -185,11 +186,17 @@ def course_lines(mission: Mission) -> list[str]:
         f", {marks} mark{'s' * (marks != 1)}" if marks else "")
     laps = f"{race.laps} laps: {race.count} to pass in all" if race.laps > 1 else "1 lap"
     lines = [f"course: {len(race.items)} items ({kinds}), {laps}, {race.length():.0f} m of path"]
-    labels = course.labels or tuple(f"item {i + 1}" for i in range(len(race.items)))
-    for i, (label, item) in enumerate(zip(labels, race.items, strict=False)):
-        what = (f"mark {i + 1}, left to {item.side_name}, {item.clearance:g} m clear"
+    def what(i: int) -> str:
+        item = race.items[i]
+        return (f"mark {i + 1}, left to {item.side_name}, {item.clearance:g} m clear"
                 if isinstance(item, Mark) else f"gate {i + 1}, {item.width:g} m wide")
-        lines.append(f"  {label}: {what}")
+
+    if course.listing:  # a plan file: every item in its order, buoys as what they became
+        lines += [f"  {'  ' * depth}{text}" + ("" if i is None else f": {what(i)}")
+                  for depth, i, text in course.listing]
+        return lines
+    labels = course.labels or tuple(f"item {i + 1}" for i in range(len(race.items)))
+    lines += [f"  {label}: {what(i)}" for i, label in enumerate(labels[:len(race.items)])]
     lines += [f"  {note}" for note in course.notes]
     return lines
 

@@ -48,6 +48,7 @@ from companion.mission.model import (
     SailingSpec,
     Start,
 )
+from companion.mission.plan_course import numbered, plan_course
 from companion.mission.shipped import find_shipped
 
 __all__ = ["BOAT_MODELS", "END_MODES", "SAILBOATS", "MissionError", "load_mission",
@@ -521,13 +522,14 @@ def _course(doc: _Located, options: tuple[float, float | None, int],
     keys = [(item, "") for item in items]
     if not listed:
         raise doc.error("gates", "a through_gates path needs at least 2 gates, got none")
+    sides = [it.side if isinstance(it, Buoy | Mark) else None for it, _ in listed]
+    label = numbered(lambda i: f"gates[{i}]", sides)
+    spec = replace(spec, labels=tuple(f"gates[{i}]" for i in range(len(listed))))
     if geo:
         buoys = [b for b, _ in listed if isinstance(b, Buoy)]
-        spec = replace(spec, labels=tuple(f"gates[{i}]" for i in range(len(buoys))))
-        return _lay_buoys(doc, buoys, origin, spec, radius_key, keys, lambda i: f"gates[{i}]")
+        return _lay_buoys(doc, buoys, origin, spec, radius_key, keys, label)
     local = [it for it, _ in listed if not isinstance(it, Buoy)]
-    spec = replace(spec, labels=tuple(f"gates[{i}]" for i in range(len(local))))
-    return _laid(doc, local, spec, radius_key, keys, lambda i: f"gates[{i}]"), origin, spec
+    return _laid(doc, local, spec, radius_key, keys, label), origin, spec
 
 
 def _course_item(item: _Located, spec: CourseSpec, radius_key: str
@@ -611,21 +613,14 @@ def _course_from_source(doc: _Located, section: _Located, spec: CourseSpec,
     if source == "autopilot":  # the autopilot's stored mission: 'slalom run' lays it
         return None, origin, spec
     try:
-        waypoints = read_plan(Path(doc.source).parent / name, first_is_home=home)
+        plan = read_plan(Path(doc.source).parent / name, first_is_home=home)
     except CourseError as exc:
         raise section.error("file", exc.message) from None
-    spec = replace(spec, labels=tuple(f"{name} item {w.item}" for w in waypoints),
-                   notes=tuple(waypoints.notes()))
-    numbers = [w.item for w in waypoints]
-    unknown = sorted(set(marks) - set(numbers))
-    if unknown:
-        raise section.error("marks", f"names item {unknown[0]}, which is not a waypoint of "
-                                     f"{name} (its waypoints are items "
-                                     f"{', '.join(map(str, numbers))})")
-    buoys = [Buoy(w.latitude_deg, w.longitude_deg, width, side=marks.get(w.item),
-                  clearance_m=clearance) for w in waypoints]
+    spec, sides = plan_course(plan, spec, marks, section.error)
+    buoys = [Buoy(w.latitude_deg, w.longitude_deg, width, side=side, clearance_m=clearance)
+             for w, side in zip(plan, sides, strict=True)]
     return _lay_buoys(doc, buoys, origin, spec, radius_key, [(section, "file")] * len(buoys),
-                      lambda i: f"{name} item {waypoints[i].item}")
+                      numbered(plan.label, sides), plan.held())
 
 
 def _marks(section: _Located) -> dict[int, int]:
@@ -650,30 +645,33 @@ def _marks(section: _Located) -> dict[int, int]:
 
 def _lay_buoys(doc: _Located, buoys: list[Buoy], origin: Origin | None, spec: CourseSpec,
                radius_key: str, keys: list[tuple[_Located, str]],
-               label: Callable[[int], str]
+               label: Callable[[int], str], held: str = ""
                ) -> tuple[RaceCourse, Origin | None, CourseSpec]:
+    """``held``: what the plan file the buoys come from holds, said with any refusal."""
     if not buoys:
         raise doc.error("gates", "a through_gates path needs at least 2 gates, got none")
     if origin is None:
         origin = origin_from_buoys([(b.latitude_deg, b.longitude_deg) for b in buoys])
     items = place_buoys(buoys, origin, spec.min_turn_radius)
-    return _laid(doc, items, spec, radius_key, keys, label), origin, spec
+    return _laid(doc, items, spec, radius_key, keys, label, held), origin, spec
 
 
 def _laid(doc: _Located, items: list[GateSpec | Mark], spec: CourseSpec, radius_key: str,
-          keys: list[tuple[_Located, str]], label: Callable[[int], str]) -> RaceCourse:
+          keys: list[tuple[_Located, str]], label: Callable[[int], str],
+          held: str = "") -> RaceCourse:
     try:
         return lay_course(items, spec.min_turn_radius, spec.gain, label, radius_key, spec.laps)
     except CourseError as exc:
-        raise _course_error(doc, keys, exc) from None
+        raise _course_error(doc, keys, exc, held) from None
 
 
 def _course_error(doc: _Located, keys: list[tuple[_Located, str]],
-                  exc: CourseError) -> MissionError:
+                  exc: CourseError, held: str = "") -> MissionError:
+    message = f"{exc.message} ({held})" if held else exc.message
     if exc.index is None or not keys:
-        return doc.error("gates", exc.message)
+        return doc.error("gates", message)
     where, key = keys[exc.index]
-    return where.error(key, exc.message)
+    return where.error(key, message)
 
 
 def _sailing(doc: _Located | None, boat: BoatSpec, gates: tuple[Gate, ...],

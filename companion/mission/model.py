@@ -96,6 +96,9 @@ class CourseSpec:
     # "course.plan item 5"), and the items of a plan file that are not buoys
     labels: tuple[str, ...] = ()
     notes: tuple[str, ...] = ()
+    # a plan file's items in its order, as 'slalom check' lists them: (depth: 1 inside a
+    # complex item, the course item's index or None for an item that is no buoy, the text)
+    listing: tuple[tuple[int, int | None, str], ...] = ()
 
 
 @dataclass(frozen=True)

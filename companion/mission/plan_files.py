@@ -1,7 +1,9 @@
 """Ground stations' mission files, read as the tools that write them read them.
 
-The buoys of a course planned in a ground station are the file's NAV_WAYPOINT items, in order.
-Two formats:
+A file is read into its mission items, numbered as the ground station that wrote it shows
+them, a QGroundControl complex item expanded into the items it uploads; which of them are the
+course's buoys (NAV_WAYPOINTs, loiters, splines; a DO_JUMP's laps; a buoy repeated after DO_
+commands) is :mod:`companion.mission.plan_items`'s rule. Two formats:
 
 * ``QGC WPL 110`` text: Mission Planner's ``.waypoints``, MAVProxy's ``wp save``, ArduPilot's
   autotest missions. Read as pymavlink reads it (``mavwp.py``, ``MAVWPLoader.load`` and
@@ -15,7 +17,16 @@ Two formats:
   ``seq = count()``), not by the seq column.
 * QGroundControl's ``.plan`` (JSON): ``mission.items``, SimpleItems with ``params[4]``,
   ``params[5]`` = latitude, longitude (or the older ``coordinate``), numbered from 1. The
-  planned home is ``mission.plannedHomePosition``, never an item.
+  planned home is ``mission.plannedHomePosition``, never an item. A survey or a corridor scan
+  (``"type": "ComplexItem"``, ``complexItemType`` ``survey`` or ``CorridorScan``) is
+  uploaded as the items QGroundControl generated and saved in its
+  ``TransectStyleComplexItem.Items`` (SimpleItems; QGroundControl's
+  ``TransectStyleComplexItem::_load`` reads them back so, and MAVSDK's
+  ``import_qgroundcontrol_mission`` uploads them so): they are read in order and numbered on
+  from the items before, as QGroundControl shows them, so that the item after a survey of 12
+  items at item 2 is item 14. A structure scan (``StructureScan``) keeps only its polygon and
+  parameters, from which QGroundControl computes its items when it uploads: it is refused, as
+  any complex item without its items, in one line naming it.
 
 A waypoint must be at a latitude and longitude: in a global frame (:data:`GLOBAL_FRAMES`).
 One in a local frame (x, y in metres) is refused, naming its line.
@@ -46,104 +57,41 @@ Every problem is a one-line :class:`~companion.mission.errors.CourseError` namin
 from __future__ import annotations
 
 import json
-import math
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterator
 from pathlib import Path
-from typing import NamedTuple, overload
+from typing import NamedTuple
 
 from companion.mission.errors import CourseError
+from companion.mission.plan_items import (
+    COMMAND_NAMES,
+    HOME,
+    NAV_WAYPOINT,
+    Group,
+    Plan,
+    PlanItem,
+    PlanWaypoint,
+    SkippedItem,
+    course_of,
+)
+from companion.mission.plan_items import (
+    GLOBAL_FRAMES as GLOBAL_FRAMES,
+)
 
-__all__ = ["GLOBAL_FRAMES", "HOME", "NAV_WAYPOINT", "WPL_HEADER", "Plan", "PlanWaypoint",
-           "SkippedItem", "read_plan"]
+__all__ = ["COMMAND_NAMES", "GLOBAL_FRAMES", "HOME", "NAV_WAYPOINT", "WPL_HEADER", "Plan",
+           "PlanWaypoint", "SkippedItem", "read_plan"]
 
-NAV_WAYPOINT = 16  # MAV_CMD_NAV_WAYPOINT
 WPL_HEADER = "QGC WPL 110"
-# MAV_FRAME_GLOBAL, _RELATIVE_ALT, _INT, _RELATIVE_ALT_INT, _TERRAIN_ALT, _TERRAIN_ALT_INT: a
-# mission item in one of these is at a latitude and longitude
-GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
-FRAME_NAMES = {1: "MAV_FRAME_LOCAL_NED", 2: "MAV_FRAME_MISSION", 4: "MAV_FRAME_LOCAL_ENU",
-               7: "MAV_FRAME_LOCAL_OFFSET_NED", 8: "MAV_FRAME_BODY_NED",
-               9: "MAV_FRAME_BODY_OFFSET_NED", 12: "MAV_FRAME_BODY_FRD",
-               20: "MAV_FRAME_LOCAL_FRD", 21: "MAV_FRAME_LOCAL_FLU"}
-# MAV_CMD names of the items a mission file often holds besides waypoints (for the notes)
-COMMAND_NAMES = {17: "NAV_LOITER_UNLIM", 18: "NAV_LOITER_TURNS", 19: "NAV_LOITER_TIME",
-                 20: "NAV_RETURN_TO_LAUNCH", 21: "NAV_LAND", 22: "NAV_TAKEOFF",
-                 31: "NAV_LOITER_TO_ALT", 82: "NAV_SPLINE_WAYPOINT", 177: "DO_JUMP",
-                 178: "DO_CHANGE_SPEED", 183: "DO_SET_SERVO", 189: "DO_LAND_START",
-                 205: "DO_MOUNT_CONTROL", 206: "DO_SET_CAM_TRIGG_DIST",
-                 530: "SET_CAMERA_MODE", 2000: "IMAGE_START_CAPTURE",
-                 2001: "IMAGE_STOP_CAPTURE"}
-HOME = "the home position"  # SkippedItem.why of a line taken as the home
 _HOME_COMMANDS = (NAV_WAYPOINT, 0)  # 0: Mission Planner's old home line (pymavlink reads it so)
 _WPL_COLUMNS = ("seq, current, frame, command, param1-4, latitude, longitude, altitude, "
                 "autocontinue")
-
-
-@dataclass(frozen=True)
-class PlanWaypoint:
-    """One buoy of a plan file: a NAV_WAYPOINT item."""
-
-    latitude_deg: float
-    longitude_deg: float
-    item: int  # the item's number as the ground station shows it (1 = the first)
-    line: int | None = None  # its line in a QGC WPL file (1 = the header); None in a .plan
-    command: int = NAV_WAYPOINT
-
-
-@dataclass(frozen=True)
-class SkippedItem:
-    """An item of the file that is not a buoy, and why: kept so that none goes unsaid."""
-
-    item: int  # as the ground station shows it (0: the home line)
-    line: int | None  # as in PlanWaypoint
-    command: int | None  # None: not a command (a QGroundControl complex item: a survey...)
-    why: str  # HOME, or what the item is
-
-
-@dataclass(frozen=True)
-class Plan(Sequence[PlanWaypoint]):
-    """The buoys of one plan file, in order (the sequence itself), and every other item of
-    the file in :attr:`skipped`: ``len(plan) + len(plan.skipped)`` is the file's item count,
-    the home line included."""
-
-    name: str  # the file's name, as messages say it
-    waypoints: tuple[PlanWaypoint, ...]
-    skipped: tuple[SkippedItem, ...] = ()
-
-    @property
-    def home_lines(self) -> tuple[int, ...]:
-        """The lines taken as the home position (in a QGC WPL file: none or one)."""
-        return tuple(s.line for s in self.skipped if s.why == HOME and s.line is not None)
-
-    def notes(self) -> tuple[str, ...]:
-        """One line for a person per item that is not a buoy (what ``slalom check`` lists)."""
-        out = []
-        for s in self.skipped:
-            where = f"{self.name}:{s.line}" if s.line is not None else self.name
-            out.append(f"{where}: item {s.item} is {s.why}, not a buoy")
-        return tuple(out)
-
-    def __len__(self) -> int:
-        return len(self.waypoints)
-
-    @overload
-    def __getitem__(self, index: int) -> PlanWaypoint: ...
-
-    @overload
-    def __getitem__(self, index: slice) -> tuple[PlanWaypoint, ...]: ...
-
-    def __getitem__(self, index: int | slice) -> PlanWaypoint | tuple[PlanWaypoint, ...]:
-        return self.waypoints[index]
-
-    def __iter__(self) -> Iterator[PlanWaypoint]:
-        return iter(self.waypoints)
+# the complex items whose generated items the .plan keeps (TransectStyleComplexItem.Items)
+TRANSECT_KINDS = ("survey", "CorridorScan")
 
 
 def read_plan(path: Path | str, first_is_home: bool | None = None) -> Plan:
-    """The waypoints (MAV_CMD_NAV_WAYPOINT items) of a ground station's mission file, in order,
-    and its other items: a QGroundControl ``.plan`` or a ``QGC WPL 110`` text file (see the
-    module's text for how each is read).
+    """The buoys of a ground station's mission file, in order, and its other items: a
+    QGroundControl ``.plan`` or a ``QGC WPL 110`` text file (see the module's text for how
+    each is read, :mod:`companion.mission.plan_items` for which items are buoys).
 
     ``first_is_home`` is about a QGC WPL file's first item line: True, it is the home position
     (not a buoy), whatever it holds; False, it is a buoy (a PX4 save: PX4 has no home item);
@@ -162,8 +110,9 @@ def read_plan(path: Path | str, first_is_home: bool | None = None) -> Plan:
         plan = _json_plan(text, name, first_is_home)
     if not plan.waypoints:
         count = sum(1 for s in plan.skipped if s.why != HOME)
-        raise CourseError(None, f"{name} has no waypoints (NAV_WAYPOINT items, command 16) "
-                                f"among its {count} mission items: plan the buoys as waypoints")
+        raise CourseError(None, f"{name} has no waypoints (NAV_WAYPOINT items, command 16, "
+                                f"or loiters and splines at a position) among its {count} "
+                                f"mission items: plan the buoys as waypoints ({plan.held()})")
     return plan
 
 
@@ -187,6 +136,8 @@ class _Row(NamedTuple):
     seq: int  # the seq column, as written
     frame: int
     command: int
+    param1: float
+    param2: float
     latitude: float
     longitude: float
 
@@ -194,19 +145,10 @@ class _Row(NamedTuple):
 def _wpl_plan(text: str, name: str, first_is_home: bool | None) -> Plan:
     rows = list(_wpl_rows(text, name))
     home = bool(rows) and (_reads_as_home(rows[0]) if first_is_home is None else first_is_home)
-    waypoints, skipped = [], []
-    for index, row in enumerate(rows):
-        item = index if home else index + 1  # the home, when there is one, is item 0
-        if home and index == 0:
-            skipped.append(SkippedItem(0, row.line, row.command, HOME))
-        elif row.command != NAV_WAYPOINT:
-            skipped.append(SkippedItem(item, row.line, row.command, _command_words(row.command)))
-        else:
-            where = f"{name}:{row.line}: item {item}"
-            _check_frame(row.frame, where)
-            lat, lon = _position(row.latitude, row.longitude, where)
-            waypoints.append(PlanWaypoint(lat, lon, item, row.line, row.command))
-    return Plan(name, tuple(waypoints), tuple(skipped))
+    items = [PlanItem(index if home else index + 1, r.line, r.command, r.frame, r.latitude,
+                      r.longitude, r.param1, r.param2)
+             for index, r in enumerate(rows)]  # the home, when there is one, is item 0
+    return course_of(name, items[1:] if home else items, items[0] if home else None)
 
 
 def _reads_as_home(row: _Row) -> bool:
@@ -243,12 +185,12 @@ def _wpl_row(line: str, name: str, number: int) -> _Row:
         raise CourseError(None, f"{name}:{number}: a QGC WPL 110 line has 12 columns "
                                 f"({_WPL_COLUMNS}), got {len(cols)}")
     try:
-        return _Row(number, int(cols[0]), int(cols[2]), int(cols[3]), float(cols[8]),
-                    float(cols[9]))
+        return _Row(number, int(cols[0]), int(cols[2]), int(cols[3]), float(cols[4]),
+                    float(cols[5]), float(cols[8]), float(cols[9]))
     except ValueError:
         raise CourseError(None, f"{name}:{number}: not a QGC WPL 110 mission line: seq, frame "
-                                f"and command are whole numbers, latitude and longitude "
-                                f"numbers") from None
+                                f"and command are whole numbers, params, latitude and "
+                                f"longitude numbers") from None
 
 
 # -- QGroundControl .plan --------------------------------------------------------------------
@@ -258,18 +200,19 @@ def _json_plan(text: str, name: str, first_is_home: bool | None) -> Plan:
         raise CourseError(None, f"{name}: a .plan file keeps its home in "
                                 f"mission.plannedHomePosition, not among its items: its first "
                                 f"item cannot be the home")
-    waypoints, skipped = [], []
-    for number, item in enumerate(_plan_items(text, name), start=1):
-        why = _not_a_waypoint(item) if isinstance(item, dict) else "not a JSON object"
-        if not isinstance(item, dict) or why is not None:
-            skipped.append(SkippedItem(number, None, _command(item), why or ""))
-            continue
-        where = f"{name}: mission item {number}"
-        if "frame" in item:  # the older items (``coordinate``) may have none
-            _check_frame(item["frame"], where)
-        lat, lon = _position(*_plan_position(item, where), where)
-        waypoints.append(PlanWaypoint(lat, lon, number))
-    return Plan(name, tuple(waypoints), tuple(skipped))
+    items: list[PlanItem] = []
+    groups: list[Group] = []
+    for entry, raw in enumerate(_plan_items(text, name), start=1):
+        if isinstance(raw, dict) and (raw.get("type") == "ComplexItem"
+                                      or "complexItemType" in raw):
+            inner = _complex_items(raw, name, entry, len(items) + 1)
+            groups.append(Group(str(raw.get("complexItemType")), entry, len(items) + 1,
+                                len(items) + len(inner)))
+            items += [_simple(it, name, len(items) + k, len(groups) - 1)
+                      for k, it in enumerate(inner, start=1)]
+        else:
+            items.append(_simple(raw, name, len(items) + 1, None))
+    return course_of(name, items, None, groups)
 
 
 def _plan_items(text: str, name: str) -> list[object]:
@@ -285,58 +228,44 @@ def _plan_items(text: str, name: str) -> list[object]:
     return items
 
 
-def _not_a_waypoint(item: dict[str, object]) -> str | None:
-    """None for a NAV_WAYPOINT SimpleItem; else what the item is, in a few words."""
-    if item.get("type") == "ComplexItem" or "complexItemType" in item:
-        return f"a {item.get('complexItemType', 'complex')} complex item"
-    command = item.get("command")
-    if command != NAV_WAYPOINT:
-        return _command_words(command)
-    return None
+def _complex_items(raw: dict[str, object], name: str, entry: int, first: int) -> list[object]:
+    """The items a survey or corridor scan uploads (the module's text); a one-line refusal
+    for a complex item that keeps none (a structure scan)."""
+    kind = raw.get("complexItemType")
+    where = f"{name}: mission item {entry} (item {first} as QGroundControl numbers it)"
+    if kind not in TRANSECT_KINDS:
+        what = "a structure scan (StructureScan)" if kind == "StructureScan" else \
+            f"a complex item of type {kind!r}"
+        raise CourseError(None, f"{where} is {what}, which the file keeps as a shape and "
+                                f"parameters, not as the waypoints QGroundControl computes "
+                                f"when it uploads it: not read here; upload the mission and "
+                                f"save it from the vehicle (a QGC WPL file), or plan the "
+                                f"buoys as waypoints")
+    transect = raw.get("TransectStyleComplexItem")
+    inner = transect.get("Items") if isinstance(transect, dict) else None
+    if not isinstance(inner, list) or not inner:
+        raise CourseError(None, f"{where} is a {kind} without its items "
+                                f"(TransectStyleComplexItem.Items, the waypoints "
+                                f"QGroundControl uploads): open the plan in QGroundControl "
+                                f"and save it again")
+    return inner
 
 
-def _command(item: object) -> int | None:
-    command = item.get("command") if isinstance(item, dict) else None
-    return command if isinstance(command, int) and not isinstance(command, bool) else None
-
-
-def _plan_position(item: dict[str, object], where: str) -> tuple[object, object]:
-    params, coordinate = item.get("params"), item.get("coordinate")
-    if isinstance(params, list) and len(params) >= 6 and params[4] is not None:
-        return params[4], params[5]
-    if isinstance(coordinate, list) and len(coordinate) >= 2:
-        return coordinate[0], coordinate[1]
-    raise CourseError(None, f"{where}: a waypoint without a position (params[4], params[5] "
-                            f"or coordinate)")
-
-
-# -- both ------------------------------------------------------------------------------------
-
-def _command_words(command: object) -> str:
-    name = COMMAND_NAMES.get(command) if isinstance(command, int) else None
-    return f"command {command!r}" + (f" ({name})" if name else "")
-
-
-def _check_frame(frame: object, where: str) -> None:
-    if frame in GLOBAL_FRAMES and not isinstance(frame, bool):
-        return
-    kind = FRAME_NAMES.get(frame, "not a global frame") if isinstance(frame, int) else "?"
-    raise CourseError(None, f"{where}: a waypoint in frame {frame!r} ({kind}) is not at a "
-                            f"latitude and longitude: plan the buoys in a global frame "
-                            f"(0, 3, 5, 6, 10 or 11)")
-
-
-def _position(lat: object, lon: object, where: str) -> tuple[float, float]:
-    la, lo = _number(lat), _number(lon)
-    if la is None or lo is None or not (-90.0 <= la <= 90.0 and -180.0 <= lo <= 180.0):
-        raise CourseError(None, f"{where}: not a position: latitude {lat!r}, longitude {lon!r}")
-    if la == 0.0 and lo == 0.0:
-        raise CourseError(None, f"{where}: a waypoint at 0, 0 (a position never set)")
-    return la, lo
-
-
-def _number(value: object) -> float | None:
-    """``value`` as a float if it is a finite number (JSON's true and false are not)."""
-    if isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value):
-        return float(value)
-    return None
+def _simple(raw: object, name: str, number: int, group: int | None) -> PlanItem:
+    """A SimpleItem as a :class:`PlanItem` (its position not yet checked: only a buoy's is)."""
+    if not isinstance(raw, dict):
+        return PlanItem(number, None, None, None, None, None)
+    command = raw.get("command")
+    command = command if isinstance(command, int) and not isinstance(command, bool) else None
+    params, coordinate = raw.get("params"), raw.get("coordinate")
+    p = params if isinstance(params, list) else []
+    lat: object = None
+    lon: object = None
+    if len(p) >= 6 and p[4] is not None:
+        lat, lon = p[4], p[5]
+    elif isinstance(coordinate, list) and len(coordinate) >= 2:
+        lat, lon = coordinate[0], coordinate[1]
+    jump_id = raw.get("doJumpId")
+    return PlanItem(number, None, command, raw.get("frame"), lat, lon,
+                    p[0] if p else None, p[1] if len(p) > 1 else None,
+                    jump_id if isinstance(jump_id, int) else None, group)
