@@ -22,6 +22,7 @@ from companion.app.exits import (
     EXIT_PIPE,
 )
 from companion.argtypes import InputError, floats, number, one_line_errors, whole
+from companion.core.race import GateSpec
 from companion.mission import Mission, MissionError, load_mission
 from companion.mission.course import course_lines
 
@@ -78,9 +79,14 @@ def _cmd_check(args: argparse.Namespace) -> int:
               "path through them and reports the course (turns, tacks) then")
         return EXIT_OK
     race = mission.race
-    counted = ("gates" if race is None or (race.laps == 1 and race.noun == "gates")
-               else "items to pass")
-    print(f"{args.mission}: ok: {mission.path_kind} path, {len(mission.gates)} {counted}, "
+    if race is None or (race.laps == 1 and race.noun == "gates"):
+        counted = f"{len(mission.gates)} gates"
+    elif race.noun == "gates":
+        counted = f"{race.count} gates to pass"
+    else:  # gates and marks, counted apart
+        marks = race.laps * sum(not isinstance(it, GateSpec) for it in race.items)
+        counted = f"{race.count - marks} gates and {marks} marks to pass"
+    print(f"{args.mission}: ok: {mission.path_kind} path, {counted}, "
           f"{mission.boat.model} boat, control at {mission.rate_hz:g} Hz")
     for line in course_lines(mission) + _feasibility(mission):
         print(line)

@@ -29,7 +29,7 @@ The sine and line paths are sampled exactly; a path through gates from its curve
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol, cast
 
@@ -178,9 +178,11 @@ class Leg:
     time: float  # [s] expected (NaN without speeds)
     extra: float  # [s] expected, over sailing the beaten metres straight (NaN without speeds)
 
-    def line(self) -> str:
-        where = ("start -> gate 1" if self.index == 0 else
-                 f"gate {self.index} -> gate {self.index + 1}")
+    def line(self, name: Callable[[int], str] = lambda k: f"gate {k}") -> str:
+        """The leg for a person; ``name(k)`` names the course's k-th item (from 1): a gate,
+        or a mark on a course with marks ('gate 3 -> mark 4')."""
+        where = (f"start -> {name(1)}" if self.index == 0 else
+                 f"{name(self.index)} -> {name(self.index + 1)}")
         head = (f"leg {self.index + 1} ({where}, {self.length:.0f} m, closest "
                 f"{math.degrees(self.closest):.0f} deg off the wind)")
         if self.beat <= 0.0:

@@ -13,10 +13,12 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from companion.core.fields import VectorField
+from companion.core.marks import Mark
 from companion.core.race import RaceCourse
 
 __all__ = ["RunMetrics", "RunSummary", "Running", "summarize"]
@@ -33,19 +35,70 @@ class RunSummary:
     mean_speed: float  # [m/s]
     time_to_last_gate: float | None  # [s], None if the last gate was not passed
     duration: float  # [s]
+    # the item the boat was making for when the run ended: those not passed before it were
+    # missed (left behind), those from it on not reached; None: after the last one passed
+    reached: int | None = None
+    marks: tuple[int, ...] = ()  # the items that are marks (a race course's), counted apart
+    per_lap: int = 0  # a race course's items per lap (0: one lap), for the items' names
 
     @property
     def all_gates(self) -> bool:
         return len(self.gates_passed) == self.gates_total
+
+    @property
+    def missed(self) -> tuple[int, ...]:
+        """The items not passed that the boat left behind (0-based)."""
+        upto = self._reached()
+        return tuple(g for g in self.gates_missed if g < upto)
+
+    @property
+    def not_reached(self) -> tuple[int, ...]:
+        """The items not passed because the run ended first (0-based)."""
+        upto = self._reached()
+        return tuple(g for g in self.gates_missed if g >= upto)
+
+    def _names(self, items: tuple[int, ...], most: int = 12) -> str:
+        """Items' names; on a course of gates only, runs of numbers ('4-6')."""
+        if not self.marks:
+            runs: list[list[int]] = []
+            for g in items:
+                if runs and g == runs[-1][1] + 1:
+                    runs[-1][1] = g
+                else:
+                    runs.append([g, g])
+            text = [f"{a + 1}" if a == b else f"{a + 1}-{b + 1}" for a, b in runs]
+        else:
+            text = [self.name(g) for g in items[:most + 1]]
+        more = f" and {len(text) - most} more" if len(text) > most else ""
+        return ", ".join(text[:most]) + more
+
+    def _reached(self) -> int:
+        if self.reached is not None:
+            return self.reached
+        return max(self.gates_passed) + 1 if self.gates_passed else 0
+
+    def name(self, item: int) -> str:
+        """How the summary names an item (0-based): '3' on a course of gates only, 'mark 2',
+        'gate 1 (lap 2)' on one with marks."""
+        if not self.marks:
+            return str(item + 1)
+        n = self.per_lap or self.gates_total
+        kind = "mark" if item in self.marks else "gate"
+        return f"{kind} {item % n + 1}" + (f" (lap {item // n + 1})" if item >= n else "")
 
     def ending(self, noun: str = "gates") -> str:
         """Why the run ended, as a person says it: every gate passed, the last gate passed
         with some missed, or the duration reached first (``noun``: "gates", or "items" for a
         course with marks).
 
-        >>> s = RunSummary(6, (0, 1), (2, 3, 4, 5), 0.1, 0.2, 1.0, None, 400.0)
-        >>> s.ending(), s.lines()[0]
-        ('duration reached with 2 of 6 gates', 'gates passed      2/6 (missed: 3, 4, 5, 6)')
+        >>> s = RunSummary(6, (0, 1), (2, 3, 4, 5), 0.1, 0.2, 1.0, None, 400.0, reached=3)
+        >>> s.ending()
+        'duration reached with 2 of 6 gates'
+        >>> s.lines()[0]
+        'gates passed      2/6 (missed: 3; not reached: 4-6)'
+
+        >>> RunSummary(4, (0, 1, 3), (2,), 0.1, 0.2, 1.0, 90.0, 99.0, marks=(1, 3)).lines()[0]
+        'passed            gates 1/2, marks 2/2 (missed: gate 3)'
         """
         n, total = len(self.gates_passed), self.gates_total
         if total and n == total:
@@ -55,14 +108,25 @@ class RunSummary:
         return f"duration reached with {n} of {total} {noun}"
 
     def lines(self) -> list[str]:
-        """The summary as a person reads it (gates numbered from 1)."""
-        missed = (f" (missed: {', '.join(str(g + 1) for g in self.gates_missed)})"
-                  if self.gates_missed else "")
+        """The summary as a person reads it (items numbered from 1; gates and marks counted
+        apart where both occur; "missed" for an item left behind, "not reached" for one the
+        run ended before)."""
+        said = [f"{what}: {self._names(items)}" for what, items in
+                (("missed", self.missed), ("not reached", self.not_reached)) if items]
+        detail = f" ({'; '.join(said)})" if said else ""
         last = (f"{self.time_to_last_gate:.1f} s" if self.time_to_last_gate is not None
                 else "not reached")
         window = "after the first gate" if self.gates_total else "over the run"
+        if self.marks:
+            marks, passed = set(self.marks), set(self.gates_passed)
+            rounded = len(marks & passed)
+            gates = self.gates_total - len(marks)
+            counted = (f"passed            gates {len(passed) - rounded}/{gates}, "
+                       f"marks {rounded}/{len(marks)}")
+        else:
+            counted = f"gates passed      {len(self.gates_passed)}/{self.gates_total}"
         return [
-            f"gates passed      {len(self.gates_passed)}/{self.gates_total}{missed}",
+            f"{counted}{detail}",
             f"cross-track RMS   {self.cross_track_rms:.3f} m ({window})",
             f"cross-track max   {self.cross_track_max:.3f} m",
             f"mean speed        {self.mean_speed:.2f} m/s",
@@ -110,7 +174,19 @@ def summarize(
         mean_speed=float(np.mean(speed)),
         time_to_last_gate=float(pass_time[-1]) if last_done else None,
         duration=float(t[-1] - t[0]) if len(t) else math.nan,
+        reached=int(next_gate[-1]) if next_gate is not None and len(next_gate) else None,
+        **_kinds(field, n),
     )
+
+
+def _kinds(field: VectorField | RaceCourse, count: int) -> dict[str, Any]:
+    """A race course's marks and items per lap, as RunSummary keeps them."""
+    if not isinstance(field, RaceCourse):
+        return {}
+    n = len(field.items)
+    lap_marks = {i for i, it in enumerate(field.items) if isinstance(it, Mark)}
+    marks = tuple(j for j in range(count) if j % n in lap_marks) if lap_marks else ()
+    return {"marks": marks, "per_lap": n if count > n else 0}
 
 
 @dataclass
@@ -248,6 +324,8 @@ class RunMetrics:
             mean_speed=self._speed.mean,
             time_to_last_gate=self.last_at,
             duration=self._t - self._t0,
+            reached=self._next if isinstance(self.field, RaceCourse) else None,
+            **_kinds(self.field, self.gates),
         )
 
     def _flush(self) -> None:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -30,6 +31,7 @@ from companion.core.feasibility import (
 from companion.core.fields import SineSlalomField
 from companion.core.frames import DEFAULT_X1_BEARING_DEG, Wind
 from companion.core.law import BoatState, ControlGains, sail_opening
+from companion.core.marks import Mark
 from companion.core.tacking import (
     BEAT,
     Corridor,
@@ -122,9 +124,26 @@ def mission_legs(mission: Mission) -> tuple[list[Leg], TackingParams | None]:
                 corridor_for(mission, race)), params
 
 
+def _item_name(mission: Mission) -> Callable[[int], str]:
+    """The course's k-th item (from 1) as the legs name it: 'gate 3', 'mark 4', with its lap
+    past the first ('gate 1 (lap 2)')."""
+    race = mission.race
+    if race is None or (race.noun == "gates" and race.laps == 1):
+        return lambda k: f"gate {k}"
+    items = race.items
+    n = len(items)
+
+    def name(k: int) -> str:
+        kind = "mark" if isinstance(items[(k - 1) % n], Mark) else "gate"
+        return f"{kind} {(k - 1) % n + 1}" + (f" (lap {(k - 1) // n + 1})" if k > n else "")
+
+    return name
+
+
 def feasibility_lines(mission: Mission) -> list[str]:
     """The report ``slalom check``, ``sim`` and ``run`` print: leg by leg, where the course
-    needs tacks in the mission's wind and the expected extra time."""
+    needs tacks in the mission's wind and the expected extra time; a warning when the run's
+    duration (``end.duration_s``) ends it before the time expected to the last gate."""
     if mission.wind is None or mission.boat.model not in SAILBOATS:
         return []
     wind = mission.wind
@@ -147,7 +166,7 @@ def feasibility_lines(mission: Mission) -> list[str]:
             f"{math.degrees(params.close_hauled):.0f} deg:")
     if not found:
         return [head, "  no course to sample on this path"]
-    lines = [head] + [f"  {leg.line()}" for leg in found]
+    lines = [head] + [f"  {leg.line(_item_name(mission))}" for leg in found]
     beating = [leg for leg in found if leg.beat > 0.0]
     total = sum(leg.time for leg in found)
     if beating:
@@ -157,4 +176,9 @@ def feasibility_lines(mission: Mission) -> list[str]:
                      f"~{total:.0f} s to the last gate")
     else:
         lines.append(f"  no leg needs a tack: ~{total:.0f} s to the last gate")
+    if total > mission.end.duration:
+        lines.append(f"warning: the run ends at end.duration_s = {mission.end.duration:g} s, "
+                     f"before the ~{total:.0f} s this course is expected to take: its last "
+                     f"items would not be reached; give end.duration_s of more than "
+                     f"{math.ceil(1.2 * total):d} s")
     return lines
