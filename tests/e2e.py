@@ -4,6 +4,7 @@ loopback, and the .tlog the companion writes, read back with pymavlink."""
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -64,9 +65,16 @@ class Flight:
     def rms(self) -> float:
         return float(self.summary()["cross-track RMS"].split()[0])
 
+    def passed_line(self) -> str:
+        """The summary's count: 'gates passed  6/6 ...', or on a course with marks 'passed
+        gates 4/4, marks 2/2 ...' (counted apart), from its value on."""
+        fields = self.summary()
+        return fields["gates passed"] if "gates passed" in fields else fields["passed"]
+
     def gates(self) -> tuple[int, int]:
-        passed, total = self.summary()["gates passed"].split()[0].split("/")
-        return int(passed), int(total)
+        """(items passed, items in all), gates and marks together."""
+        counts = re.findall(r"(\d+)/(\d+)", self.passed_line().split(" (")[0])
+        return sum(int(a) for a, _ in counts), sum(int(b) for _, b in counts)
 
 
 def fly(mission_name: str, tmp: Path, *, lockstep: bool = True, speedup: float = 4.0,

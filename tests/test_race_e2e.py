@@ -24,7 +24,7 @@ def _items(flight) -> list[str]:
 def _all(flight, total: int) -> None:
     assert flight.returncode == 0, flight.stdout[-3000:]
     assert flight.gates() == (total, total), flight.stdout[-3000:]
-    assert "missed" not in flight.summary()["gates passed"]
+    assert "missed" not in flight.passed_line()
 
 
 @pytest.mark.parametrize(("model", "wind_from"), [("realistic", 180), ("realistic", 0),

@@ -97,10 +97,22 @@ class RunSummary:
         >>> s.lines()[0]
         'gates passed      2/6 (missed: 3; not reached: 4-6)'
 
-        >>> RunSummary(4, (0, 1, 3), (2,), 0.1, 0.2, 1.0, 90.0, 99.0, marks=(1, 3)).lines()[0]
+        >>> m = RunSummary(4, (0, 1, 3), (2,), 0.1, 0.2, 1.0, 90.0, 99.0, marks=(1, 3))
+        >>> m.ending()
+        'the last item passed, with 1/2 gates and 2/2 marks'
+        >>> m.lines()[0]
         'passed            gates 1/2, marks 2/2 (missed: gate 3)'
         """
         n, total = len(self.gates_passed), self.gates_total
+        if self.marks:  # gates and marks counted apart
+            marks, passed = len(self.marks), len(set(self.marks) & set(self.gates_passed))
+            gates, through = total - marks, n - passed
+            if n == total:
+                return f"all {gates} gates and {marks} marks passed"
+            counted = f"{through}/{gates} gates and {passed}/{marks} marks"
+            if self.time_to_last_gate is not None:
+                return f"the last item passed, with {counted}"
+            return f"duration reached with {counted}"
         if total and n == total:
             return f"all {total} {noun} passed"
         if self.time_to_last_gate is not None:

@@ -43,7 +43,6 @@ from dataclasses import dataclass
 from typing import NamedTuple, overload
 
 from companion.core.gate_path import SAME_PLACE_M
-from companion.core.geo import LocalFrame, Origin
 from companion.mission.errors import CourseError
 
 __all__ = ["BUOY_COMMANDS", "COMMAND_NAMES", "DO_JUMP", "HOME", "NAV_LOITER_UNLIM",
@@ -67,6 +66,7 @@ COMMAND_NAMES = {16: "NAV_WAYPOINT", 17: "NAV_LOITER_UNLIM", 18: "NAV_LOITER_TUR
                  530: "SET_CAMERA_MODE", 600: "JUMP_TAG", 601: "DO_JUMP_TAG",
                  2000: "IMAGE_START_CAPTURE", 2001: "IMAGE_STOP_CAPTURE"}
 HOME = "the home position"  # SkippedItem.why of a line taken as the home
+_M_PER_DEG = math.pi * 6_371_008.8 / 180.0  # [m] a degree of latitude, the Earth's mean radius
 _SAME = "one passage"  # in SkippedItem.why of a buoy merged with the one before
 
 
@@ -270,8 +270,8 @@ class _Rule:
         self.laps = 1
         self.jump: PlanItem | None = None  # the DO_JUMP read as laps
         self.ended: PlanItem | None = None  # the NAV_LOITER_UNLIM that ends the course
-        self.frame: LocalFrame | None = None  # at the first buoy: metres between buoys
-        self.last: tuple[float, float] | None = None  # the last buoy, in that frame
+        self.origin: tuple[float, float, float] | None = None  # the first buoy: lat, lon, cos
+        self.last: tuple[float, float] | None = None  # the last buoy [m] from the first
         self._jump_ids: dict[int, int] | None = None
 
     def where(self, it: PlanItem) -> str:
@@ -293,19 +293,20 @@ class _Rule:
                                     f"repeat count is read, as laps")
         if it.command not in BUOY_COMMANDS:
             return self.skip(it, _what(it))
-        lat, lon = _number(it.latitude), _number(it.longitude)
-        if it.command != NAV_WAYPOINT and lat == 0.0 and lon == 0.0:
+        if it.command != NAV_WAYPOINT and it.latitude == 0 and it.longitude == 0:
             return self.skip(it, f"{_what(it)} at no position of its own (latitude and "
                                  f"longitude 0: where the vehicle is)")
-        check_frame(it.frame, self.where(it))
-        lat, lon = position(it.latitude, it.longitude, self.where(it))
-        if self.frame is None:
-            self.frame = LocalFrame(Origin(lat, lon))
-        here = self.frame.to_local(lat, lon)
-        if self.last is not None and math.dist(here, self.last) < SAME_PLACE_M:
+        if not (it.frame is None or (type(it.frame) is int and it.frame in GLOBAL_FRAMES)):
+            check_frame(it.frame, self.where(it))
+        lat, lon = _position_of(it.latitude, it.longitude)
+        if lat is None or lon is None:
+            lat, lon = position(it.latitude, it.longitude, self.where(it))  # says why not
+        here = self._metres(lat, lon)
+        apart = math.dist(here, self.last) if self.last is not None else math.inf
+        if apart < SAME_PLACE_M:
             before = self.buoys[-1]
             self.skip(it, f"{_what(it)} at the same place as item {before.item} "
-                          f"({math.dist(here, self.last):.2f} m apart), with only "
+                          f"({apart:.2f} m apart), with only "
                           f"{'other items' if self._between(before, it) else 'itself'} "
                           f"between: {_SAME} with it", before.item)
         elif self.jump is not None:
@@ -319,6 +320,14 @@ class _Rule:
             self.last = here
         if it.command == NAV_LOITER_UNLIM:
             self.ended = it
+
+    def _metres(self, lat: float, lon: float) -> tuple[float, float]:
+        """(north, east) [m] from the first buoy, on the sphere: only the distance between
+        consecutive buoys is read, where this is the local frame's to a millimetre."""
+        if self.origin is None:
+            self.origin = (lat, lon, math.cos(math.radians(lat)))
+        lat0, lon0, c = self.origin
+        return (_M_PER_DEG * (lat - lat0), _M_PER_DEG * c * (lon - lon0))
 
     def _between(self, before: PlanWaypoint, it: PlanItem) -> bool:
         return it.item - before.item > 1
@@ -385,6 +394,15 @@ def check_frame(frame: object, where: str) -> None:
     raise CourseError(None, f"{where}: a waypoint in frame {frame!r} ({kind}) is not at a "
                             f"latitude and longitude: plan the buoys in a global frame "
                             f"(0, 3, 5, 6, 10 or 11)")
+
+
+def _position_of(lat: object, lon: object) -> tuple[float | None, float | None]:
+    """(latitude, longitude) [deg] if they are a position, else (None, None): the fast path
+    of :func:`position`, which says why not."""
+    if type(lat) is float and type(lon) is float and -90.0 <= lat <= 90.0 \
+            and -180.0 <= lon <= 180.0 and (lat != 0.0 or lon != 0.0):
+        return lat, lon
+    return None, None
 
 
 def position(lat: object, lon: object, where: str) -> tuple[float, float]:
