@@ -28,6 +28,8 @@ SURVEY = "mavsdk_qgroundcontrol_sample_with_survey.plan"
 SPRAYER = "ardupilot_rover_sprayer_mission.txt"
 JUMPS = "ardupilot_plane_jumpcount.txt"
 LOITERS = "ardupilot_copter_loiterturns_mission.txt"
+STRUCTURE = "mavsdk_qgroundcontrol_sample_with_structured_scan.plan"
+MP_SAMPLE = "mavsdk_mission_planner_sample.txt"
 
 
 def _mission(tmp_path: Path, plan: str, gates: dict | None = None, **top) -> Path:
@@ -67,12 +69,14 @@ def test_a_survey_is_its_items_numbered_as_qgroundcontrol_shows_them():
 
 
 @pytest.mark.e2e
-def test_the_survey_buoys_are_those_mavsdk_uploads():
-    """MAVSDK's ``import_qgroundcontrol_mission`` (MissionRaw, against the SITL: it needs a
-    system) gives the items it uploads: the buoys are its items with a buoy's command, at the
-    same places, each numbered its seq + 1 (PX4: no home item; QGroundControl shows item 1)."""
+def test_the_buoys_are_those_mavsdk_uploads():
+    """MAVSDK's MissionRaw imports (against the SITL: they need a system) give the items it
+    uploads: the buoys are its items with a buoy's command, at the same places, each numbered
+    its seq + 1 (PX4: no home item; QGroundControl and Mission Planner show item 1). The
+    survey's 12 items, the Mission Planner file's takeoff first; the structure scan MAVSDK
+    refuses too, and the DO_DIGICAM_CONTROL file is one item and no buoy."""
     mavsdk = pytest.importorskip("mavsdk")
-    from mavsdk.plugins.mission_raw import MissionRaw
+    from mavsdk.plugins.mission_raw import MissionRaw, MissionRawError
 
     from tests.sitl_process import SitlProcess
 
@@ -83,14 +87,28 @@ def test_the_survey_buoys_are_those_mavsdk_uploads():
         assert sdk.add_any_connection(url) == mavsdk.ConnectionResult.SUCCESS
         system = sdk.first_autopilot(15.0)
         assert system is not None
-        imported = MissionRaw(system).import_qgroundcontrol_mission(str(DATA / SURVEY))
-    items = imported.mission_items
-    plan = read_plan(DATA / SURVEY)
-    assert len(items) == len(plan) + len(plan.skipped) == 13
-    buoys = [i for i in items if i.command in BUOY_COMMANDS]
-    assert [i.seq + 1 for i in buoys] == [w.item for w in plan]
-    assert np.array([(i.x * 1e-7, i.y * 1e-7) for i in buoys]) == pytest.approx(
-        np.array([(w.latitude_deg, w.longitude_deg) for w in plan]), abs=1e-7)
+        raw = MissionRaw(system)
+        imported = {name: raw.import_qgroundcontrol_mission(str(DATA / name)).mission_items
+                    for name in (SURVEY, "mavsdk_qgroundcontrol_sample_with_digicam_control.plan")}
+        imported[MP_SAMPLE] = raw.import_mission_planner_mission(str(DATA / MP_SAMPLE)
+                                                                 ).mission_items
+        with pytest.raises(MissionRawError, match="FAILED_TO_PARSE_QGC_PLAN"):
+            raw.import_qgroundcontrol_mission(str(DATA / STRUCTURE))
+    with pytest.raises(CourseError, match="structure scan"):
+        read_plan(DATA / STRUCTURE)
+    digicam = imported.pop("mavsdk_qgroundcontrol_sample_with_digicam_control.plan")
+    assert [i.command for i in digicam] == [203]
+    with pytest.raises(CourseError, match="holds 1 item: no buoys, and item 1: "
+                                          "DO_DIGICAM_CONTROL"):
+        read_plan(DATA / "mavsdk_qgroundcontrol_sample_with_digicam_control.plan")
+    assert len(imported[SURVEY]) == 13
+    for name, items in imported.items():
+        plan = read_plan(DATA / name)
+        assert len(items) == len(plan) + len(plan.skipped), name
+        buoys = [i for i in items if i.command in BUOY_COMMANDS]
+        assert [i.seq + 1 for i in buoys] == [w.item for w in plan], name
+        assert np.array([(i.x * 1e-7, i.y * 1e-7) for i in buoys]) == pytest.approx(
+            np.array([(w.latitude_deg, w.longitude_deg) for w in plan]), abs=1e-7)
 
 
 def test_a_corridor_scan_is_its_items_too(tmp_path):
