@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import yaml
 
+from companion.app.cli import main
 from companion.mission import MissionError, load_mission
 from companion.mission.course import CourseError, course_lines
 from companion.mission.plan_files import read_plan
@@ -158,6 +159,14 @@ def test_a_mark_named_by_its_qgroundcontrol_number_inside_a_survey_is_rounded(tm
     summary = simulate(mission).summary()
     assert summary.all_gates, summary.gates_missed
     assert {3, 4} <= set(summary.gates_passed)
+
+
+def test_slalom_sim_rounds_the_survey_marks(tmp_path, capsys):
+    path = _mission(tmp_path, SURVEY, {"marks": {7: "port", 8: "port"}})
+    assert main(["sim", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "plan: all 6 gates and 2 marks passed" in out
+    assert "  passed            gates 6/6, marks 2/2\n" in out
 
 
 def test_a_mark_naming_no_buoy_lists_the_buoys(tmp_path):
