@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,7 +21,7 @@ from companion.core.fields import VectorField
 from companion.core.marks import Mark
 from companion.core.race import RaceCourse
 
-__all__ = ["RunMetrics", "RunSummary", "Running", "summarize"]
+__all__ = ["RunMetrics", "RunSummary", "Running", "number_runs", "summarize"]
 
 
 @dataclass(frozen=True)
@@ -60,17 +60,9 @@ class RunSummary:
     def _names(self, items: tuple[int, ...], most: int = 12) -> str:
         """Items' names; on a course of gates only, runs of numbers ('4-6')."""
         if not self.marks:
-            runs: list[list[int]] = []
-            for g in items:
-                if runs and g == runs[-1][1] + 1:
-                    runs[-1][1] = g
-                else:
-                    runs.append([g, g])
-            text = [f"{a + 1}" if a == b else f"{a + 1}-{b + 1}" for a, b in runs]
-        else:
-            text = [self.name(g) for g in items[:most + 1]]
-        more = f" and {len(text) - most} more" if len(text) > most else ""
-        return ", ".join(text[:most]) + more
+            return number_runs([g + 1 for g in items], most)
+        more = f" and {len(items) - most} more" if len(items) > most else ""
+        return ", ".join(self.name(g) for g in items[:most]) + more
 
     def _reached(self) -> int:
         if self.reached is not None:
@@ -145,6 +137,23 @@ class RunSummary:
             f"time to last gate {last}",
             f"duration          {self.duration:.1f} s",
         ]
+
+
+def number_runs(numbers: Iterable[int], most: int = 12) -> str:
+    """Increasing whole numbers as runs, the first ``most`` of them: what a summary or a list
+    of a file's items says of many.
+
+    >>> number_runs([2, 4, 6, 7, 8, 9]), number_runs(range(1, 40, 2), 3)
+    ('2, 4, 6-9', '1, 3, 5 and 17 more')
+    """
+    runs: list[list[int]] = []
+    for n in numbers:
+        if runs and n == runs[-1][1] + 1:
+            runs[-1][1] = n
+        else:
+            runs.append([n, n])
+    text = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in runs[:most])
+    return text + (f" and {len(runs) - most} more" if len(runs) > most else "")
 
 
 def summarize(

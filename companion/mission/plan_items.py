@@ -43,6 +43,7 @@ from dataclasses import dataclass
 from typing import NamedTuple, overload
 
 from companion.core.gate_path import SAME_PLACE_M
+from companion.core.metrics import number_runs
 from companion.mission.errors import CourseError
 
 __all__ = ["BUOY_COMMANDS", "COMMAND_NAMES", "DO_JUMP", "HOME", "NAV_LOITER_UNLIM",
@@ -235,16 +236,9 @@ def item_ranges(items: Iterable[int], most: int = 12) -> str:
     >>> item_ranges([2, 4, 6, 7, 8, 9]), item_ranges([5]), item_ranges(range(1, 40, 2), 3)
     ('items 2, 4, 6-9', 'item 5', 'items 1, 3, 5 and 17 more')
     """
-    runs: list[list[int]] = []
-    for n in items:
-        if runs and n == runs[-1][1] + 1:
-            runs[-1][1] = n
-        else:
-            runs.append([n, n])
-    text = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in runs[:most])
-    more = f" and {len(runs) - most} more" if len(runs) > most else ""
-    single = len(runs) == 1 and runs[0][0] == runs[0][1]
-    return f"item{'' if single else 's'} {text}{more}"
+    numbers = list(items)
+    single = len(numbers) == 1
+    return f"item{'' if single else 's'} {number_runs(numbers, most)}"
 
 
 def course_of(name: str, items: Sequence[PlanItem], home: PlanItem | None = None,
