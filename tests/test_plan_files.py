@@ -109,6 +109,7 @@ def test_real_waypoint_files_refused_in_one_line(name):
     with pytest.raises(CourseError) as info:
         read_plan(DATA / name)
     assert str(info.value).startswith(REFUSED[name]) and "\n" not in str(info.value)
+    assert f"({name} holds " in str(info.value)  # and what the file held: none unseen
 
 
 @pytest.mark.parametrize("name", sorted(REAL))

@@ -249,8 +249,13 @@ def course_of(name: str, items: Sequence[PlanItem], home: PlanItem | None = None
     rule = _Rule(name, items, groups)
     if home is not None:
         rule.skipped.append(SkippedItem(home.item, home.line, home.command, HOME))
-    for it in items:
-        rule.take(it)
+    for k, it in enumerate(items):
+        try:
+            rule.take(it)
+        except CourseError as exc:  # said with what the file holds: nothing dropped unseen
+            rule.skipped += [SkippedItem(i.item, i.line, i.command, _what(i)) for i in items[k:]]
+            held = Plan(name, tuple(rule.buoys), tuple(rule.skipped)).held()
+            raise CourseError(exc.index, f"{exc.message} ({held})") from None
     return Plan(name, tuple(rule.buoys), tuple(rule.skipped), rule.laps, tuple(groups))
 
 
