@@ -295,3 +295,14 @@ def test_reading_is_linear_in_the_items(tmp_path):
     assert plan.held() == "big.txt holds 60000 items: 60000 buoys (items 1-60000)"
     assert len(plan.listing()) == 60_000
     assert math.isclose(plan[1].longitude_deg - plan[0].longitude_deg, 1e-4, rel_tol=1e-6)
+
+
+def test_a_waypoint_given_twice_in_a_row_is_one_passage(tmp_path):
+    lines = (DATA / "ardupilot_rover_rtl.txt").read_bytes().split(b"\r\n")
+    lines.insert(3, lines[2])  # item 1 twice: items 1 and 2 at one place
+    (tmp_path / "twice.txt").write_bytes(b"\r\n".join(lines))
+    plan = read_plan(tmp_path / "twice.txt")
+    assert [w.item for w in plan] == [1, 3]
+    assert plan.note(plan.skipped[1]).endswith("item 2 is command 16 (NAV_WAYPOINT) at the same "
+                                               "place as item 1 (0.00 m apart), right after "
+                                               "it: one passage with it")

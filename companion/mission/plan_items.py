@@ -304,10 +304,10 @@ class _Rule:
         apart = math.dist(here, self.last) if self.last is not None else math.inf
         if apart < SAME_PLACE_M:
             before = self.buoys[-1]
+            how = "with only other items between" if it.item - before.item > 1 else \
+                "right after it"
             self.skip(it, f"{_what(it)} at the same place as item {before.item} "
-                          f"({apart:.2f} m apart), with only "
-                          f"{'other items' if self._between(before, it) else 'itself'} "
-                          f"between: {_SAME} with it", before.item)
+                          f"({apart:.2f} m apart), {how}: {_SAME} with it", before.item)
         elif self.jump is not None:
             raise CourseError(None, f"{self.where(self.jump)} is a DO_JUMP back to the first "
                                     f"buoy, and buoys follow it ({self.where(it)}): only a "
@@ -327,9 +327,6 @@ class _Rule:
             self.origin = (lat, lon, math.cos(math.radians(lat)))
         lat0, lon0, c = self.origin
         return (_M_PER_DEG * (lat - lat0), _M_PER_DEG * c * (lon - lon0))
-
-    def _between(self, before: PlanWaypoint, it: PlanItem) -> bool:
-        return it.item - before.item > 1
 
     def _jump_to(self, it: PlanItem) -> None:
         target, repeat = _number(it.param1), _number(it.param2)
