@@ -13,16 +13,9 @@ import numpy as np
 import pytest
 import yaml
 
-from companion.app.loop import (
-    INFO,
-    RESEND_S,
-    WARNING,
-    FlightResult,
-    LockstepClock,
-    LoopSettings,
-    WallClock,
-    fly,
-)
+from companion.app.clock import RESEND_S, LockstepClock, WallClock
+from companion.app.events import INFO, WARNING
+from companion.app.loop import FlightResult, LoopSettings, fly
 from companion.app.records import COLUMNS, read_record, write_record
 from companion.app.run import board_pwm_map
 from companion.core.frames import heading_to_compass

@@ -10,7 +10,8 @@ from types import SimpleNamespace
 
 import pytest
 
-from companion.app.loop import STALE_HEALTH, STALE_REFUSED, LoopSettings
+from companion.app.loop import LoopSettings
+from companion.app.safety import STALE_HEALTH, STALE_REFUSED
 from companion.link.plausibility import Bounds
 from sitl.net.corruption import Corruption, corrupt
 from sitl.vehicle.ardupilot import ekf_status_report

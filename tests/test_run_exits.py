@@ -7,8 +7,9 @@ import pytest
 
 import companion.app.run as run_module
 import companion.app.session as session_module
-from companion.app.loop import FlightResult, hand_back
+from companion.app.loop import FlightResult
 from companion.app.options import LinkOptions, RunOptions
+from companion.app.safety import hand_back
 from tests.test_loop_rules import FakeLink
 
 

@@ -11,8 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from companion.app.loop import STALE_HEALTH, STALE_REFUSED
 from companion.app.records import read_record
+from companion.app.safety import STALE_HEALTH, STALE_REFUSED
 from sitl.net.corruption import TIME_BACK_S
 from tests.e2e import fly, read_tlog
 from tests.sitl_client import mavlink

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from companion.app.loop import Staleness, doubt_of
+from companion.app.safety import Staleness, doubt_of
 from companion.core.frames import Wind, yaw_rate_to_heading_rate
 from companion.core.geo import LocalFrame
 from companion.core.law import RUDDER_MAX, sail_opening

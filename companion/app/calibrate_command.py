@@ -6,10 +6,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from companion.app.calibrate import Calibration, fit_rudder, manoeuvre
+from companion.app.clock import LockstepClock, WallClock
 from companion.app.connect import open_link, signing_key
 from companion.app.console import say
 from companion.app.exits import EXIT_OK
-from companion.app.loop import LockstepClock, LoopSettings, WallClock
+from companion.app.loop import LoopSettings
 from companion.app.options import CalibrateOptions
 from companion.app.preflight import preflight, start_fresh
 from companion.app.run_files import Records

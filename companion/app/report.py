@@ -28,7 +28,7 @@ import threading
 from collections.abc import Callable, Mapping
 from typing import Any, Literal
 
-from companion.app.loop import INFO, NOTICE, WARNING, Event
+from companion.app.events import INFO, NOTICE, WARNING, Event
 from companion.app.records import CrossTrack
 from companion.link.base import Link
 
@@ -52,7 +52,7 @@ _Message = (tuple[Literal["status"], str, int]
 
 def severity_of(text: str, released: str) -> int | None:
     """The MAV_SEVERITY an event of the loop goes to the ground station with; None: not sent.
-    The loop's events carry their own (:class:`companion.app.loop.Event`): this guess from the
+    The loop's events carry their own (:class:`companion.app.events.Event`): this guess from the
     text is for plain text only.
 
     >>> released = "overrides released"

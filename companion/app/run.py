@@ -16,10 +16,11 @@ from collections.abc import Callable, Mapping
 from dataclasses import replace
 from pathlib import Path
 
+from companion.app.clock import LockstepClock, WallClock
 from companion.app.connect import check_pymavlink_url, open_link, signing_key
 from companion.app.console import say
 from companion.app.exits import EXIT_LINK, EXIT_MISSED, EXIT_OK, Exit
-from companion.app.loop import FlightResult, LockstepClock, LoopSettings, Row, WallClock, fly
+from companion.app.loop import FlightResult, LoopSettings, Row, fly
 from companion.app.options import (
     RunOptions,
 )

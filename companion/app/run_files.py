@@ -18,7 +18,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 from companion.app.console import say
-from companion.app.loop import WARNING, Event, FlightResult
+from companion.app.events import WARNING, Event
+from companion.app.loop import FlightResult
 from companion.argtypes import InputError
 from companion.link.writer import RecordPolicy
 from companion.mission import Mission

@@ -32,9 +32,9 @@ from typing import Any
 
 from companion.app.console import say
 from companion.app.exits import EXIT_INPUT, EXIT_LINK, EXIT_OK, Exit
-from companion.app.loop import hand_back
 from companion.app.report import GroundReport
 from companion.app.run_files import Records
+from companion.app.safety import hand_back
 from companion.argtypes import InputError
 from companion.link.base import Link, LinkError, Stopped, TakenOver
 from companion.link.writer import recording
