@@ -186,7 +186,8 @@ def _mixed(doc):
 
 
 BAD = {  # name: (edit, key, words)
-    "same place": (_same_place, "gates[3]", "gates[3] is at the same place as gates[2]"),
+    "same place": (_same_place, "gates[3]",
+                   "gates[3] (gate 4) is at the same place as gates[2] (gate 3)"),
     "plan without waypoints": (_empty_plan, "gates.file", "empty.plan has no waypoints"),
     "local among geographic": (_mixed, "gates[4].center", "a local gate among geographic ones"),
 }
