@@ -17,6 +17,7 @@ from companion.app.exits import EXIT_INPUT, EXIT_INTERNAL, EXIT_LINK, EXIT_MISSE
 from companion.argtypes import InputError, floats, number, one_line_errors, whole
 from companion.mission import Mission, MissionError, load_mission
 from companion.mission.course import course_lines
+from companion.mission.fence_file import check_lines
 
 __all__ = ["main"]
 
@@ -69,13 +70,15 @@ def _cmd_check(args: argparse.Namespace) -> int:
               f"{mission.boat.model} boat, control at {mission.rate_hz:g} Hz")
         print("  the gates come later: 'slalom run' downloads them before it flies, lays the "
               "path through them and reports the course (turns, tacks) then")
+        for line in check_lines(mission):
+            print(line)
         return EXIT_OK
     race = mission.race
     counted = ("gates" if race is None or (race.laps == 1 and race.noun == "gates")
                else "items to pass")
     print(f"{args.mission}: ok: {mission.path_kind} path, {len(mission.gates)} {counted}, "
           f"{mission.boat.model} boat, control at {mission.rate_hz:g} Hz")
-    for line in course_lines(mission) + _feasibility(mission):
+    for line in course_lines(mission) + check_lines(mission) + _feasibility(mission):
         print(line)
     return EXIT_OK
 

@@ -11,6 +11,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from companion.core.fence import DEFAULT_HAND_BACK_AFTER_S, DEFAULT_MARGIN_M, Zone
 from companion.core.fields import VectorField
 from companion.core.frames import Current, Wind
 from companion.core.gates import Gate
@@ -18,8 +19,8 @@ from companion.core.geo import Origin
 from companion.core.law import ControlGains
 from companion.core.race import RaceCourse
 
-__all__ = ["BoatSpec", "Channel", "CompanionSpec", "CourseSpec", "EndSpec", "Mission", "Origin",
-           "Start"]
+__all__ = ["BoatSpec", "Channel", "CompanionSpec", "CourseSpec", "EndSpec", "FenceSpec", "GeoZone",
+           "Mission", "Origin", "Start"]
 
 
 @dataclass(frozen=True)
@@ -109,6 +110,44 @@ class SailingSpec:
 
 
 @dataclass(frozen=True)
+class GeoZone:
+    """A fence zone by position (WGS84 degrees), laid in the mission frame once its origin is
+    known (:func:`companion.mission.fence_file.mission_fence`): a polygon (``vertices``,
+    (latitude, longitude) each) or a circle (``center`` and ``radius`` [m])."""
+
+    inclusion: bool
+    vertices: tuple[tuple[float, float], ...] = ()
+    center: tuple[float, float] | None = None
+    radius: float = 0.0
+    label: str = ""
+
+
+@dataclass(frozen=True)
+class FenceSpec:
+    """The mission's ``fence:`` section: its zones, listed in the mission frame (``local``) or
+    by position (``geographic``, from the file, a ``.plan``'s ``geoFence`` or the autopilot),
+    the margin to keep from their lines and the live rule's patience. ``source`` "autopilot":
+    the board's stored fence, downloaded by 'slalom run' (added to ``geographic`` then)."""
+
+    local: tuple[Zone, ...] = ()
+    geographic: tuple[GeoZone, ...] = ()
+    margin: float | None = None  # [m]; None: not given (the board's FENCE_MARGIN, else 2 m)
+    hand_back_after: float = DEFAULT_HAND_BACK_AFTER_S  # [s]
+    source: str = "file"  # "file" (listed), "plan" (a .plan's geoFence), "autopilot"
+    file: str = ""  # the .plan of source "plan"
+
+    @property
+    def margin_m(self) -> float:
+        """[m] the margin given, else ArduPilot's FENCE_MARGIN default."""
+        return DEFAULT_MARGIN_M if self.margin is None else self.margin
+
+    @property
+    def pending(self) -> bool:
+        """The zones come later, from the autopilot (downloaded by 'slalom run')."""
+        return self.source == "autopilot"
+
+
+@dataclass(frozen=True)
 class Mission:
     """A validated mission: the path's field, the gates, the wind, the boat, the law's settings."""
     name: str
@@ -135,6 +174,8 @@ class Mission:
     # the water's own motion (``current:``, the simulators only: on real water it is what it
     # is); None: still water
     current: Current | None = None
+    # the geofence (``fence:``): None, no fence
+    fence: FenceSpec | None = None
 
     @property
     def noun(self) -> str:
