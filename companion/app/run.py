@@ -26,6 +26,7 @@ from companion.app.options import (
 from companion.app.preflight import preflight, start_fresh
 from companion.app.records import CrossTrack, RecordWriter
 from companion.app.report import GroundReport
+from companion.app.run_fence import fence_for_run
 from companion.app.run_files import Records, out_dir
 from companion.app.session import AFTER, COMMANDING, Session
 from companion.app.session import (  # noqa: F401 - tests/test_loop_rules.py takes it from here
@@ -71,6 +72,7 @@ def fly_run(options: RunOptions, mission: Mission, key: bytes | None) -> int:
             followed = _Followed(mission)
             report.cross_track = followed.cross_track()
         frame = _frame(mission)
+        mission, _ = fence_for_run(link, mission, options.link.timeout)  # refused: exit 2
         session.stage = COMMANDING
         result = _fly(options, mission, link, frame, session, report, recorded_as, followed)
     if session.exit is not None:

@@ -45,6 +45,7 @@ from companion.link.ardupilot_transport import COMPANION_COMPONENT, Transport
 from companion.link.base import Actuation, LinkError, TelemetryBox, TextIds, Waypoint
 from companion.link.plausibility import Bounds
 from companion.link.telemetry import Telemetry
+from companion.mission.fence_file import FenceItem
 
 __all__ = ["COMPANION_COMPONENT", "LOOP_RECEIVES_FOR", "MAX_STREAM_HZ", "ROVER_MODES",
            "STATUSTEXT_KEPT", "ArduPilotLink", "mavlink", "mavutil"]
@@ -237,6 +238,14 @@ class ArduPilotLink:
     def download_mission(self, timeout: float = 10.0, retry: float = 0.5) -> list[Waypoint]:
         self._receiver.resume()
         return self._protocol.download_mission(timeout, retry)
+
+    def download_fence(self, timeout: float = 10.0, retry: float = 0.5) -> list[FenceItem]:
+        self._receiver.resume()
+        return self._protocol.download_fence(timeout, retry)
+
+    def download_home(self, timeout: float = 10.0) -> tuple[float, float] | None:
+        self._receiver.resume()
+        return self._protocol.download_home(timeout)
 
     def set_mode(self, mode: str, timeout: float = 3.0) -> None:
         if mode not in ROVER_MODES:

@@ -20,6 +20,7 @@ from pymavlink import mavutil
 from companion.link.ardupilot_telemetry import Handler, Target
 from companion.link.ardupilot_transport import COMPANION_COMPONENT
 from companion.link.base import LinkError, Waypoint
+from companion.mission.fence_file import FenceItem
 
 __all__ = ["MAX_STREAM_HZ", "Conversation"]
 
@@ -62,12 +63,19 @@ FALLBACK_GROUPS: dict[int, tuple[int, tuple[int, ...]]] = {
 }
 
 
+# what a person calls each list the mission protocol carries
+_LISTS = {mavlink.MAV_MISSION_TYPE_MISSION: "mission", mavlink.MAV_MISSION_TYPE_FENCE: "fence",
+          mavlink.MAV_MISSION_TYPE_RALLY: "rally points"}
+
+
 class _Download:
     """What a mission download has received so far (under the conversation's lock)."""
 
-    def __init__(self) -> None:
+    def __init__(self, mission_type: int) -> None:
+        self.mission_type = mission_type  # MAV_MISSION_TYPE: the mission, the fence
         self.count: int | None = None
-        self.items: dict[int, tuple[int, int, float, float]] = {}  # seq: frame, cmd, lat, lon
+        # seq: frame, command, param1, latitude, longitude
+        self.items: dict[int, tuple[int, int, float, float, float]] = {}
         self.refused: int | None = None  # a MISSION_ACK's error
 
 
@@ -168,36 +176,61 @@ class Conversation:
             self._params[msg.param_id] = msg.param_value
             self._cond.notify_all()
 
-    # --- the autopilot's stored mission (MAVLink mission protocol, download) -----------
+    # --- the autopilot's stored mission and fence (MAVLink mission protocol, download) ---
     def download_mission(self, timeout: float = 10.0, retry: float = 0.5) -> list[Waypoint]:
-        """The NAV_WAYPOINT items of the board's stored mission, in order: MISSION_REQUEST_LIST
-        -> MISSION_COUNT, MISSION_REQUEST_INT -> MISSION_ITEM_INT for each item (each request
-        made again after ``retry`` seconds unanswered: a lost packet), then MISSION_ACK.
+        """The NAV_WAYPOINT items of the board's stored mission, in order (:meth:`download`).
         ArduPilot keeps its home as item 0, which is not a buoy: left out, so an empty mission
-        (count 1) gives []. LinkError if the board refuses or does not finish within
+        (count 1) gives []."""
+        items = self.download(mavlink.MAV_MISSION_TYPE_MISSION, timeout, retry)
+        return [Waypoint(seq, lat, lon, frame)  # from 1: item 0 is ArduPilot's home
+                for seq, (frame, command, _, lat, lon) in sorted(items.items())
+                if seq >= 1 and command == mavlink.MAV_CMD_NAV_WAYPOINT]
+
+    def download_fence(self, timeout: float = 10.0, retry: float = 0.5) -> list[FenceItem]:
+        """The items of the board's stored fence (``MAV_MISSION_TYPE_FENCE``), in order: its
+        polygons' vertices and its circles (:meth:`download`); [] for none."""
+        items = self.download(mavlink.MAV_MISSION_TYPE_FENCE, timeout, retry)
+        return [FenceItem(seq, command, param1, lat, lon)
+                for seq, (_, command, param1, lat, lon) in sorted(items.items())]
+
+    def download_home(self, timeout: float = 10.0, retry: float = 0.5
+                      ) -> tuple[float, float] | None:
+        """ArduPilot's home (latitude, longitude), item 0 of its stored mission (what it sends
+        as item 0 is its current home); None if it has none yet (0, 0)."""
+        items = self.download(mavlink.MAV_MISSION_TYPE_MISSION, timeout, retry, upto=1)
+        home = items.get(0)
+        if home is None or (home[3] == 0.0 and home[4] == 0.0):
+            return None
+        return home[3], home[4]
+
+    def download(self, mission_type: int, timeout: float = 10.0, retry: float = 0.5,
+                 upto: int | None = None) -> dict[int, tuple[int, int, float, float, float]]:
+        """The items of one of the board's stored lists (``mission_type``), by seq: (frame,
+        command, param1, latitude, longitude). MISSION_REQUEST_LIST -> MISSION_COUNT,
+        MISSION_REQUEST_INT -> MISSION_ITEM_INT for each item (the first ``upto`` only, if
+        given; each request made again after ``retry`` seconds unanswered: a lost packet),
+        then MISSION_ACK. LinkError if the board refuses or does not finish within
         ``timeout`` seconds."""
         deadline = self._clock() + timeout
         with self._cond:
-            self._download = job = _Download()
+            self._download = job = _Download(mission_type)
         ts, tc = self.target.ids
-        mission = mavlink.MAV_MISSION_TYPE_MISSION
         try:
             self._ask(job, lambda: job.count is not None, "MISSION_REQUEST_LIST",
-                      lambda: self.send("mission_request_list_send", ts, tc, mission),
+                      lambda: self.send("mission_request_list_send", ts, tc, mission_type),
                       deadline, timeout, retry)
-            for seq in range(job.count or 0):
+            count = job.count or 0
+            for seq in range(count if upto is None else min(count, upto)):
                 self._ask(job, functools.partial(job.items.__contains__, seq),
                           f"MISSION_REQUEST_INT {seq}",
                           functools.partial(self.send, "mission_request_int_send", ts, tc, seq,
-                                            mission),
+                                            mission_type),
                           deadline, timeout, retry)
-            self.send("mission_ack_send", ts, tc, mavlink.MAV_MISSION_ACCEPTED, mission)
+            self.send("mission_ack_send", ts, tc, mavlink.MAV_MISSION_ACCEPTED, mission_type)
         finally:
             with self._cond:
                 self._download = None
-        return [Waypoint(seq, lat, lon, frame)  # from 1: item 0 is ArduPilot's home
-                for seq, (frame, command, lat, lon) in sorted(job.items.items())
-                if seq >= 1 and command == mavlink.MAV_CMD_NAV_WAYPOINT]
+        return dict(job.items)
 
     def _ask(self, job: _Download, ready: Callable[[], bool], what: str,
              request: Callable[[], None], deadline: float, timeout: float,
@@ -213,16 +246,19 @@ class Conversation:
                 refused = job.refused
             if refused is not None:
                 name = mavlink.enums["MAV_MISSION_RESULT"].get(refused)
-                raise LinkError(f"the autopilot refused to send its mission ("
+                kind = _LISTS[job.mission_type]
+                raise LinkError(f"the autopilot refused to send its {kind} ("
                                 f"{name.name if name else refused}) at {what}")
             if self._clock() > deadline:
-                raise LinkError(f"the autopilot did not send its mission within "
-                                f"{timeout:g} s (no answer to {what})")
+                raise LinkError(f"the autopilot did not send its {_LISTS[job.mission_type]} "
+                                f"within {timeout:g} s (no answer to {what})")
 
     def _for_me(self, msg: Any) -> bool:
-        """A reply addressed to this link (a ground station on the same link, with the same
-        system id, gets its own replies: told apart by the component)."""
-        return (getattr(msg, "mission_type", 0) == mavlink.MAV_MISSION_TYPE_MISSION
+        """A reply of the download under way addressed to this link (a ground station on the
+        same link, with the same system id, gets its own replies: told apart by the
+        component)."""
+        job = self._download
+        return (job is not None and getattr(msg, "mission_type", 0) == job.mission_type
                 and msg.target_system in (0, self._gcs_sysid)
                 and msg.target_component in (0, COMPANION_COMPONENT))
 
@@ -236,7 +272,7 @@ class Conversation:
         with self._cond:
             job = self._download
             if job is not None and self._for_me(msg) and job.count is not None:
-                job.items[msg.seq] = (msg.frame, msg.command, lat, lon)
+                job.items[msg.seq] = (msg.frame, msg.command, float(msg.param1), lat, lon)
                 self._cond.notify_all()
 
     def on_mission_item_int(self, msg: Any, now: float) -> None:

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
 from companion.link.telemetry import Telemetry
+from companion.mission.fence_file import FenceItem
 from companion.mission.plan_files import GLOBAL_FRAMES  # one reading of MAV_FRAME
 
 _TELEMETRY_FIELDS = frozenset(f.name for f in dataclasses.fields(Telemetry))
@@ -163,6 +164,15 @@ class Link(Protocol):
         """The NAV_WAYPOINT items of the autopilot's stored mission, in order, over the MAVLink
         mission protocol (ArduPilot's home, item 0, left out); [] when it stores none. Other
         items are skipped. LinkError if it does not answer within ``timeout`` or refuses."""
+
+    def download_fence(self, timeout: float = 10.0) -> list[FenceItem]:
+        """The items of the autopilot's stored fence (``MAV_MISSION_TYPE_FENCE``: polygon
+        vertices and circles, ``MAV_CMD_NAV_FENCE_*``), in order; [] when it stores none.
+        LinkError if it does not answer within ``timeout`` or refuses."""
+
+    def download_home(self, timeout: float = 10.0) -> tuple[float, float] | None:
+        """The autopilot's home (latitude, longitude), where its circle fence is centred;
+        None where it has none or keeps no circle fence of FENCE_* parameters (PX4)."""
 
     def status(self, text: str, severity: int = 6) -> None:
         """``text`` as STATUSTEXT (``severity`` a MAV_SEVERITY, 6 INFO) to every ground

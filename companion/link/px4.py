@@ -46,6 +46,7 @@ from companion.link.px4_output import Px4Output, Px4OutputKind
 from companion.link.px4_protocol import (
     ModeRefused,
     ask_param,
+    download_fence,
     download_mission,
     set_main_mode,
     set_rates,
@@ -54,6 +55,7 @@ from companion.link.px4_telemetry import Px4Telemetry
 from companion.link.px4_transport import RAW_SCHEMES, Endpoint, RawTransport, parse_url
 from companion.link.telemetry import Telemetry as Snapshot
 from companion.link.tlog import TlogWriter
+from companion.mission.fence_file import FenceItem
 
 __all__ = ["FAIL_AFTER", "KEEPALIVE", "OFFBOARD_LEAD", "OFFBOARD_RUDDER", "OFFBOARD_SAIL",
            "PX4_OUTPUTS", "ActuatorOutput", "Endpoint", "OffboardOutput", "Px4Link",
@@ -388,6 +390,20 @@ class Px4Link:
             items: list[Waypoint] = self._call("download the mission",
                                                lambda: download_mission(self._system))
         return items
+
+    def download_fence(self, timeout: float = 10.0) -> list[FenceItem]:
+        """The items of PX4's stored geofence, in order, through MAVSDK's MissionRaw
+        ``download_geofence`` (MAVSDK's own retries and timeout); [] for none."""
+        if self._system is None:
+            raise LinkError("cannot download the fence: the PX4 link is not open")
+        with self._busy():
+            items: list[FenceItem] = self._call("download the fence",
+                                                lambda: download_fence(self._system))
+        return items
+
+    def download_home(self, timeout: float = 10.0) -> tuple[float, float] | None:
+        """None: PX4 keeps no FENCE_* circle round home (its own geofence is GF_*)."""
+        return None
 
     def status(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
         """STATUSTEXT through MavlinkDirect, from MAVSDK's companion-computer ids (the

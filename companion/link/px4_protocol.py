@@ -18,8 +18,10 @@ from mavsdk.plugins.telemetry import TelemetryError
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.link.base import LinkError, Waypoint
+from companion.mission.fence_file import FenceItem
 
-__all__ = ["MAX_STREAM_HZ", "ModeRefused", "ask_param", "command_long", "download_mission",
+__all__ = ["MAX_STREAM_HZ", "ModeRefused", "ask_param", "command_long", "download_fence",
+           "download_mission",
            "set_main_mode", "set_rates"]
 
 MAX_STREAM_HZ = 25.0
@@ -112,3 +114,17 @@ def download_mission(system: Any) -> list[Waypoint]:
         raise LinkError(f"the autopilot did not send its mission: {exc.result.name}") from None
     return [Waypoint(i.seq, i.x * 1e-7, i.y * 1e-7, i.frame) for i in items
             if i.command == mavlink.MAV_CMD_NAV_WAYPOINT]
+
+
+def download_fence(system: Any) -> list[FenceItem]:
+    """The items of PX4's stored geofence, in order, through MAVSDK's MissionRaw
+    ``download_geofence`` (MAVSDK 4: the mission protocol with ``MAV_MISSION_TYPE_FENCE``);
+    [] for none."""
+    try:
+        items = MissionRaw(system).download_geofence()
+    except MissionRawError as exc:
+        if exc.result == MissionRawResult.NO_MISSION_AVAILABLE:
+            return []
+        raise LinkError(f"the autopilot did not send its fence: {exc.result.name}") from None
+    return [FenceItem(i.seq, i.command, float(i.param1), i.x * 1e-7, i.y * 1e-7)
+            for i in items]

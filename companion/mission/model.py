@@ -135,6 +135,7 @@ class FenceSpec:
     hand_back_after: float = DEFAULT_HAND_BACK_AFTER_S  # [s]
     source: str = "file"  # "file" (listed), "plan" (a .plan's geoFence), "autopilot"
     file: str = ""  # the .plan of source "plan"
+    downloaded: bool = False  # source "autopilot": its zones are in ``geographic`` now
 
     @property
     def margin_m(self) -> float:
@@ -144,7 +145,7 @@ class FenceSpec:
     @property
     def pending(self) -> bool:
         """The zones come later, from the autopilot (downloaded by 'slalom run')."""
-        return self.source == "autopilot"
+        return self.source == "autopilot" and not self.downloaded
 
 
 @dataclass(frozen=True)
