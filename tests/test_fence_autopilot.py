@@ -169,3 +169,26 @@ def test_a_course_inside_the_board_s_circle_is_flown_with_the_circle_among_its_z
     assert "all 6 gates passed" in proc.stdout
     fence = mission_fence(load_mission(BUOYS))
     assert not fence.zones  # the file itself has none: the board's circle came from the board
+
+
+def test_px4_s_stored_fence_is_downloaded_through_mavsdk(tmp_path):
+    """The PX4 profile: the same fence loaded with MAVProxy, downloaded through MAVSDK's
+    MissionRaw.download_geofence (MAVSDK 4); PX4 keeps no FENCE_* circle, so no home is read."""
+    from companion.link.px4 import Px4Link
+
+    fence = _fence_file(tmp_path / "fence.txt", SQUARE, (30.0, 20.0, 6.0))
+    with SitlProcess(["--speedup", "5", "--ekf-settle", "1", "--profile", "px4",
+                      "--home", f"{HOME[0]},{HOME[1]},0,90"]) as sitl:
+        _mavproxy_fence_load(sitl.tcp, tmp_path, fence, 5)
+        link = Px4Link(f"tcpout://127.0.0.1:{sitl.ports['tcpin']}")
+        link.open(15)
+        try:
+            items = link.download_fence(10)
+            home = link.download_home(10)
+        finally:
+            link.close()
+    polygon, circle = zones_from_items(items)
+    assert polygon.inclusion and len(polygon.vertices) == 4 and home is None
+    assert not circle.inclusion and circle.radius == pytest.approx(6.0)
+    frame = LocalFrame(load_mission(BUOYS).origin)
+    assert frame.to_local(*circle.center) == pytest.approx((30.0, 20.0), abs=0.02)
