@@ -138,20 +138,21 @@ def test_a_buoy_in_the_autopilot_s_exclusion_zone_is_refused_before_sailing(tmp_
     line = _one_line(proc)
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert line.startswith("slalom run: the course does not fit the fence: gates[2] (gate 3, ")
-    assert "is inside the exclusion circle the autopilot's fence item 4 by" in line
+    assert "is inside the autopilot's fence item 4, an exclusion circle, by" in line
     assert "2 zones from the autopilot's fence (5 items)" in proc.stdout
     _nothing_commanded(out)
 
 
 def test_the_board_s_circle_fence_refuses_a_course_it_does_not_hold(tmp_path):
     """FENCE_ENABLE 1 with the circle bit of FENCE_TYPE and FENCE_RADIUS 30 m: the course runs
-    some 60 m east of home, so the board would take the boat half way; refused, exit 2."""
+    some 60 m east of home, so the board would take the boat half way; refused, exit 2 (its
+    third buoy already lies outside the circle)."""
     proc, out = _run(BUOYS, tmp_path, extra=["--param", "FENCE_ENABLE=1",
                                              "--param", "FENCE_RADIUS=30"])
     line = _one_line(proc)
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert line.startswith("slalom run: the course does not fit the fence: ")
-    assert "the board's circle (FENCE_RADIUS 30 m round home)" in line
+    assert "is outside the board's circle (FENCE_RADIUS 30 m round home), an inclusion " in line
     assert "the board's circle fence: FENCE_RADIUS 30 m round home" in proc.stdout
     _nothing_commanded(out)
 

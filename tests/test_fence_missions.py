@@ -133,12 +133,12 @@ def test_check_of_a_real_plan_s_fence(tmp_path):
 
 @pytest.mark.parametrize(("fence", "words"), [
     ("  circles: [{inclusion: false, center: [2, 60], radius_m: 4}]",
-     "fence: gates[1] (mark 2) at (0.0, 60.0) m is inside the exclusion circle fence.circles[0]"
+     "fence: gates[1] (mark 2) at (0.0, 60.0) m is inside fence.circles[0], an exclusion circle,"
      " by 2.0 m"),
     ("  polygons:\n    - inclusion: true\n      vertices_m: [[-60, -30], [30, -30], [30, 50], "
      "[-60, 50]]",
-     "fence: gates[1] (mark 2) at (0.0, 60.0) m is outside the inclusion polygon "
-     "fence.polygons[0] by 10.0 m"),
+     "fence: gates[1] (mark 2) at (0.0, 60.0) m is outside fence.polygons[0], an inclusion "
+     "polygon, by 10.0 m"),
     ("  polygons:\n    - inclusion: true\n      vertices_m: [[-60, -30], [30, -30]]",
      "fence.polygons[0].vertices_m: a polygon needs at least 3 vertices, got 2"),
     ("  polygons:\n    - inclusion: false\n      vertices_m: [[0, 0], [10, 10], [10, 0], [0, 10]]",
@@ -191,3 +191,51 @@ def test_source_autopilot_is_pending_until_run_downloads_it(tmp_path):
     assert mission.fence is not None and mission.fence.pending
     proc = slalom("check", str(_mission(tmp_path, "  source: autopilot")))
     assert proc.returncode == 0 and "'slalom run' downloads it" in proc.stdout
+
+
+class _Board:
+    """What fence_for_run asks of an ArduPilot link: FENCE_* parameters, its home, its fence."""
+
+    autopilot = "ardupilot"
+
+    def __init__(self, params: dict[str, float], home: tuple[float, float], fence=()):
+        self.params, self.home, self.fence, self.asked = params, home, list(fence), []
+
+    def read_param(self, name: str, timeout: float = 0.3, tries: int = 10) -> float | None:
+        self.asked.append(name)
+        return self.params.get(name)
+
+    def download_home(self, timeout: float = 10.0):
+        return self.home
+
+    def download_fence(self, timeout: float = 10.0):
+        return self.fence
+
+
+def _buoys_mission():
+    return load_mission(Path(__file__).parents[1] / "missions" / "buoys.yaml")
+
+
+def test_run_takes_the_board_s_circle_and_margin_and_refuses_a_path_within_it():
+    from companion.app.run_fence import fence_for_run
+    from companion.argtypes import InputError
+    from companion.mission.fence_file import course_points
+
+    mission = _buoys_mission()
+    home = (mission.origin.latitude_deg, mission.origin.longitude_deg)  # the first buoy
+    furthest = max(math.hypot(*p) for p in course_points(mission))
+    board = {"FENCE_ENABLE": 1, "FENCE_TYPE": 6, "FENCE_RADIUS": furthest + 20.0,
+             "FENCE_MARGIN": 5.0}
+    flown, fence = fence_for_run(_Board(board, home), mission, 1.0)
+    assert fence.margin == 5.0 and len(fence.zones) == 1 and fence.zones[0].inclusion
+    assert fence.zones[0].radius == furthest + 20.0
+    assert flown.fence is not None and flown.fence.margin == 5.0
+    # every buoy inside the circle, the path's furthest point 3 m inside it: within the margin
+    board["FENCE_RADIUS"] = furthest + 3.0
+    with pytest.raises(InputError, match=r"its path comes within 3\.0 m of it, within the 5 m "
+                                         r"margin of the board's circle \(FENCE_RADIUS"):
+        fence_for_run(_Board(board, home), mission, 1.0)
+    # FENCE_ENABLE 0, or no circle bit: no zone, and nothing more is asked
+    off = _Board({**board, "FENCE_ENABLE": 0}, home)
+    assert not fence_for_run(off, mission, 1.0)[1].zones and off.asked == ["FENCE_ENABLE"]
+    assert not fence_for_run(_Board({**board, "FENCE_TYPE": 4}, home), mission, 1.0)[1].zones

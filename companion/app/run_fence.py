@@ -107,6 +107,6 @@ def _fits_board(mission: Mission, fence: Fence, circle: Zone) -> None:
     if near < fence.margin:
         where = (f"goes {-near:.1f} m past it" if near < 0.0
                  else f"comes within {near:.1f} m of it")
-        raise InputError(f"the course does not fit the fence: its path {where}, inside the "
+        raise InputError(f"the course does not fit the fence: its path {where}, within the "
                          f"{fence.margin:g} m margin of {circle.label}: move the course nearer "
                          f"home or raise FENCE_RADIUS")

@@ -239,8 +239,8 @@ def fence_refusal(mission: Mission, fence: Fence) -> tuple[int, str] | None:
             if clearance < 0.0:
                 where = "inside" if not zone.inclusion else "outside"
                 item = index // 2 if mission.race is None else _item_of(mission, index)
-                return item, (f"{name} at ({x1:.1f}, {x2:.1f}) m is {where} the {zone.role} "
-                              f"{zone.kind} {zone.label} by {-clearance:.1f} m: the boat "
+                return item, (f"{name} at ({x1:.1f}, {x2:.1f}) m is {where} {zone.label}, "
+                              f"an {zone.role} {zone.kind}, by {-clearance:.1f} m: the boat "
                               f"cannot pass it inside the fence")
     return None
 
