@@ -118,15 +118,15 @@ def _run(mission: Path, tmp_path: Path, extra=(), fence: Path | None = None,
     return proc, out
 
 
-def _one_line(proc: subprocess.CompletedProcess) -> str:
+def _refused(proc: subprocess.CompletedProcess, out: Path) -> str:
+    """The one line of a run refused for its fence, exit 2, nothing commanded before it."""
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
-    return lines[0]
-
-
-def _nothing_commanded(out: Path) -> None:
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert lines[0].startswith("slalom run: the course does not fit the fence: ")
     sent = {f.msg.get_type() for f in read_tlog(out / "run.tlog") if f.ours}
     assert not sent & {"RC_CHANNELS_OVERRIDE", "COMMAND_LONG", "SET_MODE"}, sent
+    return lines[0]
 
 
 def test_a_buoy_in_the_autopilot_s_exclusion_zone_is_refused_before_sailing(tmp_path):
@@ -135,12 +135,10 @@ def test_a_buoy_in_the_autopilot_s_exclusion_zone_is_refused_before_sailing(tmp_
     fence = _fence_file(tmp_path / "fence.txt", SQUARE, (22.0, 0.0, 6.0))
     proc, out = _run(_fenced_buoys(tmp_path, "fence: {source: autopilot}\n"), tmp_path,
                      fence=fence, items=5)
-    line = _one_line(proc)
-    assert proc.returncode == 2, proc.stdout + proc.stderr
-    assert line.startswith("slalom run: the course does not fit the fence: gates[2] (gate 3, ")
+    line = _refused(proc, out)
+    assert "fit the fence: gates[2] (gate 3, " in line
     assert "is inside the autopilot's fence item 4, an exclusion circle, by" in line
     assert "2 zones from the autopilot's fence (5 items)" in proc.stdout
-    _nothing_commanded(out)
 
 
 def test_the_board_s_circle_fence_refuses_a_course_it_does_not_hold(tmp_path):
@@ -149,12 +147,9 @@ def test_the_board_s_circle_fence_refuses_a_course_it_does_not_hold(tmp_path):
     third buoy already lies outside the circle)."""
     proc, out = _run(BUOYS, tmp_path, extra=["--param", "FENCE_ENABLE=1",
                                              "--param", "FENCE_RADIUS=30"])
-    line = _one_line(proc)
-    assert proc.returncode == 2, proc.stdout + proc.stderr
-    assert line.startswith("slalom run: the course does not fit the fence: ")
+    line = _refused(proc, out)
     assert "is outside the board's circle (FENCE_RADIUS 30 m round home), an inclusion " in line
     assert "the board's circle fence: FENCE_RADIUS 30 m round home" in proc.stdout
-    _nothing_commanded(out)
 
 
 def test_a_course_inside_the_board_s_circle_is_flown_with_the_circle_among_its_zones(tmp_path):
