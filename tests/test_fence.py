@@ -58,6 +58,8 @@ def test_a_polygon_of_fewer_than_3_vertices_or_crossing_itself_is_no_fence():
     assert "no area" in Zone.polygon([(0, 0), (1, 1), (2, 2)], True).problem()
     assert "radius > 0" in Zone.circle((0.0, 0.0), 0.0, False).problem()
     assert Zone.polygon(SQUARE, True).problem() is None
+    closed = Zone.polygon([*SQUARE, SQUARE[0]], True)  # the ring closed on its first vertex
+    assert closed.problem() is None and closed.vertices == tuple(SQUARE)
     # a concave polygon (an L) is a fence: its sides touch only their neighbours
     ell = Zone.polygon([(0, 0), (20, 0), (20, 5), (5, 5), (5, 20), (0, 20)], True)
     assert ell.problem() is None and ell.area == pytest.approx(175.0)

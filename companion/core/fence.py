@@ -54,7 +54,20 @@ class Zone:
 
     @classmethod
     def polygon(cls, vertices: Sequence[Point], inclusion: bool, label: str = "") -> Zone:
-        return cls(inclusion, tuple((float(a), float(b)) for a, b in vertices), label=label)
+        """A polygon zone; a vertex that repeats the one before it, or a last vertex that
+        closes the ring on the first (as KML and older fence files write it), is dropped.
+
+        >>> len(Zone.polygon([(0, 0), (1, 0), (1, 0), (1, 1), (0, 0)], True).vertices)
+        3
+        """
+        points: list[Point] = []
+        for a, b in vertices:
+            p = (float(a), float(b))
+            if not points or p != points[-1]:
+                points.append(p)
+        if len(points) > 1 and points[-1] == points[0]:
+            points.pop()
+        return cls(inclusion, tuple(points), label=label)
 
     @classmethod
     def circle(cls, center: Point, radius: float, inclusion: bool, label: str = "") -> Zone:
