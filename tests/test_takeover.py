@@ -1,18 +1,25 @@
 """Who took the boat (issue 22, item 8): a mode the board takes by itself is said as what it
 is (a fence breach, a failsafe), "pilot took over" only for a pilot's switch; each has its own
 summary line and reason, exit status 3 all the same. Offline with the loop's fake link, then a
-companion told about no fence against the SITL with FENCE_ENABLE=1 and a small FENCE_RADIUS."""
+companion told about no fence against the SITL with an uploaded polygon it does not read; the
+SITL's own circle (FENCE_ENABLE=1, a small FENCE_RADIUS) 'slalom run' reads, and refuses a
+course it does not hold before sailing."""
 
 from __future__ import annotations
 
+import subprocess
 from dataclasses import dataclass, replace
 
 import pytest
 
 from companion.app.takeover import RECENT, takeover_of
+from companion.core.geo import LocalFrame
 from companion.link.telemetry import Telemetry
+from companion.mission import load_mission
+from tests.e2e import MISSIONS, ORIGIN, Flight, companion_cmd, read_tlog, sitl_for
 from tests.e2e import fly as fly_e2e
-from tests.e2e import read_tlog
+from tests.sitl_client import Client, mavlink
+from tests.sitl_process import ROOT, free_udp_port
 from tests.test_loop_rules import Boat, blocks, run, short
 
 
@@ -67,24 +74,55 @@ def test_a_pilots_switch_is_still_the_pilots_with_its_own_summary_line():
     assert r.result.trust_lines()[0] == "taken by          the pilot (mode ACRO)"
 
 
+def _upload_fence(url: str, vertices: list[tuple[float, float]]) -> int:
+    """An inclusion polygon uploaded as MAV_MISSION_TYPE_FENCE with pymavlink (each vertex an
+    item, param1 the vertex count); the MISSION_ACK result."""
+    c = Client(url, sysid=250)
+    try:
+        c.conn.wait_heartbeat(timeout=15)
+        c.mav.mission_count_send(1, 1, len(vertices), mavlink.MAV_MISSION_TYPE_FENCE)
+        for seq, (lat, lon) in enumerate(vertices):
+            c.wait("MISSION_REQUEST_INT", lambda m, seq=seq: m.seq == seq)
+            c.mav.mission_item_int_send(
+                1, 1, seq, mavlink.MAV_FRAME_GLOBAL,
+                mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, 0, 1, len(vertices), 0, 0,
+                0, round(lat * 1e7), round(lon * 1e7), 0, mavlink.MAV_MISSION_TYPE_FENCE)
+        return c.wait("MISSION_ACK").type
+    finally:
+        c.close()
+
+
 @pytest.mark.e2e
-def test_a_companion_told_of_no_fence_meets_the_boards_own_fence_and_says_so(tmp_path):
-    """The paper slalom's boat starts at home; the SITL's fence is a 30 m circle round it
-    (FENCE_ENABLE=1, FENCE_RADIUS=30, FENCE_ACTION 1: RTL) and the mission knows nothing of
-    it. The board takes the boat in RTL past 30 m with its own words; the companion says the
-    fence took it (not a pilot), exit 3, one release and no mode change of its own."""
-    flight = fly_e2e("paper-slalom.yaml", tmp_path,
-                     sitl_extra=["--param", "FENCE_ENABLE=1", "--param", "FENCE_RADIUS=30"])
+def test_a_companion_told_of_no_fence_meets_the_boards_polygon_and_says_so(tmp_path):
+    """The paper slalom's boat starts at home; the SITL's fence is an inclusion square 60 m
+    across round it, uploaded (FENCE_ENABLE=1, FENCE_TYPE=4: the polygon, no circle;
+    FENCE_ACTION 1: RTL) and the mission knows nothing of it (no ``fence:``, so the companion
+    does not download it). The board takes the boat in RTL past 30 m with its own words; the
+    companion says the fence took it (not a pilot), exit 3, one release and no mode change of
+    its own."""
+    path = MISSIONS / "paper-slalom.yaml"
+    mission = load_mission(path)
+    frame = LocalFrame(ORIGIN)
+    x1, x2 = mission.start.x1, mission.start.x2
+    square = [frame.to_geodetic(x1 + a, x2 + b)
+              for a, b in [(-30, -30), (30, -30), (30, 30), (-30, 30)]]
+    port = free_udp_port()
+    with sitl_for(mission, port, lockstep=True, tcp=True, extra=[
+            "--param", "FENCE_ENABLE=1", "--param", "FENCE_TYPE=4"]) as sitl:
+        assert _upload_fence(sitl.tcp, square) == mavlink.MAV_MISSION_ACCEPTED
+        proc = subprocess.run(companion_cmd(path, port, tmp_path), capture_output=True,
+                              text=True, timeout=240, cwd=ROOT)
+    flight = Flight(proc.returncode, proc.stdout + proc.stderr, tmp_path, sitl.lines)
     assert flight.returncode == 3, flight.stdout
     summary = flight.summary()
     assert summary["reason"] == ("the autopilot took the boat in RTL: fence breached "
-                                 "(Circle fence breached)")
+                                 "(Polygon fence breached)")
     assert summary["taken by"] == ("the autopilot, on a fence breach (mode RTL): "
-                                   "Circle fence breached")
+                                   "Polygon fence breached")
     passed, total = flight.gates()
     assert 0 < passed < total  # some of the course, then the fence
     assert "pilot took over" not in flight.stdout
-    assert any("Circle fence breached" in line and "mode RTL" in line
+    assert any("Polygon fence breached" in line and "mode RTL" in line
                for line in flight.sitl_lines)
     frames = read_tlog(tmp_path / "run.tlog")
     rtl_seen = min(f.t for f in frames if not f.ours and f.msg.get_type() == "HEARTBEAT"
@@ -97,6 +135,21 @@ def test_a_companion_told_of_no_fence_meets_the_boards_own_fence_and_says_so(tmp
     overrides = [f.msg for f in frames if f.ours and f.t > rtl_seen
                  and f.msg.get_type() == "RC_CHANNELS_OVERRIDE"]
     assert overrides and (overrides[-1].chan1_raw, overrides[-1].chan3_raw) == (0, 0)
+
+
+@pytest.mark.e2e
+def test_a_course_the_boards_circle_does_not_hold_is_refused_before_sailing(tmp_path):
+    """The SITL's circle fence of 30 m round home (FENCE_ENABLE=1, FENCE_RADIUS=30): 'slalom
+    run' reads it and, the paper slalom's gates lying further out, refuses the course before
+    it arms or commands anything, exit 2, in one line naming the gate and the circle."""
+    flight = fly_e2e("paper-slalom.yaml", tmp_path,
+                     sitl_extra=["--param", "FENCE_ENABLE=1", "--param", "FENCE_RADIUS=30"])
+    assert flight.returncode == 2, flight.stdout
+    assert ("slalom run: the course does not fit the fence: gates[" in flight.stdout
+            and "is outside the board's circle (FENCE_RADIUS 30 m round home), an inclusion "
+                "circle, by" in flight.stdout)
+    sent = {f.msg.get_type() for f in read_tlog(tmp_path / "run.tlog") if f.ours}
+    assert not sent & {"RC_CHANNELS_OVERRIDE", "COMMAND_LONG", "SET_MODE"}, sent
 
 
 def test_every_takeover_is_exit_status_3():
