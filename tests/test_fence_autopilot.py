@@ -188,3 +188,33 @@ def test_px4_s_stored_fence_is_downloaded_through_mavsdk(tmp_path):
     assert not circle.inclusion and circle.radius == pytest.approx(6.0)
     frame = LocalFrame(load_mission(BUOYS).origin)
     assert frame.to_local(*circle.center) == pytest.approx((30.0, 20.0), abs=0.02)
+
+
+def test_a_circle_enabled_by_mavproxys_fence_enable_is_seen_though_fence_enable_is_0(tmp_path):
+    """MAVProxy's ``fence enable`` sends MAV_CMD_DO_FENCE_ENABLE, which enables the board's
+    fence without setting FENCE_ENABLE (ArduPilot does not keep it); the board then streams
+    FENCE_STATUS, and 'slalom run' takes its 30 m circle from that: refused, exit 2."""
+    loaded = load_mission(BUOYS)
+    port = free_udp_port()
+    out = tmp_path / "run"
+    with sitl_for(loaded, port, lockstep=False, speedup=4.0, tcp=True, origin=loaded.origin,
+                  extra=["--param", "FENCE_RADIUS=30"]) as sitl:
+        proc = start_mavproxy(sitl.tcp, tmp_path, "fence,cmdlong", "fence enable",
+                              "--target-system", "1", "--target-component", "1")
+        said: list[str] = []
+        try:
+            assert proc.stdout is not None
+            for line in proc.stdout:
+                said.append(line)
+                if "DO_FENCE_ENABLE: ACCEPTED" in line:
+                    break
+        finally:
+            stop_process(proc)
+        assert any("DO_FENCE_ENABLE: ACCEPTED" in line for line in said), "".join(said)
+        run = subprocess.run(companion_cmd(BUOYS, port, out, lockstep=False, speedup=4.0,
+                                           origin=loaded.origin),
+                             capture_output=True, text=True, timeout=180, cwd=ROOT)
+    line = _refused(run, out)
+    assert "is outside the board's circle (FENCE_RADIUS 30 m round home)" in line
+    assert "the board's fence is enabled (it sends FENCE_STATUS), though FENCE_ENABLE is 0" in (
+        run.stdout)

@@ -211,6 +211,13 @@ class _Board:
     def download_fence(self, timeout: float = 10.0):
         return self.fence
 
+    def telemetry(self):
+        from companion.link.telemetry import Telemetry
+
+        return Telemetry(fence_status_at=self.fence_status_at)
+
+    fence_status_at = -math.inf  # no FENCE_STATUS seen: no fence enabled by command
+
 
 def _buoys_mission():
     return load_mission(Path(__file__).parents[1] / "missions" / "buoys.yaml")
@@ -236,6 +243,10 @@ def test_run_takes_the_board_s_circle_and_margin_and_refuses_a_path_within_it():
                                          r"margin of the board's circle \(FENCE_RADIUS"):
         fence_for_run(_Board(board, home), mission, 1.0)
     # FENCE_ENABLE 0, or no circle bit: no zone, and nothing more is asked
-    off = _Board({**board, "FENCE_ENABLE": 0}, home)
-    assert not fence_for_run(off, mission, 1.0)[1].zones and off.asked == ["FENCE_ENABLE"]
+    off = _Board({**board, "FENCE_ENABLE": 0, "FENCE_RADIUS": furthest + 20.0}, home)
+    assert not fence_for_run(off, mission, 1.0, patience=0.0)[1].zones
+    assert off.asked == ["FENCE_ENABLE"]
+    # ... unless the board streams FENCE_STATUS: enabled by MAV_CMD_DO_FENCE_ENABLE
+    off.fence_status_at = 12.0
+    assert len(fence_for_run(off, mission, 1.0, patience=0.0)[1].zones) == 1
     assert not fence_for_run(_Board({**board, "FENCE_TYPE": 4}, home), mission, 1.0)[1].zones
