@@ -25,6 +25,7 @@ from companion.argtypes import InputError, floats, number, one_line_errors, whol
 from companion.core.race import GateSpec
 from companion.mission import Mission, MissionError, load_mission
 from companion.mission.course import course_lines, wide_lines
+from companion.mission.fence_file import check_lines
 
 __all__ = ["main"]
 
@@ -77,6 +78,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
               f"{mission.boat.model} boat, control at {mission.rate_hz:g} Hz")
         print("  the gates come later: 'slalom run' downloads them before it flies, lays the "
               "path through them and reports the course (turns, tacks) then")
+        for line in check_lines(mission):
+            print(line)
         return EXIT_OK
     race = mission.race
     if race is None or (race.laps == 1 and race.noun == "gates"):
@@ -88,7 +91,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
         counted = f"{race.count - marks} gates and {marks} marks to pass"
     print(f"{args.mission}: ok: {mission.path_kind} path, {counted}, "
           f"{mission.boat.model} boat, control at {mission.rate_hz:g} Hz")
-    for line in course_lines(mission) + wide_lines(mission) + _feasibility(mission):
+    for line in (course_lines(mission) + wide_lines(mission) + check_lines(mission)
+                 + _feasibility(mission)):
         print(line)
     return EXIT_OK
 
