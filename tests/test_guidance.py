@@ -69,7 +69,9 @@ def test_the_situation_reads_the_wind_and_the_path():
     on = _seen(x2=0.0)
     assert wrap_pi(on.eye) == pytest.approx(0.0, abs=1e-12) and on.alpha == 0.0  # dead upwind
     s = _seen(x2=2.0, heading_deg=60.0)
-    assert -math.pi / 2 < s.alpha < 0.0  # off the path, the field turns back to it
+    assert s.alpha == 0.0  # off the path but inside the corridor: the path itself is beaten
+    far = _seen(x2=12.0, heading_deg=60.0)  # beyond twice the corridor's half-width
+    assert -math.pi / 2 < far.alpha < 0.0  # the field's direction, which turns back to it
     assert s.bow == pytest.approx(math.radians(60.0)) and s.bow_side == 1.0
     assert (s.e, s.tau) == pytest.approx((2.0, 0.0))
     assert s.return_heading == pytest.approx(-P.intercept)  # left of the path: back to the right
@@ -97,11 +99,15 @@ def test_into_irons_on_the_tack_toward_the_path_or_beating_on_the_tack_it_was_ma
     for mode in (FOLLOW, RETURN):
         into = recover(P, s, _ts(mode, tack=1.0))
         assert (into.mode, into.tack, into.timer) == (RECOVER, -1.0, 0.0)
-    # beating, stopped in a tack to q = +1: it bears away onto that tack, not back, or the
-    # next cycle's beat would ask for the same tack again and stop in it again
-    for tack in (1.0, -1.0):
-        into = recover(P, s, _ts(BEAT, tack=tack))
-        assert (into.mode, into.tack, into.timer) == (RECOVER, tack, 0.0)
+    # beating, stopped in a tack to q = -1 before the eye (the bow still on the old tack's
+    # side): it bears away onto that tack, not back, or the next cycle's beat would ask for
+    # the same tack again and stop in it again
+    into = recover(P, s, _ts(BEAT, tack=-1.0))
+    assert (into.mode, into.tack, into.timer) == (RECOVER, -1.0, 0.0)
+    # ... stopped in a tack to q = +1 past the eye (the bow on the new tack's side): not in
+    # irons, the beat finishes the tack (the wind pushes it astern, the rudder reversed)
+    onto = recover(P, s, _ts(BEAT, tack=1.0))
+    assert (onto.mode, onto.tack, onto.timer) == (BEAT, 1.0, 3.0)
     assert recover(P, _seen(heading_deg=70.0, speed=0.1), _ts(BEAT)).mode == BEAT  # bow clear
     # stopped 60 deg off the wind, outside the padded zone but inside the sector recovering
     # bears away to (65 deg), for recover_timeout: in irons too, or nothing would trim the

@@ -14,6 +14,7 @@ import pytest
 from companion.app.cli import main
 from companion.app.records import read_record
 from companion.core.frames import Wind
+from companion.core.metrics import tacks
 from companion.mission import load_mission
 from companion.sim.simulate import simulate
 from companion.sim.sweep import sweep
@@ -41,7 +42,12 @@ def test_sweep_table_and_figures():
     alone = simulate(replace(REALISTIC, wind=Wind.from_compass(3.0, 90.0))).summary()
     assert result.time[1, 1] == pytest.approx(alone.time_to_last_gate)
     assert result.tacks[1, 1] > 10 and result.tacks[0, 1] == 0
-    assert result.recoveries[1, 1] > 0 and result.recoveries[0, 1] == 0
+    # the tacks are the bow's crossings of the wind's eye (any mode), and they end on the new
+    # tack: at most one recovery from irons per 20 tacks (issue 20)
+    alone_traj = simulate(replace(REALISTIC, wind=Wind.from_compass(3.0, 90.0)))
+    eye = Wind.from_compass(3.0, 90.0).toward
+    assert result.tacks[1, 1] == tacks(alone_traj.state[:, 2, 0], eye).sum()
+    assert 20 * result.recoveries[1, 1] <= result.tacks[1, 1] and result.recoveries[0, 1] == 0
     lines = result.table()
     assert lines[0].split() == ["from", "[deg]", "2", "m/s", "3", "m/s"]
     assert lines[3].split()[:4] == ["90", "4/6", "-", str(result.tacks[1, 0])]
@@ -75,26 +81,32 @@ def test_slalom_sweep_bad_input_is_one_line_exit_2(argv, capsys):
     assert len(err.splitlines()) == 1
 
 
-def test_the_run_plot_marks_tacks_and_recoveries(tmp_path, capsys, monkeypatch):
-    """sim --csv carries mode and tack; sim --plot and plot RECORD draw them."""
+def test_the_run_plot_marks_tacks_where_the_bow_crossed_the_eye(tmp_path, capsys, monkeypatch):
+    """sim --csv carries mode, tack and heading; sim --plot and plot RECORD draw the beats
+    and, as the sweep counts them, the tacks: the bow through the wind's eye."""
     path = tmp_path / "upwind.yaml"
     text = Path(REALISTIC.source).read_text()
     path.write_text(text.replace("from_compass_deg: 0", "from_compass_deg: 90"))
     drawn = {}
     import companion.app.plot as plot
 
-    def mark(ax, x1, x2, mode, tack):
+    def beats(ax, x1, x2, mode):
         drawn["beat"] = int(np.count_nonzero(mode == plot.BEAT))
-        drawn["tacks"] = int(np.count_nonzero((np.diff(tack) != 0) & (mode[1:] == plot.BEAT)))
-        return original(ax, x1, x2, mode, tack)
+        return original_beats(ax, x1, x2, mode)
 
-    original = plot._mark_tacking
-    monkeypatch.setattr(plot, "_mark_tacking", mark)
+    def marks(ax, x1, x2, heading, wind_toward):
+        drawn["tacks"] = int(np.count_nonzero(tacks(heading, wind_toward)))
+        return original_marks(ax, x1, x2, heading, wind_toward)
+
+    original_beats, original_marks = plot._mark_tacking, plot._mark_tacks
+    monkeypatch.setattr(plot, "_mark_tacking", beats)
+    monkeypatch.setattr(plot, "_mark_tacks", marks)
     csv, png = tmp_path / "up.csv", tmp_path / "up.png"
     assert main(["sim", str(path), "--csv", str(csv), "--plot", str(png)]) == 0
     c = read_record(csv).columns
-    assert set(np.unique(c["mode"])) == {0, 1, 2, 3} and set(np.unique(c["tack"])) == {-1, 1}
-    assert drawn["tacks"] > 10 and png.stat().st_size > 20_000
+    assert {0, 1} <= set(np.unique(c["mode"])) and set(np.unique(c["tack"])) == {-1, 1}
+    swept = sweep(replace(REALISTIC, wind=Wind.from_compass(3.0, 90.0)), directions=4)
+    assert drawn["tacks"] == swept.tacks[1, 0] > 10 and png.stat().st_size > 20_000
     first = dict(drawn)
     drawn.clear()
     assert main(["plot", str(csv), str(path), "-o", str(tmp_path / "again.png")]) == 0

@@ -110,7 +110,8 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         plot_run(mission, traj.t, x[:, 0], x[:, 1], args.plot,
                  title=f"{mission.name}: {label}",
                  mode=None if traj.mode is None else traj.mode[:, 0],
-                 tack=None if traj.tack is None else traj.tack[:, 0])
+                 tack=None if traj.tack is None else traj.tack[:, 0], heading=x[:, 2],
+                 wind_toward=None if mission.wind is None else mission.wind.toward)
         print(f"  wrote {args.plot}")
     return EXIT_OK if summary.all_gates else EXIT_MISSED
 

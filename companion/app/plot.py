@@ -23,6 +23,7 @@ from companion.app import records
 from companion.core.fields import LineField, SineSlalomField, VanDerPolField
 from companion.core.frames import Wind
 from companion.core.gate_path import GatePathField
+from companion.core.metrics import tacks as eye_crossings
 from companion.core.tacking import BEAT, RECOVER  # the record's ``mode`` column
 from companion.mission import Mission
 
@@ -34,7 +35,8 @@ __all__ = ["MAX_POINTS", "Track", "plot_record", "plot_run", "plot_sweep", "read
 # samples drawn at most: 5.5 hours at 10 Hz in full; a longer record is thinned evenly (every
 # change of the guidance's mode or tack kept), so its picture costs a few MB whatever its length
 MAX_POINTS = 200_000
-_DRAWN = ("t_s", "x1_m", "x2_m", "mode", "tack", "cross_track_m")
+_DRAWN = ("t_s", "x1_m", "x2_m", "mode", "tack", "cross_track_m", "heading_rad",
+          "wind_toward_rad")
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,8 @@ class Track:
     mode: np.ndarray
     tack: np.ndarray
     cross_track: np.ndarray  # [m]
+    heading: np.ndarray  # [rad]
+    wind_toward: np.ndarray  # [rad]
 
 
 def _count_lines(path: str | Path) -> int:
@@ -102,7 +106,9 @@ def plot_record(mission: Mission, path: str | Path, out: str | Path,
     ``out``, from the file: the rows are never all in memory."""
     track = read_track(path)
     plot_run(mission, track.t, track.x1, track.x2, out, title=title, mode=track.mode,
-             tack=track.tack, cross_track=track.cross_track)
+             tack=track.tack, cross_track=track.cross_track, heading=track.heading,
+             wind_toward=(track.wind_toward if np.isfinite(track.wind_toward).any()
+                          else mission.wind.toward if mission.wind is not None else None))
 
 
 
@@ -116,11 +122,15 @@ def plot_run(
     mode: np.ndarray | None = None,
     tack: np.ndarray | None = None,
     cross_track: np.ndarray | None = None,
+    heading: np.ndarray | None = None,
+    wind_toward: np.ndarray | float | None = None,
 ) -> None:
     """Draw one boat's run of ``mission`` to the PNG ``out``; ``mode`` and ``tack`` (the
     guidance's, per sample; None or all NaN for a boat that does not tack) mark the beats,
     the tacks and the recoveries from irons; ``cross_track`` (a record's, per sample; NaN
-    where not known) saves working it out again. Samples without a position (a live record's
+    where not known) saves working it out again; ``heading`` and ``wind_toward`` (per sample,
+    or the wind a float) place the tacks, the bow through the wind's eye in any mode
+    (:func:`companion.core.metrics.tacks`). Samples without a position (a live record's
     stale cycles) are left out."""
     import matplotlib
 
@@ -130,6 +140,9 @@ def plot_run(
         mode = None if mode is None else np.asarray(mode)[known]
         tack = None if tack is None else np.asarray(tack)[known]
         cross_track = None if cross_track is None else np.asarray(cross_track)[known]
+        heading = None if heading is None else np.asarray(heading)[known]
+        if isinstance(wind_toward, np.ndarray):
+            wind_toward = wind_toward[known]
     if cross_track is None or not np.isfinite(cross_track).all():
         cross_track = np.asarray(mission.field.cross_track(x1, x2), dtype=float)
 
@@ -142,7 +155,9 @@ def plot_run(
     tacking = mode is not None and tack is not None and bool(np.isfinite(mode).any())
     _draw_course(ax, mission, x1, x2, title)
     if mode is not None and tack is not None and tacking:
-        _mark_tacking(ax, x1, x2, np.asarray(mode, float), np.asarray(tack, float))
+        _mark_tacking(ax, x1, x2, np.asarray(mode, float))
+    if heading is not None and wind_toward is not None:
+        _mark_tacks(ax, x1, x2, heading, wind_toward)
     ax.legend(loc="upper right", fontsize=8)
     _draw_error(ax_err, t, cross_track, np.asarray(mode, float) if tacking else None)
     fig.savefig(out, dpi=110)
@@ -188,17 +203,24 @@ def _draw_error(ax: Axes, t: np.ndarray, cross_track: np.ndarray,
     ax.grid(alpha=0.3)
 
 
-def _mark_tacking(ax: Axes, x1: np.ndarray, x2: np.ndarray, mode: np.ndarray,
-                  tack: np.ndarray) -> None:
-    """Beats drawn over the track in orange, each tack a triangle, each recovery from irons
-    purple with a cross where it began."""
+def _mark_tacks(ax: Axes, x1: np.ndarray, x2: np.ndarray, heading: np.ndarray,
+               wind_toward: np.ndarray | float) -> None:
+    """Each tack (the bow through the wind's eye) a triangle."""
+    wind = np.asarray(wind_toward, dtype=float)
+    known = np.isfinite(np.asarray(heading, float)) & np.isfinite(wind)
+    done = np.flatnonzero(eye_crossings(np.where(known, heading, 0.0),
+                                        np.where(known, wind, 0.0)) & known)
+    if len(done):
+        ax.plot(x1[done], x2[done], "^", color="tab:orange", mec="black", mew=0.5, ms=6,
+                ls="none", label=f"tack ({len(done)})")
+
+
+def _mark_tacking(ax: Axes, x1: np.ndarray, x2: np.ndarray, mode: np.ndarray) -> None:
+    """Beats drawn over the track in orange, each recovery from irons purple with a cross
+    where it began."""
     beat = np.where(mode == BEAT, x2, np.nan)
     if np.isfinite(beat).any():
         ax.plot(x1, beat, color="tab:orange", lw=1.6, label="beating")
-    tacks = np.flatnonzero((np.diff(tack) != 0) & (mode[1:] == BEAT)) + 1
-    if len(tacks):
-        ax.plot(x1[tacks], x2[tacks], "^", color="tab:orange", mec="black", mew=0.5, ms=6,
-                ls="none", label=f"tack ({len(tacks)})")
     rec = np.where(mode == RECOVER, x2, np.nan)
     if np.isfinite(rec).any():
         starts = np.flatnonzero((mode[1:] == RECOVER) & (mode[:-1] != RECOVER)) + 1

@@ -10,6 +10,13 @@ The guidance (:mod:`companion.core.guidance`) reads two things from the course e
   per metre before the gate up to ``widest`` (ArduPilot's SAIL_XTRACK_MAX, 10 m). A corridor
   narrower than the gate over a whole upwind leg would have the boat tack every couple of
   metres (a tack of the realistic boat costs about 6 s), so it narrows as the gate comes.
+  On a long beat a 10 m corridor still costs a tack every ``2 w / tan(beta)`` metres made good
+  (about 70 on 1.2 km). ``long_beat`` (the mission's ``sailing.corridor_max_m``) lets it grow
+  to that: its edges are then the laylines through the corridor's edges at the gate (at the
+  beating angle beta off the gate's way, ``inner + layline_slope along`` with ``layline_slope
+  = tan(beta)``) up to ``long_beat``, so the boat tacks about ``L tan(beta) / (2 long_beat)``
+  times on a beat of length L, and once more where the funnel's edge meets its course: on
+  the layline, from which the other tack fetches the gate.
 
 Both are written once for one boat (floats) and a batch (arrays), like the rest of the core.
 """
@@ -30,7 +37,9 @@ from companion.core.gate_path import GatePathField
 from companion.core.gates import Gate
 from companion.core.numeric import Mask, Num, xp
 
-__all__ = ["Corridor", "GateIndex", "GateView", "path_frame"]
+__all__ = ["XTRACK_MAX", "Corridor", "GateIndex", "GateView", "path_frame"]
+
+XTRACK_MAX = 10.0  # [m] ArduPilot Rover's SAIL_XTRACK_MAX: the corridor's default half-width
 
 GateIndex = int | NDArray[np.int_]  # the next gate's index, of one boat or of each boat
 
@@ -86,7 +95,7 @@ class GateView(NamedTuple):
     A NamedTuple, not a frozen dataclass: one boat builds two every cycle."""
 
     half_width: Num  # w [m]
-    near: Mask  # inside the funnel of a gate ahead
+    near: Mask  # inside the funnel of a gate ahead (on a long-beat corridor: a gate ahead)
     along: Num  # [m] to the gate's line, along the way through it (> 0 before it)
     across: Num  # [m] from the gate's centre along its left normal
     direction: Num  # [rad] the way through the gate
@@ -107,6 +116,10 @@ class Corridor:
     [0.75, 1.75, 10.0]
     >>> c.ahead(1, 0.0, 0.0).near  # no gate left
     False
+    >>> wide = Corridor.from_gates((Gate((10.0, 0.0), 3.0, 0.0),), long_beat=100.0,
+    ...                            layline_slope=1.0)  # the laylines at 45 deg
+    >>> [float(wide.ahead(0, x, 0.0).half_width) for x in (8.0, -10.0, -500.0)]
+    [2.75, 20.75, 100.0]
     """
 
     centers: NDArray[np.float64]  # (gates, 2) [m]
@@ -114,19 +127,35 @@ class Corridor:
     inner: NDArray[np.float64]  # (gates,) half-width at each gate [m]
     half_gates: NDArray[np.float64]  # (gates,) each gate's half-width [m]
     opening: float = 0.5  # [m of half-width per m before the gate]
-    widest: float = 10.0  # [m], half-width far from the gates (and after the last one)
+    widest: float = XTRACK_MAX  # [m], half-width far from the gates (and after the last one)
+    long_beat: float = XTRACK_MAX  # [m] >= widest: the half-width far from a gate ahead
+    layline_slope: float = 0.0  # [m per m] the opening beyond ``widest``: tan(beta)
 
     @classmethod
     def from_gates(cls, gates: Sequence[Gate], width: float | None = None, *,
                    fraction: float = 0.5, opening: float = 0.5,
-                   widest: float = 10.0) -> Corridor:
+                   widest: float = XTRACK_MAX, long_beat: float | None = None,
+                   layline_slope: float = 0.0) -> Corridor:
         """``width``: the corridor's full width at every gate [m]; default ``fraction`` of
-        each gate's width."""
+        each gate's width. ``long_beat`` (default ``widest``): how wide it grows far from a
+        gate, opening at ``layline_slope`` beyond ``widest``."""
         inner = [0.5 * (width if width is not None else fraction * g.width) for g in gates]
         return cls(np.array([g.center for g in gates], dtype=float).reshape(-1, 2),
                    np.array([g.direction for g in gates], dtype=float),
                    np.array(inner, dtype=float), np.array([0.5 * g.width for g in gates]),
-                   opening, widest)
+                   opening, widest, max(widest, long_beat or widest), layline_slope)
+
+    def _funnel(self, inner: Num, along: Num) -> Num:
+        """The half-width ``along`` metres before a gate of corridor half-width ``inner``:
+        ``inner + opening along`` up to ``widest``; on a long beat (``long_beat`` wider) the
+        laylines through the corridor's edges at the gate, ``inner + layline_slope along``,
+        where they are wider, up to ``long_beat``."""
+        m = xp(inner, along)
+        w = m.minimum(inner + self.opening * along, m.like(along, self.widest))
+        if self.long_beat <= self.widest:
+            return w
+        return m.maximum(w, m.minimum(inner + self.layline_slope * along,
+                                      m.like(along, self.long_beat)))
 
     @cached_property
     def _floats(self) -> tuple[tuple[float, float, float, float, float, float, float], ...]:
@@ -151,8 +180,11 @@ class Corridor:
             along = (cx - x1) * ux + (cy - x2) * uy
             if along >= 0.0:
                 across = -(x1 - cx) * uy + (x2 - cy) * ux
-                w = min(inner + self.opening * along, self.widest)
-                return GateView(w, w < self.widest, along, across, g, inner, half, ux, uy)
+                if self.long_beat <= self.widest:
+                    w = min(inner + self.opening * along, self.widest)
+                    return GateView(w, w < self.widest, along, across, g, inner, half, ux, uy)
+                w = float(self._funnel(inner, along))
+                return GateView(w, True, along, across, g, inner, half, ux, uy)
             k += 1
         return GateView(self.widest, False, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
 
@@ -175,7 +207,7 @@ class Corridor:
         ux, uy = np.cos(g), np.sin(g)
         along = (c[..., 0] - x1) * ux + (c[..., 1] - x2) * uy
         across = -(x1 - c[..., 0]) * uy + (x2 - c[..., 1]) * ux
-        w = np.where(has, np.minimum(self.inner[kk] + self.opening * along, self.widest),
-                     self.widest)
-        return GateView(w, has & (w < self.widest), along, across, g, self.inner[kk],
+        w = np.where(has, self._funnel(self.inner[kk], along), self.widest)
+        near = has & (w < self.widest) if self.long_beat <= self.widest else has
+        return GateView(w, near, along, across, g, self.inner[kk],
                         self.half_gates[kk], ux, uy)

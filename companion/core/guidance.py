@@ -212,12 +212,22 @@ def situation(field: VectorField, params: TackingParams, state: BoatState, wind:
     e, tau = path_frame(field, x1, x2)
     view = corridor.ahead(next_gate, x1, x2)
     ret_heading = tau - m.where(e > 0.0, params.intercept, -params.intercept)
+    # Jaulin and Le Bars' rule: inside the corridor, a path that itself heads into the padded
+    # zone is beaten whatever the field's pull toward it says (a pull of atan(gain e) would
+    # otherwise end the beat metres from the path and tack there, whatever the corridor); out
+    # to twice the corridor's half-width, so that the beat's own rule tacks at the edge (and a
+    # tack's overshoot past it stays a beat), not the field
+    alpha = wrap_pi(m.arctan2(b, a) - eye)
+    along_path = wrap_pi(tau - eye)
+    on_beat = ((m.abs(e) < 2.0 * view.half_width) & (m.abs(along_path) < params.close_hauled)
+               & (m.abs(along_path) < m.abs(alpha)))
+    alpha = m.where(on_beat, along_path, alpha)
     cg, sg = view.cos_direction, view.sin_direction  # the gate's direction
     bearing = m.arctan2(-view.across * cg + view.along * sg, view.along * cg + view.across * sg)
     to_gate = wrap_pi(bearing - eye)
     gate_clear = (view.near & (m.abs(to_gate) >= params.close_hauled)
                   & (m.abs(to_gate) <= 0.5 * math.pi))
-    return Situation(m, x1, x2, v, eye, wrap_pi(m.arctan2(b, a) - eye), bow, e, tau, view,
+    return Situation(m, x1, x2, v, eye, alpha, bow, e, tau, view,
                      zero, m.where(bow < 0.0, -1.0, 1.0), ret_heading, bearing, to_gate,
                      gate_clear)
 
@@ -250,7 +260,12 @@ def recover(params: TackingParams, s: Situation, ts: TackState) -> TackState:
     # timed out of a recovery in too light a wind follows for as long before trying again
     beside = ((m.abs(s.bow) >= zb) & (m.abs(s.bow) < zb + params.bear_away)
               & (timer >= params.recover_timeout))
-    stall = (mode != _RECOVER) & (s.speed < params.stall_speed) & (in_zone | beside)
+    # beating, stopped past the eye on the side of the tack it is making, the boat is not in
+    # irons but falling onto its new tack: the wind on its let-fly sail pushes it astern and
+    # the beat's rudder, reversed in sternway (eq. 29), turns the bow on (the realistic boat
+    # loses its way in every tack from close-hauled and ends them so)
+    stall = ((mode != _RECOVER) & (s.speed < params.stall_speed)
+             & ((in_zone & ((mode != _BEAT) | (q * s.bow <= 0.0))) | beside))
     return TackState(m.where(stall, zero + _RECOVER, mode),
                      m.branch(stall & (mode != _BEAT),
                               lambda: m.where(in_zone, tack_toward_path(params, s), s.bow_side),
@@ -278,11 +293,13 @@ def follow_or_beat(params: TackingParams, s: Situation, ts: TackState) -> TackSt
 
 def return_to_path(params: TackingParams, s: Situation, ts: TackState) -> TackState:
     """Following outside the corridor (|e| > w): RETURN to the path at the intercept angle;
-    returning on a heading inside the no-go zone: BEAT back instead."""
+    returning on a heading inside the padded zone (a boat makes no speed at the no-go
+    zone's edge): BEAT back instead."""
     m, zero = s.m, s.zero
     out = (ts.mode == _FOLLOW) & (m.abs(s.e) > s.view.half_width)
     mode = m.where(out, zero + _RETURN, ts.mode)
-    blocked = (mode == _RETURN) & (m.abs(wrap_pi(s.return_heading - s.eye)) < params.no_go)
+    blocked = ((mode == _RETURN)
+               & (m.abs(wrap_pi(s.return_heading - s.eye)) < params.close_hauled))
     return TackState(m.where(blocked, zero + _BEAT, mode), ts.tack, m.where(out, zero, ts.timer))
 
 

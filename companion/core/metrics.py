@@ -1,10 +1,12 @@
-"""What a run achieved: gates, cross-track error, speed. Shared by the offline simulator and
-the companion's live runs, so both report the same figures the same way.
+"""What a run achieved: gates, cross-track error, speed, tacks. Shared by the offline simulator
+and the companion's live runs, so both report the same figures the same way.
 
 :func:`summarize` takes a whole run's samples at once (the simulator has them);
 :class:`RunMetrics` takes them one at a time as a live run makes them and keeps only running
 sums, so a run of any length costs the same memory; both give the same :class:`RunSummary`.
 :class:`Running` is the running mean, spread and range of one figure (the loop's timing).
+:func:`tacks` finds where the bow crossed the wind's eye: a tack, whatever the guidance's mode
+(the sweep's count, the plots' markers, a record's, all the same way).
 """
 
 from __future__ import annotations
@@ -19,7 +21,9 @@ import numpy as np
 from companion.core.fields import VectorField
 from companion.core.race import RaceCourse
 
-__all__ = ["RunMetrics", "RunSummary", "Running", "summarize"]
+__all__ = ["TACK_BAND", "RunMetrics", "RunSummary", "Running", "summarize", "tacks"]
+
+TACK_BAND = math.radians(10.0)  # [rad] a tack is done this far past the wind's eye
 
 
 @dataclass(frozen=True)
@@ -269,3 +273,31 @@ class RunMetrics:
         if isinstance(self.field, RaceCourse):
             return np.asarray(self.field.cross_track(x1, x2, next_gate), dtype=float)
         return np.asarray(self.field.cross_track(x1, x2), dtype=float)
+
+
+def tacks(heading: np.ndarray, wind_toward: float | np.ndarray,
+          band: float = TACK_BAND) -> np.ndarray:
+    """Where the bow crossed the wind's eye: True at each sample (axis 0) where a tack is done.
+
+    A tack is the bow going through the direction the wind comes from, in any mode (a beat's
+    tack, a turn of the field law, one finished in sternway). The bow's side of the wind's
+    axis is latched once it is ``band`` clear of the axis (a Schmitt trigger: a bow that
+    wavers head to wind counts once per crossing, not once per sample), and a change of side
+    is a tack when it happens with the bow forward of abeam (through the eye), a gybe when
+    aft of it (through dead downwind). ``heading`` (samples,) or (samples, boats) [rad];
+    ``wind_toward`` [rad], a float or one per boat (boats,).
+
+    >>> deg = np.radians([60, 30, 5, -5, -30, -60, -120, -175, 175, 120])  # wind toward pi
+    >>> np.flatnonzero(tacks(deg, math.pi)).tolist()  # through the eye once; the gybe is not
+    [4]
+    """
+    theta = np.asarray(heading, dtype=float)
+    bow = np.angle(np.exp(1j * (theta - (np.asarray(wind_toward, dtype=float) + math.pi))))
+    sin_b = np.sin(bow)
+    side = np.where(np.abs(sin_b) > math.sin(band), np.sign(sin_b), 0.0)
+    index = np.arange(len(side)).reshape((-1,) + (1,) * (side.ndim - 1))
+    last = np.maximum.accumulate(np.where(side != 0.0, index, 0), axis=0)
+    held = np.take_along_axis(side, last, axis=0)  # the last side the bow was clear on
+    change = np.zeros(side.shape, dtype=bool)
+    change[1:] = (held[1:] != held[:-1]) & (held[:-1] != 0.0)
+    return change & (np.cos(bow) > 0.0)

@@ -76,6 +76,8 @@ class _Sailing(Protocol):
     def no_go(self) -> float | None: ...  # [rad]
     @property
     def corridor(self) -> float | None: ...  # [m]
+    @property
+    def corridor_max(self) -> float: ...  # [m]
 
 
 class _Sailed(Protocol):
@@ -99,6 +101,12 @@ def tacking_for(mission: _Sailed) -> TackingParams | None:
 
 def corridor_for(mission: _Sailed, race: RaceCourse | None = None) -> Corridor:
     """The corridor around the mission's path, narrowing to each of its gates; on a race
-    course (``race``: the one flown, its approach laid), to what each item aims at."""
+    course (``race``: the one flown, its approach laid), to what each item aims at. Far from
+    a gate it is ArduPilot's 10 m each side, or on a long beat up to the mission's
+    ``sailing.corridor_max_m``, opening parallel to the laylines (at the tangent of the
+    beating angle, :attr:`TackingParams.close_hauled`)."""
     gates = mission.gates if race is None else race.corridor_gates
-    return Corridor.from_gates(gates, mission.sailing.corridor)
+    params = tacking_for(mission)
+    slope = math.tan(params.close_hauled) if params is not None else 0.0
+    return Corridor.from_gates(gates, mission.sailing.corridor,
+                               long_beat=mission.sailing.corridor_max, layline_slope=slope)

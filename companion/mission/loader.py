@@ -18,6 +18,7 @@ from typing import Any, Literal, cast, overload
 
 import yaml
 
+from companion.core.corridor import XTRACK_MAX
 from companion.core.fields import LineField, SineSlalomField, VanDerPolField, VectorField
 from companion.core.frames import DEFAULT_X1_BEARING_DEG, Wind
 from companion.core.gate_path import DEFAULT_GAIN, GatePathField
@@ -700,8 +701,17 @@ def _sailing(doc: _Located | None, boat: BoatSpec, gates: tuple[Gate, ...],
     if no_go is None and corridor is not None:
         raise doc.error("corridor_m", "needs no_go_deg: this boat model does not tack "
                                       "unless the mission gives its no-go angle")
+    widest = doc.number("corridor_max_m", XTRACK_MAX)
+    if widest < XTRACK_MAX:
+        raise doc.error("corridor_max_m", f"must be at least ArduPilot's SAIL_XTRACK_MAX, "
+                                          f"{XTRACK_MAX:g} m (the corridor's half-width far "
+                                          f"from the gates), got {widest:g}")
+    if no_go is None and widest != XTRACK_MAX:
+        raise doc.error("corridor_max_m", "needs no_go_deg: this boat model does not tack "
+                                          "unless the mission gives its no-go angle")
     doc.finish()
-    return SailingSpec(no_go=None if no_go is None else math.radians(no_go), corridor=corridor)
+    return SailingSpec(no_go=None if no_go is None else math.radians(no_go), corridor=corridor,
+                       corridor_max=widest)
 
 
 def _boat(doc: _Located) -> BoatSpec:

@@ -11,6 +11,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from companion.core.corridor import XTRACK_MAX
 from companion.core.fields import VectorField
 from companion.core.frames import Wind
 from companion.core.gates import Gate
@@ -106,6 +107,7 @@ class SailingSpec:
     no_go: float | None = None  # [rad] the no-go angle; None: no tacking (the paper's boat)
     corridor: float | None = None  # [m] the corridor's full width at the gates; None: half
     #                                each gate's width
+    corridor_max: float = XTRACK_MAX  # [m] the corridor's widest half-width, on a long beat
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from companion.core.frames import DEFAULT_X1_BEARING_DEG, Wind
-from companion.core.tacking import BEAT, RECOVER
+from companion.core.metrics import tacks as eye_crossings
+from companion.core.tacking import RECOVER
 from companion.mission import Mission
 from companion.sim.simulate import simulate, start_states
 
@@ -23,7 +24,7 @@ __all__ = ["Sweep", "sweep"]
 @dataclass(frozen=True)
 class Sweep:
     """Per wind (directions x speeds): gates passed, time to the last gate (NaN if not all
-    passed), tacks and recoveries from irons."""
+    passed), tacks (the bow through the wind's eye, in any mode) and recoveries from irons."""
 
     mission: Mission
     directions: np.ndarray  # (d,) compass degrees the wind comes FROM
@@ -94,12 +95,18 @@ def sweep(mission: Mission, directions: int = 12, speeds: Sequence[float] | None
     out_of_time = in_order & (passed < len(mission.gates))
     time = np.where(passed == len(mission.gates), np.nanmax(traj.pass_time, axis=1)
                     if len(mission.gates) else 0.0, np.nan)
-    if traj.mode is not None and traj.tack is not None:
-        mode, tack = traj.mode, traj.tack
-        tacks = ((np.diff(tack, axis=0) != 0) & (mode[1:] == BEAT)).sum(axis=0)
-        recoveries = ((mode[1:] == RECOVER) & (mode[:-1] != RECOVER)).sum(axis=0)
+    # each boat's own run: the batch flies on until the last boat is done, and a boat alone
+    # stops linger_s after its last gate (when the mission ends there)
+    end = mission.end
+    own = (traj.t[:, None] <= np.where(np.isfinite(time) & end.after_last_gate,
+                                       time + end.linger, np.inf)[None, :])
+    # a tack: the bow through the wind's eye, in any mode (companion.core.metrics.tacks)
+    tacks = (eye_crossings(traj.state[:, 2, :], wind.toward) & own).sum(axis=0)
+    if traj.mode is not None:
+        mode = traj.mode
+        recoveries = ((mode[1:] == RECOVER) & (mode[:-1] != RECOVER) & own[1:]).sum(axis=0)
     else:
-        tacks = recoveries = np.zeros(boats, dtype=int)
+        recoveries = np.zeros(boats, dtype=int)
     shape = d_grid.shape
     return Sweep(mission, dirs, spd, len(mission.gates), passed.reshape(shape),
                  time.reshape(shape), tacks.reshape(shape).astype(int),
