@@ -95,7 +95,7 @@ class GateView(NamedTuple):
     A NamedTuple, not a frozen dataclass: one boat builds two every cycle."""
 
     half_width: Num  # w [m]
-    near: Mask  # inside the funnel of a gate ahead (on a long-beat corridor: a gate ahead)
+    near: Mask  # inside the funnel of a gate ahead (where ``opening`` gives it under widest)
     along: Num  # [m] to the gate's line, along the way through it (> 0 before it)
     across: Num  # [m] from the gate's centre along its left normal
     direction: Num  # [rad] the way through the gate
@@ -103,6 +103,7 @@ class GateView(NamedTuple):
     half_gate: Num  # [m] the gate's half-width
     cos_direction: Num  # cos and sin of ``direction``, which the guidance uses again
     sin_direction: Num
+    laid: Mask  # the gate's laylines are sailed to: near, or a gate ahead on a long beat
 
 
 @dataclass(frozen=True)
@@ -180,13 +181,14 @@ class Corridor:
             along = (cx - x1) * ux + (cy - x2) * uy
             if along >= 0.0:
                 across = -(x1 - cx) * uy + (x2 - cy) * ux
+                w = min(inner + self.opening * along, self.widest)
+                near = w < self.widest
                 if self.long_beat <= self.widest:
-                    w = min(inner + self.opening * along, self.widest)
-                    return GateView(w, w < self.widest, along, across, g, inner, half, ux, uy)
-                w = float(self._funnel(inner, along))
-                return GateView(w, True, along, across, g, inner, half, ux, uy)
+                    return GateView(w, near, along, across, g, inner, half, ux, uy, near)
+                return GateView(float(self._funnel(inner, along)), near, along, across, g,
+                                inner, half, ux, uy, True)
             k += 1
-        return GateView(self.widest, False, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+        return GateView(self.widest, False, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, False)
 
     def _ahead_batch(self, next_gate: GateIndex, x1: Num, x2: Num) -> GateView:
         """:meth:`ahead` for a batch, vectorised over the boats."""
@@ -202,12 +204,13 @@ class Corridor:
         if n == 0:
             zero = np.zeros_like(x1)
             return GateView(zero + self.widest, zero > 0.0, zero, zero, zero, zero, zero,
-                            zero + 1.0, zero)
+                            zero + 1.0, zero, zero > 0.0)
         c, g = self.centers[kk], self.directions[kk]
         ux, uy = np.cos(g), np.sin(g)
         along = (c[..., 0] - x1) * ux + (c[..., 1] - x2) * uy
         across = -(x1 - c[..., 0]) * uy + (x2 - c[..., 1]) * ux
-        w = np.where(has, self._funnel(self.inner[kk], along), self.widest)
-        near = has & (w < self.widest) if self.long_beat <= self.widest else has
-        return GateView(w, near, along, across, g, self.inner[kk],
-                        self.half_gates[kk], ux, uy)
+        inner = self.inner[kk]
+        near = has & (inner + self.opening * along < self.widest)
+        w = np.where(has, self._funnel(inner, along), self.widest)
+        return GateView(w, near, along, across, g, inner, self.half_gates[kk], ux, uy,
+                        near if self.long_beat <= self.widest else has)

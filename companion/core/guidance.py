@@ -40,7 +40,12 @@ half-width there (:class:`companion.core.corridor.Corridor`). Modes (:class:`Mod
   gate's line outside the corridor's half-width where the boat is) the boat tacks away and
   climbs, past the corridor's edge if need be, until the layline rule tacks it back.
   Back to ``FOLLOW`` once the field is outside the padded zone,
-  |alpha| >= zeta_b: the band zeta..zeta_b is the hysteresis.
+  |alpha| >= zeta_b: the band zeta..zeta_b is the hysteresis. Within twice the corridor's
+  half-width of a path that itself heads into the padded zone, ``alpha`` is the path's own
+  direction (Jaulin and Le Bars' "or the line itself is upwind", :func:`situation`): the
+  field's pull toward the path does not end the beat, the corridor's edges do. On a long-beat
+  corridor (``Corridor.long_beat``) the layline and fetch rules hold all the way up to the
+  gate (``GateView.laid``), not only inside its funnel.
 * ``RETURN``: following, but outside the corridor (after a beat the boat may be metres off the
   path, and the paper's field pulls it back at only k = 0.1 1/s): head for the path at the
   ``intercept`` angle, tau - sign(e) intercept, until back inside half the corridor; beat if
@@ -56,7 +61,9 @@ half-width there (:class:`companion.core.corridor.Corridor`). Modes (:class:`Mod
   reversed while it does (:func:`companion.core.law.rudder_angle`); resume (``FOLLOW``,
   which goes on at once to ``BEAT`` or ``RETURN`` as needed) once the bow is out of the
   padded zone and the speed back to v_resume, or ``recover_timeout`` after that in a wind
-  too light for it.
+  too light for it. A boat stopped past the eye on the side it is tacking to (beating: its
+  tack; returning: its heading's) is not in irons: it falls onto the new tack, astern with
+  the rudder reversed, under its own mode's command.
 
 Beating, returning and recovering, the turn-rate request is ``-turn_gain sawtooth(theta -
 target)`` (eq. 13 without the anticipation term: the target is a constant; the gain puts the
@@ -233,11 +240,14 @@ def situation(field: VectorField, params: TackingParams, state: BoatState, wind:
 
 
 def tack_toward_path(params: TackingParams, s: Situation) -> Num:
-    """The tack toward the path: the one whose close-hauled course closes on it (on the path:
-    the side the bow is already on, the shorter turn)."""
+    """The tack toward the path: the one whose close-hauled course closes on it (near the
+    path, within half the corridor, where either tack does: the side the bow is already on,
+    the shorter turn; bearing away on the other side would tack a stopped boat through the
+    wind)."""
     m = s.m
     closes_plus = m.sin(s.eye + params.close_hauled - s.tau) * s.e < 0.0
-    return m.where(s.e == 0.0, s.bow_side, m.where(closes_plus, 1.0, -1.0))
+    near = m.abs(s.e) <= 0.5 * s.view.half_width
+    return m.where(near, s.bow_side, m.where(closes_plus, 1.0, -1.0))
 
 
 def recover(params: TackingParams, s: Situation, ts: TackState) -> TackState:
@@ -260,12 +270,14 @@ def recover(params: TackingParams, s: Situation, ts: TackState) -> TackState:
     # timed out of a recovery in too light a wind follows for as long before trying again
     beside = ((m.abs(s.bow) >= zb) & (m.abs(s.bow) < zb + params.bear_away)
               & (timer >= params.recover_timeout))
-    # beating, stopped past the eye on the side of the tack it is making, the boat is not in
-    # irons but falling onto its new tack: the wind on its let-fly sail pushes it astern and
-    # the beat's rudder, reversed in sternway (eq. 29), turns the bow on (the realistic boat
-    # loses its way in every tack from close-hauled and ends them so)
+    # stopped past the eye on the side it is tacking to (beating: its tack q; returning: its
+    # heading's), the boat is not in irons but falling onto its new tack: the wind on its
+    # let-fly sail pushes it astern and the rudder, reversed in sternway (eq. 29), turns the
+    # bow on (the realistic boat loses its way in every tack from close-hauled, ends them so)
+    bound = m.where(mode == _BEAT, q, m.where(
+        mode == _RETURN, m.where(wrap_pi(s.return_heading - s.eye) < 0.0, -1.0, 1.0), 0.0))
     stall = ((mode != _RECOVER) & (s.speed < params.stall_speed)
-             & ((in_zone & ((mode != _BEAT) | (q * s.bow <= 0.0))) | beside))
+             & ((in_zone & (bound * s.bow <= 0.0)) | beside))
     return TackState(m.where(stall, zero + _RECOVER, mode),
                      m.branch(stall & (mode != _BEAT),
                               lambda: m.where(in_zone, tack_toward_path(params, s), s.bow_side),
@@ -361,8 +373,8 @@ def beating_tack(params: TackingParams, s: Situation, ts: TackState, corridor: C
     outward = ((e > w) & (lateral > 0.0)) | ((e < -w) & (lateral < 0.0))
     fwd_q, at_q = _crossing(view, eye + q * zb, m)
     fwd_o, at_o = _from_tack_end(params, s, q, corridor, next_gate)
-    fetches = view.near & fwd_q & (m.abs(at_q) <= view.half_gate)
-    layline = (view.near & fwd_o & (m.abs(at_o) <= view.inner)
+    fetches = view.laid & fwd_q & (m.abs(at_q) <= view.half_gate)
+    layline = (view.laid & fwd_o & (m.abs(at_o) <= view.inner)
                & _ends_before_line(params, view, eye + q * zb, m))
     # A gate only one tack goes through (its way is off the wind's axis): that tack, below its
     # layline, passes the gate to leeward, and no other rule moves the boat up. Climb on the
