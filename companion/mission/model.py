@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 from companion.core.corridor import XTRACK_MAX
 from companion.core.fields import VectorField
-from companion.core.frames import Wind
+from companion.core.frames import Current, Wind
 from companion.core.gates import Gate
 from companion.core.geo import Origin
 from companion.core.law import ControlGains
@@ -97,6 +97,9 @@ class CourseSpec:
     # "course.plan item 5"), and the items of a plan file that are not buoys
     labels: tuple[str, ...] = ()
     notes: tuple[str, ...] = ()
+    # a plan file's items in its order, as 'slalom check' lists them: (depth: 1 inside a
+    # complex item, the course item's index or None for an item that is no buoy, the text)
+    listing: tuple[tuple[int, int | None, str], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -134,6 +137,9 @@ class Mission:
     # the course of gates and marks, laps and progress, for a ``through_gates`` path (its
     # ``field`` is ``field``, its ``judges`` are ``gates``); None for the paper's fields
     race: RaceCourse | None = None
+    # the water's own motion (``current:``, the simulators only: on real water it is what it
+    # is); None: still water
+    current: Current | None = None
 
     @property
     def noun(self) -> str:
