@@ -58,7 +58,11 @@ def test_a_path_through_gates_uses_its_own_curve_and_the_lead_in():
     assert course.ds[course.leg > 0].sum() == pytest.approx(total, rel=0.01)
     found, _ = mission_legs(mission)
     expected = sum(leg.time for leg in found)
-    assert expected == pytest.approx(simulate(mission).summary().time_to_last_gate, rel=0.15)
+    # the estimate counts a tack per corridor width of the funnel (~20 here); since issue 20
+    # the boat beats to the corridor's edges and tacks on the gates' laylines (12 tacks,
+    # 159 s, was 175 s), so the estimate errs long, by up to a fifth on these short beats
+    flown = simulate(mission).summary().time_to_last_gate
+    assert flown is not None and flown <= expected <= 1.2 * flown
     assert sum(leg.beat for leg in found) > 0.5 * sum(leg.length for leg in found)
 
 
