@@ -75,8 +75,19 @@ def test_the_long_course_is_sailed_within_15_m_of_its_reaching_legs(tmp_path):
     assert s.all_gates and s.gates_total == 4, s.lines()
     xy = tr.state[:, :2, 0]
     radius = mission.field.min_turn_radius
-    for a, b in ((LONG[0], LONG[1]), (LONG[2], LONG[3])):
-        assert _off_leg(xy, a, b, 5.0 * radius) <= 15.0
+    for leg in (0, 2):  # the first and the last leg, as sailed between their gates
+        a, b = LONG[leg], LONG[leg + 1]
+        assert _off_leg(_sailed_between(xy, a, b, 5.0 * radius), a, b, 5.0 * radius) <= 15.0
+
+
+def _sailed_between(xy, a, b, near):
+    """The part of a track from its last time within ``near`` of ``a`` before it first comes
+    within ``near`` of ``b`` (so that the beat beside a leg's end is not read as that leg)."""
+    to_a = np.hypot(*(xy - np.asarray(a, float)).T)
+    to_b = np.hypot(*(xy - np.asarray(b, float)).T)
+    at_b = int(np.argmax(to_b < near))
+    left_a = int(np.nonzero(to_a[:at_b] < near)[0].max())
+    return xy[left_a:at_b]
 
 
 def test_short_slalom_legs_keep_their_one_curve():
