@@ -254,7 +254,7 @@ def test_helm_follows_the_paper_law_and_steers_for_the_target_when_guided():
     beat = helm(LINE, GAINS, P, state, UPWIND, s, _ts(BEAT, -1.0))
     target = target_heading(P, s, _ts(BEAT, -1.0))
     assert beat.omega_hat == -P.turn_gain * wrap_pi(state.heading - target)
-    assert beat.sail == sheet_trim(P, state.heading, state.speed, UPWIND)
+    assert beat.sail == sheet_trim(P, GAINS, state.heading, state.speed, UPWIND)
 
 
 # --- one boat = a batch -------------------------------------------------------------------------

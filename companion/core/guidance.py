@@ -23,8 +23,9 @@ distance to the path (+ to the left of the way along it,
 :func:`companion.core.corridor.path_frame`), ``tau`` the way along it, ``w`` the corridor's
 half-width there (:class:`companion.core.corridor.Corridor`). Modes (:class:`Mode`):
 
-* ``FOLLOW``: the paper's law, untouched (the same omega_hat, rudder and sail as
-  :func:`companion.core.law.control_step`), but a slow boat's turn of more than 135 deg whose
+* ``FOLLOW``: the paper's law, untouched (the same omega_hat and rudder as
+  :func:`companion.core.law.control_step`, and its sail with the ``paper`` sail law), but a
+  slow boat's turn of more than 135 deg whose
   short way goes through the wind is made the other way (:func:`turns_through_the_wind`).
   Goes to ``BEAT`` when the field asks for a heading inside the no-go zone (|alpha| < zeta),
   to ``RETURN`` when the boat is outside the corridor.
@@ -61,9 +62,11 @@ half-width there (:class:`companion.core.corridor.Corridor`). Modes (:class:`Mod
 Beating, returning and recovering, the turn-rate request is ``-turn_gain sawtooth(theta -
 target)`` (eq. 13 without the anticipation term: the target is a constant; the gain puts the
 helm hard over for a tack) through eq. 29, and the sheet is trimmed on the apparent wind,
-``|awa| - sail_ideal`` (ArduPilot's auto trim; the controller knows the true wind and its own
-velocity), let fly inside the no-go zone, where a sail cannot drive and a sheeted one only
-heels the boat and stops it.
+``|awa| - ideal(|awa|)`` (ArduPilot's auto trim; the controller knows the true wind and its
+own velocity; ``ControlGains.sail_ideal``), let fly inside the no-go zone, where a sail cannot
+drive and a sheeted one only heels the boat and stops it. With the ``apparent`` sail law
+(``ControlGains.sail_law``, the realistic and ArduPilot-like boats' default) the sheet is
+trimmed so in FOLLOW too; with the ``paper`` law FOLLOW keeps the paper's sail.
 
 Dead downwind: following, the tack q takes the side of the heading only when the heading is
 more than ``gybe_band`` from the wind's axis, so a run that wanders across dead downwind keeps
@@ -83,10 +86,13 @@ from companion.core.corridor import Corridor, GateIndex, GateView, path_frame
 from companion.core.fields import VectorField
 from companion.core.frames import Wind, wrap_pi
 from companion.core.law import (
+    APPARENT,
     SAIL_MAX,
     BoatState,
     Command,
     ControlGains,
+    apparent_trim,
+    apparent_wind_angle,
     rudder_angle,
     sail_opening,
     turn_rate_request,
@@ -153,7 +159,6 @@ class TackingParams:
     gybe_band: float = math.radians(15.0)  # near the wind's axis the tack is kept
     intercept: float = math.radians(45.0)  # the angle to the path when returning to it
     turn_gain: float = 3.0  # [1/s]: omega_hat = -turn_gain sawtooth(theta - target)
-    sail_ideal: float = math.radians(20.0)  # angle of attack of the apparent-wind trim
     stall_speed: float = 0.2  # [m/s]: slower with the bow near the padded zone: in irons
     resume_speed: float = 0.5  # [m/s]: out of irons once this fast with the bow out of it
     recover_timeout: float = 10.0  # [s] recovering: resume then even if still slow
@@ -389,21 +394,22 @@ def target_heading(params: TackingParams, s: Situation, ts: TackState) -> Num:
     return m.where(ts.mode == _RETURN, s.return_heading, m.where(aim, s.bearing, target))
 
 
-def sheet_trim(params: TackingParams, heading: Num, speed: Num, wind: Wind) -> Num:
-    """The sheet of the guided modes [rad]: on the apparent wind, ``|awa| - sail_ideal``
-    (ArduPilot's auto trim), let fly (SAIL_MAX) with the bow inside the no-go zone."""
-    return _trim(params, xp(heading, speed), heading, speed, wind,
+def sheet_trim(params: TackingParams, gains: ControlGains, heading: Num, speed: Num,
+               wind: Wind) -> Num:
+    """The sheet [rad] of the guided modes, and of every mode with the ``apparent`` sail law:
+    on the apparent wind, ``|awa| - ideal(|awa|)`` (:func:`companion.core.law.apparent_trim`,
+    ArduPilot's auto trim, ``gains.sail_ideal``), let fly (SAIL_MAX) with the bow inside the
+    no-go zone."""
+    return _trim(params, gains, xp(heading, speed), heading, speed, wind,
                  wrap_pi(heading - (wind.toward + math.pi)))
 
 
-def _trim(params: TackingParams, m: Namespace, heading: Num, speed: Num, wind: Wind,
-          bow: Num) -> Num:
+def _trim(params: TackingParams, gains: ControlGains, m: Namespace, heading: Num, speed: Num,
+          wind: Wind, bow: Num) -> Num:
     """:func:`sheet_trim` with the bow off the wind already known (``bow``)."""
     zero = 0.0 * (heading + speed)
-    # the apparent wind (air over the boat, boat frame: a_w e^(i rel) - v)
-    rel = wind.toward - heading
-    awa = m.abs(m.arctan2(-wind.speed * m.sin(rel), speed - wind.speed * m.cos(rel)))
-    trim = m.minimum(m.maximum(awa - params.sail_ideal, zero), zero + SAIL_MAX)
+    trim = apparent_trim(apparent_wind_angle(heading, speed, wind.speed, wind.toward),
+                         gains.sail_ideal)
     return m.where(m.abs(bow) < params.no_go, zero + SAIL_MAX, trim)
 
 
@@ -426,7 +432,8 @@ def helm(field: VectorField, gains: ControlGains, params: TackingParams, state: 
     turn rate and sail), but a turn through the wind of more than a right angle is made the
     other way (:func:`turns_through_the_wind`: ``-turn_gain`` times the long way round); in the
     guided modes ``-turn_gain sawtooth(theta - target)``; the apparent-wind trim
-    (:func:`sheet_trim`) in all but the paper's law; the rudder by eq. 29 either way."""
+    (:func:`sheet_trim`) in every mode with the ``apparent`` sail law, in all but the paper's
+    law's FOLLOW with the ``paper`` one; the rudder by eq. 29 either way."""
     m, theta = s.m, state.heading
     mode = ts.mode
     away = turns_through_the_wind(s, mode)
@@ -443,7 +450,9 @@ def helm(field: VectorField, gains: ControlGains, params: TackingParams, state: 
         the_law)
     guided = guided | away
     rudder = rudder_angle(omega_hat, s.speed, gains.rudder_effectiveness, gains.speed_floor)
-    sail = m.branch(guided, lambda: _trim(params, m, theta, s.speed, wind, s.bow),
+    if gains.sail_law == APPARENT:  # trimmed to the apparent wind in every mode
+        return Command(omega_hat, rudder, _trim(params, gains, m, theta, s.speed, wind, s.bow))
+    sail = m.branch(guided, lambda: _trim(params, gains, m, theta, s.speed, wind, s.bow),
                     lambda: sail_opening(theta, wind.toward, gains.sail_exponent))
     return Command(omega_hat=omega_hat, rudder=rudder, sail=sail)
 

@@ -22,7 +22,7 @@ from companion.core.fields import LineField, SineSlalomField, VanDerPolField, Ve
 from companion.core.frames import DEFAULT_X1_BEARING_DEG, Wind
 from companion.core.gate_path import DEFAULT_GAIN, GatePathField
 from companion.core.gates import GATE_PLACES, Gate, sine_gates
-from companion.core.law import ControlGains
+from companion.core.law import APPARENT, PAPER, SAIL_LAWS, ControlGains
 from companion.core.marks import SIDES, Mark
 from companion.core.race import GateSpec, RaceCourse
 from companion.mission.course import (
@@ -66,6 +66,19 @@ SAILBOATS = ("paper", "realistic", "ardupilot")
 # The no-go angle a boat model gets when the mission's ``sailing`` section gives none: the
 # models with a no-go zone tack by default; the paper's boat (eq. 20) points anywhere.
 NO_GO_DEFAULT_DEG: dict[str, float] = {"realistic": 45.0, "ardupilot": 45.0}
+# The sail law and its ideal angle of attack when the ``controller`` section gives none. The
+# realistic and ArduPilot-like boats trim to the apparent wind on a table over |AWA| (every
+# 10 deg from 0 to 180): the angle of attack at which the model's own sail (ArduPilot's lift
+# and drag tables, with the realistic boat's keel) drives hardest there, from
+# companion.sim.sailing.ideal_attack_table (tested to agree). One angle would not do: 20 deg
+# is right from close-hauled to a beam reach, but on a broad reach the sail drives by its
+# drag too and wants 30-80 deg (20 deg loses 4-6 % of the speed at 150 deg off the wind).
+# The paper's boat keeps the paper's law; its guided modes trim on 20 deg.
+SAIL_IDEAL_DEFAULT_DEG: dict[str, tuple[float, ...]] = {
+    "realistic": (0, 0, 0, 10, 20, 20, 20, 20, 20, 30, 30, 30, 35, 40, 50, 60, 80, 80, 90),
+    "ardupilot": (0, 10, 20, 20, 20, 20, 20, 30, 30, 30, 30, 30, 60, 60, 80, 80, 80, 90, 90),
+}
+SAIL_IDEAL_DEG = 20.0  # the paper's boat's, and the guidance's before the table
 END_MODES = ("HOLD", "MANUAL", "ACRO", "LOITER", "RTL", "SMART_RTL", "AUTO", "GUIDED")
 RATE_RANGE_HZ = (10.0, 50.0)
 
@@ -358,14 +371,40 @@ def _controller(doc: _Located, boat: BoatSpec, rudder_effectiveness: float | Non
     rate = ctl.number("rate_hz", 10.0, low=RATE_RANGE_HZ[0], high=RATE_RANGE_HZ[1])
     effectiveness = ctl.number("rudder_effectiveness", _model_effectiveness(boat),
                                positive=True)
+    table = SAIL_IDEAL_DEFAULT_DEG.get(boat.model)
+    law = ctl.choice("sail_law", SAIL_LAWS, PAPER if table is None else APPARENT)
+    if law == APPARENT and table is None:
+        raise ctl.error("sail_law", f"apparent is for the {' and '.join(SAIL_IDEAL_DEFAULT_DEG)}"
+                                    f" boats (they tack); the {boat.model} boat keeps the "
+                                    "paper's law")
     gains = ControlGains(
         anticipation=ctl.boolean("anticipation", True),
         rudder_effectiveness=rudder_effectiveness or effectiveness,
         speed_floor=ctl.number("speed_floor_mps", 0.5, positive=True),
         sail_exponent=ctl.number("sail_exponent", 1.0, positive=True),
+        sail_law=law,
+        sail_ideal=_sail_ideal(ctl, table or (SAIL_IDEAL_DEG,)),
     )
     ctl.finish()
     return rate, gains
+
+
+def _sail_ideal(ctl: _Located, default: tuple[float, ...]) -> tuple[float, ...]:
+    """``controller.sail_ideal_deg``: one angle of attack [deg], or a list of them over |AWA|
+    evenly from 0 to 180 deg (at least 2); radians."""
+    key = "sail_ideal_deg"
+    value = ctl.raw(key, None)
+    if value is None:
+        return tuple(math.radians(a) for a in default)
+    angles = value if isinstance(value, list) else [value]
+    what = ("an angle of attack in degrees from 0 to 90, or a list of them over the apparent "
+            "wind angle from 0 to 180 deg (at least 2, evenly spaced)")
+    if isinstance(value, list) and len(value) < 2:
+        raise ctl.error(key, f"must be {what}, got a list of {len(value)}")
+    for a in angles:
+        if isinstance(a, bool) or not isinstance(a, int | float) or not 0.0 <= a <= 90.0:
+            raise ctl.error(key, f"must be {what}, got {a!r}")
+    return tuple(math.radians(float(a)) for a in angles)
 
 
 def _start(doc: _Located, course: CourseSpec | None, field_: VectorField | None

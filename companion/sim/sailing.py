@@ -2,7 +2,8 @@
 mission's feasibility report built from it (:mod:`companion.core.feasibility`).
 
 * the polar: the steady speed sailing straight (rudder centred) at each angle off the wind
-  with the law's sheet (:func:`companion.core.law.sail_opening`), from 1 m/s, after a minute;
+  with the law's sheet (:func:`companion.core.law.sail_opening` or, with the ``apparent`` sail
+  law, :func:`companion.core.law.apparent_trim`), from 1 m/s, after a minute;
 * the best-trim polar (:func:`best_polar`, a :class:`companion.core.polar.Polar`): the
   steady speed holding each heading off the wind (rudder centred) at every fixed sheet from
   0 to 90 deg, the fastest kept, and the pace bound of a mission's course from it
@@ -33,7 +34,15 @@ from companion.core.feasibility import (
 )
 from companion.core.fields import SineSlalomField
 from companion.core.frames import DEFAULT_X1_BEARING_DEG, Wind
-from companion.core.law import SAIL_MAX, BoatState, ControlGains, sail_opening
+from companion.core.law import (
+    APPARENT,
+    SAIL_MAX,
+    BoatState,
+    ControlGains,
+    apparent_trim,
+    apparent_wind_angle,
+    sail_opening,
+)
 from companion.core.pace import pace_bound
 from companion.core.polar import Polar
 from companion.core.tacking import (
@@ -47,8 +56,8 @@ from companion.mission import SAILBOATS, Mission
 from companion.sim.models import BoatModel, make_model, rk4_step
 from companion.sim.simulate import corridor_for, tacking_for
 
-__all__ = ["best_polar", "boat_speeds", "course_points", "feasibility_lines", "mission_legs",
-           "mission_pace_bound", "mission_polar"]
+__all__ = ["best_polar", "boat_speeds", "course_points", "feasibility_lines",
+           "ideal_attack_table", "mission_legs", "mission_pace_bound", "mission_polar"]
 
 _ANGLES = np.radians(np.arange(0.0, 181.0, 5.0))
 _WIDTHS = (2.0, 8.0)  # [m] the two corridors' half-widths of the beat runs
@@ -57,13 +66,19 @@ _SETTLE_S = 30.0
 
 
 def _polar(model: BoatModel, wind: Wind, gains: ControlGains) -> np.ndarray:
-    """Steady speeds [m/s] at each of ``_ANGLES`` off the wind, sheet by the law."""
+    """Steady speeds [m/s] at each of ``_ANGLES`` off the wind, sheet by the law (the
+    ``paper`` one's on the true wind, fixed; the ``apparent`` one's on the boat's apparent
+    wind, each step)."""
     theta = wind.toward + math.pi + _ANGLES
     x = tuple(np.array(c, dtype=float) for c in
               zip(*[model.initial_state(0.0, 0.0, float(t), 1.0) for t in theta], strict=True))
-    u = (np.zeros_like(theta), sail_opening(theta, wind.toward, gains.sail_exponent))
+    rudder = np.zeros_like(theta)
+    sheet = sail_opening(theta, wind.toward, gains.sail_exponent)
     for _ in range(600):  # 60 s
-        x = rk4_step(model, x, u, wind, 0.1)
+        if gains.sail_law == APPARENT:
+            sheet = apparent_trim(apparent_wind_angle(theta, x[3], wind.speed, wind.toward),
+                                  gains.sail_ideal)
+        x = rk4_step(model, x, (rudder, sheet), wind, 0.1)
     return np.maximum(np.asarray(x[3], dtype=float), 0.0)
 
 
@@ -101,6 +116,24 @@ def best_polar(model: BoatModel, wind_speed: float) -> Polar:
     sheet = np.minimum(sheets[best], SAIL_MAX)
     return Polar(float(wind_speed), tuple(float(a) for a in twa), tuple(float(s) for s in v),
                  tuple(float(s) for s in sheet), tuple(float(a) for a in awa))
+
+
+def ideal_attack_table(model: BoatModel, step_deg: float = 10.0) -> tuple[float, ...]:
+    """The angle of attack [rad] at which ``model``'s sail drives hardest at each |AWA| every
+    ``step_deg`` from 0 to 180: the apparent wind set (a boat all but at rest, so that the true
+    wind is the apparent one), every sheet from 0 to 90 deg every half degree, the one of the
+    largest thrust ``vdot`` kept (the tightest among equals), ``|AWA| - sheet``. The wind's
+    speed cancels out (the built-in sail forces are ``W`` or ``W^2`` times a coefficient of
+    the angles alone), and the steady best trim is the one of the largest thrust at the
+    steady apparent wind, so this is the best trim of the polar too (tested)."""
+    awa = np.radians(np.arange(0.0, 180.0 + 1e-9, step_deg))
+    sheets = np.radians(np.arange(0.0, 90.0 + 1e-9, 0.5))
+    a_grid, s_grid = np.meshgrid(awa, sheets, indexing="ij")
+    x = tuple(np.full(a_grid.shape, c) for c in model.initial_state(0.0, 0.0, 0.0, 1e-6))
+    thrust = np.asarray(model.derivative(x, (np.zeros_like(a_grid), s_grid),
+                                         Wind(np.ones_like(a_grid), a_grid + math.pi))[3])
+    best = sheets[np.argmax(thrust, axis=1)]
+    return tuple(float(a) for a in np.maximum(awa - best, 0.0))
 
 
 def mission_polar(mission: Mission, wind_speed: float | None = None) -> Polar | None:
