@@ -43,6 +43,11 @@ def test_calibrate_measures_the_boats_turn_rate(tmp_path, model, wind, truth, to
     assert _effectiveness(out) == pytest.approx(truth, rel=tol)
     assert f"rudder_effectiveness: {_effectiveness(out):.3f}" in out
     assert "REVERSED" not in out
+    # the trim runs (issue 20): the fastest angle of attack on this beam reach, to paste
+    found = re.search(r"sail_ideal_deg: (\d+)", out)
+    assert found is not None, out
+    if model != "paper":  # the model's own best there (its table: 20 deg near |AWA| 50)
+        assert 15 <= int(found.group(1)) <= 25, out
 
 
 @pytest.mark.e2e
@@ -149,3 +154,19 @@ def test_a_reversed_rudder_on_px4_is_reversed_in_px4s_parameters_not_the_mission
     assert "companion" not in yaml.safe_load("\n".join(lines))  # nothing Px4Link would ignore
     text = "\n".join(lines)
     assert "PWM_MAIN_REV" in text and "PWM_AUX_REV" in text
+
+
+def test_the_fastest_trim_run_is_kept_and_pasted():
+    import yaml
+
+    from companion.app.calibrate import Calibration, TrimRun, best_trim
+    from companion.link.base import LinkError
+
+    runs = [TrimRun(math.radians(a), v, math.radians(55.0))
+            for a, v in ((10, 1.9), (15, 2.1), (20, 2.25), (25, 2.2), (30, 2.0))]
+    assert best_trim(runs).ideal == pytest.approx(math.radians(20.0))
+    pasted = yaml.safe_load("\n".join(Calibration(1.0, False, 0.01, 40).with_trim(runs)
+                                      .mission_lines(None)))
+    assert pasted["controller"] == {"rudder_effectiveness": 1.0, "sail_ideal_deg": 20}
+    with pytest.raises(LinkError, match="no way"):
+        best_trim([TrimRun(0.2, 0.0, 1.0)])

@@ -81,13 +81,13 @@ def test_a_westward_sine_is_sampled_the_way_it_is_sailed():
 def test_the_report_reads_leg_by_leg():
     lines = feasibility_lines(_in_wind("realistic-slalom", 90))
     assert lines[0] == ("feasibility in the mission's wind (3 m/s from 90 deg), no-go 45 deg, "
-                        "close-hauled 55 deg:")
-    assert len(lines) == 1 + 6 + 1
+                        "close-hauled 60 deg:")  # the realistic boat's best VMG angle
+    assert len(lines) == 1 + 6 + 1 + 1  # the legs, the total, the pace bound
     assert all(": beat " in line and " tacks, ~" in line and "(+" in line for line in lines[1:7])
-    assert lines[-1].startswith("  tacks needed on 6 of 6 legs, ~")
+    assert lines[-2].startswith("  tacks needed on 6 of 6 legs, ~")
     reach = feasibility_lines(_in_wind("realistic-slalom", 0))
     assert all("no tack" in line for line in reach[1:7])
-    assert reach[-1].startswith("  no leg needs a tack: ~")
+    assert reach[-2].startswith("  no leg needs a tack: ~")
     assert feasibility_lines(load_mission("dubins-line")) == []  # not a sailboat
 
 
@@ -97,8 +97,12 @@ def test_check_and_sim_print_it_first(tmp_path, capsys):
     path.write_text(text.replace("from_compass_deg: 0", "from_compass_deg: 90"))
     assert main(["check", str(path)]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert out[1].startswith("feasibility in the mission's wind") and len(out) == 9
+    assert out[1].startswith("feasibility in the mission's wind") and len(out) == 10
+    assert out[9].startswith("  pace bound ") and " s from the first gate to the last" in out[9]
     assert main(["sim", str(path)]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert out[1].startswith("  feasibility") and out[9] == "  realistic-slalom: all 6 gates passed"
-    assert out[10].startswith("  gates passed      6/6")
+    assert out[1].startswith("  feasibility")
+    assert out[10] == "  realistic-slalom: all 6 gates passed"
+    assert out[11].startswith("  gates passed      6/6")
+    assert out[-1].startswith("  pace ") and "s from the first gate to the last, the bound" \
+        in out[-1]

@@ -12,7 +12,8 @@ import pytest
 
 from companion.core.frames import Wind
 from companion.core.pace import pace, pace_bound, pace_legs
-from companion.mission import load_mission
+from companion.core.tacking import TackingParams, beat_angle_for, tacking_for
+from companion.mission import load_mission, parse_mission
 from companion.mission.model import BoatSpec
 from companion.sim.models import make_model, rk4_step
 from companion.sim.sailing import best_polar, course_points, mission_pace_bound
@@ -98,3 +99,46 @@ def test_no_run_beats_the_bound(name, model):
         passed = traj.pass_time[0]
         if np.isfinite(passed).all():
             assert passed[-1] - passed[0] > bound
+
+
+@pytest.mark.parametrize("model", ["realistic", "ardupilot"])
+def test_the_guidance_beats_at_the_polars_best_vmg_angle(model):
+    """The beating angle is the polar's best VMG angle for the boat and the wind speed (issue
+    20, item 2), not no-go + 10 deg."""
+    for wind_speed in (1.0, 2.0, 3.0, 4.0, 6.0):
+        best, _ = best_polar(make_model(model), wind_speed).best_beat()
+        assert beat_angle_for(model, wind_speed) == pytest.approx(best, abs=math.radians(1.5))
+    text = load_mission("realistic-slalom").source
+    with open(text, encoding="utf-8") as f:  # the boat's own defaults (no-go included)
+        mission = parse_mission(f.read().replace("model: realistic", f"model: {model}"))
+    params = tacking_for(mission)
+    assert params is not None and mission.wind is not None
+    best, _ = best_polar(make_model(model), float(mission.wind.speed)).best_beat()
+    assert params.close_hauled == pytest.approx(best, abs=math.radians(1.5))
+    assert params.close_hauled >= params.no_go + params.band
+    assert beat_angle_for("paper", 3.0) is None
+
+
+def test_beating_dead_upwind_makes_good_what_the_polar_says():
+    """The ArduPilot-like boat beating up a long line dead into a 3 m/s wind makes good at
+    least 90 % of its polar's best VMG (1.17 m/s), more than the 1.06 m/s of no-go + 10 deg."""
+    text = """
+name: beat
+path: {kind: through_gates}
+gates:
+  - {center: [0, 0], width_m: 10}
+  - {center: [0, 300], width_m: 10}
+wind: {speed_mps: 3, from_compass_deg: 0}
+boat: {model: ardupilot}
+end: {after_last_gate: true, duration_s: 900}
+"""
+    mission = parse_mission(text, "beat.yaml")
+    traj = simulate(mission)
+    passed = traj.pass_time[0]
+    assert np.isfinite(passed).all()
+    made_good = 300.0 / (passed[1] - passed[0])
+    _, vmg = best_polar(make_model("ardupilot"), 3.0).best_beat()
+    assert made_good >= 0.9 * vmg
+    old = TackingParams(no_go=math.radians(45.0))
+    slow = simulate(mission, tacking=old).pass_time[0]
+    assert passed[1] - passed[0] < slow[1] - slow[0]

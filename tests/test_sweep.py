@@ -44,7 +44,12 @@ def test_sweep_table_and_figures():
     assert result.recoveries[1, 1] > 0 and result.recoveries[0, 1] == 0
     lines = result.table()
     assert lines[0].split() == ["from", "[deg]", "2", "m/s", "3", "m/s"]
-    assert lines[3].split()[:4] == ["90", "4/6", "-", str(result.tacks[1, 0])]
+    assert lines[3].split()[:5] == ["90", f"{result.passed[1, 0]}/6", "-",
+                                    str(result.tacks[1, 0]), "-"]  # no pace: a gate missed
+    pace = result.pace
+    assert pace is not None and np.all(pace[:, 1] > 1.0)  # the bound is a lower bound
+    assert lines[2].split()[5] == f"{pace[0, 0]:.2f}"  # "0", "6/6", "80", "s", tacks, pace
+    assert lines[-3].startswith("pace (time from the first gate to the last / the pace bound)")
     assert lines[-2] == "all gates in 7 of 8 winds"
     assert result.out_of_time.sum() == 1
     assert lines[-1] == ("in 1 of the other 1 the 400 s ran out before the last gate, those "

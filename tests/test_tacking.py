@@ -24,6 +24,7 @@ from companion.core.tacking import (
     guided_step,
     initial_tack_state,
     path_frame,
+    tacking_for,
 )
 from companion.mission import MissionError, load_mission, parse_mission
 from companion.mission.model import BoatSpec, SailingSpec, Start
@@ -248,7 +249,8 @@ def test_from_a_start_head_to_wind_at_rest_it_gets_out_of_irons(model, wind_from
     agree = np.sign(rate[k]) == np.sign(-x[k, 3] * traj.rudder[k, 0])
     assert agree.mean() > 0.8
     bow_off = np.abs(wrap_pi(x[end, 2] - eye))
-    assert bow_off >= TackingParams().close_hauled  # bore away out of the zone
+    params = tacking_for(mission)  # the boat's own beating angle (issue 20: its best VMG)
+    assert params is not None and bow_off >= params.close_hauled  # bore away out of the zone
     s = traj.summary()
     assert s.all_gates, s.gates_missed
 
@@ -325,7 +327,8 @@ def _mission_text(sailing: str = "", model: str = "realistic") -> str:
 def test_sailing_section_defaults_and_values():
     assert load_mission(MISSIONS / "realistic-slalom.yaml").sailing == SailingSpec(
         no_go=math.radians(45.0))
-    assert parse_mission(_mission_text(model="ardupilot")).sailing.no_go == math.radians(45.0)
+    # the ArduPilot-like boat points higher: 35 deg (issue 20; its best VMG is at 42)
+    assert parse_mission(_mission_text(model="ardupilot")).sailing.no_go == math.radians(35.0)
     assert parse_mission(_mission_text(model="paper")).sailing.no_go is None
     m = parse_mission(_mission_text("sailing:\n  no_go_deg: 50\n  corridor_m: 1\n"))
     assert m.sailing == SailingSpec(no_go=math.radians(50.0), corridor=1.0)

@@ -3,9 +3,10 @@ of its own against the board, and the mission lines it prints."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
-from companion.app.calibrate import Calibration, fit_rudder, manoeuvre
+from companion.app.calibrate import Calibration, fit_rudder, manoeuvre, trim_runs
 from companion.app.connect import open_link, signing_key
 from companion.app.console import say
 from companion.app.exits import EXIT_OK
@@ -69,15 +70,26 @@ def _measure(options: CalibrateOptions, link: Link, settings: LoopSettings,
     clock = (LockstepClock(link, patience=settings.stale_after) if lo.lockstep
              else WallClock(lo.speedup))
     start_fresh(link, clock, settings.stale_after / 2, lo.lockstep)
-    samples = manoeuvre(link, LocalFrame(origin), wind, clock, session.stop, on_event=say,
+    frame = LocalFrame(origin)
+    samples = manoeuvre(link, frame, wind, clock, session.stop, on_event=say,
                         staleness=settings.staleness(say), health_grace=settings.health_grace)
-    return fit_rudder(samples)
+    cal = fit_rudder(samples)
+    # the heading held on the trim runs with the rudder just measured, its sign included
+    signed = -cal.effectiveness if cal.reversed else cal.effectiveness
+    runs = trim_runs(link, frame, wind, clock, session.stop, signed, on_event=say,
+                     staleness=settings.staleness(say), health_grace=settings.health_grace)
+    return cal.with_trim(runs)
 
 
 def _print(cal: Calibration, pwm: PwmMap | None) -> None:
     print(f"rudder effectiveness {cal.effectiveness:.3f} rad/m "
           f"({cal.samples} samples, fit residual {cal.residual:.3f} rad/s)"
           f"{'; the rudder is REVERSED' if cal.reversed else ''}")
+    if cal.trim is not None:
+        t = cal.trim
+        print(f"sail ideal angle of attack {math.degrees(t.ideal):.0f} deg: the fastest trim "
+              f"on this reach, {t.speed:.2f} m/s (apparent wind {math.degrees(t.apparent):.0f}"
+              " deg off the bow)")
     print("paste into the mission:")
     for line in cal.mission_lines(pwm):
         print(f"  {line}")

@@ -82,6 +82,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 def _cmd_sim(args: argparse.Namespace) -> int:
     from companion.app.records import write_record
+    from companion.sim.sailing import pace_line
     from companion.sim.simulate import simulate, start_states
 
     mission = _mission(args.mission)
@@ -97,6 +98,9 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     print(f"  {mission.name}: {summary.ending(mission.noun)}")
     for line in summary.lines():
         print(f"  {line}")
+    pace = pace_line(mission, traj.pass_time[0])
+    if pace is not None:
+        print(f"  {pace}")
     if traj.boats > 1:
         ok = sum(traj.summary(i).all_gates for i in range(traj.boats))
         print(f"  batch: {ok}/{traj.boats} boats passed every gate")

@@ -17,9 +17,11 @@ and gives the next one; the order matters (a boat back on the path may beat at o
 Angles (mission frame, radians): the wind's eye ``eye = psi_w + pi`` is where the wind comes
 from; ``alpha = sawtooth(phi - eye)`` is the field's direction phi off the wind, ``bow`` the
 heading's. The tack ``q`` is the side of the eye the heading is on: +1 counter-clockwise of it,
--1 clockwise. ``zeta_b = zeta + margin`` is the close-hauled angle (a boat makes no speed right
-at the edge of its no-go zone; ArduPilot pads its zone by the same 10 deg). ``e`` is the signed
-distance to the path (+ to the left of the way along it,
+-1 clockwise. ``zeta_b`` is the close-hauled angle, the beating angle: the boat's best VMG
+angle from its polar where the mission's boat has one (``TackingParams.beat_angle``,
+:func:`companion.core.tacking.tacking_for`), else ``zeta + margin`` (a boat makes no speed
+right at the edge of its no-go zone; ArduPilot pads its zone by the same 10 deg). ``e`` is
+the signed distance to the path (+ to the left of the way along it,
 :func:`companion.core.corridor.path_frame`), ``tau`` the way along it, ``w`` the corridor's
 half-width there (:class:`companion.core.corridor.Corridor`). Modes (:class:`Mode`):
 
@@ -156,6 +158,11 @@ class TackingParams:
 
     no_go: float = math.radians(45.0)  # zeta: no heading closer than this to the wind
     margin: float = math.radians(10.0)  # close-hauled at zeta + margin (ArduPilot's no-go pad)
+    # [rad] the beating angle off the wind: the polar's best VMG angle for the boat and the
+    # wind speed (companion.core.tacking.tacking_for); None: zeta + margin. Never closer than
+    # zeta + band, the hysteresis of FOLLOW <-> BEAT
+    beat_angle: float | None = None
+    band: float = math.radians(5.0)
     gybe_band: float = math.radians(15.0)  # near the wind's axis the tack is kept
     intercept: float = math.radians(45.0)  # the angle to the path when returning to it
     turn_gain: float = 3.0  # [1/s]: omega_hat = -turn_gain sawtooth(theta - target)
@@ -167,8 +174,11 @@ class TackingParams:
 
     @cached_property  # read several times each cycle
     def close_hauled(self) -> float:
-        """zeta_b = zeta + margin: the beating angle off the wind, and the padded zone."""
-        return self.no_go + self.margin
+        """zeta_b: the beating angle off the wind, and the padded zone: ``beat_angle`` (not
+        closer than zeta + band), or zeta + margin without one."""
+        if self.beat_angle is None:
+            return self.no_go + self.margin
+        return max(self.beat_angle, self.no_go + self.band)
 
 
 class TackState(NamedTuple):
@@ -272,11 +282,16 @@ def back_on_path(s: Situation, ts: TackState) -> TackState:
 
 def follow_or_beat(params: TackingParams, s: Situation, ts: TackState) -> TackState:
     """FOLLOW -> BEAT when the field points inside the no-go zone (|alpha| < zeta); BEAT ->
-    FOLLOW once it points outside the padded zone (|alpha| >= zeta_b): the band between is
-    the hysteresis."""
+    FOLLOW once it points outside the padded zone (|alpha| >= zeta_b), the band between the
+    hysteresis, and the path itself heads outside it too (its way tau, not only the field's
+    pull toward it: beating at the best VMG angle, a few metres off the path the field points
+    beyond it, and following there would tack by the law's gentle turn with the sheet let fly
+    in the no-go zone, slowly, into irons on the ArduPilot-like boat; the beat's own tacks are
+    at the corridor's edges and on the laylines, hard over and trimmed)."""
     m, zero, mode = s.m, s.zero, ts.mode
     enter = (mode == _FOLLOW) & (m.abs(s.alpha) < params.no_go)
-    leave = (mode == _BEAT) & (m.abs(s.alpha) >= params.close_hauled)
+    leave = ((mode == _BEAT) & (m.abs(s.alpha) >= params.close_hauled)
+             & (m.abs(wrap_pi(s.tau - s.eye)) >= params.close_hauled))
     return TackState(m.where(enter, zero + _BEAT, m.where(leave, zero + _FOLLOW, mode)), ts.tack,
                      m.where(enter | leave, zero, ts.timer))
 

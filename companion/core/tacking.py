@@ -27,6 +27,7 @@ This module adds what a mission gives them: :func:`tacking_for` and :func:`corri
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from typing import Protocol
@@ -51,6 +52,7 @@ from companion.core.race import RaceCourse
 
 __all__ = [
     "BEAT",
+    "BEAT_ANGLE_DEG",
     "FOLLOW",
     "MODES",
     "RECOVER",
@@ -60,6 +62,7 @@ __all__ = [
     "Mode",
     "TackState",
     "TackingParams",
+    "beat_angle_for",
     "corridor_for",
     "guided_step",
     "initial_tack_state",
@@ -78,9 +81,16 @@ class _Sailing(Protocol):
     def corridor(self) -> float | None: ...  # [m]
 
 
+class _Boat(Protocol):
+    @property
+    def model(self) -> str: ...
+
+
 class _Sailed(Protocol):
     """What the guidance takes from a mission (:class:`companion.mission.Mission` is one)."""
 
+    @property
+    def boat(self) -> _Boat: ...
     @property
     def sailing(self) -> _Sailing: ...
     @property
@@ -89,12 +99,45 @@ class _Sailed(Protocol):
     def gates(self) -> Sequence[Gate]: ...
 
 
+# The built-in boats' best VMG angle upwind [deg] by true wind speed [m/s], from their steady
+# best-trim polars (companion.sim.sailing.best_polar(...).best_beat(), tested to agree within
+# a degree and a half from 1 to 6 m/s), interpolated, held beyond the ends. The realistic
+# boat's forces are quadratic in the wind and its drags in the speed, so its polar scales with
+# the wind and the angle does not move; the ArduPilot-like boat's sail force is linear in the
+# wind, and the angle closes a little as the wind rises.
+BEAT_ANGLE_DEG: dict[str, tuple[tuple[float, float], ...]] = {
+    "realistic": ((1.0, 60.0), (8.0, 60.0)),
+    "ardupilot": ((1.0, 45.0), (2.0, 42.0), (5.0, 42.0), (8.0, 41.0)),
+}
+
+
+def beat_angle_for(model: str, wind_speed: float) -> float | None:
+    """[rad] the best VMG angle upwind of the built-in boat ``model`` in ``wind_speed`` [m/s]
+    (:data:`BEAT_ANGLE_DEG`); None for another boat.
+
+    >>> round(math.degrees(beat_angle_for("ardupilot", 1.5)), 1), beat_angle_for("paper", 3.0)
+    (43.5, None)
+    """
+    table = BEAT_ANGLE_DEG.get(model)
+    if table is None:
+        return None
+    speeds, angles = zip(*table, strict=True)
+    if wind_speed <= speeds[0]:
+        return math.radians(angles[0])
+    for (s0, a0), (s1, a1) in itertools.pairwise(table):
+        if wind_speed <= s1:
+            return math.radians(a0 + (wind_speed - s0) / (s1 - s0) * (a1 - a0))
+    return math.radians(angles[-1])
+
+
 def tacking_for(mission: _Sailed) -> TackingParams | None:
-    """The guidance settings of the mission's ``sailing`` section; None: the boat does not
-    tack (no no-go angle, or no wind)."""
+    """The guidance settings of the mission's ``sailing`` section, beating at the boat's best
+    VMG angle in the mission's wind speed (:func:`beat_angle_for`; another boat at no-go +
+    margin); None: the boat does not tack (no no-go angle, or no wind)."""
     if mission.sailing.no_go is None or mission.wind is None:
         return None
-    return TackingParams(no_go=mission.sailing.no_go)
+    return TackingParams(no_go=mission.sailing.no_go,
+                         beat_angle=beat_angle_for(mission.boat.model, float(mission.wind.speed)))
 
 
 def corridor_for(mission: _Sailed, race: RaceCourse | None = None) -> Corridor:

@@ -65,7 +65,9 @@ BOAT_MODELS: dict[str, tuple[str, ...]] = {
 SAILBOATS = ("paper", "realistic", "ardupilot")
 # The no-go angle a boat model gets when the mission's ``sailing`` section gives none: the
 # models with a no-go zone tack by default; the paper's boat (eq. 20) points anywhere.
-NO_GO_DEFAULT_DEG: dict[str, float] = {"realistic": 45.0, "ardupilot": 45.0}
+# The ArduPilot-like boat points higher (its polar makes 1.2 m/s at 30 deg off a 3 m/s wind,
+# and its best VMG is at 42 deg, companion.core.tacking.BEAT_ANGLE_DEG): 35 deg.
+NO_GO_DEFAULT_DEG: dict[str, float] = {"realistic": 45.0, "ardupilot": 35.0}
 # The sail law and its ideal angle of attack when the ``controller`` section gives none. The
 # realistic and ArduPilot-like boats trim to the apparent wind on a table over |AWA| (every
 # 10 deg from 0 to 180): the angle of attack at which the model's own sail (ArduPilot's lift

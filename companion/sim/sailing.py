@@ -43,7 +43,7 @@ from companion.core.law import (
     apparent_wind_angle,
     sail_opening,
 )
-from companion.core.pace import pace_bound
+from companion.core.pace import pace, pace_bound
 from companion.core.polar import Polar
 from companion.core.tacking import (
     BEAT,
@@ -57,7 +57,8 @@ from companion.sim.models import BoatModel, make_model, rk4_step
 from companion.sim.simulate import corridor_for, tacking_for
 
 __all__ = ["best_polar", "boat_speeds", "course_points", "feasibility_lines",
-           "ideal_attack_table", "mission_legs", "mission_pace_bound", "mission_polar"]
+           "ideal_attack_table", "mission_legs", "mission_pace_bound", "mission_polar",
+           "pace_line"]
 
 _ANGLES = np.radians(np.arange(0.0, 181.0, 5.0))
 _WIDTHS = (2.0, 8.0)  # [m] the two corridors' half-widths of the beat runs
@@ -168,6 +169,30 @@ def mission_pace_bound(mission: Mission, wind: Wind | None = None) -> float | No
     return pace_bound(course_points(mission), float(wind.toward), polar)
 
 
+def pace_line(mission: Mission, pass_time: np.ndarray, wind: Wind | None = None) -> str | None:
+    """What ``slalom sim`` says of a run's pace: its time from the first item to the last
+    against the course's pace bound (:func:`mission_pace_bound`); None without a bound, or
+    when not every item was passed."""
+    bound = mission_pace_bound(mission, wind)
+    if bound is None or not len(pass_time) or not np.isfinite(pass_time).all():
+        return None
+    time = float(pass_time[-1] - pass_time[0])
+    return (f"pace {pace(time, bound):.2f}   ({time:.1f} s from the first {mission.noun[:-1]} "
+            f"to the last, the bound {bound:.1f} s)")
+
+
+def _bound_line(mission: Mission, found: list[Leg]) -> str | None:
+    """The pace bound beside the report's predicted time, both from the first item to the
+    last (the first leg, from the start, left out of both)."""
+    bound = mission_pace_bound(mission)
+    if bound is None or len(found) < 2:
+        return None
+    predicted = sum(leg.time for leg in found[1:])
+    return (f"  pace bound {bound:.0f} s from the first {mission.noun[:-1]} to the last (the "
+            f"steady best-trim polar, straight legs): the ~{predicted:.0f} s predicted there "
+            f"is {pace(predicted, bound):.2f} times it")
+
+
 def _beat(model: BoatModel, wind_speed: float, gains: ControlGains, params: TackingParams,
           half_width: float) -> tuple[float, float]:
     """(seconds per metre made good, tacks per metre) beating dead upwind in a corridor."""
@@ -265,4 +290,5 @@ def feasibility_lines(mission: Mission) -> list[str]:
                      f"~{total:.0f} s to the last gate")
     else:
         lines.append(f"  no leg needs a tack: ~{total:.0f} s to the last gate")
-    return lines
+    bound = _bound_line(mission, found)
+    return lines if bound is None else [*lines, bound]

@@ -15,6 +15,7 @@ import numpy as np
 from companion.core.frames import DEFAULT_X1_BEARING_DEG, Wind
 from companion.core.tacking import BEAT, RECOVER
 from companion.mission import Mission
+from companion.sim.sailing import mission_pace_bound
 from companion.sim.simulate import simulate, start_states
 
 __all__ = ["Sweep", "sweep"]
@@ -36,6 +37,9 @@ class Sweep:
     # (d, s): not every gate, those passed the first ones in order: the mission's duration
     # ended first (or a slalom's boat went past a gate and never reached another)
     out_of_time: np.ndarray
+    # (d, s): the time from the first item to the last over the course's pace bound
+    # (companion.sim.sailing.mission_pace_bound), NaN where one was missed or there is none
+    pace: np.ndarray | None = None
 
     @property
     def noun(self) -> str:
@@ -44,18 +48,27 @@ class Sweep:
 
     def table(self) -> list[str]:
         """The sweep as text: a row per direction, a column per speed (gates passed, time to
-        the last gate, tacks; "-" for a time: a gate missed within the mission's duration)."""
-        cell = 22  # "   " gates(5) " " time(7) " " tacks(5)
+        the last gate, tacks, pace; "-" for a time or a pace: a gate missed within the
+        mission's duration)."""
+        cell = 28  # "   " gates(5) " " time(7) " " tacks(5) " " pace(5)
+        pace = self.pace if self.pace is not None else np.full(self.time.shape, np.nan)
         lines = ["from [deg]" + "".join(f"{f'{s:g} m/s':>{cell}}" for s in self.speeds),
-                 " " * 10 + f"   {self.noun} {'time':>7} {'tacks':>5}" * len(self.speeds)]
+                 " " * 10 + f"   {self.noun} {'time':>7} {'tacks':>5} {'pace':>5}"
+                 * len(self.speeds)]
         for i, d in enumerate(self.directions):
             row = f"{d:>10g}"
             for j in range(len(self.speeds)):
-                t = self.time[i, j]
+                t, p = self.time[i, j], pace[i, j]
                 when = f"{t:.0f} s" if math.isfinite(t) else "-"
                 n, tacks = self.passed[i, j], self.tacks[i, j]
-                row += f"   {n:>2d}/{self.gates:<2d} {when:>7} {tacks:5d}"
+                row += (f"   {n:>2d}/{self.gates:<2d} {when:>7} {tacks:5d} "
+                        f"{f'{p:.2f}' if math.isfinite(p) else '-':>5}")
             lines.append(row)
+        done = pace[np.isfinite(pace)]
+        if done.size:
+            lines.append(f"pace (time from the first {self.noun[:-1]} to the last / the pace "
+                         f"bound): median {float(np.median(done)):.2f}, worst "
+                         f"{float(done.max()):.2f}")
         ok = int((self.passed == self.gates).sum())
         lines.append(f"all {self.noun} in {ok} of {self.passed.size} winds")
         late = int(self.out_of_time.sum())
@@ -101,6 +114,13 @@ def sweep(mission: Mission, directions: int = 12, speeds: Sequence[float] | None
     else:
         tacks = recoveries = np.zeros(boats, dtype=int)
     shape = d_grid.shape
+    pace = np.full(boats, np.nan)
+    for b, w in enumerate(winds):
+        bound = mission_pace_bound(mission, w)
+        first = traj.pass_time[b, 0] if len(mission.gates) else np.nan
+        if bound is not None and np.isfinite(time[b]):
+            pace[b] = (time[b] - first) / bound
     return Sweep(mission, dirs, spd, len(mission.gates), passed.reshape(shape),
                  time.reshape(shape), tacks.reshape(shape).astype(int),
-                 recoveries.reshape(shape).astype(int), out_of_time.reshape(shape))
+                 recoveries.reshape(shape).astype(int), out_of_time.reshape(shape),
+                 pace.reshape(shape))
