@@ -68,7 +68,9 @@ helm hard over for a tack) through eq. 29, and the sheet is trimmed on the appar
 own velocity; ``ControlGains.sail_ideal``), let fly inside the no-go zone, where a sail cannot
 drive and a sheeted one only heels the boat and stops it. With the ``apparent`` sail law
 (``ControlGains.sail_law``, the realistic and ArduPilot-like boats' default) the sheet is
-trimmed so in FOLLOW too; with the ``paper`` law FOLLOW keeps the paper's sail.
+trimmed so in FOLLOW too, but not let fly there (a turn through the wind round a mark is the
+law's, gentle: let fly, the boat stops in it); with the ``paper`` law FOLLOW keeps the paper's
+sail.
 
 Dead downwind: following, the tack q takes the side of the heading only when the heading is
 more than ``gybe_band`` from the wind's axis, so a run that wanders across dead downwind keeps
@@ -411,10 +413,10 @@ def target_heading(params: TackingParams, s: Situation, ts: TackState) -> Num:
 
 def sheet_trim(params: TackingParams, gains: ControlGains, heading: Num, speed: Num,
                wind: Wind) -> Num:
-    """The sheet [rad] of the guided modes, and of every mode with the ``apparent`` sail law:
-    on the apparent wind, ``|awa| - ideal(|awa|)`` (:func:`companion.core.law.apparent_trim`,
-    ArduPilot's auto trim, ``gains.sail_ideal``), let fly (SAIL_MAX) with the bow inside the
-    no-go zone."""
+    """The sheet [rad] of the guided modes: on the apparent wind, ``|awa| - ideal(|awa|)``
+    (:func:`companion.core.law.apparent_trim`, ArduPilot's auto trim, ``gains.sail_ideal``),
+    let fly (SAIL_MAX) with the bow inside the no-go zone. With the ``apparent`` sail law
+    FOLLOW trims so too, but is not let fly (:func:`helm`)."""
     return _trim(params, gains, xp(heading, speed), heading, speed, wind,
                  wrap_pi(heading - (wind.toward + math.pi)))
 
@@ -465,8 +467,16 @@ def helm(field: VectorField, gains: ControlGains, params: TackingParams, state: 
         the_law)
     guided = guided | away
     rudder = rudder_angle(omega_hat, s.speed, gains.rudder_effectiveness, gains.speed_floor)
-    if gains.sail_law == APPARENT:  # trimmed to the apparent wind in every mode
-        return Command(omega_hat, rudder, _trim(params, gains, m, theta, s.speed, wind, s.bow))
+    if gains.sail_law == APPARENT:  # trimmed to the apparent wind in every mode ...
+        # ... let fly inside the no-go zone in the guided modes only: following, a turn
+        # through the wind (round a mark) is the law's, gentle, and a sail let fly there
+        # stops the boat in it (the ArduPilot-like boat did, six times a lap at a windward
+        # mark); the model's table sheets in there only where the sail still drives
+        sail = m.branch(guided, lambda: _trim(params, gains, m, theta, s.speed, wind, s.bow),
+                        lambda: apparent_trim(apparent_wind_angle(theta, s.speed, wind.speed,
+                                                                  wind.toward),
+                                              gains.sail_ideal))
+        return Command(omega_hat, rudder, sail)
     sail = m.branch(guided, lambda: _trim(params, gains, m, theta, s.speed, wind, s.bow),
                     lambda: sail_opening(theta, wind.toward, gains.sail_exponent))
     return Command(omega_hat=omega_hat, rudder=rudder, sail=sail)
