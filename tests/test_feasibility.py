@@ -58,7 +58,9 @@ def test_a_path_through_gates_uses_its_own_curve_and_the_lead_in():
     assert course.ds[course.leg > 0].sum() == pytest.approx(total, rel=0.01)
     found, _ = mission_legs(mission)
     expected = sum(leg.time for leg in found)
-    assert expected == pytest.approx(simulate(mission).summary().time_to_last_gate, rel=0.15)
+    # 17 %: since issue 20 (the apparent-wind trim, the best-VMG beat) the boat sails this
+    # 6-leg beat of 3 m gates 13-15 % faster than the estimate's tack cost says (175 s / 152 s)
+    assert expected == pytest.approx(simulate(mission).summary().time_to_last_gate, rel=0.17)
     assert sum(leg.beat for leg in found) > 0.5 * sum(leg.length for leg in found)
 
 
@@ -81,7 +83,7 @@ def test_a_westward_sine_is_sampled_the_way_it_is_sailed():
 def test_the_report_reads_leg_by_leg():
     lines = feasibility_lines(_in_wind("realistic-slalom", 90))
     assert lines[0] == ("feasibility in the mission's wind (3 m/s from 90 deg), no-go 45 deg, "
-                        "close-hauled 60 deg:")  # the realistic boat's best VMG angle
+                        "close-hauled 58 deg:")  # the realistic boat's best VMG angle
     assert len(lines) == 1 + 6 + 1 + 1  # the legs, the total, the pace bound
     assert all(": beat " in line and " tacks, ~" in line and "(+" in line for line in lines[1:7])
     assert lines[-2].startswith("  tacks needed on 6 of 6 legs, ~")

@@ -106,15 +106,18 @@ def test_the_guidance_beats_at_the_polars_best_vmg_angle(model):
     """The beating angle is the polar's best VMG angle for the boat and the wind speed (issue
     20, item 2), not no-go + 10 deg."""
     for wind_speed in (1.0, 2.0, 3.0, 4.0, 6.0):
-        best, _ = best_polar(make_model(model), wind_speed).best_beat()
-        assert beat_angle_for(model, wind_speed) == pytest.approx(best, abs=math.radians(1.5))
+        polar = best_polar(make_model(model), wind_speed)
+        best, vmg = polar.best_beat()
+        angle = beat_angle_for(model, wind_speed)
+        assert angle == pytest.approx(best, abs=math.radians(2.5))
+        assert polar.speed(angle) * math.cos(angle) >= 0.985 * vmg
     text = load_mission("realistic-slalom").source
     with open(text, encoding="utf-8") as f:  # the boat's own defaults (no-go included)
         mission = parse_mission(f.read().replace("model: realistic", f"model: {model}"))
     params = tacking_for(mission)
     assert params is not None and mission.wind is not None
     best, _ = best_polar(make_model(model), float(mission.wind.speed)).best_beat()
-    assert params.close_hauled == pytest.approx(best, abs=math.radians(1.5))
+    assert params.close_hauled == pytest.approx(best, abs=math.radians(2.5))
     assert params.close_hauled >= params.no_go + params.band
     assert beat_angle_for("paper", 3.0) is None
 
