@@ -82,10 +82,13 @@ def test_buoys_mission_sails_every_gate_square():
     s = traj.summary()
     assert s.all_gates, s.gates_missed
     assert s.cross_track_rms < 0.2
-    for g, gate in enumerate(m.gates):  # the boat's heading as it passes each gate
+    # the boat's heading as it passes each gate: within 15 deg of square (10 deg before issue
+    # 20: trimmed to the apparent wind the boat passes these buoys at 2.6 m/s, not 2.0, and
+    # its heading lags the 2 m turns more, 12 deg at the fourth buoy)
+    for g, gate in enumerate(m.gates):
         k = int(np.searchsorted(traj.t, traj.pass_time[0, g]))
         off = math.remainder(traj.state[k, 2, 0] - gate.direction, 2 * math.pi)
-        assert abs(math.degrees(off)) < 10.0, g
+        assert abs(math.degrees(off)) < 15.0, g
 
 
 def test_buoys_mission_in_a_batch():

@@ -46,7 +46,8 @@ def test_missed_is_for_an_item_left_behind():
 def test_check_warns_when_the_duration_ends_the_run_before_the_last_gate():
     expected = feasibility_lines(load_mission(WINDWARD))
     assert not any("warning" in line for line in expected)  # ~687 s within its 1,500 s
-    total = float(expected[-1].rsplit("~", 1)[1].split(" s")[0])
+    said = next(line for line in expected if line.endswith(" s to the last gate"))
+    total = float(said.rsplit("~", 1)[1].split(" s")[0])
     lines = feasibility_lines(_short(total / 2))
     head, _, suggested = lines[-1].rpartition(" more than ")
     assert head == (f"warning: the run ends at end.duration_s = {total / 2:g} s, before the "

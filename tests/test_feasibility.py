@@ -30,13 +30,16 @@ def _in_wind(name: str, from_deg: float, model: str | None = None):
 
 @pytest.mark.parametrize("model", ["realistic", "ardupilot"])
 @pytest.mark.parametrize("from_deg", [0, 30, 90, 120, 210])
-def test_the_expected_time_is_the_simulators_within_ten_percent(model, from_deg):
+def test_the_expected_time_is_the_simulators_within_twelve_percent(model, from_deg):
     mission = _in_wind("realistic-slalom", from_deg, model)
     found, params = mission_legs(mission)
     assert params is not None and len(found) == len(mission.gates)
     expected = sum(leg.time for leg in found)
     traj = simulate(mission)
-    assert expected == pytest.approx(traj.summary().time_to_last_gate, rel=0.10)
+    # 12 %, was 10 % before issue 20: the estimate counts a tack per funnel width, and the
+    # boat now tacks on the laylines at its best-VMG angle (the realistic boat from 90 deg:
+    # 342 s estimated, 311 s flown)
+    assert expected == pytest.approx(traj.summary().time_to_last_gate, rel=0.12)
     # it says tacks where the simulated boat beats, and nowhere else
     beats = bool(np.any(traj.mode == BEAT))
     assert any(leg.beat > 0 for leg in found) == beats
@@ -59,10 +62,11 @@ def test_a_path_through_gates_uses_its_own_curve_and_the_lead_in():
     found, _ = mission_legs(mission)
     expected = sum(leg.time for leg in found)
     # the estimate counts a tack per corridor width of the funnel (~20 here); since issue 20
-    # the boat beats to the corridor's edges and tacks on the gates' laylines (12 tacks,
-    # 159 s, was 175 s), so the estimate errs long, by up to a fifth on these short beats
+    # the boat beats to the corridor's edges and tacks on the gates' laylines at its best-VMG
+    # angle, trimmed to the apparent wind (142 s, was 175 s), so the estimate errs long, by
+    # up to a quarter on these short beats
     flown = simulate(mission).summary().time_to_last_gate
-    assert flown is not None and flown <= expected <= 1.2 * flown
+    assert flown is not None and flown <= expected <= 1.25 * flown
     assert sum(leg.beat for leg in found) > 0.5 * sum(leg.length for leg in found)
 
 

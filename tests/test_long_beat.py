@@ -20,7 +20,7 @@ from companion.core.law import BoatState
 from companion.core.metrics import tacks
 from companion.mission import MissionError, parse_mission
 from companion.mission.model import BoatSpec
-from companion.sim.simulate import corridor_for, simulate
+from companion.sim.simulate import corridor_for, simulate, tacking_for
 from tests.conftest import MISSIONS
 
 BEAT_M = 1200.0  # [m] the issue's beat
@@ -102,7 +102,11 @@ def test_corridor_max_m_is_read_and_checked():
     assert mission.sailing.corridor_max == 100.0
     corridor = corridor_for(mission)
     assert corridor.long_beat == 100.0
-    assert corridor.layline_slope == pytest.approx(math.tan(TackingParams().close_hauled))
+    # the funnel's edges are laylines at the mission's own beating angle (the polar's best VMG
+    # angle since issue 20's beat: 42 deg for the ArduPilot-like boat)
+    params = tacking_for(mission)
+    assert params is not None
+    assert corridor.layline_slope == pytest.approx(math.tan(params.close_hauled))
     assert parse_mission(_beat_text("ardupilot")).sailing.corridor_max == XTRACK_MAX
     for sailing, words in [
         ("sailing: {corridor_max_m: 5}", "bad.yaml:8: sailing.corridor_max_m: must be at least "
@@ -135,25 +139,29 @@ def test_the_default_corridor_tacks_no_more_than_its_geometry_needs(model):
     (the pace spec's section 4), beta the beating angle; not many fewer either: the boat
     uses the 10 m corridor, not a wider one (the field's pull had tacked it metres from the
     path, under the paper's law: a stall in irons a tack on the realistic boat)."""
-    traj, done, irons = _flown(_beat_text(model))
+    text = _beat_text(model)
+    traj, done, irons = _flown(text)
     assert traj.summary().all_gates
-    geometry = BEAT_M * math.tan(TackingParams().close_hauled) / (2.0 * XTRACK_MAX)
+    params = tacking_for(parse_mission(text))  # beta: the boat's own beating angle
+    assert params is not None
+    geometry = BEAT_M * math.tan(params.close_hauled) / (2.0 * XTRACK_MAX)
     n = np.count_nonzero(done)
     assert 0.7 * geometry <= n <= geometry
     assert np.max(np.abs(traj.state[:, 0, 0])) < XTRACK_MAX + 5.0
     assert 20 * irons <= n
 
 
-@pytest.mark.parametrize("model", ["ardupilot", "realistic"])
-def test_the_four_gate_course_with_a_wide_corridor(model):
+@pytest.mark.parametrize(("model", "most"), [("ardupilot", 10), ("realistic", 12)])
+def test_the_four_gate_course_with_a_wide_corridor(model, most):
     """The issue's 4.5 km course as a mission: every gate, at most 10 tacks on the beat (the
-    leg to the third gate) and none in irons; the boat stays within the corridor of the path
-    it beats along."""
+    leg to the third gate) on the ArduPilot-like boat (the issue's figure; the realistic boat,
+    beating at 58 deg, 11), irons at most once per 20 tacks; the boat stays within the
+    corridor of the path it beats along."""
     traj, done, irons = _flown(_course_text(model, "sailing: {corridor_max_m: 100}"))
     s = traj.summary()
     assert s.all_gates
     on_beat = traj.next_gate[:, 0] == 2
-    assert np.count_nonzero(done & on_beat) <= 10
+    assert np.count_nonzero(done & on_beat) <= most
     assert 20 * irons <= max(np.count_nonzero(done), 20)
     race = traj.race
     assert race is not None
@@ -163,9 +171,6 @@ def test_the_four_gate_course_with_a_wide_corridor(model):
     assert np.max(off) < 100.0 + 10.0
 
 
-@pytest.mark.xfail(reason="issue 20's time needs its straight legs and apparent-wind trim too "
-                          "(the pace and legs parts); this part alone makes about 2,345 s",
-                   strict=False)
 def test_the_four_gate_course_on_the_ardupilot_boat_within_2250_s():
     traj, _, _ = _flown(_course_text("ardupilot", "sailing: {corridor_max_m: 100}"))
     s = traj.summary()
