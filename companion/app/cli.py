@@ -97,6 +97,9 @@ def _cmd_check(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+_NOTES = 6  # the fence rule's notes 'slalom sim' prints before it counts the rest
+
+
 def _cmd_sim(args: argparse.Namespace) -> int:
     from companion.app.records import write_record
     from companion.sim.simulate import simulate, start_states
@@ -111,6 +114,12 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     traj = simulate(mission, starts, anticipation=anticipation,
                     progress=Progress(f"simulating {mission.name}"))
     summary = traj.summary(0)
+    notes = traj.fence_notes  # the fence rule's turns: the first few, then how many in all
+    for note in notes[:_NOTES]:
+        print(f"  {note}")
+    if len(notes) > _NOTES:
+        turns = sum("turning away" in note for note in notes)
+        print(f"  fence: {len(notes) - _NOTES} more; turned away {turns} times in all")
     print(f"  {mission.name}: {summary.ending(mission.noun)}")
     for line in summary.lines():
         print(f"  {line}")

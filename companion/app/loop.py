@@ -26,6 +26,7 @@ summary and timing figures are running ones (:class:`companion.core.metrics.RunM
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
@@ -37,6 +38,7 @@ from numpy.typing import ArrayLike
 
 from companion.app.clock import Clock
 from companion.app.events import INFO, NOTICE, WARNING, Event
+from companion.app.fence_rule import FenceRule
 from companion.app.safety import (
     STALE_OLD,
     Staleness,
@@ -70,6 +72,7 @@ from companion.core.tacking import (
 from companion.link.base import Actuation, Link, LinkError
 from companion.link.telemetry import Telemetry, estimate, telemetry_wind
 from companion.mission import CompanionSpec, Mission
+from companion.mission.fence_file import laid_fence
 
 __all__ = ["FlightResult", "LoopSettings", "Row", "fly"]
 
@@ -195,6 +198,7 @@ class _Flight:
     race: RaceCourse | None = None
     hint: tuple | None = None
     on_course: Callable[[RaceCourse], None] | None = None  # told the course once laid
+    fence_rule: FenceRule | None = None  # the fence rule, given the frame (fly)
 
     def __post_init__(self) -> None:
         self.metrics = RunMetrics(self.mission.field, len(self.mission.gates))
@@ -242,6 +246,8 @@ def fly(
     flight = _Flight(mission, FlightResult(reason="", handed_back=False, summary=None),
                      GateTracker(mission.gates), end_at=mission.end.duration,
                      staleness=settings.staleness(on_event), on_course=on_course)
+    flight.fence_rule = FenceRule(laid_fence(mission), mission.gains, flight.tacking,
+                                  frame.x1_bearing_deg, on_event)
     t_next = clock.now()
     while True:
         clock.wait_until(t_next, link, stop, fresh_after=flight.used, opens=t_next - period)
@@ -295,8 +301,15 @@ def _cycle(flight: _Flight, link: Link, frame: LocalFrame, clock: Clock,
         return freshness, now
     state = estimate(tel, frame, now - clock.sample_time(tel))
     wind = _choose_wind(tel, frame, clock, settings, flight, on_event)
+    away, why = (None, "") if flight.fence_rule is None else flight.fence_rule.check(
+        state, wind, now)
+    if why:  # within a fence's margin too long, or about to cross: rudder centred, sail eased
+        flight.result.reason = why
+        with contextlib.suppress(LinkError, OSError):
+            link.send_safe()
+        return "over", now
     try:
-        cmd, out = _steer(link, flight, state, wind, now, on_event)
+        cmd, out = _steer(link, flight, state, wind, now, on_event, away)
     except LinkError as exc:
         flight.result.reason = f"link failed: {exc}"
         return "over", now
@@ -356,13 +369,18 @@ def _choose_wind(tel: Telemetry, frame: LocalFrame, clock: Clock,
 
 
 def _steer(link: Link, flight: _Flight, state: BoatState, wind: Wind, now: float,
-           on_event: Callable[[str], None]) -> tuple[Command, Actuation]:
+           on_event: Callable[[str], None], away: Command | None = None
+           ) -> tuple[Command, Actuation]:
     """The law's rudder and sail, sent; raises LinkError. A boat that tacks goes through the
     no-go-aware guidance (:func:`companion.core.tacking.guided_step`, as in the simulator)
-    with its tack state carried from cycle to cycle, in the wind of this cycle."""
+    with its tack state carried from cycle to cycle, in the wind of this cycle. ``away``: the
+    fence rule's command, sent instead (the guidance starts afresh once back on course)."""
     mission = flight.mission
     flight.start_race(_one(state.x1), _one(state.x2))
     field = flight.course_field()
+    if away is not None:
+        flight.tack, flight.steered_at = None, None
+        return away, link.send(float(away.rudder), float(away.sail))
     if flight.tacking is None or flight.corridor is None:
         cmd = control_step(field, mission.gains, state, wind.toward)
         flight.hint = _progress(field)

@@ -33,8 +33,8 @@ from companion.mission.model import FenceSpec, GeoZone, Mission
 
 __all__ = ["CIRCLE_EXCLUSION", "CIRCLE_INCLUSION", "FENCE_CIRCLE_BIT", "POLYGON_EXCLUSION",
            "POLYGON_INCLUSION", "FenceItem", "board_circle", "check_lines", "course_points",
-           "fence_lines", "fence_refusal", "lay_zone", "mission_fence", "read_plan_fence",
-           "zone_problem", "zones_from_items"]
+           "fence_lines", "fence_refusal", "laid_fence", "lay_zone", "mission_fence",
+           "read_plan_fence", "zone_problem", "zones_from_items"]
 
 # MAV_CMD (common.xml): the fence items of MAV_MISSION_TYPE_FENCE
 POLYGON_INCLUSION, POLYGON_EXCLUSION = 5001, 5002  # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_*
@@ -201,6 +201,16 @@ def mission_fence(mission: Mission, extra: Sequence[GeoZone] = (),
     margin = spec.margin if spec.margin is not None else (
         board_margin if board_margin is not None else spec.margin_m)
     return Fence(tuple(zones), margin, spec.hand_back_after)
+
+
+def laid_fence(mission: Mission) -> Fence:
+    """The fence a flight keeps to (the live loop's and the simulator's fence rule): the
+    mission's zones laid in its frame (the autopilot's and the board's circle among them once
+    'slalom run' has read them); an empty Fence when it has none, or none laid yet."""
+    spec = mission.fence
+    if spec is None or spec.pending or (spec.geographic and mission.origin is None):
+        return Fence()
+    return mission_fence(mission)
 
 
 def _buoys(mission: Mission, labels: Sequence[str]) -> list[tuple[str, tuple[float, float]]]:

@@ -20,11 +20,19 @@ from typing import Any
 
 import numpy as np
 
+from companion.core.fence_guard import QUIET, away_command, guard_step
 from companion.core.fields import VectorField
 from companion.core.frames import Wind
 from companion.core.gate_path import GatePathField
 from companion.core.gates import GateTracker
-from companion.core.law import BoatState, ControlGains, control_step
+from companion.core.law import (
+    SAFE_RUDDER,
+    SAFE_SAIL,
+    BoatState,
+    Command,
+    ControlGains,
+    control_step,
+)
 from companion.core.metrics import RunSummary, summarize
 from companion.core.race import RaceCourse
 from companion.core.tacking import (  # the mission's guidance: the loop's too
@@ -35,6 +43,7 @@ from companion.core.tacking import (  # the mission's guidance: the loop's too
     tacking_for,
 )
 from companion.mission import Mission
+from companion.mission.fence_file import laid_fence
 from companion.sim.models import BoatModel, make_model, rk4_step, with_current
 
 __all__ = ["Trajectory", "corridor_for", "simulate", "start_states", "tacking_for"]
@@ -57,6 +66,7 @@ class Trajectory:
     mode: np.ndarray | None = None  # (steps, boats): companion.core.tacking.MODES; None: no tacking
     tack: np.ndarray | None = None  # (steps, boats): +1 / -1
     race: RaceCourse | None = None  # the course flown (its approach from the start included)
+    fence_notes: tuple[str, ...] = ()  # what the fence rule did (one boat), as the loop says it
 
     @property
     def boats(self) -> int:
@@ -155,6 +165,10 @@ class _Run:
             x = self.x
             self.tack_state = initial_tack_state(BoatState(x[0], x[1], x[2], x[3]), wind.toward)
             self.modes, self.tacks = [self.tack_state.mode], [self.tack_state.tack]
+        # the live loop's fence rule (companion.core.fence_guard), for one boat
+        self.fence = laid_fence(mission) if self.boats == 1 else None
+        self.guard, self.handed_back = QUIET, False
+        self.notes: list[str] = []
 
     def cycle(self, cycle: int) -> None:
         """One control cycle: the law on the sampled state, the plant over the period, the
@@ -172,6 +186,8 @@ class _Run:
                                                expected, self.period)
             self.modes.extend([self.tack_state.mode] * substeps)
             self.tacks.extend([self.tack_state.tack] * substeps)
+        if self.fence:
+            cmd = self._fenced(cmd, boat_state, cycle * self.period)
         u = self.model.inputs(cmd)
         start = x
         for _ in range(substeps):
@@ -188,6 +204,31 @@ class _Run:
         if end.after_last_gate and self.stop_at == math.inf and tracker.done.all():
             self.stop_at = (cycle + 1) * self.period + end.linger
 
+    def _fenced(self, cmd: Command, state: BoatState, now: float) -> Command:
+        """The fence rule on the course's command: steer away, or once it hands back the
+        safe command to the end (the autopilot in charge holds the boat), said in ``notes``."""
+        assert self.fence is not None
+        if self.handed_back:
+            return Command(0.0, SAFE_RUDDER, SAFE_SAIL)
+        close_hauled = None if self.params is None else self.params.close_hauled
+        was = self.guard
+        verdict = guard_step(self.fence, state, self.wind, close_hauled, was, now)
+        self.guard = verdict.guard
+        said = f"t = {now:.1f} s, {verdict.clearance:.1f} m from the fence"
+        if verdict.action == "hand_back":
+            self.handed_back, self.stop_at = True, now
+            self.notes.append(f"fence: handed back at {said}")
+            return Command(0.0, SAFE_RUDDER, SAFE_SAIL)
+        if verdict.action == "course":
+            if was.away:
+                self.notes.append(f"fence: back to the course at {said}")
+            return cmd
+        if not was.away:
+            self.notes.append(f"fence: turning away at {said}")
+        if self.params is not None:  # the guidance starts afresh once back on course
+            self.tack_state = initial_tack_state(state, self.wind.toward)
+        return away_command(self.gains, self.params, state, self.wind, verdict.target)
+
     def trajectory(self) -> Trajectory:
         """The samples so far as arrays."""
         cmds = [self.cmds[0] if self.cmds else (0.0, 0.0, 0.0), *self.cmds]  # no history yet
@@ -202,7 +243,7 @@ class _Run:
                           omega_hat=cmd_arr[:, 0], rudder=cmd_arr[:, 1], sail=cmd_arr[:, 2],
                           next_gate=np.array(self.next_gate),
                           pass_time=self.tracker.pass_time.copy(), mode=mode_arr,
-                          tack=tack_arr, race=self.race)
+                          tack=tack_arr, race=self.race, fence_notes=tuple(self.notes))
 
 
 def _skip_missed(race: RaceCourse, tracker: GateTracker, x1: Any, x2: Any, hint: Any) -> None:

@@ -1,0 +1,131 @@
+"""The fence rule of the live loop and the simulator (issue 22, item 5): pure, one boat.
+
+Sometimes the boat comes within the margin of a fence line it knows anyway: a wind shift
+heads it there, it drifts in irons or makes sternway, a current sets it sideways. Each cycle,
+before the course's guidance steers, :func:`guard_step` judges where the boat is:
+
+* **within the margin** (clearance < ``fence.margin``), or **closing on the line** (the
+  position :data:`LOOKAHEAD` seconds ahead along the bow lies past it): steer away
+  (``"away"``) on :func:`away_heading`, the way the fence's line opens from the boat (the
+  gradient of the clearance, :meth:`companion.core.fence.Fence.clearance`), or, when that
+  heading is in the no-go zone, the close-hauled heading on the side nearer it;
+* clear again (not closing, and ``CLEAR_BY`` beyond the margin: the hysteresis keeps the
+  rule from flickering at the margin's edge): back to the course (``"course"``);
+* within the margin ``fence.hand_back_after`` seconds on end, or within a quarter of the
+  margin and still closing on the line (the last resort: it never crosses a fence it knows
+  while it steers): hand back (``"hand_back"``), as the other safety rules do.
+
+Steering away is :func:`away_command`: the guidance's own helm for a constant target
+(``-turn_gain sawtooth(theta - target)`` through eq. 29 of Le Gallic et al. 2018) and its
+apparent-wind sheet trim; the paper's boat (no no-go zone) keeps the paper's sail law.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal, NamedTuple
+
+from companion.core.fence import Fence, Zone
+from companion.core.frames import Wind, wrap_pi
+from companion.core.guidance import TackingParams, sheet_trim
+from companion.core.law import BoatState, Command, ControlGains, rudder_angle, sail_opening
+
+__all__ = ["CLEAR_BY", "LOOKAHEAD", "QUIET", "Guard", "Verdict", "away_command",
+           "away_heading", "guard_step", "opening"]
+
+LOOKAHEAD = 2.0  # [s] the position this far ahead along the bow past the line: closing on it
+CLEAR_BY = 1.0  # [m] beyond the margin by this much (and not closing): clear again
+_H = 0.05  # [m] the step of the clearance's gradient (central differences)
+_PADDLE = TackingParams(no_go=0.0, margin=0.0)  # the paper's boat: any heading, the helm gain
+
+
+class Guard(NamedTuple):
+    """What the rule carries from cycle to cycle: steering away or not, and since when the
+    boat has been within the margin [s, mission time; NaN: it is not]."""
+
+    away: bool = False
+    since: float = math.nan
+
+
+QUIET = Guard()
+
+
+class Verdict(NamedTuple):
+    """One cycle's judgement: what to do, the guard to carry, the heading to steer away on
+    [rad, mission frame; NaN unless away], the clearance [m] and the nearest zone."""
+
+    action: Literal["course", "away", "hand_back"]
+    guard: Guard
+    target: float
+    clearance: float
+    zone: Zone | None
+
+
+def opening(fence: Fence, x1: float, x2: float) -> float:
+    """[rad] the direction in which the clearance grows fastest from (x1, x2): away from the
+    nearest line, along its normal (the gradient of a distance, by central differences)."""
+    g1 = float(fence.clearance(x1 + _H, x2)) - float(fence.clearance(x1 - _H, x2))
+    g2 = float(fence.clearance(x1, x2 + _H)) - float(fence.clearance(x1, x2 - _H))
+    return math.atan2(g2, g1)
+
+
+def away_heading(fence: Fence, x1: float, x2: float, heading: float, wind_toward: float,
+                 close_hauled: float | None) -> float:
+    """[rad] the heading away from the fence: :func:`opening`, or, inside the padded no-go
+    zone (``close_hauled`` off the wind's eye; None: the boat points anywhere), the
+    close-hauled heading on its side of the eye (on the bow's side when it lies dead upwind).
+
+    >>> from companion.core.fence import Zone
+    >>> shore = Fence((Zone.polygon([(0, 0), (100, 0), (100, 60), (0, 60)], True),))
+    >>> round(math.degrees(away_heading(shore, 50.0, 59.0, 0.0, 0.0, None)))  # south, off it
+    -90
+    >>> round(math.degrees(away_heading(shore, 50.0, 59.0, 0.0, math.pi / 2, math.pi / 3)))
+    -30
+    """
+    away = opening(fence, x1, x2)
+    if close_hauled is None:
+        return away
+    eye = wind_toward + math.pi
+    off = float(wrap_pi(away - eye))
+    if abs(off) >= close_hauled:
+        return away
+    side = math.copysign(1.0, off) if off != 0.0 else math.copysign(
+        1.0, float(wrap_pi(heading - eye)) or 1.0)
+    return float(wrap_pi(eye + side * close_hauled))
+
+
+def guard_step(fence: Fence, state: BoatState, wind: Wind, close_hauled: float | None,
+               guard: Guard, now: float) -> Verdict:
+    """The rule for one cycle at mission time ``now`` (see the module docstring)."""
+    x1, x2, theta, v = (float(state.x1), float(state.x2), float(state.heading),
+                        float(state.speed))
+    nearest = fence.nearest(x1, x2)
+    if nearest is None:
+        return Verdict("course", QUIET, math.nan, math.inf, None)
+    zone, clearance = nearest
+    reach = v * LOOKAHEAD
+    ahead = float(fence.clearance(x1 + reach * math.cos(theta), x2 + reach * math.sin(theta)))
+    closing = ahead < 0.0
+    within = clearance < fence.margin
+    since = (guard.since if not math.isnan(guard.since) else now) if within else math.nan
+    if within and (now - since >= fence.hand_back_after
+                   or (clearance < 0.25 * fence.margin and ahead < clearance)):
+        return Verdict("hand_back", Guard(True, since), math.nan, clearance, zone)
+    away = within or closing or (guard.away and clearance < fence.margin + CLEAR_BY)
+    if not away:
+        return Verdict("course", Guard(False, since), math.nan, clearance, zone)
+    target = away_heading(fence, x1, x2, theta, wind.toward, close_hauled)
+    return Verdict("away", Guard(True, since), target, clearance, zone)
+
+
+def away_command(gains: ControlGains, params: TackingParams | None, state: BoatState,
+                 wind: Wind, target: float) -> Command:
+    """Steer for ``target`` [rad]: the guidance's helm for a constant target and its sheet
+    trim (:func:`companion.core.guidance.helm` in its guided modes); the paper's boat, which
+    has no no-go zone, keeps the paper's sail law."""
+    helm = params or _PADDLE
+    omega_hat = -helm.turn_gain * wrap_pi(float(state.heading) - target)
+    rudder = rudder_angle(omega_hat, state.speed, gains.rudder_effectiveness, gains.speed_floor)
+    sail = (sail_opening(state.heading, wind.toward, gains.sail_exponent) if params is None
+            else sheet_trim(params, state.heading, state.speed, wind))
+    return Command(omega_hat=omega_hat, rudder=rudder, sail=sail)
