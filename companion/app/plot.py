@@ -30,6 +30,7 @@ from companion.core.marks import PORT, STARBOARD, Mark
 from companion.core.race import RaceCourse
 from companion.core.tacking import BEAT, RECOVER  # the record's ``mode`` column
 from companion.mission import Mission
+from companion.mission.fence_file import laid_fence
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -162,6 +163,7 @@ def _draw_course(ax: Axes, mission: Mission, x1: np.ndarray, x2: np.ndarray,
         lo, hi = min(lo, g.center[0]), max(hi, g.center[0])
     margin = 0.05 * (hi - lo + 1.0)
     _draw_path(ax, mission, lo - margin, hi + margin, x2)
+    _draw_fence(ax, mission)
     if mission.race is not None:
         _draw_items(ax, mission.race)
     else:
@@ -176,6 +178,32 @@ def _draw_course(ax: Axes, mission: Mission, x1: np.ndarray, x2: np.ndarray,
     ax.set_ylabel("x2 [m]")
     ax.set_title(title or mission.name)
     ax.grid(alpha=0.3)
+
+
+def _draw_fence(ax: Axes, mission: Mission) -> None:
+    """The fence (issue 22): each inclusion zone's line in dark green, each exclusion zone
+    shaded brown; the margin the course keeps from each, dotted; and each leg routed round
+    the exclusion zones as the straight segments over the vertices it turns at (purple)."""
+    import matplotlib.patches as patches
+
+    fence = laid_fence(mission)
+    for k, zone in enumerate(fence.zones):
+        colour = "darkgreen" if zone.inclusion else "saddlebrown"
+        label = "fence" if k == 0 else None
+        for shape, style in ((zone, "-"), (zone.kept_clear(fence.margin), ":")):
+            patch = (patches.Circle(shape.center, shape.radius) if shape.center is not None
+                     else patches.Polygon(shape.vertices, closed=True))
+            patch.set(fill=not zone.inclusion and style == "-", alpha=0.35 if style == "-" and
+                      not zone.inclusion else 0.9, ec=colour, fc=colour, ls=style, lw=1.2,
+                      label=label if style == "-" else None)
+            ax.add_patch(patch)
+    race = mission.race
+    for k, leg in enumerate(race.routes if race is not None else ()):
+        pts = np.array([leg.ends[0], *leg.via, leg.ends[1]], dtype=float)
+        ax.plot(pts[:, 0], pts[:, 1], "--", color="purple", lw=1.0, marker=".",
+                label="routed round the fence" if k == 0 else None)
+        ax.annotate(f"routed +{leg.extra_m:.1f} m", (float(pts[1, 0]), float(pts[1, 1])),
+                    textcoords="offset points", xytext=(4, -10), color="purple", fontsize=7)
 
 
 def _draw_gate(ax: Axes, gate: Gate, label: str) -> None:

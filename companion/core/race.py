@@ -37,15 +37,17 @@ Pure: no I/O. Floats for one boat, arrays for a batch (the windows are per boat)
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from companion.core.fence import Zone
 from companion.core.gate_path import (
     DEFAULT_GAIN,
     SAME_PLACE_M,
@@ -60,6 +62,7 @@ from companion.core.gate_path import (
 from companion.core.gates import Gate
 from companion.core.legs import BULB_GROWTH, Knot, bulb, straight_legs
 from companion.core.marks import PORT, STARBOARD, Mark, clearance_that_works, rounding
+from companion.core.route import obstacles, route, route_length
 
 __all__ = ["APPROACH_BEHIND_M", "BEYOND_M", "PORT", "STARBOARD", "CourseItemError", "GateSpec",
            "Mark", "RaceCourse", "WideTurn", "lay_race"]
@@ -111,6 +114,11 @@ class RaceCourse:
     gain: float
     approach: int = 0  # points of the path before the first item's
     wide: tuple[WideTurn, ...] = ()  # the turns sailed wide, in course order
+    # the exclusion zones its legs are routed round (companion.core.route), the margin kept
+    # from them [m], and the legs so routed, in course order
+    avoid: tuple[Zone, ...] = ()
+    margin: float = 0.0
+    routes: tuple[RoutedLeg, ...] = ()
     _views: dict[int, GatePathField] = dataclasses.field(default_factory=dict, repr=False)
     _bounds: list[np.ndarray] = dataclasses.field(default_factory=list, repr=False)
 
@@ -208,9 +216,17 @@ class RaceCourse:
         from there (a boat inside the first mark's clearance, a turn it cannot make)."""
         try:
             return lay_race(self.items, self.laps, self.min_turn_radius, self.gain,
-                            start=(x1, x2))
+                            start=(x1, x2), avoid=self.avoid, margin=self.margin)
         except CourseItemError:
             return self
+
+    def routed(self, zones: Sequence[Zone], margin: float,
+               label: Callable[[int], str] | None = None) -> RaceCourse:
+        """This course laid again with its legs routed round the exclusion zones of
+        ``zones`` (``margin`` [m] kept from them: :mod:`companion.core.route`). Raises
+        :class:`CourseItemError`."""
+        return lay_race(self.items, self.laps, self.min_turn_radius, self.gain, label=label,
+                        avoid=zones, margin=margin)
 
     def length(self) -> float:
         """[m] of path from the first item to the last (the approach and the rays excluded)."""
@@ -221,11 +237,13 @@ class RaceCourse:
 
 def lay_race(items: Sequence[Item], laps: int = 1, min_turn_radius: float = 2.0,
              gain: float = DEFAULT_GAIN, start: tuple[float, float] | None = None,
-             label: Callable[[int], str] | None = None) -> RaceCourse:
+             label: Callable[[int], str] | None = None, avoid: Sequence[Zone] = (),
+             margin: float = 0.0) -> RaceCourse:
     """Lay ``items`` (one lap, in sailing order) ``laps`` times, from ``start`` (the boat's
     position: an approach is laid from there, see the module docstring) or, with None, from
     the lead-in ray. ``label`` names an item (its index in the lap) in messages; default
-    'gate 2', 'mark 3'. Raises :class:`CourseItemError`."""
+    'gate 2', 'mark 3'. A leg that crosses an exclusion zone of ``avoid`` or its ``margin``
+    goes round it (:func:`_routed`). Raises :class:`CourseItemError`."""
     items = tuple(items)
     name = _namer(items, label)
     if laps < 1:
@@ -248,6 +266,7 @@ def lay_race(items: Sequence[Item], laps: int = 1, min_turn_radius: float = 2.0,
     knots = [Knot(g, None, -1, i) for i, g in enumerate(approach)] + [
         Knot(g, c, plan.owners[i], len(approach) + i)
         for i, (g, c) in enumerate(zip(plan.points, plan.curvatures, strict=True))]
+    knots, routes = _routed(knots, obstacles(avoid, margin))
     try:
         path, full, wide = _lay_path(knots, min_turn_radius, gain)
     except CoincidentGates as exc:
@@ -269,7 +288,51 @@ def lay_race(items: Sequence[Item], laps: int = 1, min_turn_radius: float = 2.0,
     keys = tuple(index[len(approach) + k] for k in plan.keys)
     first = index[len(approach)] if plan.points else 0
     return RaceCourse(items, laps, path, tuple(plan.judges), keys, tuple(plan.corridor),
-                      float(min_turn_radius), float(gain), first, wide=tuple(wide))
+                      float(min_turn_radius), float(gain), first, wide=tuple(wide),
+                      avoid=tuple(avoid), margin=float(margin), routes=tuple(routes))
+
+
+class RoutedLeg(NamedTuple):
+    """A leg routed round exclusion zones: between judges ``after`` and ``before`` (-1: the
+    approach), the points of the path it goes from and to and the vertices it turns at
+    between them [m], and the metres it adds to the straight leg."""
+
+    after: int
+    before: int
+    via: tuple[tuple[float, float], ...]
+    extra_m: float
+    ends: tuple[tuple[float, float], tuple[float, float]]
+
+
+def _routed(knots: list[Knot], polygons: Sequence[tuple[tuple[float, float], ...]]
+            ) -> tuple[list[Knot], list[RoutedLeg]]:
+    """``knots`` with the vertices of the shortest way round ``polygons`` (the grown
+    exclusion zones: :func:`companion.core.route.route`) added between each two whose chord
+    enters one: pass-through points (a gate of no width, across the bisector of the route's
+    two legs there) of the knot before them, so :mod:`companion.core.legs` lays straight
+    legs between them and its turns at them."""
+    if not polygons or not knots:
+        return knots, []
+    out, routes = [knots[0]], []
+    for k, nxt in itertools.pairwise(knots):
+        a, b = k.gate.center, nxt.gate.center
+        via = route(a, b, polygons)
+        pts = [a, *via, b]
+        for i in range(1, len(pts) - 1):
+            d1 = _unit2(pts[i][0] - pts[i - 1][0], pts[i][1] - pts[i - 1][1])
+            d2 = _unit2(pts[i + 1][0] - pts[i][0], pts[i + 1][1] - pts[i][1])
+            way = math.atan2(d1[1] + d2[1], d1[0] + d2[0])
+            out.append(Knot(Gate(pts[i], 0.0, way), None, k.owner))
+        if via:
+            routes.append(RoutedLeg(k.owner, nxt.owner, tuple(via),
+                                    route_length(a, via, b) - math.dist(a, b), (a, b)))
+        out.append(nxt)
+    return out, routes
+
+
+def _unit2(dx: float, dy: float) -> tuple[float, float]:
+    norm = math.hypot(dx, dy) or 1.0
+    return dx / norm, dy / norm
 
 
 def _where(name: Callable[[int], str], a: int, b: int) -> str:

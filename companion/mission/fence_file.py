@@ -34,7 +34,7 @@ from companion.mission.model import FenceSpec, GeoZone, Mission
 __all__ = ["CIRCLE_EXCLUSION", "CIRCLE_INCLUSION", "FENCE_CIRCLE_BIT", "POLYGON_EXCLUSION",
            "POLYGON_INCLUSION", "FenceItem", "board_circle", "check_lines", "course_points",
            "fence_lines", "fence_refusal", "laid_fence", "lay_zone", "mission_fence",
-           "read_plan_fence", "zone_problem", "zones_from_items"]
+           "read_plan_fence", "route_lines", "zone_problem", "zones_from_items"]
 
 # MAV_CMD (common.xml): the fence items of MAV_MISSION_TYPE_FENCE
 POLYGON_INCLUSION, POLYGON_EXCLUSION = 5001, 5002  # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_*
@@ -297,7 +297,22 @@ def fence_lines(mission: Mission, fence: Fence) -> list[str]:
                          f"the {fence.margin:g} m margin")
         else:
             lines.append(f"{head}; the course comes {near:.1f} m from its line at the closest")
-    return lines
+    return lines + route_lines(mission)
+
+
+def route_lines(mission: Mission) -> list[str]:
+    """A line per leg routed round the exclusion zones: between which items, via which
+    vertices [m], and the metres it adds to the straight leg."""
+    race = mission.race
+    if race is None:
+        return []
+
+    def name(judge: int) -> str:
+        return "the start" if judge < 0 else race.describe(judge)
+
+    return [f"  routed: {name(r.after)} -> {name(r.before)} round the exclusion zones via "
+            + ", ".join(f"({a:.1f}, {b:.1f})" for a, b in r.via) + f" m, +{r.extra_m:.1f} m"
+            for r in race.routes]
 
 
 def check_lines(mission: Mission) -> list[str]:

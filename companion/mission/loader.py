@@ -25,7 +25,7 @@ from companion.core.gate_path import DEFAULT_GAIN, GatePathField
 from companion.core.gates import GATE_PLACES, Gate, sine_gates
 from companion.core.law import ControlGains
 from companion.core.marks import SIDES, Mark
-from companion.core.race import GateSpec, RaceCourse
+from companion.core.race import CourseItemError, GateSpec, RaceCourse
 from companion.mission.course import (
     MAX_CLEARANCE_M,
     Buoy,
@@ -356,7 +356,27 @@ def _build(doc: _Located, rudder_effectiveness: float | None = None) -> Mission:
                       current=current, fence=fence)
     if fence_doc is not None:
         _fence_fits(fence_doc, mission)
+        mission = _routed(fence_doc, mission)
     return mission
+
+
+def _routed(doc: _Located, mission: Mission) -> Mission:
+    """The course with its legs routed round the fence's exclusion zones and their margin
+    (:meth:`companion.core.race.RaceCourse.routed`); as it is without any."""
+    race, spec = mission.race, mission.fence
+    if race is None or spec is None or mission.gates_pending:
+        return mission
+    fence = mission_fence(mission)
+    if all(zone.inclusion for zone in fence.zones):
+        return mission
+    labels = mission.course.labels if mission.course is not None else ()
+    try:
+        routed = race.routed(fence.zones, fence.margin,
+                             label=(lambda i: labels[i]) if len(labels) >= len(race.items)
+                             else None)
+    except CourseItemError as exc:
+        raise doc.error("", f"the course routed round the fence: {exc.message}") from None
+    return replace(mission, race=routed, field=routed.field, gates=routed.judges)
 
 
 def _wind(doc: _Located | None, origin: Origin | None) -> Wind | None:

@@ -1,0 +1,137 @@
+"""Legs routed round exclusion zones (issue 22, item 2), as ArduPilot's Dijkstra avoidance
+(``libraries/AC_Avoidance/AP_OADijkstra.cpp``) routes round a fence: the zones grown by the
+margin, a circle as the polygon of :data:`CIRCLE_SIDES` sides round it (AP_OADijkstra lays a
+circle as an 8-sided polygon too), a visibility graph over their vertices and the leg's ends
+(two nodes see each other when the segment between them enters no grown zone), and the
+shortest way through it by Dijkstra's algorithm. The course then turns at those vertices with
+its own turns of bounded curvature (:mod:`companion.core.legs`): they are pass-through points
+of the laid course.
+
+A turn of the course cuts a little inside the corner at each vertex (it runs through the
+vertex, the way between the legs), so the zones are grown :data:`ROUTE_CLEARANCE` beyond the
+margin. A zone that holds either end of the leg is left out of that leg's graph: a buoy
+that close to it is refused, or passed, as it lies.
+
+Pure: no I/O.
+
+>>> from companion.core.fence import Zone
+>>> moored = Zone.circle((50.0, 0.0), 5.0, inclusion=False)
+>>> via = route((0.0, 0.0), (100.0, 0.0), obstacles([moored], 2.0))
+>>> len(via), all(abs(p[1]) > 5.0 + 2.0 for p in via)
+(2, True)
+>>> route((0.0, 20.0), (100.0, 20.0), obstacles([moored], 2.0))
+[]
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+from collections.abc import Sequence
+
+from companion.core.fence import Point, Zone
+
+__all__ = ["CIRCLE_SIDES", "ROUTE_CLEARANCE", "obstacles", "route", "route_length"]
+
+CIRCLE_SIDES = 8  # AP_OADijkstra's circle: a polygon of this many sides round it
+ROUTE_CLEARANCE = 1.0  # [m] the zones grown this much beyond the margin (the turns cut in)
+_EPS = 1e-9
+
+
+def obstacles(zones: Sequence[Zone], margin: float) -> list[tuple[Point, ...]]:
+    """The exclusion zones of ``zones`` grown by ``margin`` + :data:`ROUTE_CLEARANCE` [m], as
+    polygons (their vertices counter-clockwise); a circle becomes the regular polygon of
+    :data:`CIRCLE_SIDES` sides whose sides touch the grown circle."""
+    out: list[tuple[Point, ...]] = []
+    for zone in zones:
+        if zone.inclusion:
+            continue
+        grown = zone.offset(margin + ROUTE_CLEARANCE)
+        if grown.center is not None:
+            (c1, c2), r = grown.center, grown.radius / math.cos(math.pi / CIRCLE_SIDES)
+            out.append(tuple((c1 + r * math.cos(2 * math.pi * (k + 0.5) / CIRCLE_SIDES),
+                              c2 + r * math.sin(2 * math.pi * (k + 0.5) / CIRCLE_SIDES))
+                             for k in range(CIRCLE_SIDES)))
+        else:
+            v = grown.vertices
+            area = sum(a[0] * b[1] - b[0] * a[1] for a, b in zip(v, (*v[1:], *v[:1]),
+                                                                  strict=True))
+            out.append(v if area > 0.0 else v[::-1])
+    return out
+
+
+def route(a: Point, b: Point, polygons: Sequence[tuple[Point, ...]]) -> list[Point]:
+    """The vertices the shortest way from ``a`` to ``b`` turns at, round ``polygons``
+    (:func:`obstacles`); [] when the straight leg is clear, or no way round exists."""
+    polys = [p for p in polygons if not (_inside(a, p) or _inside(b, p))]
+    if _sees(a, b, polys):
+        return []
+    nodes = [a, b, *(v for p in polys for v in p)]
+    best = {0: 0.0}
+    came: dict[int, int] = {}
+    queue = [(0.0, 0)]
+    done: set[int] = set()
+    while queue:
+        d, i = heapq.heappop(queue)
+        if i in done:
+            continue
+        done.add(i)
+        if i == 1:
+            break
+        for j in range(1, len(nodes)):
+            if j in done or not _sees(nodes[i], nodes[j], polys):
+                continue
+            dj = d + math.dist(nodes[i], nodes[j])
+            if dj < best.get(j, math.inf) - _EPS:
+                best[j], came[j] = dj, i
+                heapq.heappush(queue, (dj, j))
+    if 1 not in came:
+        return []
+    via, at = [], came[1]
+    while at != 0:
+        via.append(nodes[at])
+        at = came[at]
+    return via[::-1]
+
+
+def route_length(a: Point, via: Sequence[Point], b: Point) -> float:
+    """[m] along ``a``, ``via``..., ``b``."""
+    pts = [a, *via, b]
+    return sum(math.dist(p, q) for p, q in itertools.pairwise(pts))
+
+
+def _sees(p: Point, q: Point, polys: Sequence[tuple[Point, ...]]) -> bool:
+    """The segment pq enters no polygon: it crosses no side properly, and its midpoint lies
+    in none (a diagonal between two vertices of one polygon); running along a side is fine."""
+    mid = ((p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0)
+    for poly in polys:
+        sides = zip(poly, (*poly[1:], *poly[:1]), strict=True)
+        if any(_crosses(p, q, s, t) for s, t in sides) or _inside(mid, poly):
+            return False
+    return True
+
+
+def _crosses(a: Point, b: Point, c: Point, d: Point) -> bool:
+    """ab and cd cross at a point inside both (touching at an end does not count)."""
+    d1, d2 = _orient(c, d, a), _orient(c, d, b)
+    d3, d4 = _orient(a, b, c), _orient(a, b, d)
+    return d1 * d2 < -_EPS and d3 * d4 < -_EPS
+
+
+def _orient(p: Point, q: Point, r: Point) -> float:
+    return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+
+
+def _inside(p: Point, poly: tuple[Point, ...]) -> bool:
+    """Strictly inside (the even-odd rule; a point on a side or a vertex is not)."""
+    for s, t in zip(poly, (*poly[1:], *poly[:1]), strict=True):
+        if abs(_orient(s, t, p)) < 1e-7 and (min(s[0], t[0]) - 1e-7 <= p[0] <= max(s[0], t[0])
+                                             + 1e-7) and (min(s[1], t[1]) - 1e-7 <= p[1]
+                                                          <= max(s[1], t[1]) + 1e-7):
+            return False
+    inside = False
+    for (a1, a2), (b1, b2) in zip(poly, (*poly[1:], *poly[:1]), strict=True):
+        if (a2 > p[1]) != (b2 > p[1]) and p[0] < a1 + (p[1] - a2) * (b1 - a1) / (b2 - a2):
+            inside = not inside
+    return inside

@@ -1,0 +1,113 @@
+"""Legs routed round exclusion zones (issue 22, item 2): a leg whose straight line crosses an
+exclusion zone or its margin goes round it, over the vertices of the zones grown by the margin
+(a visibility graph and Dijkstra, as ArduPilot's AP_OADijkstra), with the course's own turns
+at them; ``slalom check`` says so, the plots draw it, and the boat passes every item without
+coming within the margin, offline and against the built-in SITL."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from companion.core.fence import Zone, polyline_clearance
+from companion.core.route import ROUTE_CLEARANCE, obstacles, route, route_length
+from companion.mission import load_mission
+from companion.mission.fence_file import course_points, laid_fence
+from companion.sim.simulate import simulate
+from tests.e2e import fly as fly_e2e
+from tests.test_fence_rule import _min_clearance
+
+MOORED = """\
+name: moored
+path: {kind: through_gates}
+origin: {latitude_deg: 48.3904, longitude_deg: -4.48583}
+gates:
+  - {center: [0, 0], width_m: 6}
+  - {center: [100, 0], width_m: 6}
+  - {center: [100, 40], round: port, clearance_m: 6}
+wind: {speed_mps: 3, from_compass_deg: 0}
+boat: {model: realistic}
+start: {x1_m: -15, x2_m: 0, heading_deg: 0}
+end: {after_last_gate: true, duration_s: 400}
+fence:
+  margin_m: 2
+  circles:
+    - {inclusion: false, center: [50, 1], radius_m: 5}   # a moored boat on the leg
+"""
+
+
+def _moored(tmp_path: Path) -> Path:
+    path = tmp_path / "moored.yaml"
+    path.write_text(MOORED)
+    return path
+
+
+def test_the_shortest_way_round_a_polygon_turns_at_its_grown_corners():
+    rock = Zone.polygon([(40, -10), (60, -10), (60, 4), (40, 4)], inclusion=False)
+    polys = obstacles([rock], 2.0)
+    via = route((0.0, 0.0), (100.0, 0.0), polys)
+    grown = 2.0 + ROUTE_CLEARANCE
+    assert via == [pytest.approx((40 - grown, 4 + grown)), pytest.approx((60 + grown, 4 + grown))]
+    assert route_length((0.0, 0.0), via, (100.0, 0.0)) > 100.0
+    # an inclusion zone is no obstacle, and a clear leg needs no route
+    assert obstacles([replace(rock, inclusion=True)], 2.0) == []
+    assert route((0.0, 20.0), (100.0, 20.0), polys) == []
+
+
+def test_a_leg_through_a_moored_boat_is_routed_round_it(tmp_path):
+    mission = load_mission(_moored(tmp_path))
+    fence = laid_fence(mission)
+    race = mission.race
+    assert race is not None and len(race.routes) == 1
+    leg = race.routes[0]
+    assert (leg.after, leg.before) == (0, 1) and len(leg.via) == 2 and leg.extra_m > 0.0
+    moored = fence.zones[0]
+    assert polyline_clearance(moored, course_points(mission)) > fence.margin
+    straight = replace(mission, race=race.routed((), 0.0))  # the same course, no route
+    assert polyline_clearance(moored, course_points(straight)) < 0.0  # straight through it
+
+
+def test_check_lists_the_routed_leg(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "companion.app.cli", "check",
+                          str(_moored(tmp_path))], capture_output=True, text=True, check=True)
+    line = next(x for x in out.stdout.splitlines() if "routed:" in x)
+    assert line.startswith("  routed: gate 1/3 -> gate 2/3 round the exclusion zones via (")
+    assert line.endswith(" m, +1.0 m")
+
+
+def test_the_routed_course_is_sailed_with_every_item_never_within_the_margin(tmp_path):
+    mission = load_mission(_moored(tmp_path))
+    fence = laid_fence(mission)
+    traj = simulate(mission)
+    assert traj.summary().all_gates
+    x = traj.state[:, :, 0]
+    assert float(np.min(fence.clearance(x[:, 0], x[:, 1]))) > fence.margin
+    assert not traj.fence_notes  # the route kept it clear: the live rule never had to act
+
+
+def test_the_plot_draws_the_fence_and_the_route(tmp_path):
+    from companion.app.plot import plot_run
+
+    mission = load_mission(_moored(tmp_path))
+    traj = simulate(mission)
+    x = traj.state[:, :, 0]
+    out = tmp_path / "moored.png"
+    plot_run(mission, traj.t, x[:, 0], x[:, 1], out)
+    assert out.stat().st_size > 10_000
+
+
+@pytest.mark.e2e
+def test_the_companion_sails_round_the_moored_boat_against_the_sitl(tmp_path):
+    path = _moored(tmp_path)
+    flight = fly_e2e(str(path), tmp_path)
+    assert flight.returncode == 0, flight.stdout
+    assert flight.gates() == (3, 3)
+    fence = laid_fence(load_mission(path))
+    assert _min_clearance(tmp_path / "run.csv", fence) > fence.margin
+    assert math.isfinite(flight.rms())
