@@ -124,14 +124,17 @@ def test_a_cross_current_toward_the_shore_is_turned_away_from_offline(tmp_path):
 
 def test_a_header_along_the_shore_beats_clear_of_it_offline(tmp_path):
     """The wind dead ahead (from the east, as after a shift): the boat beats along the shore,
-    4 m off; the tacks its corridor allows come within the margin and the rule turns it away;
-    every gate, never past the line."""
+    4 m off; without the rule its tacks go 2 m past the line, with it the rule turns it away
+    each time: every gate, never within half the margin."""
     mission = load_mission(_course(tmp_path, wind="4, from_compass_deg: 90", water="",
                                    shore=-4.0))
     traj = simulate(mission)
     assert traj.summary().all_gates
     assert any("turning away" in note for note in traj.fence_notes)
-    assert _clearance(laid_fence(mission), traj).min() > 0.0
+    fence = laid_fence(mission)
+    assert _clearance(fence, traj).min() > 0.5 * fence.margin
+    alone = simulate(replace(mission, fence=None))  # its tacks would take it past the line
+    assert _clearance(fence, alone).min() < 0.0
 
 
 def test_a_boat_the_current_holds_within_the_margin_is_handed_back_before_the_line(tmp_path):
@@ -146,6 +149,8 @@ def test_a_boat_the_current_holds_within_the_margin_is_handed_back_before_the_li
         "fence: handed back")
     assert _clearance(fence, traj).min() > 0.0
     assert traj.t[-1] < mission.end.duration  # the run ends at the hand-back
+    alone = simulate(replace(mission, fence=None))  # the water takes it past the line
+    assert _clearance(fence, alone).min() < 0.0
 
 
 FENCED = replace(short(MISSION, duration=20.0), fence=FenceSpec(local=(Zone.polygon(
