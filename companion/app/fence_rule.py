@@ -15,9 +15,9 @@ from collections.abc import Callable
 
 from companion.app.events import NOTICE, WARNING, Event
 from companion.core.fence import Fence
-from companion.core.fence_guard import QUIET, away_command, guard_step
+from companion.core.fence_guard import QUIET, away_command, guard_step, tack_off
 from companion.core.frames import Wind, heading_to_compass
-from companion.core.guidance import TackingParams
+from companion.core.guidance import TackingParams, TackState
 from companion.core.law import BoatState, Command, ControlGains
 
 __all__ = ["FenceRule"]
@@ -61,3 +61,10 @@ class FenceRule:
                                  f"{zone} (margin {self.fence.margin:g} m): turning away, "
                                  f"heading {math.degrees(compass):.0f} deg", WARNING))
         return away_command(self.gains, self.params, state, wind, verdict.target), ""
+
+    def tack(self, state: BoatState, wind: Wind, ts: TackState) -> TackState:
+        """The beating corridor clipped to the fence (:func:`companion.core.fence_guard.tack_off`):
+        the tack state the guidance goes on from."""
+        if not self.fence or self.params is None:
+            return ts
+        return tack_off(self.fence, state, wind, ts, self.params.close_hauled)

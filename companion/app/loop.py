@@ -388,13 +388,16 @@ def _steer(link: Link, flight: _Flight, state: BoatState, wind: Wind, now: float
     before = flight.tack
     if before is None:
         before = initial_tack_state(state, wind.toward)
+    was = before  # a tack the fence asks for is said as a tack
+    if flight.fence_rule is not None:  # the corridor clipped to the fence
+        before = flight.fence_rule.tack(state, wind, before)
     period = 1.0 / mission.rate_hz
     dt = period if flight.steered_at is None else min(max(now - flight.steered_at, 0.0),
                                                        10.0 * period)
     cmd, after = guided_step(field, mission.gains, flight.tacking, state, wind, before,
                              flight.corridor, flight.tracker.next_of(), dt)
     flight.tack, flight.steered_at, flight.hint = after, now, _progress(field)
-    _say_tacking(before, after, now, on_event)
+    _say_tacking(was, after, now, on_event)
     return cmd, link.send(float(cmd.rudder), float(cmd.sail))
 
 

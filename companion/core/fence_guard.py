@@ -27,14 +27,17 @@ from typing import Literal, NamedTuple
 
 from companion.core.fence import Fence, Zone
 from companion.core.frames import Wind, wrap_pi
-from companion.core.guidance import TackingParams, sheet_trim
+from companion.core.guidance import Mode, TackingParams, TackState, sheet_trim
 from companion.core.law import BoatState, Command, ControlGains, rudder_angle, sail_opening
 
-__all__ = ["CLEAR_BY", "LOOKAHEAD", "QUIET", "Guard", "Verdict", "away_command",
-           "away_heading", "guard_step", "opening"]
+__all__ = ["CLEAR_BY", "LOOKAHEAD", "QUIET", "TACK_ROOM", "Guard", "Verdict", "away_command",
+           "away_heading", "guard_step", "opening", "tack_off"]
 
 LOOKAHEAD = 2.0  # [s] the position this far ahead along the bow past the line: closing on it
 CLEAR_BY = 1.0  # [m] beyond the margin by this much (and not closing): clear again
+# [m] beyond the margin: a beat closing on a fence line tacks this far from it, the room a
+# tack takes (the boat carries on toward the line while it turns through the wind)
+TACK_ROOM = 4.0
 _H = 0.05  # [m] the step of the clearance's gradient (central differences)
 _PADDLE = TackingParams(no_go=0.0, margin=0.0)  # the paper's boat: any heading, the helm gain
 
@@ -116,6 +119,24 @@ def guard_step(fence: Fence, state: BoatState, wind: Wind, close_hauled: float |
         return Verdict("course", Guard(False, since), math.nan, clearance, zone)
     target = away_heading(fence, x1, x2, theta, wind.toward, close_hauled)
     return Verdict("away", Guard(True, since), target, clearance, zone)
+
+
+def tack_off(fence: Fence, state: BoatState, wind: Wind, ts: TackState,
+             close_hauled: float) -> TackState:
+    """The beating corridor clipped to the fence (issue 22, item 4): a boat beating on a tack
+    whose course closes on a fence line tacks once it is within the margin and
+    :data:`TACK_ROOM` of it, however wide its corridor (``corridor_max_m``) would let it go;
+    the guidance (:func:`companion.core.guidance.guided_step`) then carries on from the new
+    tack. Any other state is returned as it is."""
+    if float(ts.mode) != float(Mode.BEAT) or not fence:
+        return ts
+    x1, x2 = float(state.x1), float(state.x2)
+    if float(fence.clearance(x1, x2)) >= fence.margin + TACK_ROOM:
+        return ts
+    course = wind.toward + math.pi + float(ts.tack) * close_hauled
+    if math.cos(course - opening(fence, x1, x2)) >= 0.0:
+        return ts  # this tack opens from the line already
+    return ts._replace(tack=-ts.tack)
 
 
 def away_command(gains: ControlGains, params: TackingParams | None, state: BoatState,

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.core.fence_guard import QUIET, away_command, guard_step
+from companion.core.fence_guard import QUIET, away_command, guard_step, tack_off
 from companion.core.fields import VectorField
 from companion.core.frames import Wind
 from companion.core.gate_path import GatePathField
@@ -181,6 +181,9 @@ class _Run:
         if self.params is None:
             cmd = control_step(field, self.gains, boat_state, self.wind.toward)
         else:
+            if self.fence:  # the corridor clipped to the fence: tack off its lines
+                self.tack_state = tack_off(self.fence, boat_state, self.wind, self.tack_state,
+                                           self.params.close_hauled)
             cmd, self.tack_state = guided_step(field, self.gains, self.params, boat_state,
                                                self.wind, self.tack_state, self.corridor,
                                                expected, self.period)
