@@ -22,7 +22,7 @@ from companion.mission import load_mission
 from companion.mission.fence_file import _buoys, _labels, laid_fence
 from companion.sim.simulate import simulate
 from tests.e2e import fly as fly_e2e
-from tests.test_fence_rule import _min_clearance
+from tests.test_fence_rule import _clearance, _min_clearance
 
 CHANNEL = """\
 name: channel
@@ -81,15 +81,13 @@ def test_the_windward_leeward_in_the_channel_tacks_inside_it_offline(tmp_path):
     fence = laid_fence(mission)
     traj = simulate(mission)
     assert traj.summary().all_gates
-    x = traj.state[:, :, 0]
-    clearance = np.asarray(fence.clearance(x[:, 0], x[:, 1]))
+    clearance = _clearance(fence, traj)
     assert clearance.min() > fence.margin
     tacks = np.flatnonzero(np.diff(traj.tack[:, 0]) != 0) + 1
     assert len(tacks) >= 8 and clearance[tacks].min() > fence.margin  # every tack inside
     assert not traj.fence_notes  # the beats kept off the sides: the live rule never had to act
     alone = simulate(replace(mission, fence=None))  # the corridor as wide as it is
-    xa = alone.state[:, :, 0]
-    assert float(np.min(fence.clearance(xa[:, 0], xa[:, 1]))) < -10.0
+    assert _clearance(fence, alone).min() < -10.0
 
 
 @pytest.mark.e2e

@@ -12,7 +12,6 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from companion.core.fence import Zone, polyline_clearance
@@ -21,7 +20,7 @@ from companion.mission import load_mission
 from companion.mission.fence_file import course_points, laid_fence
 from companion.sim.simulate import simulate
 from tests.e2e import fly as fly_e2e
-from tests.test_fence_rule import _min_clearance
+from tests.test_fence_rule import _clearance, _min_clearance
 
 MOORED = """\
 name: moored
@@ -86,8 +85,7 @@ def test_the_routed_course_is_sailed_with_every_item_never_within_the_margin(tmp
     fence = laid_fence(mission)
     traj = simulate(mission)
     assert traj.summary().all_gates
-    x = traj.state[:, :, 0]
-    assert float(np.min(fence.clearance(x[:, 0], x[:, 1]))) > fence.margin
+    assert _clearance(fence, traj).min() > fence.margin
     assert not traj.fence_notes  # the route kept it clear: the live rule never had to act
 
 
