@@ -17,7 +17,14 @@ import numpy as np
 import pytest
 
 from companion.core.fence import Fence, Zone
-from companion.core.fence_guard import CLEAR_BY, QUIET, Guard, away_heading, guard_step
+from companion.core.fence_guard import (
+    CLEAR_BY,
+    QUIET,
+    TACK_ROOM,
+    Guard,
+    away_heading,
+    guard_step,
+)
 from companion.core.frames import Wind
 from companion.core.law import BoatState
 from companion.mission import load_mission
@@ -124,16 +131,20 @@ def test_a_cross_current_toward_the_shore_is_turned_away_from_offline(tmp_path):
 
 def test_a_header_along_the_shore_beats_clear_of_it_offline(tmp_path):
     """The wind dead ahead (from the east, as after a shift): the boat beats along the shore,
-    4 m off; without the rule its tacks go 2 m past the line, with it the rule turns it away
-    each time: every gate, never within half the margin."""
+    4 m off. Without the fence its tacks go 7 m past the line (the corridor widens on a long
+    beat); with it the beat tacks off the shore within the margin and the room a tack takes
+    (the corridor clipped to the fence, :func:`companion.core.fence_guard.tack_off`): every
+    gate, never within the margin."""
     mission = load_mission(_course(tmp_path, wind="4, from_compass_deg: 90", water="",
                                    shore=-4.0))
+    fence = laid_fence(mission)
     traj = simulate(mission)
     assert traj.summary().all_gates
-    assert any("turning away" in note for note in traj.fence_notes)
-    fence = laid_fence(mission)
-    assert _clearance(fence, traj).min() > 0.5 * fence.margin
-    alone = simulate(replace(mission, fence=None))  # its tacks would take it past the line
+    clearance = _clearance(fence, traj)
+    assert clearance.min() > fence.margin
+    tacks = np.flatnonzero(np.diff(traj.tack[:, 0]) != 0) + 1
+    assert (clearance[tacks] < fence.margin + TACK_ROOM).sum() >= 3  # tacked off the shore
+    alone = simulate(replace(mission, fence=None))
     assert _clearance(fence, alone).min() < 0.0
 
 
@@ -208,11 +219,14 @@ def test_the_companion_turns_away_from_the_shore_in_the_sitls_cross_current(tmp_
 def test_the_companion_keeps_off_the_shore_after_the_sitls_wind_shift(tmp_path):
     """Over MAVLink: 20 s in, the SITL's wind shifts from the west to the east, dead ahead
     (``--wind-shift``; the companion follows the autopilot's WIND): the boat beats along the
-    shore 4 m off; the rule turns it away, or hands it back, before the line."""
+    shore 4 m off, tacking off it (the corridor clipped to the fence; the live rule is there
+    should a tack not do): every gate, never within the margin."""
     path = _course(tmp_path, wind="4, from_compass_deg: 270", water="", shore=-4.0)
     mission = load_mission(path)
     flight = fly_e2e(str(path), tmp_path, sitl_extra=["--wind-shift", "20,90"])
-    assert "turning away" in flight.stdout, flight.stdout
-    assert flight.returncode == 0 or "fence: " in flight.summary()["reason"], flight.stdout
+    assert "upwind at t = " in flight.stdout and "tack at t = " in flight.stdout
+    assert flight.returncode == 0, flight.stdout
+    assert flight.gates() == (4, 4)
     assert "fence breached" not in flight.stdout.lower()
-    assert _min_clearance(tmp_path / "run.csv", laid_fence(mission)) > 0.0
+    fence = laid_fence(mission)
+    assert _min_clearance(tmp_path / "run.csv", fence) > fence.margin
