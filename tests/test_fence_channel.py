@@ -7,10 +7,8 @@ offline and against the built-in SITL."""
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from companion.core.fence import Fence, Zone
@@ -20,9 +18,8 @@ from companion.core.guidance import Mode, TackState
 from companion.core.law import BoatState
 from companion.mission import load_mission
 from companion.mission.fence_file import _buoys, _labels, laid_fence
-from companion.sim.simulate import simulate
 from tests.e2e import fly as fly_e2e
-from tests.test_fence_rule import _clearance, _min_clearance
+from tests.test_fence_rule import _min_clearance, _sailed
 
 CHANNEL = """\
 name: channel
@@ -77,17 +74,12 @@ def test_the_channels_items_are_10_m_inside_its_sides(tmp_path):
 
 
 def test_the_windward_leeward_in_the_channel_tacks_inside_it_offline(tmp_path):
-    mission = load_mission(_channel(tmp_path))
-    fence = laid_fence(mission)
-    traj = simulate(mission)
-    assert traj.summary().all_gates
-    clearance = _clearance(fence, traj)
-    assert clearance.min() > fence.margin
-    tacks = np.flatnonzero(np.diff(traj.tack[:, 0]) != 0) + 1
-    assert len(tacks) >= 8 and clearance[tacks].min() > fence.margin  # every tack inside
-    assert not traj.fence_notes  # the beats kept off the sides: the live rule never had to act
-    alone = simulate(replace(mission, fence=None))  # the corridor as wide as it is
-    assert _clearance(fence, alone).min() < -10.0
+    run = _sailed(load_mission(_channel(tmp_path)))
+    assert run.traj.summary().all_gates
+    assert run.clearance.min() > run.fence.margin
+    assert len(run.at_tacks) >= 8 and run.at_tacks.min() > run.fence.margin  # every tack inside
+    assert not run.traj.fence_notes  # the beats kept off the sides: the rule never had to act
+    assert run.alone < -10.0  # without the fence, the corridor as wide as it is
 
 
 @pytest.mark.e2e

@@ -12,6 +12,7 @@ import csv
 import math
 from dataclasses import replace
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -113,6 +114,25 @@ def _clearance(fence: Fence, traj) -> np.ndarray:
     return np.asarray(fence.clearance(x[:, 0], x[:, 1]))
 
 
+class Sailed(NamedTuple):
+    """A mission flown offline with its fence and again without it."""
+
+    fence: Fence
+    traj: object  # the Trajectory with the fence
+    clearance: np.ndarray  # [m] of each sample, to the fence
+    at_tacks: np.ndarray  # [m] where the tack changed
+    alone: float  # [m] the least clearance of the flight without the fence
+
+
+def _sailed(mission) -> Sailed:
+    fence = laid_fence(mission)
+    traj = simulate(mission)
+    clearance = _clearance(fence, traj)
+    tacks = np.flatnonzero(np.diff(traj.tack[:, 0]) != 0) + 1
+    alone = simulate(replace(mission, fence=None))
+    return Sailed(fence, traj, clearance, clearance[tacks], float(_clearance(fence, alone).min()))
+
+
 def test_a_cross_current_toward_the_shore_is_turned_away_from_offline(tmp_path):
     """0.5 m/s setting the boat south onto a shore 3 m off its path: the law alone sails
     1.4 m off the path downstream, within the 2 m margin; the rule turns it away each time it
@@ -137,15 +157,11 @@ def test_a_header_along_the_shore_beats_clear_of_it_offline(tmp_path):
     gate, never within the margin."""
     mission = load_mission(_course(tmp_path, wind="4, from_compass_deg: 90", water="",
                                    shore=-4.0))
-    fence = laid_fence(mission)
-    traj = simulate(mission)
-    assert traj.summary().all_gates
-    clearance = _clearance(fence, traj)
-    assert clearance.min() > fence.margin
-    tacks = np.flatnonzero(np.diff(traj.tack[:, 0]) != 0) + 1
-    assert (clearance[tacks] < fence.margin + TACK_ROOM).sum() >= 3  # tacked off the shore
-    alone = simulate(replace(mission, fence=None))
-    assert _clearance(fence, alone).min() < 0.0
+    run = _sailed(mission)
+    assert run.traj.summary().all_gates
+    assert run.clearance.min() > run.fence.margin
+    assert (run.at_tacks < run.fence.margin + TACK_ROOM).sum() >= 3  # tacked off the shore
+    assert run.alone < 0.0
 
 
 def test_a_boat_the_current_holds_within_the_margin_is_handed_back_before_the_line(tmp_path):
