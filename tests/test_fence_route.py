@@ -14,12 +14,16 @@ from pathlib import Path
 
 import pytest
 
-from companion.core.fence import Zone, polyline_clearance
+from companion.core.fence import Fence, Zone, polyline_clearance
+from companion.core.geo import LocalFrame
 from companion.core.route import ROUTE_CLEARANCE, obstacles, route, route_length
 from companion.mission import load_mission
 from companion.mission.fence_file import course_points, laid_fence
 from companion.sim.simulate import simulate
+from tests.e2e import Flight, companion_cmd, sitl_for
 from tests.e2e import fly as fly_e2e
+from tests.sitl_client import Client, mavlink
+from tests.sitl_process import ROOT, free_udp_port
 from tests.test_fence_rule import _clearance, _min_clearance
 
 MOORED = """\
@@ -109,3 +113,42 @@ def test_the_companion_sails_round_the_moored_boat_against_the_sitl(tmp_path):
     fence = laid_fence(load_mission(path))
     assert _min_clearance(tmp_path / "run.csv", fence) > fence.margin
     assert math.isfinite(flight.rms())
+
+
+def _upload_circle(url: str, lat: float, lon: float, radius: float) -> int:
+    """An exclusion circle uploaded as MAV_MISSION_TYPE_FENCE with pymavlink, as a ground
+    station does (MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, param1 the radius); the MISSION_ACK."""
+    c = Client(url, sysid=250)
+    try:
+        c.conn.wait_heartbeat(timeout=15)
+        c.mav.mission_count_send(1, 1, 1, mavlink.MAV_MISSION_TYPE_FENCE)
+        c.wait("MISSION_REQUEST_INT", lambda msg: msg.seq == 0)
+        c.mav.mission_item_int_send(
+            1, 1, 0, mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, 0, 1,
+            radius, 0, 0, 0, round(lat * 1e7), round(lon * 1e7), 0,
+            mavlink.MAV_MISSION_TYPE_FENCE)
+        return c.wait("MISSION_ACK").type
+    finally:
+        c.close()
+
+
+@pytest.mark.e2e
+def test_a_leg_is_routed_round_the_autopilots_exclusion_circle(tmp_path):
+    """The moored boat as the board's stored fence (``fence: {source: autopilot}``, uploaded
+    to the SITL): 'slalom run' downloads it, routes the leg round it before sailing, says so,
+    and passes every item, never within the margin."""
+    path = tmp_path / "moored-autopilot.yaml"
+    path.write_text(MOORED.split("fence:")[0] + "fence: {source: autopilot, margin_m: 2}\n")
+    mission = load_mission(path)
+    lat, lon = LocalFrame(mission.origin).to_geodetic(50.0, 1.0)
+    port = free_udp_port()
+    with sitl_for(mission, port, lockstep=True, tcp=True, origin=mission.origin) as sitl:
+        assert _upload_circle(sitl.tcp, lat, lon, 5.0) == mavlink.MAV_MISSION_ACCEPTED
+        proc = subprocess.run(companion_cmd(path, port, tmp_path, origin=mission.origin),
+                              capture_output=True, text=True, timeout=240, cwd=ROOT)
+    flight = Flight(proc.returncode, proc.stdout + proc.stderr, tmp_path, sitl.lines)
+    assert flight.returncode == 0, flight.stdout
+    assert "routed: gate 1/3 -> gate 2/3 round the exclusion zones via (" in flight.stdout
+    assert flight.gates() == (3, 3)
+    moored = Fence((Zone.circle((50.0, 1.0), 5.0, inclusion=False),), margin=2.0)
+    assert _min_clearance(tmp_path / "run.csv", moored) > moored.margin

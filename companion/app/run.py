@@ -73,7 +73,11 @@ def fly_run(options: RunOptions, mission: Mission, key: bytes | None) -> int:
             followed = _Followed(mission)
             report.cross_track = followed.cross_track()
         frame = _frame(mission)
+        routed = mission.race
         mission, _ = fence_for_run(link, mission, options.link.timeout)  # refused: exit 2
+        if mission.race is not routed:  # legs routed round the autopilot's zones
+            followed = _Followed(mission)
+            report.cross_track = followed.cross_track()
         session.stage = COMMANDING
         result = _fly(options, mission, link, frame, session, report, recorded_as, followed)
     if session.exit is not None:

@@ -23,6 +23,7 @@ from dataclasses import replace
 from companion.app.console import say
 from companion.argtypes import InputError
 from companion.core.fence import Fence, Zone, polyline_clearance
+from companion.core.race import CourseItemError
 from companion.link.base import Link
 from companion.mission import Mission
 from companion.mission.errors import CourseError
@@ -32,6 +33,7 @@ from companion.mission.fence_file import (
     fence_lines,
     fence_refusal,
     mission_fence,
+    routed_mission,
     zone_problem,
     zones_from_items,
 )
@@ -63,6 +65,10 @@ def fence_for_run(link: Link, mission: Mission, timeout: float,
         mission = replace(mission, fence=replace(mission.fence,
                                                  geographic=(*mission.fence.geographic, *extra),
                                                  margin=fence.margin))
+    try:  # the autopilot's zones too: the legs routed round every exclusion zone now known
+        mission = routed_mission(mission, fence)
+    except CourseItemError as exc:
+        raise InputError(f"the course routed round the fence: {exc.message}") from None
     for line in fence_lines(mission, fence):
         say(line.strip())
     refused = fence_refusal(mission, fence)

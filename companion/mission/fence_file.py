@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from companion.core.fence import Fence, Zone, polyline_clearance
@@ -34,7 +34,8 @@ from companion.mission.model import FenceSpec, GeoZone, Mission
 __all__ = ["CIRCLE_EXCLUSION", "CIRCLE_INCLUSION", "FENCE_CIRCLE_BIT", "POLYGON_EXCLUSION",
            "POLYGON_INCLUSION", "FenceItem", "board_circle", "check_lines", "course_points",
            "fence_lines", "fence_refusal", "laid_fence", "lay_zone", "mission_fence",
-           "read_plan_fence", "route_lines", "zone_problem", "zones_from_items"]
+           "read_plan_fence", "route_lines", "routed_mission", "zone_problem",
+           "zones_from_items"]
 
 # MAV_CMD (common.xml): the fence items of MAV_MISSION_TYPE_FENCE
 POLYGON_INCLUSION, POLYGON_EXCLUSION = 5001, 5002  # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_*
@@ -211,6 +212,19 @@ def laid_fence(mission: Mission) -> Fence:
     if spec is None or spec.pending or (spec.geographic and mission.origin is None):
         return Fence()
     return mission_fence(mission)
+
+
+def routed_mission(mission: Mission, fence: Fence) -> Mission:
+    """The mission with its course's legs routed round ``fence``'s exclusion zones and its
+    margin (:meth:`companion.core.race.RaceCourse.routed`); as it is without any, or without a
+    course of gates and marks. Raises :class:`companion.core.race.CourseItemError`."""
+    race = mission.race
+    if race is None or mission.gates_pending or all(z.inclusion for z in fence.zones):
+        return mission
+    labels = mission.course.labels if mission.course is not None else ()
+    routed = race.routed(fence.zones, fence.margin,
+                         label=(lambda i: labels[i]) if len(labels) >= len(race.items) else None)
+    return replace(mission, race=routed, field=routed.field, gates=routed.judges)
 
 
 def _buoys(mission: Mission, labels: Sequence[str]) -> list[tuple[str, tuple[float, float]]]:

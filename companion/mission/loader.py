@@ -43,6 +43,7 @@ from companion.mission.fence_file import (
     fence_refusal,
     mission_fence,
     read_plan_fence,
+    routed_mission,
     zone_problem,
 )
 from companion.mission.model import (
@@ -363,21 +364,13 @@ def _build(doc: _Located, rudder_effectiveness: float | None = None) -> Mission:
 
 def _routed(doc: _Located, mission: Mission) -> Mission:
     """The course with its legs routed round the fence's exclusion zones and their margin
-    (:meth:`companion.core.race.RaceCourse.routed`); as it is without any."""
-    race, spec = mission.race, mission.fence
-    if race is None or spec is None or mission.gates_pending:
+    (:func:`companion.mission.fence_file.routed_mission`); as it is without any."""
+    if mission.fence is None or mission.gates_pending:
         return mission
-    fence = mission_fence(mission)
-    if all(zone.inclusion for zone in fence.zones):
-        return mission
-    labels = mission.course.labels if mission.course is not None else ()
     try:
-        routed = race.routed(fence.zones, fence.margin,
-                             label=(lambda i: labels[i]) if len(labels) >= len(race.items)
-                             else None)
+        return routed_mission(mission, mission_fence(mission))
     except CourseItemError as exc:
         raise doc.error("", f"the course routed round the fence: {exc.message}") from None
-    return replace(mission, race=routed, field=routed.field, gates=routed.judges)
 
 
 def _wind(doc: _Located | None, origin: Origin | None) -> Wind | None:
