@@ -20,7 +20,11 @@ summary and timing figures are running ones (:class:`companion.core.metrics.RunM
    then release and hand back (the limits: :mod:`companion.app.safety`). A stale cycle
    computes nothing from the telemetry: its record row has no state, only the safe command and
    why (``stale``), and the gates and metrics never see it;
-3. a stop request (Ctrl-C, SIGTERM) or the mission's end -> release every override and switch
+3. within the margin of a fence line it knows, or closing on one -> turn away from it, back to
+   the course once clear; within it ``fence.hand_back_after_s`` -> rudder centred, sail eased,
+   release and hand back (:mod:`companion.app.fence_rule`); a beat tacks off a fence line
+   before the margin (the corridor clipped to the fence);
+4. a stop request (Ctrl-C, SIGTERM) or the mission's end -> release every override and switch
    to the end mode.
 """
 
