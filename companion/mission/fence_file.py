@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from companion.core.fence import Fence, Zone, polyline_clearance
@@ -33,8 +33,9 @@ from companion.mission.model import FenceSpec, GeoZone, Mission
 
 __all__ = ["CIRCLE_EXCLUSION", "CIRCLE_INCLUSION", "FENCE_CIRCLE_BIT", "POLYGON_EXCLUSION",
            "POLYGON_INCLUSION", "FenceItem", "board_circle", "check_lines", "course_points",
-           "fence_lines", "fence_refusal", "lay_zone", "mission_fence", "read_plan_fence",
-           "zone_problem", "zones_from_items"]
+           "fence_lines", "fence_refusal", "laid_fence", "lay_zone", "mission_fence",
+           "read_plan_fence", "route_lines", "routed_mission", "zone_problem",
+           "zones_from_items"]
 
 # MAV_CMD (common.xml): the fence items of MAV_MISSION_TYPE_FENCE
 POLYGON_INCLUSION, POLYGON_EXCLUSION = 5001, 5002  # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_*
@@ -203,6 +204,29 @@ def mission_fence(mission: Mission, extra: Sequence[GeoZone] = (),
     return Fence(tuple(zones), margin, spec.hand_back_after)
 
 
+def laid_fence(mission: Mission) -> Fence:
+    """The fence a flight keeps to (the live loop's and the simulator's fence rule): the
+    mission's zones laid in its frame (the autopilot's and the board's circle among them once
+    'slalom run' has read them); an empty Fence when it has none, or none laid yet."""
+    spec = mission.fence
+    if spec is None or spec.pending or (spec.geographic and mission.origin is None):
+        return Fence()
+    return mission_fence(mission)
+
+
+def routed_mission(mission: Mission, fence: Fence) -> Mission:
+    """The mission with its course's legs routed round ``fence``'s exclusion zones and its
+    margin (:meth:`companion.core.race.RaceCourse.routed`); as it is without any, or without a
+    course of gates and marks. Raises :class:`companion.core.race.CourseItemError`."""
+    race = mission.race
+    if race is None or mission.gates_pending or all(z.inclusion for z in fence.zones):
+        return mission
+    labels = mission.course.labels if mission.course is not None else ()
+    routed = race.routed(fence.zones, fence.margin,
+                         label=(lambda i: labels[i]) if len(labels) >= len(race.items) else None)
+    return replace(mission, race=routed, field=routed.field, gates=routed.judges)
+
+
 def _buoys(mission: Mission, labels: Sequence[str]) -> list[tuple[str, tuple[float, float]]]:
     """(what to call it, where) of every buoy of the course: each gate's two ends, each mark."""
     race = mission.race
@@ -287,7 +311,22 @@ def fence_lines(mission: Mission, fence: Fence) -> list[str]:
                          f"the {fence.margin:g} m margin")
         else:
             lines.append(f"{head}; the course comes {near:.1f} m from its line at the closest")
-    return lines
+    return lines + route_lines(mission)
+
+
+def route_lines(mission: Mission) -> list[str]:
+    """A line per leg routed round the exclusion zones: between which items, via which
+    vertices [m], and the metres it adds to the straight leg."""
+    race = mission.race
+    if race is None:
+        return []
+
+    def name(judge: int) -> str:
+        return "the start" if judge < 0 else race.describe(judge)
+
+    return [f"  routed: {name(r.after)} -> {name(r.before)} round the exclusion zones via "
+            + ", ".join(f"({a:.1f}, {b:.1f})" for a, b in r.via) + f" m, +{r.extra_m:.1f} m"
+            for r in race.routes]
 
 
 def check_lines(mission: Mission) -> list[str]:

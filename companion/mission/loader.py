@@ -26,7 +26,7 @@ from companion.core.gate_path import DEFAULT_GAIN, GatePathField
 from companion.core.gates import GATE_PLACES, Gate, sine_gates
 from companion.core.law import APPARENT, PAPER, SAIL_LAWS, ControlGains
 from companion.core.marks import SIDES, Mark
-from companion.core.race import GateSpec, RaceCourse
+from companion.core.race import CourseItemError, GateSpec, RaceCourse
 from companion.mission.course import (
     MAX_CLEARANCE_M,
     Buoy,
@@ -43,6 +43,7 @@ from companion.mission.fence_file import (
     fence_refusal,
     mission_fence,
     read_plan_fence,
+    routed_mission,
     zone_problem,
 )
 from companion.mission.model import (
@@ -372,7 +373,19 @@ def _build(doc: _Located, rudder_effectiveness: float | None = None) -> Mission:
                       current=current, fence=fence)
     if fence_doc is not None:
         _fence_fits(fence_doc, mission)
+        mission = _routed(fence_doc, mission)
     return mission
+
+
+def _routed(doc: _Located, mission: Mission) -> Mission:
+    """The course with its legs routed round the fence's exclusion zones and their margin
+    (:func:`companion.mission.fence_file.routed_mission`); as it is without any."""
+    if mission.fence is None or mission.gates_pending:
+        return mission
+    try:
+        return routed_mission(mission, mission_fence(mission))
+    except CourseItemError as exc:
+        raise doc.error("", f"the course routed round the fence: {exc.message}") from None
 
 
 def _wind(doc: _Located | None, origin: Origin | None) -> Wind | None:
