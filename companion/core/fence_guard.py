@@ -148,5 +148,5 @@ def away_command(gains: ControlGains, params: TackingParams | None, state: BoatS
     omega_hat = -helm.turn_gain * wrap_pi(float(state.heading) - target)
     rudder = rudder_angle(omega_hat, state.speed, gains.rudder_effectiveness, gains.speed_floor)
     sail = (sail_opening(state.heading, wind.toward, gains.sail_exponent) if params is None
-            else sheet_trim(params, state.heading, state.speed, wind))
+            else sheet_trim(params, gains, state.heading, state.speed, wind))
     return Command(omega_hat=omega_hat, rudder=rudder, sail=sail)
