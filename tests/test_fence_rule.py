@@ -165,10 +165,12 @@ def test_a_header_along_the_shore_beats_clear_of_it_offline(tmp_path):
 
 
 def test_a_boat_the_current_holds_within_the_margin_is_handed_back_before_the_line(tmp_path):
-    """The wind from the north, the shore 6 m south, 0.5 m/s setting onto it: the way away is
-    close-hauled, against the current, and the boat cannot make it: it is handed back
-    ``hand_back_after_s`` after it came within the margin, before the line."""
-    mission = load_mission(_course(tmp_path, wind="4, from_compass_deg: 0", shore=-6.0))
+    """A light wind from the north (2 m/s), the shore 6 m south, 0.5 m/s setting onto it: the
+    way away is close-hauled, against the current, and the boat cannot make it: it is handed
+    back ``hand_back_after_s`` after it came within the margin, before the line. (In 4 m/s,
+    trimmed to the apparent wind, it beats clear of the shore: the rule then goes back to the
+    course.)"""
+    mission = load_mission(_course(tmp_path, wind="2, from_compass_deg: 0", shore=-6.0))
     fence = laid_fence(mission)
     traj = simulate(mission)
     notes = traj.fence_notes
