@@ -102,3 +102,45 @@ def test_check_and_sim_print_it_first(tmp_path, capsys):
     out = capsys.readouterr().out.splitlines()
     assert out[1].startswith("  feasibility") and out[9] == "  realistic-slalom: all 6 gates passed"
     assert out[10].startswith("  gates passed      6/6")
+
+
+# -- any size (issue 21, item 5) ---------------------------------------------------------------
+
+def test_the_corridor_widths_at_once_are_the_corridors_own():
+    """The half-widths for all samples at once are those ``Corridor.ahead`` gives each: a
+    path through gates and a race course round marks, the samples past a gate's line
+    skipping it as ``ahead`` does."""
+    from companion.core.feasibility import half_widths
+    from companion.core.tacking import corridor_for
+
+    for name in ("buoys", "windward-leeward", "figure-eight"):
+        mission = _in_wind(name, 30)
+        race = mission.race
+        course = course_samples(mission.field, (mission.start.x1, mission.start.x2),
+                                mission.gates, keys=None if race is None else race.keys)
+        corridor = corridor_for(mission, race)
+        one_by_one = [float(corridor.ahead(int(k), float(x), float(y)).half_width)
+                      for k, (x, y) in zip(course.leg, course.points, strict=True)]
+        at_once = half_widths(corridor, course.leg, course.points)
+        assert np.array_equal(at_once, one_by_one)
+        assert len(np.unique(at_once)) > 10  # the corridor narrows and opens along the course
+
+
+@pytest.mark.parametrize("name", ["windward-leeward", "figure-eight", "buoys"])
+def test_a_course_read_block_by_block_is_the_whole_course(name, monkeypatch):
+    """A long course is sampled and summed a block of segments at a time (memory): a block of
+    one segment gives the same samples and legs, to the last bit, as one block for all."""
+    import companion.core.feasibility as feasibility
+
+    mission = _in_wind(name, 30)
+    race = mission.race
+    whole = course_samples(mission.field, (mission.start.x1, mission.start.x2), mission.gates,
+                           keys=None if race is None else race.keys)
+    found, _ = mission_legs(mission)
+    monkeypatch.setattr(feasibility, "_BLOCK_SEGMENTS", 1)
+    split = course_samples(mission.field, (mission.start.x1, mission.start.x2), mission.gates,
+                           keys=None if race is None else race.keys)
+    assert len(list(split.blocks())) > 3
+    for field in ("points", "heading", "ds", "leg"):
+        assert np.array_equal(getattr(whole, field), getattr(split, field))
+    assert mission_legs(mission)[0] == found

@@ -29,9 +29,10 @@ The sine and line paths are sampled exactly; a path through gates from its curve
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Protocol, cast
+from functools import cached_property
+from typing import NamedTuple, Protocol, cast
 
 import numpy as np
 
@@ -81,11 +82,10 @@ def closest_to_wind(field: VectorField, wind: Wind) -> tuple[float, float]:
     return float(off[i]), float(x1[i])
 
 
-@dataclass(frozen=True)
-class Course:
-    """The path from the start to the last gate, sampled: points (n, 2) [m], the tangent's
-    heading (n,) [rad], the length each sample stands for (n,) [m] and its leg (n,): 0 from
-    the start to gate 1, k from gate k to gate k + 1."""
+class Block(NamedTuple):
+    """A run of a course's samples, in course order: points (n, 2) [m], the tangent's heading
+    (n,) [rad], the length each sample stands for (n,) [m] and its leg (n,): 0 from the start
+    to gate 1, k from gate k to gate k + 1."""
 
     points: np.ndarray
     heading: np.ndarray
@@ -93,7 +93,44 @@ class Course:
     leg: np.ndarray
 
 
+class Course:
+    """The path from the start to the last gate, sampled, as :class:`Block` runs made on
+    demand (:meth:`blocks`): a course of 60,000 gates is 24 million samples, which only
+    block by block fit in memory. ``points``, ``heading``, ``ds`` and ``leg`` are the whole
+    course's at once (for short courses and tests)."""
+
+    def __init__(self, blocks: Callable[[], Iterator[Block]]):
+        self._make = blocks
+
+    def blocks(self) -> Iterator[Block]:
+        """The samples, block after block, in course order."""
+        return self._make()
+
+    @cached_property
+    def _whole(self) -> Block:
+        parts = list(self.blocks())
+        return Block(*(np.concatenate([getattr(b, f) for b in parts]) for f in Block._fields))
+
+    @property
+    def points(self) -> np.ndarray:
+        return self._whole.points
+
+    @property
+    def heading(self) -> np.ndarray:
+        return self._whole.heading
+
+    @property
+    def ds(self) -> np.ndarray:
+        return self._whole.ds
+
+    @property
+    def leg(self) -> np.ndarray:
+        return self._whole.leg
+
+
 _PER_SEGMENT = 400  # samples per segment of a path through gates
+_BLOCK_SEGMENTS = 256  # segments per block: 100k samples, a few MB per array
+
 
 def course_samples(field: VectorField, start: tuple[float, float], gates: Sequence[Gate],
                    step: float = STEP_M, keys: Sequence[int] | None = None) -> Course | None:
@@ -123,31 +160,77 @@ def course_samples(field: VectorField, start: tuple[float, float], gates: Sequen
         pts = np.array([a1, a2]) + along[:, None] * d
         heading = np.full(n, math.atan2(d[1], d[0]))
     elif isinstance(field, GatePathField):
-        curve, tangent = field.headings(per_segment=_PER_SEGMENT)
-        (c1, c2), (u1, u2) = field.gates[0].center, field.gates[0].unit
-        lead = max(0.0, -((start[0] - c1) * u1 + (start[1] - c2) * u2))
-        k = int(lead / step)
-        back = np.linspace(lead, 0.0, k, endpoint=False) if k else np.zeros(0)
-        ray = np.column_stack([c1 - back * u1, c2 - back * u2])
-        pts = np.vstack([ray, curve])
-        heading = np.concatenate([np.full(len(back), math.atan2(u2, u1)), tangent])
+        path = field
+        return Course(lambda: _legged(_with_ds(_gate_path_runs(path, start, step)), gates,
+                                      keys))
     else:
         return None
-    seg = np.hypot(*np.diff(pts, axis=0).T)
-    ds = np.concatenate([[0.5 * seg[0]], 0.5 * (seg[:-1] + seg[1:]), [0.5 * seg[-1]]])
-    if keys is not None and isinstance(field, GatePathField):
-        on_curve = np.arange(len(pts)) - (len(pts) - len(curve))  # the ray's samples: < 0
-        segment = np.where(on_curve < 0, -1, on_curve // _PER_SEGMENT)
-        leg = np.searchsorted(np.asarray(keys), segment, side="right")
-    else:
-        leg = np.zeros(len(pts), dtype=int)
-        k = 0
-        for i, (x, y) in enumerate(pts):  # the gates are passed in their order
-            while k < len(gates) and _past(gates[k], x, y):
-                k += 1
-            leg[i] = k
-    keep = leg < len(gates)  # up to the last gate
-    return Course(pts[keep], heading[keep], ds[keep], leg[keep])
+    whole = iter([(pts, heading, np.full(len(pts), -1))])
+    return Course(lambda: _legged(_with_ds(whole), gates, None))
+
+
+_Run = tuple[np.ndarray, np.ndarray, np.ndarray]  # points, headings, segment (-1: the ray)
+
+
+def _gate_path_runs(field: GatePathField, start: tuple[float, float], step: float
+                    ) -> Iterator[_Run]:
+    """The lead-in ray from the start's foot to gate 0, then the curve, ``_PER_SEGMENT``
+    samples a segment, ``_BLOCK_SEGMENTS`` segments at a time."""
+    (c1, c2), (u1, u2) = field.gates[0].center, field.gates[0].unit
+    lead = max(0.0, -((start[0] - c1) * u1 + (start[1] - c2) * u2))
+    k = int(lead / step)
+    if k:
+        back = np.linspace(lead, 0.0, k, endpoint=False)
+        yield (np.column_stack([c1 - back * u1, c2 - back * u2]),
+               np.full(k, math.atan2(u2, u1)), np.full(k, -1))
+    for first in range(0, len(field.controls), _BLOCK_SEGMENTS):
+        last = min(first + _BLOCK_SEGMENTS, len(field.controls))
+        curve, tangent = field.headings(per_segment=_PER_SEGMENT, segments=(first, last))
+        yield curve, tangent, np.repeat(np.arange(first, last), _PER_SEGMENT)
+
+
+_Sized = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # a run and its samples' ds
+
+
+def _with_ds(runs: Iterator[_Run]) -> Iterator[_Sized]:
+    """Each run with the length each of its samples stands for: half the way to each
+    neighbour (the course's first and last: to their one), across the runs' ends too."""
+    before: np.ndarray | None = None  # the last point of the run before
+    run = next(runs, None)
+    while run is not None:
+        after = next(runs, None)
+        pts = run[0]
+        ext = [pts] if before is None else [before[None, :], pts]
+        if after is not None:
+            ext.append(after[0][:1])
+        line = np.concatenate(ext) if len(ext) > 1 else pts
+        seg = np.hypot(*np.diff(line, axis=0).T)
+        ds = np.concatenate([[0.5 * seg[0]], 0.5 * (seg[:-1] + seg[1:]), [0.5 * seg[-1]]])
+        lo = 0 if before is None else 1
+        yield run[0], run[1], run[2], ds[lo:lo + len(pts)]
+        before, run = pts[-1], after
+
+
+def _legged(runs: Iterator[_Sized], gates: Sequence[Gate], keys: Sequence[int] | None
+            ) -> Iterator[Block]:
+    """The runs as blocks with their legs, up to the last gate: a race course's legs from the
+    segments its items are judged at (``keys``); any other's from the gates' lines, passed
+    in their order."""
+    k = 0
+    for pts, heading, segment, ds in runs:
+        if keys is not None:
+            leg = np.searchsorted(np.asarray(keys), segment, side="right")
+        else:
+            leg = np.zeros(len(pts), dtype=int)
+            for i, (x, y) in enumerate(pts):  # the gates are passed in their order
+                while k < len(gates) and _past(gates[k], x, y):
+                    k += 1
+                leg[i] = k
+        keep = leg < len(gates)  # up to the last gate
+        if keep.any():
+            yield Block(pts[keep], heading[keep], ds[keep], leg[keep])
+        if not keep[-1]:
+            return
 
 
 def _past(gate: Gate, x: float, y: float) -> bool:
@@ -201,7 +284,36 @@ def legs(course: Course, wind: Wind, no_go: float, close_hauled: float,
          speeds: BoatSpeeds | None = None, corridor: Corridor | None = None) -> list[Leg]:
     """Each leg of ``course`` in ``wind`` for a boat with the no-go angle ``no_go`` that beats
     at ``close_hauled`` off the wind (radians); times and tacks need ``speeds`` and the
-    ``corridor`` (see the module docstring)."""
+    ``corridor`` (see the module docstring). Block by block: a leg's samples are summed
+    together once the block after it has begun, so its figures are those of the whole."""
+    out: list[Leg] = []
+    held: _Samples | None = None  # the samples of the legs not yet known to be complete
+    for block in course.blocks():
+        new = _sample_figures(block, wind, no_go, close_hauled, speeds, corridor)
+        held = new if held is None else _Samples(*(np.concatenate([h, n]) for h, n
+                                                   in zip(held, new, strict=True)))
+        done = int(np.searchsorted(held.leg, held.leg[-1]))  # the last leg may go on
+        out += _leg_figures(_Samples(*(f[:done] for f in held)))
+        held = _Samples(*(f[done:] for f in held))
+    return out if held is None else out + _leg_figures(held)
+
+
+class _Samples(NamedTuple):
+    """Per sample of a course: its leg, ds [m], the angle off the wind [rad], beaten or not,
+    the expected tacks, time [s] and extra time [s] (NaN without speeds)."""
+
+    leg: np.ndarray
+    ds: np.ndarray
+    off: np.ndarray
+    beat: np.ndarray
+    tacks: np.ndarray
+    time: np.ndarray
+    extra: np.ndarray
+
+
+def _sample_figures(course: Block, wind: Wind, no_go: float, close_hauled: float,
+                    speeds: BoatSpeeds | None, corridor: Corridor | None) -> _Samples:
+    """:func:`legs`' figures at each sample of a block (each sample's on its own)."""
     eye = wind.toward + math.pi
     a = np.abs(wrap_pi(course.heading - eye))
     beat = a < no_go
@@ -214,8 +326,7 @@ def legs(course: Course, wind: Wind, no_go: float, close_hauled: float,
         ab = np.minimum(a, zb)
         sailed = course.ds * np.cos(ab) / math.cos(zb)
         swing = sailed * (1.0 + np.tan(ab) * math.cos(zb) / math.sin(zb)) * np.sin(zb - ab)
-        w = np.array([float(corridor.ahead(int(k), float(x), float(y)).half_width)
-                      for k, (x, y) in zip(course.leg, course.points, strict=True)])
+        w = half_widths(corridor, course.leg, course.points)
         n = swing / (2.0 * w)
         beat_t = sailed / speeds.close_hauled + n * speeds.tack_cost
         beaten = beat | ((a < zb) & (beat_t < follow_t))
@@ -224,12 +335,44 @@ def legs(course: Course, wind: Wind, no_go: float, close_hauled: float,
         extra = np.where(beaten, (sailed - course.ds) / speeds.close_hauled
                          + n * speeds.tack_cost, 0.0)
         beat = beaten
-    out = []
-    for k in range(int(course.leg.max()) + 1 if len(course.leg) else 0):
-        on = course.leg == k
-        if not on.any():
+    return _Samples(course.leg, course.ds, a, beat, tacks, time, extra)
+
+
+def _leg_figures(s: _Samples) -> list[Leg]:
+    """The legs of samples in course order (the legs ascending), each summed on its own."""
+    out: list[Leg] = []
+    if not len(s.leg):
+        return out
+    first = int(s.leg[0])
+    bounds = np.searchsorted(s.leg, np.arange(first, int(s.leg[-1]) + 2)).tolist()
+    for k, lo, hi in zip(range(first, first + len(bounds)), bounds, bounds[1:], strict=False):
+        if lo == hi:
             continue
-        out.append(Leg(k, float(course.ds[on].sum()), float(course.ds[on & beat].sum()),
-                       float(a[on].min()), float(tacks[on].sum()), float(time[on].sum()),
-                       float(extra[on].sum())))
+        ds = s.ds[lo:hi]
+        out.append(Leg(k, float(ds.sum()), float(ds[s.beat[lo:hi]].sum()),
+                       float(s.off[lo:hi].min()), float(s.tacks[lo:hi].sum()),
+                       float(s.time[lo:hi].sum()), float(s.extra[lo:hi].sum())))
     return out
+
+
+def half_widths(corridor: Corridor, leg: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The corridor's half-width [m] at each of ``points`` (n, 2) whose next gate is ``leg``
+    (n,): :meth:`Corridor.ahead`'s, for many points at once, each skipping only the gates
+    whose line it is past (``ahead``'s batch form tries every gate for every point)."""
+    cx, cy = corridor.centers[:, 0], corridor.centers[:, 1]
+    ux = np.array([math.cos(g) for g in corridor.directions.tolist()])  # ahead's own cosines
+    uy = np.array([math.sin(g) for g in corridor.directions.tolist()])
+    n = len(corridor.inner)
+    w = np.full(len(leg), float(corridor.widest))
+    k = np.array(leg, dtype=int)
+    todo = np.flatnonzero(k < n)
+    while todo.size:
+        j = k[todo]
+        along = (cx[j] - points[todo, 0]) * ux[j] + (cy[j] - points[todo, 1]) * uy[j]
+        ahead = along >= 0.0
+        w[todo[ahead]] = np.minimum(corridor.inner[j[ahead]] + corridor.opening * along[ahead],
+                                    corridor.widest)
+        todo = todo[~ahead]
+        k[todo] += 1
+        todo = todo[k[todo] < n]
+    return w

@@ -373,10 +373,20 @@ class GatePathField:
 
     # -- the curve -----------------------------------------------------------------------
 
-    def length(self) -> float:
-        """The curve's length [m] from the first gate to the last (rays excluded)."""
-        pts = self.points(per_segment=200)
-        return float(np.hypot(*np.diff(pts, axis=0).T).sum())
+    def length(self, first: int = 0) -> float:
+        """The curve's length [m] from the first gate (``first``: from segment ``first``'s
+        start) to the last, rays excluded: 200 chords a segment, summed a block of segments at
+        a time (a long course's points would not fit in memory at once)."""
+        u = np.linspace(0.0, 1.0, 200, endpoint=False)
+        basis = _hermite(u)[0]
+        n, total = len(self.controls), 0.0
+        for a in range(first, n, _FIT_CHUNK):
+            b = min(a + _FIT_CHUNK, n)
+            end = self.controls[b, 0] if b < n else self._lead_out[0]
+            pts = np.concatenate([np.einsum("kn,skc->snc", basis, self.controls[a:b])
+                                  .reshape(-1, 2), np.asarray(end, dtype=float)[None, :]])
+            total += float(np.hypot(*np.diff(pts, axis=0).T).sum())
+        return total
 
     def points(self, per_segment: int = 100, lead_m: float = 0.0) -> np.ndarray:
         """(n, 2) points along the curve from gate 0 to the last gate, with ``lead_m`` of the
@@ -386,14 +396,19 @@ class GatePathField:
         (a, ta), (b, tb) = self._lead_in, self._lead_out
         head = [(a[0] - lead_m * ta[0], a[1] - lead_m * ta[1])] if lead_m > 0 else []
         tail = [(b[0] + lead_m * tb[0], b[1] + lead_m * tb[1])] if lead_m > 0 else []
-        return np.array([*head, *pts, b, *tail], dtype=float)
+        return np.concatenate([np.array(head, dtype=float).reshape(-1, 2), pts,
+                               np.array([b, *tail], dtype=float)])
 
-    def headings(self, per_segment: int = 100) -> tuple[np.ndarray, np.ndarray]:
-        """(points (n, 2), tangent heading [rad] there) along the curve, gate 0 to the last."""
+    def headings(self, per_segment: int = 100, segments: tuple[int, int] | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """(points (n, 2), tangent heading [rad] there) along the curve, gate 0 to the last;
+        of segments ``first`` to ``last - 1`` only with ``segments=(first, last)`` (a long
+        course block by block: the same values as the whole one's)."""
         u = np.linspace(0.0, 1.0, per_segment)
         basis = _hermite(u)
-        pts = np.einsum("kn,skc->snc", basis[0], self.controls).reshape(-1, 2)
-        d = np.einsum("kn,skc->snc", basis[1], self.controls).reshape(-1, 2)
+        controls = self.controls if segments is None else self.controls[slice(*segments)]
+        pts = np.einsum("kn,skc->snc", basis[0], controls).reshape(-1, 2)
+        d = np.einsum("kn,skc->snc", basis[1], controls).reshape(-1, 2)
         return pts, np.arctan2(d[:, 1], d[:, 0])
 
     def max_curvature(self) -> float:

@@ -183,7 +183,7 @@ class RaceCourse:
         pts = np.array([g.center for g in gates], dtype=float)
         return pts, np.array([g.unit for g in gates], dtype=float)
 
-    @property
+    @cached_property
     def noun(self) -> str:
         """What a person calls the course's items: "gates", or "items" when some are marks."""
         return "gates" if all(isinstance(it, GateSpec) for it in self.items) else "items"
@@ -214,9 +214,7 @@ class RaceCourse:
 
     def length(self) -> float:
         """[m] of path from the first item to the last (the approach and the rays excluded)."""
-        per = 200
-        pts = self.field.points(per_segment=per)[self.approach * per:]
-        return float(np.hypot(*np.diff(pts, axis=0).T).sum())
+        return self.field.length(first=self.approach)
 
 
 def lay_race(items: Sequence[Item], laps: int = 1, min_turn_radius: float = 2.0,
