@@ -47,6 +47,29 @@ class Progress:
         self.stream.flush()
 
 
+class StageLines:
+    """Long work's progress as lines on stderr ('slalom check: fitting the path's curves:
+    12,288 of 19,267'), the first after ``quiet_s`` seconds and then one every ``every_s``
+    (a listener for :func:`companion.core.progress.reporting`): silent on short work, and
+    lines rather than a bar, so that a log keeps them."""
+
+    def __init__(self, label: str, every_s: float = 2.0, quiet_s: float = 2.0, stream=None,
+                 clock=None):
+        import time
+
+        self.label, self.every, self.stream = label, every_s, stream or sys.stderr
+        self.clock = clock or time.monotonic
+        self.next = self.clock() + quiet_s
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        now = self.clock()
+        if now < self.next:
+            return
+        self.next = now + self.every
+        self.stream.write(f"{self.label}: {stage}: {done:,} of {total:,}\n")
+        self.stream.flush()
+
+
 def _mission(path: str, pending_ok: bool = False) -> Mission:
     """The mission file; one whose gates come from the autopilot only where ``pending_ok``
     (the others need the gates: a one-line refusal)."""
@@ -69,6 +92,13 @@ def _feasibility(mission: Mission) -> list[str]:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
+    from companion.core.progress import reporting
+
+    with reporting(StageLines("slalom check")):
+        return _check(args)
+
+
+def _check(args: argparse.Namespace) -> int:
     mission = _mission(args.mission, pending_ok=True)
     if mission.gates_pending:
         assert mission.course is not None  # a course from the autopilot is laid by its spec

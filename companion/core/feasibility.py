@@ -40,6 +40,7 @@ from companion.core.fields import LineField, SineSlalomField, VectorField
 from companion.core.frames import Wind, wrap_pi
 from companion.core.gate_path import GatePathField
 from companion.core.gates import Gate
+from companion.core.progress import report
 from companion.core.tacking import Corridor
 
 __all__ = ["NO_GO_DEG", "BoatSpeeds", "Course", "Leg", "closest_to_wind", "course_samples",
@@ -184,6 +185,7 @@ def _gate_path_runs(field: GatePathField, start: tuple[float, float], step: floa
         yield (np.column_stack([c1 - back * u1, c2 - back * u2]),
                np.full(k, math.atan2(u2, u1)), np.full(k, -1))
     for first in range(0, len(field.controls), _BLOCK_SEGMENTS):
+        report("costing the legs in the wind", first, len(field.controls))
         last = min(first + _BLOCK_SEGMENTS, len(field.controls))
         curve, tangent = field.headings(per_segment=_PER_SEGMENT, segments=(first, last))
         yield curve, tangent, np.repeat(np.arange(first, last), _PER_SEGMENT)

@@ -53,6 +53,7 @@ from numpy.typing import ArrayLike
 from companion.core.fields import Jacobian, Vector
 from companion.core.gates import Gate
 from companion.core.numeric import SCALAR, xp
+from companion.core.progress import report
 
 __all__ = ["DEFAULT_GAIN", "SAME_PLACE_M", "CoincidentGates", "GatePathField", "TurnTooTight",
            "check_places", "default_directions", "fit_segments", "knot_curvatures",
@@ -61,6 +62,7 @@ __all__ = ["DEFAULT_GAIN", "SAME_PLACE_M", "CoincidentGates", "GatePathField", "
 DEFAULT_GAIN = 0.3  # g [1/m]: the heading correction is atan(g e) off the curve's tangent
 SAME_PLACE_M = 0.5  # [m]: two gate centres closer than this are one place (GPS scale)
 _SAMPLES = 48  # polyline points per segment for the foot-point search
+_SEARCH_SAMPLE_U = (np.arange(_SAMPLES) + 0.5) / _SAMPLES  # where on each segment
 _NEWTON = 8  # Newton steps at most, per pass (a second pass after handing over to a neighbour)
 _CHUNK = 2048  # boats (or samples) per block of the batch search: memory stays small
 _LAMBDAS = np.linspace(0.3, 1.6, 27)  # tangent length / chord tried per segment
@@ -143,13 +145,12 @@ def _segment_controls(p0, t0, k0, p1, t1, k1, length: float) -> np.ndarray:
 
 def _curvatures(controls: np.ndarray, basis: np.ndarray) -> np.ndarray:
     """Signed curvature of a segment at the basis' u (controls (..., 6, 2))."""
-    # six multiply-adds over the basis (no BLAS: its threads cost more than they give on
-    # arrays of this shape, and contend with the simulation's)
-    c = controls[..., None]  # (..., 6, 2, 1)
-    d1 = sum(c[..., k, 0, :] * basis[1][k] for k in range(6))
-    d2 = sum(c[..., k, 1, :] * basis[1][k] for k in range(6))
-    dd1 = sum(c[..., k, 0, :] * basis[2][k] for k in range(6))
-    dd2 = sum(c[..., k, 1, :] * basis[2][k] for k in range(6))
+    # six multiply-adds over the basis in einsum's own loop (no BLAS: its threads cost more
+    # than they give on arrays of this shape, and contend with the simulation's): the same
+    # sums, in the same order, as adding the six products, at half the time (no temporaries)
+    d = np.einsum("...kc,kn->...cn", controls, basis[1])
+    dd = np.einsum("...kc,kn->...cn", controls, basis[2])
+    d1, d2, dd1, dd2 = d[..., 0, :], d[..., 1, :], dd[..., 0, :], dd[..., 1, :]
     speed2 = np.maximum(d1 * d1 + d2 * d2, 1e-24)
     return (d1 * dd2 - d2 * dd1) / (speed2 * np.sqrt(speed2))
 
@@ -237,6 +238,7 @@ def fit_segments(gates: Sequence[Gate], curvatures: Sequence[float | None] | Non
     if only is not None:
         todo = np.intersect1d(todo, only)
     for a in range(0, len(todo), _FIT_CHUNK):
+        report("fitting the path's curves", a, len(todo))
         i = todo[a:a + _FIT_CHUNK]
         length = _LAMBDAS[None, :, None] * chords[i, None, None]  # (m, 27, 1)
         tries = np.empty((len(i), len(_LAMBDAS), 6, 2))
@@ -278,13 +280,9 @@ class GatePathField:
     window: tuple[Any, Any] | None = field(default=None, repr=False)
     # derived in __post_init__ (see there), not given
     _power: np.ndarray = field(init=False, repr=False)
-    _power_rows: list[Any] = field(init=False, repr=False)
+    _power_rows: dict[int, Any] = field(init=False, repr=False)
     _s1: np.ndarray = field(init=False, repr=False)
     _s2: np.ndarray = field(init=False, repr=False)
-    _s_seg: np.ndarray = field(init=False, repr=False)
-    _s_u: np.ndarray = field(init=False, repr=False)
-    _s_seg_rows: list[int] = field(init=False, repr=False)
-    _s_u_rows: list[float] = field(init=False, repr=False)
     _lead_in: tuple[tuple[float, float], tuple[float, float]] = field(init=False, repr=False)
     _lead_out: tuple[tuple[float, float], tuple[float, float]] = field(init=False, repr=False)
     _hint: tuple[Any, Any] | None = field(init=False, repr=False)
@@ -322,13 +320,14 @@ class GatePathField:
         if len(c) != len(self.gates) - 1:
             raise ValueError("build a GatePathField with GatePathField.through(gates, radius)")
         power = np.einsum("kp,skc->scp", _POWER, c)  # (segments, 2 coords, 6 powers)
-        u = (np.arange(_SAMPLES) + 0.5) / _SAMPLES
-        pts = np.einsum("kn,skc->snc", _hermite(u)[0], c).reshape(-1, 2)
-        seg, us = np.repeat(np.arange(len(c)), _SAMPLES), np.tile(u, len(c))
+        pts = np.einsum("kn,skc->snc", _hermite(_SEARCH_SAMPLE_U)[0], c).reshape(-1, 2)
         derived = {
-            "_power": power, "_power_rows": power.tolist(),  # arrays for a batch, floats for one
-            "_s1": pts[:, 0].copy(), "_s2": pts[:, 1].copy(),  # the search polyline
-            "_s_seg": seg, "_s_u": us, "_s_seg_rows": seg.tolist(), "_s_u_rows": us.tolist(),
+            # arrays for a batch; floats for one boat, a segment's when it is first wanted (a
+            # course of 200,000 segments would hold 100 MB of them)
+            "_power": power, "_power_rows": {},
+            # the search polyline; sample j is at u = _SEARCH_SAMPLE_U[j % _SAMPLES] of
+            # segment j // _SAMPLES
+            "_s1": pts[:, 0].copy(), "_s2": pts[:, 1].copy(),
             "_lead_in": (self.gates[0].center, self.gates[0].unit),
             "_lead_out": (self.gates[-1].center, self.gates[-1].unit),
             "_hint": None,  # (segment, u) to start the search from (see within)
@@ -484,22 +483,24 @@ class GatePathField:
             return _clamped(int(self._hint[0]), float(self._hint[1]), int(lo), int(hi), SCALAR)
         a, b = int(lo) * _SAMPLES, (int(hi) + 1) * _SAMPLES
         j = a + int(np.argmin((self._s1[a:b] - p1) ** 2 + (self._s2[a:b] - p2) ** 2))
-        return self._s_seg_rows[j], self._s_u_rows[j]
+        return j // _SAMPLES, (j % _SAMPLES + 0.5) / _SAMPLES  # _SEARCH_SAMPLE_U's, in floats
 
     def _batch_start(self, p1: np.ndarray, p2: np.ndarray, lo: np.ndarray, hi: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray]:
         d2 = (p1[:, None] - self._s1) ** 2 + (p2[:, None] - self._s2) ** 2
         if self.window is not None:  # samples outside each boat's window are never nearest
-            seg = self._s_seg[None, :]
+            seg = (np.arange(len(self._s1)) // _SAMPLES)[None, :]
             d2 = np.where((seg < lo[:, None]) | (seg > hi[:, None]), np.inf, d2)
         j = np.argmin(d2, axis=1)
-        return self._s_seg[j], self._s_u[j]
+        return j // _SAMPLES, _SEARCH_SAMPLE_U[j % _SAMPLES]
 
     def _coefficients(self, seg: Any) -> tuple[list, list]:
         if isinstance(seg, np.ndarray):
             power = self._power[seg]  # (n, 2, 6)
             return [power[:, 0, k] for k in range(6)], [power[:, 1, k] for k in range(6)]
-        row = self._power_rows[seg]
+        row = self._power_rows.get(seg)
+        if row is None:
+            row = self._power_rows[seg] = self._power[seg].tolist()
         return row[0], row[1]
 
     def _foot(self, p1: Any, p2: Any, start: tuple[Any, Any],
