@@ -7,6 +7,8 @@
 * the offline simulator in simulated seconds per wall second, one boat and a batch;
 * the wind sweep (``slalom sweep``): the realistic slalom in 24 directions x 3 wind speeds,
   72 boats in one batch, its wall time (and what one boat alone takes);
+* ``slalom check`` of a survey-like plan file of 1k, 10k and 60k waypoints: wall time and
+  peak RSS of each (scripts/bench_size.py; issue 21: 60,000 in <= 10 s, <= 300 MB);
 * the SITL's real-time factor with one client attached (scripts/bench_sitl.py);
 * the companion against the SITL (scripts/bench_companion.py), each beside its target: the
   telemetry-to-override latency at 50 Hz on the wall clock (median <= 1 ms), the compute per
@@ -150,6 +152,8 @@ def main() -> int:
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
     parser.add_argument("--batch", type=int, default=1000, help="boats in the batch run")
     parser.add_argument("--skip-live", action="store_true", help="skip the SITL/companion runs")
+    parser.add_argument("--skip-size", action="store_true",
+                        help="skip slalom check of the 1k/10k/60k-waypoint files")
     parser.add_argument("--memory", type=float, metavar="SECONDS",
                         help="mission seconds of the memory run (default 3600; 0: none; "
                         "none with --quick unless given)")
@@ -171,6 +175,9 @@ def main() -> int:
     print(f"wind sweep, realistic slalom, 24 directions x 3 speeds (72 boats, one batch): "
           f"{wall:.2f} s wall, all gates in {ok}/72 winds (one boat dead upwind alone: "
           f"{one:.2f} s)")
+    size = None if args.skip_size else _optional("bench_size")
+    if size is not None:
+        size.main([])
     if args.skip_live:
         return 0
     memory = args.memory if args.memory is not None else (0.0 if args.quick else 3600.0)

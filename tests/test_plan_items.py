@@ -306,3 +306,31 @@ def test_a_waypoint_given_twice_in_a_row_is_one_passage(tmp_path):
     assert plan.note(plan.skipped[1]).endswith("item 2 is command 16 (NAV_WAYPOINT) at the same "
                                                "place as item 1 (0.00 m apart), right after "
                                                "it: one passage with it")
+
+
+def test_long_work_says_its_stage_on_stderr_every_few_seconds():
+    """Issue 21 item 5: a long check prints its stage and n of N on stderr, a line every 2 s
+    after the first 2 s, and nothing on short work; the core's reports reach the command
+    line's listener only inside ``reporting``."""
+    import io
+
+    from companion.app.cli import StageLines
+    from companion.core.gate_path import fit_segments
+    from companion.core.gates import Gate
+    from companion.core.progress import reporting
+
+    now = [0.0]
+    out = io.StringIO()
+    lines = StageLines("slalom check", stream=out, clock=lambda: now[0])
+    gates = [Gate((10.0 * i, 3.0 * (i % 2)), 4.0, 0.0) for i in range(2000)]  # all curved
+    with reporting(lines):
+        fit_segments(gates)  # reports each block of segments, all before 2 s: nothing said
+    assert out.getvalue() == ""
+    with reporting(lines):
+        for t in (2.5, 3.0, 4.6):
+            now[0] = t
+            fit_segments(gates[:600])
+    said = out.getvalue().splitlines()
+    assert said == ["slalom check: fitting the path's curves: 0 of 599"] * 2
+    fit_segments(gates[:600])  # outside ``reporting``: no listener
+    assert len(out.getvalue().splitlines()) == 2

@@ -67,6 +67,7 @@ _NEWTON = 8  # Newton steps at most, per pass (a second pass after handing over 
 _CHUNK = 2048  # boats (or samples) per block of the batch search: memory stays small
 _LAMBDAS = np.linspace(0.3, 1.6, 27)  # tangent length / chord tried per segment
 _CHECK_U = np.linspace(0.0, 1.0, 201)
+_STRAIGHT_BEND = 1e-5  # [rad]: |curvature| x chord at both ends under which a leg is straight
 
 
 class CoincidentGates(ValueError):
@@ -225,9 +226,13 @@ def fit_segments(gates: Sequence[Gate], curvatures: Sequence[float | None] | Non
     worst_all = np.zeros(len(chords))
     tie = 1e-9 * np.abs(_LAMBDAS - 1.0)
     # a straight leg (both ends along the chord, curvature 0 at both) is the chord itself
-    # with tangents of its length: nothing to search (most of a long course's segments)
+    # with tangents of its length: nothing to search (most of a long course's segments). A
+    # leg bent less than _STRAIGHT_BEND over its chord is one too: the lines of a survey
+    # planned in latitude and longitude bend by about 1e-6 in the local frame, a sagitta of
+    # micrometres, and searching them was most of a long course's laying
     along = np.diff(centres, axis=0) / np.maximum(chords, 1e-12)[:, None]
-    straight = ((kappa[:-1] == 0.0) & (kappa[1:] == 0.0)
+    straight = ((np.abs(kappa[:-1]) * chords <= _STRAIGHT_BEND)
+                & (np.abs(kappa[1:]) * chords <= _STRAIGHT_BEND)
                 & (np.einsum("ij,ij->i", units[:-1], along) > 1.0 - 1e-12)
                 & (np.einsum("ij,ij->i", units[1:], along) > 1.0 - 1e-12))
     line = np.flatnonzero(straight)
@@ -320,14 +325,16 @@ class GatePathField:
         if len(c) != len(self.gates) - 1:
             raise ValueError("build a GatePathField with GatePathField.through(gates, radius)")
         power = np.einsum("kp,skc->scp", _POWER, c)  # (segments, 2 coords, 6 powers)
-        pts = np.einsum("kn,skc->snc", _hermite(_SEARCH_SAMPLE_U)[0], c).reshape(-1, 2)
+        basis = _hermite(_SEARCH_SAMPLE_U)[0]
+        # each coordinate on its own: no (samples, 2) array beside the two kept
+        s1, s2 = (np.einsum("kn,sk->sn", basis, c[:, :, i]).reshape(-1) for i in (0, 1))
         derived = {
             # arrays for a batch; floats for one boat, a segment's when it is first wanted (a
             # course of 200,000 segments would hold 100 MB of them)
             "_power": power, "_power_rows": {},
             # the search polyline; sample j is at u = _SEARCH_SAMPLE_U[j % _SAMPLES] of
             # segment j // _SAMPLES
-            "_s1": pts[:, 0].copy(), "_s2": pts[:, 1].copy(),
+            "_s1": s1, "_s2": s2,
             "_lead_in": (self.gates[0].center, self.gates[0].unit),
             "_lead_out": (self.gates[-1].center, self.gates[-1].unit),
             "_hint": None,  # (segment, u) to start the search from (see within)
