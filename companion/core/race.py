@@ -335,10 +335,11 @@ def _lay_path(knots: list[Knot], radius: float, gain: float
     path = GatePathField(tuple(gates), float(radius), float(gain), controls)
     if not scales:
         return path, full, []
-    tight = segment_lengths(tight_controls)
-    wide = [WideTurn(base[b].owner, base[b + 1].owner,
-                     float(segment_lengths(fitted[b][0]).sum() - tight[b]), needed[b])
-            for b in sorted(scales)]
+    widened = sorted(scales)
+    tight = segment_lengths(tight_controls[widened])  # those only: a long course's would fill
+    wide = [WideTurn(base[b].owner, base[b + 1].owner,  # memory (65 points a segment)
+                     float(segment_lengths(fitted[b][0]).sum() - tight[j]), needed[b])
+            for j, b in enumerate(widened)]
     return path, full, wide
 
 
