@@ -290,8 +290,9 @@ def legs(course: Course, wind: Wind, no_go: float, close_hauled: float,
     together once the block after it has begun, so its figures are those of the whole."""
     out: list[Leg] = []
     held: _Samples | None = None  # the samples of the legs not yet known to be complete
+    units = None if corridor is None else gate_units(corridor)
     for block in course.blocks():
-        new = _sample_figures(block, wind, no_go, close_hauled, speeds, corridor)
+        new = _sample_figures(block, wind, no_go, close_hauled, speeds, corridor, units)
         held = new if held is None else _Samples(*(np.concatenate([h, n]) for h, n
                                                    in zip(held, new, strict=True)))
         done = int(np.searchsorted(held.leg, held.leg[-1]))  # the last leg may go on
@@ -314,7 +315,8 @@ class _Samples(NamedTuple):
 
 
 def _sample_figures(course: Block, wind: Wind, no_go: float, close_hauled: float,
-                    speeds: BoatSpeeds | None, corridor: Corridor | None) -> _Samples:
+                    speeds: BoatSpeeds | None, corridor: Corridor | None,
+                    units: tuple[np.ndarray, np.ndarray] | None = None) -> _Samples:
     """:func:`legs`' figures at each sample of a block (each sample's on its own)."""
     eye = wind.toward + math.pi
     a = np.abs(wrap_pi(course.heading - eye))
@@ -328,7 +330,7 @@ def _sample_figures(course: Block, wind: Wind, no_go: float, close_hauled: float
         ab = np.minimum(a, zb)
         sailed = course.ds * np.cos(ab) / math.cos(zb)
         swing = sailed * (1.0 + np.tan(ab) * math.cos(zb) / math.sin(zb)) * np.sin(zb - ab)
-        w = half_widths(corridor, course.leg, course.points)
+        w = half_widths(corridor, course.leg, course.points, units)
         n = swing / (2.0 * w)
         beat_t = sailed / speeds.close_hauled + n * speeds.tack_cost
         beaten = beat | ((a < zb) & (beat_t < follow_t))
@@ -357,13 +359,22 @@ def _leg_figures(s: _Samples) -> list[Leg]:
     return out
 
 
-def half_widths(corridor: Corridor, leg: np.ndarray, points: np.ndarray) -> np.ndarray:
+def gate_units(corridor: Corridor) -> tuple[np.ndarray, np.ndarray]:
+    """(cos, sin) of each gate's direction, as ``Corridor.ahead`` works them out (math's,
+    which numpy's may differ from in the last bit)."""
+    directions = corridor.directions.tolist()
+    return (np.array([math.cos(g) for g in directions]),
+            np.array([math.sin(g) for g in directions]))
+
+
+def half_widths(corridor: Corridor, leg: np.ndarray, points: np.ndarray,
+                units: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """The corridor's half-width [m] at each of ``points`` (n, 2) whose next gate is ``leg``
     (n,): :meth:`Corridor.ahead`'s, for many points at once, each skipping only the gates
-    whose line it is past (``ahead``'s batch form tries every gate for every point)."""
+    whose line it is past (``ahead``'s batch form tries every gate for every point).
+    ``units``: :func:`gate_units` of the corridor, when already worked out."""
     cx, cy = corridor.centers[:, 0], corridor.centers[:, 1]
-    ux = np.array([math.cos(g) for g in corridor.directions.tolist()])  # ahead's own cosines
-    uy = np.array([math.sin(g) for g in corridor.directions.tolist()])
+    ux, uy = gate_units(corridor) if units is None else units
     n = len(corridor.inner)
     w = np.full(len(leg), float(corridor.widest))
     k = np.array(leg, dtype=int)
