@@ -191,7 +191,7 @@ class RaceCourse:
         pts = np.array([g.center for g in gates], dtype=float)
         return pts, np.array([g.unit for g in gates], dtype=float)
 
-    @property
+    @cached_property
     def noun(self) -> str:
         """What a person calls the course's items: "gates", or "items" when some are marks."""
         return "gates" if all(isinstance(it, GateSpec) for it in self.items) else "items"
@@ -230,9 +230,7 @@ class RaceCourse:
 
     def length(self) -> float:
         """[m] of path from the first item to the last (the approach and the rays excluded)."""
-        per = 200
-        pts = self.field.points(per_segment=per)[self.approach * per:]
-        return float(np.hypot(*np.diff(pts, axis=0).T).sum())
+        return self.field.length(first=self.approach)
 
 
 def lay_race(items: Sequence[Item], laps: int = 1, min_turn_radius: float = 2.0,
@@ -400,10 +398,11 @@ def _lay_path(knots: list[Knot], radius: float, gain: float
     path = GatePathField(tuple(gates), float(radius), float(gain), controls)
     if not scales:
         return path, full, []
-    tight = segment_lengths(tight_controls)
-    wide = [WideTurn(base[b].owner, base[b + 1].owner,
-                     float(segment_lengths(fitted[b][0]).sum() - tight[b]), needed[b])
-            for b in sorted(scales)]
+    widened = sorted(scales)
+    tight = segment_lengths(tight_controls[widened])  # those only: a long course's would fill
+    wide = [WideTurn(base[b].owner, base[b + 1].owner,  # memory (65 points a segment)
+                     float(segment_lengths(fitted[b][0]).sum() - tight[j]), needed[b])
+            for j, b in enumerate(widened)]
     return path, full, wide
 
 
