@@ -172,6 +172,29 @@ def test_a_real_survey_with_lines_closer_than_the_turning_diameter_is_sailed(tmp
     assert s.all_gates and s.gates_total == 14, s.lines()
 
 
+@pytest.mark.parametrize("model", ["ardupilot", "realistic"])
+def test_a_qgc_survey_with_a_corner_10_m_past_a_gate_is_laid_and_sailed(tmp_path, model):
+    """QGroundControl's survey sample (tests/data): gate 3 on a line 10 m before gate 4, where
+    the survey turns through 90 deg to a line 25 m away. That corner needs a 1.75 m radius,
+    tighter than the boat's default 1.8 m, and the two loops of a wide turn do not fit in
+    10 m: it was refused. Now it goes wide round one loop outside the corner, and the boat
+    passes all 8 gates with the default turn radius."""
+    name = "mavsdk_qgroundcontrol_sample_with_survey.plan"
+    shutil.copy(DATA / name, tmp_path)
+    path = tmp_path / "survey.yaml"
+    path.write_text(yaml.safe_dump({
+        "name": "qgc-survey", "path": {"kind": "through_gates"},
+        "gates": {"source": "plan", "file": name, "width_m": 4},
+        "wind": {"speed_mps": 3, "from_compass_deg": 0}, "boat": {"model": model},
+        "end": {"after_last_gate": True, "linger_s": 5, "duration_s": 3000}}))
+    mission = load_mission(path)
+    radius = mission.race.min_turn_radius
+    assert (2, 3) in [(w.after, w.before) for w in mission.race.wide]  # and 5-6 on 2 m
+    assert mission.field.max_curvature() <= 1.0 / radius + 1e-9
+    s = simulate(mission).summary()
+    assert s.all_gates and s.gates_total == 8, s.lines()
+
+
 def test_a_mark_on_a_small_bend_is_never_compared_with_itself():
     """A mark at the default 5 m clearance on a 25 deg bend: its arc's points were 0.36 m
     apart and the course was refused as 'mark 2 is at the same place as mark 2'."""

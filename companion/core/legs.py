@@ -50,6 +50,7 @@ STRAIGHT_MIN = 1.0  # [turn radii]: a leg gets straight knots only with this muc
 BULB_RADIUS = 1.3  # [turn radii]: the circle of a bulb
 BULB_AHEAD = 2.5  # [turn radii]: how far beyond the pair the bulb's circle begins
 BULB_GROWTH = 1.3  # a bulb the boat cannot turn is laid this much larger
+_JOINED_DEG = math.radians(5.0)  # a straight between two arcs off their ways by more: no join
 
 
 class Knot(NamedTuple):
@@ -155,11 +156,37 @@ def _bulb(a: Gate, b: Gate, radius: float, scale: float
     last = Mark((b.center[0] - ahead * ub[0] - second * rho * ub[1],
                  b.center[1] - ahead * ub[1] + second * rho * ub[0]), second, rho)
     out = last.center
-    for _ in range(2):  # where each arc leaves and joins depends on the other's
-        r1 = rounding(first, a.center, out)
-        r2 = rounding(last, r1.points[-1].center, b.center)
-        out = r2.points[0].center
-    return [*r1.points, *r2.points], [*r1.curvatures, *r2.curvatures]
+    try:
+        for _ in range(2):  # where each arc leaves and joins depends on the other's
+            r1 = rounding(first, a.center, out)
+            r2 = rounding(last, r1.points[-1].center, b.center)
+            out = r2.points[0].center
+        if _joined(r1.points[-1], r2.points[0]):
+            return [*r1.points, *r2.points], [*r1.curvatures, *r2.curvatures]
+    except ValueError:
+        pass
+    # the two circles too close to be joined by a tangent (a sharp corner a few metres past
+    # the last knot): one loop on the outside of the corner instead, as for a hairpin
+    wx, wy = ua[0] - ub[0], ua[1] - ub[1]
+    norm = math.hypot(wx, wy)
+    mid = (a.center[0] + 0.5 * dx, a.center[1] + 0.5 * dy)
+    sense = 1 if cross >= 0.0 else -1  # the way the corner turns
+    loop = Mark((mid[0] + (ahead + rho) * wx / norm, mid[1] + (ahead + rho) * wy / norm),
+                sense, rho)
+    r = rounding(loop, a.center, b.center)
+    return list(r.points), list(r.curvatures)
+
+
+def _joined(p: Gate, q: Gate) -> bool:
+    """Whether the straight from ``p`` to ``q`` leaves ``p`` and reaches ``q`` along their
+    directions (the tangent between two arcs; else the two arcs do not join)."""
+    vx, vy = q.center[0] - p.center[0], q.center[1] - p.center[1]
+    d = math.hypot(vx, vy)
+    if d < 1e-9:
+        return True
+    cos = math.cos(_JOINED_DEG)
+    return ((p.unit[0] * vx + p.unit[1] * vy) / d > cos
+            and (q.unit[0] * vx + q.unit[1] * vy) / d > cos)
 
 
 def _unit(v: np.ndarray) -> tuple[float, float]:
