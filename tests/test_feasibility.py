@@ -125,8 +125,11 @@ def test_the_corridor_widths_at_once_are_the_corridors_own():
     from companion.core.feasibility import half_widths
     from companion.core.tacking import corridor_for
 
-    for name in ("buoys", "windward-leeward", "figure-eight"):
+    for name, widest in (("buoys", None), ("windward-leeward", None), ("figure-eight", None),
+                         ("windward-leeward", 100.0)):  # and a long-beat corridor's funnel
         mission = _in_wind(name, 30)
+        if widest is not None:
+            mission = replace(mission, sailing=replace(mission.sailing, corridor_max=widest))
         race = mission.race
         course = course_samples(mission.field, (mission.start.x1, mission.start.x2),
                                 mission.gates, keys=None if race is None else race.keys)

@@ -146,7 +146,7 @@ class Corridor:
                    np.array(inner, dtype=float), np.array([0.5 * g.width for g in gates]),
                    opening, widest, max(widest, long_beat or widest), layline_slope)
 
-    def _funnel(self, inner: Num, along: Num) -> Num:
+    def funnel(self, inner: Num, along: Num) -> Num:
         """The half-width ``along`` metres before a gate of corridor half-width ``inner``:
         ``inner + opening along`` up to ``widest``; on a long beat (``long_beat`` wider) the
         laylines through the corridor's edges at the gate, ``inner + layline_slope along``,
@@ -185,7 +185,7 @@ class Corridor:
                 near = w < self.widest
                 if self.long_beat <= self.widest:
                     return GateView(w, near, along, across, g, inner, half, ux, uy, near)
-                return GateView(float(self._funnel(inner, along)), near, along, across, g,
+                return GateView(float(self.funnel(inner, along)), near, along, across, g,
                                 inner, half, ux, uy, True)
             k += 1
         return GateView(self.widest, False, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, False)
@@ -211,6 +211,6 @@ class Corridor:
         across = -(x1 - c[..., 0]) * uy + (x2 - c[..., 1]) * ux
         inner = self.inner[kk]
         near = has & (inner + self.opening * along < self.widest)
-        w = np.where(has, self._funnel(inner, along), self.widest)
+        w = np.where(has, self.funnel(inner, along), self.widest)
         return GateView(w, near, along, across, g, inner, self.half_gates[kk], ux, uy,
                         near if self.long_beat <= self.widest else has)

@@ -383,8 +383,7 @@ def half_widths(corridor: Corridor, leg: np.ndarray, points: np.ndarray,
         j = k[todo]
         along = (cx[j] - points[todo, 0]) * ux[j] + (cy[j] - points[todo, 1]) * uy[j]
         ahead = along >= 0.0
-        w[todo[ahead]] = np.minimum(corridor.inner[j[ahead]] + corridor.opening * along[ahead],
-                                    corridor.widest)
+        w[todo[ahead]] = corridor.funnel(corridor.inner[j[ahead]], along[ahead])
         todo = todo[~ahead]
         k[todo] += 1
         todo = todo[k[todo] < n]
