@@ -40,7 +40,8 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
-from companion.core.frames import DEFAULT_X1_BEARING_DEG, Wind, wrap_pi  # noqa: E402
+from companion.core.frames import DEFAULT_X1_BEARING_DEG, Wind  # noqa: E402
+from companion.core.metrics import tacks  # noqa: E402
 from companion.core.tacking import RECOVER  # noqa: E402
 from companion.mission import Mission, MissionError, parse_mission  # noqa: E402
 from companion.sim.sailing import course_points, mission_pace_bound  # noqa: E402
@@ -110,14 +111,6 @@ def _winds(mission: Mission, directions: int) -> tuple[np.ndarray, Wind]:
     return dirs, Wind(np.array([w.speed for w in winds]), np.array([w.toward for w in winds]))
 
 
-def _eye_crossings(bow: np.ndarray) -> np.ndarray:
-    """(steps - 1,) whether the bow crossed the wind's eye between two samples (its angle off
-    the eye changed sign on the upwind side): a tack, in any mode."""
-    side = bow >= 0.0
-    upwind = (np.cos(bow[:-1]) > 0.0) & (np.cos(bow[1:]) > 0.0)
-    return (side[:-1] != side[1:]) & upwind
-
-
 def _off_legs(points: list[tuple[float, float]], x1: np.ndarray, x2: np.ndarray,
               expected: np.ndarray, radius: float) -> float:
     """The largest distance [m] off the straight legs (see the module docstring)."""
@@ -154,9 +147,8 @@ def fly(name: str, boat: str, directions: int) -> tuple[list[Row], str]:
         done = passed == len(pt)
         t_end = float(np.nanmax(pt)) if passed else float(traj.t[-1])
         upto = traj.t <= t_end
-        eye = float(wind.toward[b]) + math.pi
-        bow = wrap_pi(traj.state[upto, 2, b] - eye)
-        crossed = _eye_crossings(bow)
+        # a tack as everywhere else (records, sweep, plots): the bow through the eye, latched
+        crossed = tacks(traj.state[upto, 2, b], float(wind.toward[b]))[1:]
         expected = traj.next_gate[upto, b]
         leg_tacks = [int((crossed & (expected[1:] == k)).sum()) for k in range(len(pt) + 1)]
         irons = 0
