@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from companion.core.numeric import Mask, Num, xp
 
 __all__ = ["DEFAULT_HAND_BACK_AFTER_S", "DEFAULT_MARGIN_M", "Fence", "Point", "Zone",
-           "polyline_clearance", "segments_cross"]
+           "orient", "polyline_clearance", "segments_cross"]
 
 Point = tuple[float, float]
 DEFAULT_MARGIN_M = 2.0  # [m] ArduPilot's FENCE_MARGIN default (AC_FENCE_MARGIN_DEFAULT)
@@ -240,8 +240,8 @@ def polyline_clearance(zone: Zone, points: Sequence[Point]) -> float:
 
 def segments_cross(a: Point, b: Point, c: Point, d: Point) -> bool:
     """Whether segments ab and cd meet (crossing, or touching at a point or along a part)."""
-    d1, d2 = _orient(c, d, a), _orient(c, d, b)
-    d3, d4 = _orient(a, b, c), _orient(a, b, d)
+    d1, d2 = orient(c, d, a), orient(c, d, b)
+    d3, d4 = orient(a, b, c), orient(a, b, d)
     if ((d1 > _EPS and d2 < -_EPS) or (d1 < -_EPS and d2 > _EPS)) and (
             (d3 > _EPS and d4 < -_EPS) or (d3 < -_EPS and d4 > _EPS)):
         return True
@@ -249,7 +249,7 @@ def segments_cross(a: Point, b: Point, c: Point, d: Point) -> bool:
                ((d1, a, c, d), (d2, b, c, d), (d3, c, a, b), (d4, d, a, b)))
 
 
-def _orient(p: Point, q: Point, r: Point) -> float:
+def orient(p: Point, q: Point, r: Point) -> float:
     """Twice the signed area of pqr: > 0 counter-clockwise."""
     return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
 

@@ -30,7 +30,7 @@ import itertools
 import math
 from collections.abc import Sequence
 
-from companion.core.fence import Point, Zone
+from companion.core.fence import Point, Zone, orient
 
 __all__ = ["CIRCLE_SIDES", "ROUTE_CLEARANCE", "obstacles", "route", "route_length"]
 
@@ -114,19 +114,15 @@ def _sees(p: Point, q: Point, polys: Sequence[tuple[Point, ...]]) -> bool:
 
 def _crosses(a: Point, b: Point, c: Point, d: Point) -> bool:
     """ab and cd cross at a point inside both (touching at an end does not count)."""
-    d1, d2 = _orient(c, d, a), _orient(c, d, b)
-    d3, d4 = _orient(a, b, c), _orient(a, b, d)
+    d1, d2 = orient(c, d, a), orient(c, d, b)
+    d3, d4 = orient(a, b, c), orient(a, b, d)
     return d1 * d2 < -_EPS and d3 * d4 < -_EPS
-
-
-def _orient(p: Point, q: Point, r: Point) -> float:
-    return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
 
 
 def _inside(p: Point, poly: tuple[Point, ...]) -> bool:
     """Strictly inside (the even-odd rule; a point on a side or a vertex is not)."""
     for s, t in zip(poly, (*poly[1:], *poly[:1]), strict=True):
-        if abs(_orient(s, t, p)) < 1e-7 and (min(s[0], t[0]) - 1e-7 <= p[0] <= max(s[0], t[0])
+        if abs(orient(s, t, p)) < 1e-7 and (min(s[0], t[0]) - 1e-7 <= p[0] <= max(s[0], t[0])
                                              + 1e-7) and (min(s[1], t[1]) - 1e-7 <= p[1]
                                                           <= max(s[1], t[1]) + 1e-7):
             return False
