@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import pymap3d
@@ -89,9 +90,17 @@ def test_a_fence_loaded_and_enabled_by_mavproxys_fence_module_is_enforced(tmp_pa
         try:
             status = pilot.wait("FENCE_STATUS", timeout=30)  # enabled, and a fence present
             assert status.breach_status == 0
-            pilot.mav.mission_request_list_send(1, 1, mavlink.MAV_MISSION_TYPE_FENCE)
-            assert pilot.wait("MISSION_COUNT", lambda m: m.mission_type ==
-                              mavlink.MAV_MISSION_TYPE_FENCE).count == 1
+            # the enable can be answered before MAVProxy's upload is done (its commands run
+            # together): ask for the stored fence until the upload has ended, 10 s at most
+            stored = 0
+            for _ in range(20):
+                pilot.mav.mission_request_list_send(1, 1, mavlink.MAV_MISSION_TYPE_FENCE)
+                stored = pilot.wait("MISSION_COUNT", lambda m: m.mission_type ==
+                                    mavlink.MAV_MISSION_TYPE_FENCE).count
+                if stored:
+                    break
+                time.sleep(0.5)
+            assert stored == 1
             pilot.override(ch1=1500, ch3=1500)
             ack = pilot.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
             assert ack.result == mavlink.MAV_RESULT_ACCEPTED
