@@ -211,6 +211,19 @@ def _turn(points: list[tuple[float, float]], i: int) -> float:
     return abs(math.degrees((b - a + math.pi) % (2.0 * math.pi) - math.pi))
 
 
+def test_a_sideways_step_whose_circles_do_not_join_is_laid_wider_not_an_internal_error():
+    """Lines 3 m apart with their gates along them (0 deg out, 180 back) for a 4 m radius:
+    a step sideways between two knots heading the same way, whose two circles were too
+    close to join, fell back on one loop outside a corner it does not have, and divided by
+    zero (an internal error, not a refusal). Now it is laid wider and sailable."""
+    radius = 4.0
+    centres = [(0.0, 0.0), (10.0, 0.0), (20.0, 0.0), (20.0, 3.0), (10.0, 3.0), (0.0, 3.0)]
+    course = lay_race([GateSpec(c, 3.0, 0.0 if c[1] == 0.0 else math.pi) for c in centres],
+                      min_turn_radius=radius)
+    assert course.wide
+    assert course.field.max_curvature() <= 1.0 / radius + 1e-9
+
+
 def test_a_course_that_comes_back_the_way_it_came_goes_wide_past_the_gate():
     """Gate 3 lies back along the line from gate 2 (the course turns back 177 deg there):
     the hairpin's mark was laid between gates 2 and 3, round the path itself, no loop was

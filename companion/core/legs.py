@@ -199,6 +199,8 @@ def _bulb(a: Gate, b: Gate, radius: float, scale: float, other: bool = False
     # the last knot): one loop on the outside of the corner instead, as for a hairpin
     wx, wy = ua[0] - ub[0], ua[1] - ub[1]
     norm = math.hypot(wx, wy)
+    if norm < 1e-9:  # a step sideways along one way has no outside: wider circles may join
+        raise ValueError("the two circles of a sideways step do not join")
     mid = (a.center[0] + 0.5 * dx, a.center[1] + 0.5 * dy)
     sense = 1 if cross >= 0.0 else -1  # the way the corner turns
     loop = Mark((mid[0] + (ahead + rho) * wx / norm, mid[1] + (ahead + rho) * wy / norm),
