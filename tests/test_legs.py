@@ -358,6 +358,62 @@ def test_a_course_too_tight_for_a_12_m_circle_is_refused_in_one_line(tmp_path):
     assert "\n" not in str(refused.value)
 
 
+def _rounds_and_climb(monkeypatch, lay):
+    """(what ``lay()`` lays, its rounds of refits) as the wide turns are laid, and the same
+    with every bulb grown a rung of BULB_GROWTH a round (``_rungs_short`` 1), as before."""
+    from companion.core import race
+
+    rounds: list[int] = []
+    refit = race._refit
+
+    def counted(*args):
+        rounds.append(1)
+        return refit(*args)
+
+    with monkeypatch.context() as patch:
+        patch.setattr(race, "_refit", counted)
+        jumped, jumped_rounds = lay(), len(rounds)
+        rounds.clear()
+        patch.setattr(race, "_rungs_short", lambda excess: 1)
+        climbed, climbed_rounds = lay(), len(rounds)
+    return (jumped, jumped_rounds), (climbed, climbed_rounds)
+
+
+def _lawnmower(gaps: tuple[float, ...]) -> list[GateSpec]:
+    """Four survey lines 40 m long, a waypoint every 10 m, ``gaps`` [m] apart in turn."""
+    centres, y = [], 0.0
+    for line in range(4):
+        y += gaps[(line - 1) % len(gaps)] if line else 0.0
+        xs = range(0, 50, 10) if line % 2 == 0 else range(40, -10, -10)
+        centres += [(float(x), y) for x in xs]
+    return [GateSpec(c, 6.0) for c in centres]
+
+
+def test_a_wide_turn_is_laid_at_the_rung_a_climb_of_one_a_round_reaches_in_fewer_rounds(
+        tmp_path, monkeypatch):
+    """A bulb that fails is tried next one rung below where its curvature would pass if it
+    fell as 1 / scale, and below a rung that passed above a gap (issue 21, item 5: the
+    survey benchmark's corners need five rungs, and a rung a round was six rounds of refits
+    of every one at 60,000 waypoints). The rung kept is the one climbing a rung a round
+    kept: the same path to the bit, on lines 25 m apart (whose corners go wide: 6 rounds
+    then, 3 now), on 5 m lines for a 4 m radius, and on Ulysse's real survey."""
+    path = _plan_mission(tmp_path, ULYSSE_SURVEY, "ardupilot", (4, 255))
+    doc = yaml.safe_load(path.read_text())
+    doc["boat"]["turning_circle"] = 6.0
+    path.write_text(yaml.safe_dump(doc))
+    counts = []
+    for lay in (lambda: lay_race(_lawnmower((25.0,)), min_turn_radius=2.0),
+                lambda: lay_race(_lawnmower((5.0,)), min_turn_radius=4.0),
+                lambda: load_mission(path).race):
+        (jumped, fewer), (climbed, rounds) = _rounds_and_climb(monkeypatch, lay)
+        assert jumped.wide and [w.segments for w in jumped.wide] == [
+            w.segments for w in climbed.wide]
+        assert np.array_equal(jumped.field.controls, climbed.field.controls)
+        counts.append((fewer, rounds))
+    assert counts[0] == (3, 6) and counts[1][0] < counts[1][1]
+    assert counts[2][0] <= counts[2][1]  # Ulysse's rounds are those of a corner that climbs
+
+
 @pytest.mark.parametrize("model", ["ardupilot", "realistic"])
 def test_a_qgc_survey_with_a_corner_10_m_past_a_gate_is_laid_and_sailed(tmp_path, model):
     """QGroundControl's survey sample (tests/data): gate 3 on a line 10 m before gate 4, where

@@ -74,7 +74,8 @@ BEYOND_M = 10.0  # [m]: this far past the end of its window, the boat has missed
 AIM_FRACTION = 0.6
 _CONE = 0.25  # behind the first gate within atan(0.25) = 14 deg of its axis: the lead-in will do
 _TRIES = 4  # an approach that turns too tight is laid again wider, this many times
-_WIDE_TRIES = 8  # a bulb the boat cannot turn is laid larger, this many times
+_WIDE_TRIES = 8  # a bulb the boat cannot turn is laid larger, up to BULB_GROWTH ** 7
+_WIDE_ROUNDS = 2 * _WIDE_TRIES  # rounds of refits, each laying the bulbs that change
 
 
 class CourseItemError(ValueError):
@@ -394,22 +395,24 @@ def _lay_path(knots: list[Knot], radius: float, gain: float,
     # own and its neighbours', whose end curvatures it changes): linear in the course's size
     chunks: list[list[Knot]] = [[k] for k in base[:-1]]
     fitted = [(tight_controls[i:i + 1], worst[i:i + 1]) for i in range(len(chunks))]
-    scales: dict[int, float] = {}
+    rungs = _Rungs()
     needed: dict[int, float] = {}
     failing = sorted(set(np.flatnonzero(worst * radius > 1.0 + 1e-9).tolist()))
-    for _ in range(_WIDE_TRIES):
-        if not failing:
+    for round_ in range(_WIDE_ROUNDS):
+        grow = rungs.next(failing, lambda b: float(fitted[b][1].max()) * radius,
+                          probe=round_ < _WIDE_ROUNDS - 2)  # the last: back up, not down
+        if not grow:
             break
-        for b in failing:
-            scales[b] = scales[b] * BULB_GROWTH if b in scales else 1.0
+        for b, rung in grow.items():
             needed.setdefault(b, 1.0 / float(worst[b]))
             chunks[b] = [base[b]] + [Knot(g, c, base[b].owner) for g, c in zip(
-                *bulb(base[b].gate, base[b + 1].gate, radius, scales[b], b in other),
+                *bulb(base[b].gate, base[b + 1].gate, radius, _scale(rung), b in other),
                 strict=True)]
-        touched = sorted({c for b in failing for c in (b - 1, b, b + 1)
-                          if 0 <= c < len(chunks)})
+        touched = sorted({c for b in grow for c in (b - 1, b, b + 1) if 0 <= c < len(chunks)})
         _refit(base, chunks, fitted, touched)
-        failing = [c for c in touched if (fitted[c][1] * radius > 1.0 + 1e-9).any()]
+        failing = sorted({c for c in touched if (fitted[c][1] * radius > 1.0 + 1e-9).any()}
+                         | (set(failing) - set(touched)))
+    scales = {b: _scale(rung) for b, rung in rungs.laid.items()}
     if failing:
         turns = [(k.owner, (chunks[c] + [base[c + 1]])[j + 1].owner, 1.0 / float(w))
                  for c in failing for j, (k, w) in enumerate(zip(chunks[c], fitted[c][1],
@@ -432,6 +435,71 @@ def _lay_path(knots: list[Knot], radius: float, gain: float,
                      turn_side(base[b].gate, base[b + 1].gate) * (-1 if b in other else 1))
             for j, b in enumerate(widened)]
     return path, full, wide
+
+
+@dataclasses.dataclass
+class _Rungs:
+    """The rungs of the wide turns as :func:`_lay_path` searches them, by segment: a bulb's
+    scale is BULB_GROWTH ** rung (:func:`_scale`), and each is laid at the lowest rung that
+    the boat can turn (within :data:`_WIDE_TRIES`).
+
+    A rung failed, the next one tried is one below where its curvature would pass if it
+    fell as 1 / scale (:func:`_rungs_short`), at least the next. A bulb's circles scale with
+    it while its two knots stay put, so its curvature falls about that fast: on a survey's
+    hairpins, which need five rungs, the tries are 0, 4, 5 (three rounds of refits, where a
+    rung a round took six). Where it falls faster (a turn that changes form as it grows, two
+    circles to one loop) the rung tried may pass with a lower one passing too: the rungs
+    below it are then tried down to one that fails, so the rung kept is the lowest passing
+    above the highest failing: where a larger bulb never fails where a smaller one passed,
+    the one a climb of a rung a round keeps (the same path to the bit on every course
+    tried)."""
+
+    laid: dict[int, int] = dataclasses.field(default_factory=dict)
+    failed: dict[int, int] = dataclasses.field(default_factory=dict)  # the highest known
+    passed: dict[int, int] = dataclasses.field(default_factory=dict)  # below it: being tried
+
+    def next(self, failing: Sequence[int], excess: Callable[[int], float], probe: bool = True
+             ) -> dict[int, int]:
+        """The rung to lay each bulb at next ({} when none changes), and the segments
+        ``failing`` the last fit (``excess(b)``: segment b's largest curvature over the
+        boat's) marked failed; with ``probe`` False, no rung below one that passed is
+        tried."""
+        grow: dict[int, int] = {}
+        for b in failing:
+            if b not in self.laid:
+                grow[b] = 0
+                continue
+            self.failed[b] = self.laid[b]
+            if b in self.passed:
+                grow[b] = self.passed.pop(b)  # back up to the lowest that passed
+            elif self.laid[b] < _WIDE_TRIES - 1:
+                grow[b] = min(self.laid[b] + max(1, _rungs_short(excess(b)) - 1),
+                              _WIDE_TRIES - 1)
+        gone = set(failing)
+        for b, rung in self.laid.items():
+            if probe and b not in gone and rung > self.failed.get(b, -1) + 1:  # above a gap
+                self.passed[b] = rung
+                grow[b] = rung - 1
+        self.laid.update(grow)
+        return grow
+
+
+def _rungs_short(excess: float) -> int:
+    """How many rungs of :data:`BULB_GROWTH` a wide turn whose largest curvature is
+    ``excess`` times the boat's is short of one it can turn, if its curvature fell as
+    1 / scale: at least 1."""
+    rungs = 1
+    while excess / BULB_GROWTH**rungs > 1.0 + 1e-9 and rungs < _WIDE_TRIES:
+        rungs += 1
+    return rungs
+
+
+def _scale(rung: int) -> float:
+    """BULB_GROWTH ** rung as a climb of a rung a round multiplies it (the same bits)."""
+    scale = 1.0
+    for _ in range(rung):
+        scale *= BULB_GROWTH
+    return scale
 
 
 def _kept_inside(knots: list[Knot], radius: float, gain: float,
