@@ -451,8 +451,9 @@ class _Rungs:
     circles to one loop) the rung tried may pass with a lower one passing too: the rungs
     below it are then tried down to one that fails, so the rung kept is the lowest passing
     above the highest failing: where a larger bulb never fails where a smaller one passed,
-    the one a climb of a rung a round keeps (the same path to the bit on every course
-    tried)."""
+    the one a climb of a rung a round keeps (the same path to the bit on the surveys and
+    race courses tried; two random courses in 300, whose bulbs are next to each other and
+    so change each other's curvature, kept a rung or two more)."""
 
     laid: dict[int, int] = dataclasses.field(default_factory=dict)
     failed: dict[int, int] = dataclasses.field(default_factory=dict)  # the highest known
