@@ -44,6 +44,31 @@ def test_the_polar_is_the_fastest_steady_speed_over_the_sheets(model, twa_deg):
             assert _steady(model, twa, other) < best
 
 
+@pytest.mark.parametrize("model", ["realistic", "ardupilot"])
+@pytest.mark.parametrize("wind_speed", [1.0, 4.0])
+def test_the_polars_two_passes_keep_the_best_of_every_sheet_outside_the_no_go_zone(
+        model, wind_speed):
+    """The sheets every 5 deg, then every degree around the fastest, keep the sheet and the
+    speed that trying every degree keeps, to the bit, at every angle off the wind but inside
+    the realistic boat's no-go zone (its keel's stiction chatter there is not one-peaked)."""
+    from companion.sim import sailing
+
+    boat = make_model(model)
+    polar = best_polar(boat, wind_speed)
+    twa = np.asarray(polar.angles)
+    every = sailing._steady_speeds(boat, wind_speed, twa,
+                                   np.broadcast_to(np.arange(91), (len(twa), 91)))
+    best = np.argmax(every, axis=1)
+    outside = twa > TackingParams().no_go
+    assert outside.sum() > 130
+    assert np.array_equal(np.asarray(polar.speeds)[outside],
+                          every[np.arange(len(twa)), best][outside])
+    assert np.array_equal(np.asarray(polar.sheets)[outside],
+                          np.minimum(np.radians(best[outside]), sailing.SAIL_MAX))
+    if model == "ardupilot":  # no chatter: the same everywhere
+        assert np.array_equal(polar.speeds, every[np.arange(len(twa)), best])
+
+
 def test_the_ardupilot_boat_beats_best_near_42_deg_not_at_no_go_plus_10():
     """The issue's figure: the best VMG upwind at about 42 deg (1.16 m/s in 3 m/s), against
     1.06 at the guidance's 55 deg."""

@@ -87,7 +87,8 @@ def _polar(model: BoatModel, wind: Wind, gains: ControlGains) -> np.ndarray:
 
 
 _POLAR_STEP_DEG = 1.0  # [deg] between the best polar's true wind angles
-_SHEET_STEP_DEG = 1.0  # [deg] between the sheets it tries
+_SHEET_STEP_DEG = 1.0  # [deg] between the sheets it tries, at last
+_COARSE_SHEETS = 5  # the first pass tries every fifth of them; the second, those around the best
 _POLAR_S = 40.0  # [s] each heading held; the boats settle within a few seconds
 _POLAR_DT = 0.2  # [s] (RK4; 0.1 changes no speed outside the no-go zone by 0.01 m/s)
 
@@ -96,23 +97,25 @@ _POLAR_DT = 0.2  # [s] (RK4; 0.1 changes no speed outside the no-go zone by 0.01
 def best_polar(model: BoatModel, wind_speed: float) -> Polar:
     """The steady best-trim polar of ``model`` in ``wind_speed`` [m/s]: each true wind angle
     every degree from 0 to 180 held (rudder centred: the models keep their heading), each
-    fixed sheet every degree from 0 to 90, from the wind's own speed (so that the fastest
-    steady state is the one reached), after 40 s; the fastest sheet kept. One batch of
-    16,471 boats, about two seconds; cached. Inside the realistic boat's no-go zone the
-    speeds left (a few tenths of a m/s) are the keel's stiction chattering, not headway."""
+    fixed sheet from 0 to 90 deg from the wind's own speed (so that the fastest steady state
+    is the one reached), after 40 s; the fastest sheet kept. The sheets are searched every
+    5 deg, then every degree within 4 deg of the fastest of those: speed rises to one best
+    sheet and falls past it, so this is the best of every degree, in two batches of 5,068
+    boats where one of 16,471 took three times as long; about half a second; cached.
+    Inside the realistic boat's no-go zone the speeds left (a few tenths of a m/s) are the
+    keel's stiction chattering, not headway, and not one-peaked: there the two passes may
+    keep another sheet than trying every degree would (tested: nowhere else)."""
     twa = np.radians(np.arange(0.0, 180.0 + 1e-9, _POLAR_STEP_DEG))
     sheets = np.radians(np.arange(0.0, 90.0 + 1e-9, _SHEET_STEP_DEG))
-    a_grid, s_grid = (g.ravel() for g in np.meshgrid(twa, sheets, indexing="ij"))
-    wind = Wind(float(wind_speed), math.pi)  # toward -x1: the eye is +x1, theta = TWA
-    start = tuple(np.full(a_grid.shape, c) for c in
-                  model.initial_state(0.0, 0.0, 0.0, float(wind_speed)))
-    x = (start[0], start[1], a_grid.copy(), *start[3:])
-    u = (np.zeros_like(a_grid), s_grid)
-    for _ in range(round(_POLAR_S / _POLAR_DT)):
-        x = rk4_step(model, x, u, wind, _POLAR_DT)
-    speed = np.maximum(np.asarray(x[3], dtype=float), 0.0).reshape(len(twa), len(sheets))
-    best = np.argmax(speed, axis=1)  # the tightest sheet among equals (argmax: the first)
-    v = speed[np.arange(len(twa)), best]
+    coarse = np.arange(0, len(sheets), _COARSE_SHEETS)
+    first = _steady_speeds(model, wind_speed, twa, np.broadcast_to(coarse, (len(twa),
+                                                                         len(coarse))))
+    around = np.arange(1 - _COARSE_SHEETS, _COARSE_SHEETS)
+    tried = np.clip(coarse[np.argmax(first, axis=1)][:, None] + around, 0, len(sheets) - 1)
+    speed = _steady_speeds(model, wind_speed, twa, tried)
+    pick = np.argmax(speed, axis=1)  # the tightest sheet among equals (argmax: the first)
+    rows = np.arange(len(twa))
+    v, best = speed[rows, pick], tried[rows, pick]
     # the apparent wind there, off the bow: velocity - wind in the boat frame
     ax = v + wind_speed * np.cos(twa)
     ay = wind_speed * np.sin(twa)
@@ -120,6 +123,23 @@ def best_polar(model: BoatModel, wind_speed: float) -> Polar:
     sheet = np.minimum(sheets[best], SAIL_MAX)
     return Polar(float(wind_speed), tuple(float(a) for a in twa), tuple(float(s) for s in v),
                  tuple(float(s) for s in sheet), tuple(float(a) for a in awa))
+
+
+def _steady_speeds(model: BoatModel, wind_speed: float, twa: np.ndarray, sheet: np.ndarray
+                   ) -> np.ndarray:
+    """(len(twa), k) [m/s]: the speed after :data:`_POLAR_S` at each true wind angle
+    ``twa[i]`` [rad] with each fixed sheet of row i (``sheet``: indices of whole degrees),
+    from the wind's own speed, rudder centred. Each boat of the batch on its own: a boat's
+    speed is the same whichever others share it."""
+    a_grid = np.repeat(twa, sheet.shape[1])
+    wind = Wind(float(wind_speed), math.pi)  # toward -x1: the eye is +x1, theta = TWA
+    start = tuple(np.full(a_grid.shape, c) for c in
+                  model.initial_state(0.0, 0.0, 0.0, float(wind_speed)))
+    x = (start[0], start[1], a_grid.copy(), *start[3:])
+    u = (np.zeros_like(a_grid), np.radians(sheet.ravel() * _SHEET_STEP_DEG))
+    for _ in range(round(_POLAR_S / _POLAR_DT)):
+        x = rk4_step(model, x, u, wind, _POLAR_DT)
+    return np.maximum(np.asarray(x[3], dtype=float), 0.0).reshape(sheet.shape)
 
 
 def ideal_attack_table(model: BoatModel, step_deg: float = 10.0) -> tuple[float, ...]:
