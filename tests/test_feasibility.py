@@ -165,7 +165,7 @@ def test_a_course_read_block_by_block_is_the_whole_course(name, monkeypatch):
 @pytest.mark.parametrize("from_deg", [0, 90, 180])
 def test_a_straight_segment_sailed_off_the_beat_is_costed_from_its_two_ends(name, from_deg,
                                                                            monkeypatch):
-    """The legs sample such a segment at its ends only (its 400 samples would all have its
+    """The legs sample such a segment at its ends only (its samples would all have its
     heading, and it is sailed at the polar's speed): the same legs as sampling it whole, but
     for rounding; a straight segment that is beaten is still sampled whole."""
     import companion.core.feasibility as feasibility
@@ -195,3 +195,29 @@ def test_a_straight_segment_sailed_off_the_beat_is_costed_from_its_two_ends(name
         for x, y in ((a.length, b.length), (a.time, b.time), (a.extra, b.extra),
                      (a.tacks, b.tacks), (a.closest, b.closest)):
             assert x == pytest.approx(y, rel=1e-9, abs=1e-9)
+
+
+@pytest.mark.parametrize("name", ["windward-leeward", "figure-eight", "realistic-slalom",
+                                  "buoys"])
+@pytest.mark.parametrize("from_deg", [0, 135])
+def test_a_hundred_samples_a_segment_cost_the_legs_as_four_hundred_did(name, from_deg,
+                                                                       monkeypatch):
+    """A curved segment is sampled 100 times (25 cm apart on a 25 m turn), not 400 (issue
+    21, item 5: a 60,000-waypoint survey's check spent 2 s of its 3 s of legs on samples
+    millimetres apart): each leg's length, beaten metres, tacks and time within 0.5 % (or
+    half a metre, half a second: where a turn crosses the no-go angle the beaten part moves
+    by up to a sample's spacing) of four times as many, and its closest angle to the wind
+    within 1 deg."""
+    import companion.core.feasibility as feasibility
+
+    mission = _in_wind(name, from_deg)
+    coarse, _ = mission_legs(mission)
+    monkeypatch.setattr(feasibility, "_PER_SEGMENT", 4 * feasibility._PER_SEGMENT)
+    fine, _ = mission_legs(mission)
+    assert len(coarse) == len(fine) > 3
+    for a, b in zip(coarse, fine, strict=True):
+        assert a.index == b.index
+        for x, y in ((a.length, b.length), (a.beat, b.beat), (a.time, b.time),
+                     (a.tacks, b.tacks)):
+            assert x == pytest.approx(y, rel=5e-3, abs=0.5)
+        assert abs(a.closest - b.closest) <= math.radians(1.0)

@@ -135,8 +135,8 @@ class Course:
         return self._whole.leg
 
 
-_PER_SEGMENT = 400  # samples per segment of a path through gates
-_BLOCK_SEGMENTS = 256  # segments per block: 100k samples, a few MB per array
+_PER_SEGMENT = 100  # samples per segment of a path through gates (25 cm on a 25 m turn)
+_BLOCK_SEGMENTS = 1024  # segments per block: 100k samples, a few MB per array
 
 
 def course_samples(field: VectorField, start: tuple[float, float], gates: Sequence[Gate],
