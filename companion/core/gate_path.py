@@ -223,7 +223,7 @@ def straight_segments(controls: np.ndarray) -> np.ndarray:
 
 def segment_lengths(controls: np.ndarray, samples: int = 64) -> np.ndarray:
     """[m] the length of each segment of ``controls`` (n, 6, 2), from ``samples`` chords."""
-    pts = np.einsum("kn,skc->snc", _hermite(np.linspace(0.0, 1.0, samples + 1))[0], controls)
+    pts = np.einsum("kn,skc->snc", _even_basis(samples + 1)[0], controls)
     return np.hypot(*np.diff(pts, axis=1).transpose(2, 0, 1)).sum(axis=1)
 
 
