@@ -15,9 +15,9 @@ import pytest
 from companion.app.loop import LoopSettings, fly
 from companion.app.records import read_record, write_record
 from companion.core.frames import Wind, heading_to_compass, velocity_to_ned
-from companion.core.tacking import BEAT, FOLLOW, RECOVER
+from companion.core.tacking import BEAT, FOLLOW, RECOVER, RUN
 from companion.link.telemetry import estimate
-from companion.mission import Start, load_mission
+from companion.mission import Start, load_mission, parse_mission
 from companion.sim.models import make_model, rk4_step
 from companion.sim.simulate import simulate
 from tests.test_loop_rules import FRAME, FakeLink
@@ -129,6 +129,33 @@ def test_the_live_loop_beats_upwind_like_the_simulator_and_records_mode_and_tack
     # the same guidance as the simulator: the same time to the last gate (365.7 s both here)
     sim = simulate(mission).summary()
     assert s.time_to_last_gate == pytest.approx(sim.time_to_last_gate, rel=0.02)
+
+
+def test_a_light_air_run_is_said_when_it_begins_and_at_each_gybe():
+    """The ArduPilot-like boat 150 m dead downwind in 1 m/s, where its polar runs at 151 deg
+    on both gybes (RUN): the live loop says the run once when it begins and each gybe once,
+    as it says a beat and its tacks (it said neither)."""
+    mission = parse_mission("""
+name: run
+path: {kind: through_gates}
+gates:
+  - {center: [0, 0], width_m: 10}
+  - {center: [0, -150], width_m: 10}
+wind: {speed_mps: 1.0, from_compass_deg: 0}
+boat: {model: ardupilot}
+start: {x1_m: 0, x2_m: 15, heading_deg: 180}
+end: {after_last_gate: true, duration_s: 600}
+""", "run.yaml")
+    flown = _fly(mission)
+    assert flown.result.summary.all_gates, flown.result.summary.gates_missed
+    mode, tack = flown.column("mode"), flown.column("tack")
+    running = (mode[1:] == RUN) & (mode[:-1] == RUN)
+    gybes = np.count_nonzero(running & (np.diff(tack) != 0))
+    assert gybes >= 2
+    assert sum(e.startswith("gybe at t = ") for e in flown.events) == gybes
+    begins = np.count_nonzero((mode[1:] == RUN) & (mode[:-1] != RUN)) + int(mode[0] == RUN)
+    assert sum("running on" in e for e in flown.events) == begins >= 1
+    assert not any("tack at t = " in e for e in flown.events)
 
 
 def test_a_reach_follows_the_paper_law_and_never_beats():

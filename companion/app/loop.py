@@ -65,6 +65,7 @@ from companion.core.tacking import (
     BEAT,
     MODES,
     RECOVER,
+    RUN,
     Corridor,
     TackingParams,
     TackState,
@@ -414,7 +415,8 @@ def _progress(field: VectorField) -> tuple | None:
 
 def _say_tacking(before: TackState, after: TackState, now: float,
                  on_event: Callable[[str], None]) -> None:
-    """Said once each: a beat begins, a tack, in irons; not every cycle."""
+    """Said once each: a beat begins, a tack, in irons, a run at the best downwind angle
+    begins, a gybe; not every cycle."""
     mode, was = _code(after.mode), _code(before.mode)
     side = "starboard" if _code(after.tack) > 0 else "port"  # q = +1: the wind on the right bow
     if mode == RECOVER and was != RECOVER:
@@ -423,7 +425,11 @@ def _say_tacking(before: TackState, after: TackState, now: float,
         on_event(f"upwind at t = {now:.1f} s: beating on {side} tack")
     elif mode == BEAT and after.tack != before.tack:
         on_event(f"tack at t = {now:.1f} s: onto {side} tack")
-    elif mode != was and was in (BEAT, RECOVER):
+    elif mode == RUN and was != RUN:
+        on_event(f"downwind at t = {now:.1f} s: running on {side} gybe")
+    elif mode == RUN and after.tack != before.tack:
+        on_event(f"gybe at t = {now:.1f} s: onto {side} gybe")
+    elif mode != was and was in (BEAT, RECOVER, RUN):
         on_event(f"{MODES[mode]} at t = {now:.1f} s")
 
 
