@@ -6,7 +6,8 @@ The file is a lawnmower as survey planners write it: lines 400 m long with a way
 10 m, the lines mostly 25 m apart and every fourth 8 m apart, for the realistic boat (2 m
 turns) in a 4 m/s wind. The turns that go wide are the corners at the 25 m gaps' line ends
 (a gate is crossed along the chord of its neighbours, 68 deg off the 10 m leg into the
-corner; see docs/benchmarks.md), 2,196 of them at 60,000 waypoints. Each size runs ``slalom check`` in its own process, in a temporary directory.
+corner; see docs/benchmarks.md), 2,196 of them at 60,000 waypoints. Each size runs
+``slalom check`` in its own process, in a temporary directory.
 Run: ``python scripts/bench_size.py [--sizes 1000 10000 60000]``.
 """
 
