@@ -15,7 +15,7 @@ from companion.core.corridor import XTRACK_MAX, Corridor
 from companion.core.fields import LineField
 from companion.core.frames import Wind
 from companion.core.gates import Gate
-from companion.core.guidance import RECOVER, TackingParams, situation, tack_toward_path
+from companion.core.guidance import BEAT, RECOVER, TackingParams, situation, tack_toward_path
 from companion.core.law import BoatState
 from companion.core.metrics import tacks
 from companion.mission import MissionError, parse_mission
@@ -229,3 +229,39 @@ def test_the_sweep_counts_tacks_as_eye_crossings_and_few_irons_on_both_boats():
         assert np.all(result.passed == 6), model
         assert result.tacks[1, 0] > 10  # from 90 deg: dead upwind
         assert 20 * result.recoveries.sum() <= result.tacks.sum(), model
+
+
+_KNIFE_EDGE = """
+name: knife-edge
+path: {kind: through_gates}
+gates:
+  - {center: [0, 0], width_m: 10}
+  - {center: [0, 400], width_m: 10}
+wind: {speed_mps: 4, from_compass_deg: 45}
+boat: {model: realistic}
+start: {x1_m: 0, x2_m: -20, heading_deg: 0}
+end: {after_last_gate: true, duration_s: 2000}
+"""
+
+
+def test_a_straight_leg_exactly_at_the_no_go_angle_is_beaten_not_followed_along_its_edge(
+        monkeypatch):
+    """400 m due north in 4 m/s from 45 deg, the realistic boat's no-go angle to the degree:
+    the field points 1e-15 outside the zone, and the boat followed the leg along the zone's
+    edge, slowly (on the 4.5 km course's second leg, 0.91 m/s for 520 s). A straight path
+    heading within half the band outside the zone is beaten (at the polar's 58 deg): 12 %
+    quicker here. The ArduPilot-like boat, which beats at 42 deg, has no such band."""
+    mission = parse_mission(_KNIFE_EDGE, "knife-edge.yaml")
+    params = tacking_for(mission)
+    assert params is not None
+    assert params.no_go < params.straight_beat < params.close_hauled
+    beaten = simulate(mission)
+    monkeypatch.setattr(TackingParams, "straight_beat", property(lambda p: p.no_go))
+    followed = simulate(mission)
+    (b0, b1), (f0, f1) = beaten.pass_time[0], followed.pass_time[0]
+    assert np.isfinite([b0, b1, f0, f1]).all()
+    assert b1 - b0 < 0.93 * (f1 - f0)
+    on_leg = (beaten.t > b0) & (beaten.t < b1)
+    assert beaten.mode is not None and np.mean(beaten.mode[on_leg, 0] == BEAT) > 0.5
+    ardupilot = tacking_for(replace(mission, boat=BoatSpec("ardupilot", {})))
+    assert ardupilot is not None and ardupilot.straight_beat == ardupilot.no_go

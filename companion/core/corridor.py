@@ -73,6 +73,18 @@ def path_frame(field: VectorField, p1: Num, p2: Num) -> tuple[Num, Num]:
     return _generic_frame(field, p1, p2)
 
 
+def path_straight(field: VectorField, p1: Num, p2: Num) -> Mask:
+    """Whether the path is straight where :func:`path_frame` finds its nearest point: a
+    line, or a straight leg of a path through gates (its curvature there 0: the foot point
+    its ``value`` just found); a sine or any other field, nowhere."""
+    m = xp(p1, p2)
+    if isinstance(field, LineField):
+        return m.like(p1 + 0.0 * p2, 1.0) > 0.0
+    if isinstance(field, GatePathField):
+        return m.abs(field.foot(p1, p2)[4]) < 1e-12
+    return m.like(p1 + 0.0 * p2, 0.0) > 0.0
+
+
 def _generic_frame(field: VectorField, p1: Num, p2: Num) -> tuple[Num, Num]:
     """:func:`path_frame` of a field of no known kind, from its distance and its direction."""
     m = xp(p1, p2)

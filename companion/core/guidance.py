@@ -109,7 +109,7 @@ from enum import IntEnum
 from functools import cached_property
 from typing import NamedTuple
 
-from companion.core.corridor import Corridor, GateIndex, GateView, path_frame
+from companion.core.corridor import Corridor, GateIndex, GateView, path_frame, path_straight
 from companion.core.fields import VectorField
 from companion.core.frames import Wind, wrap_pi
 from companion.core.law import (
@@ -215,6 +215,19 @@ class TackingParams:
             return self.no_go + self.margin
         return max(self.beat_angle, self.no_go + self.band)
 
+    @cached_property
+    def straight_beat(self) -> float:
+        """[rad] a straight path heading outside the no-go zone but closer than this to the
+        wind is beaten, whatever the field's pull: half the band outside the zone, where the
+        boat beats wider than that (its polar's best VMG angle, ``beat_angle``), else the
+        no-go angle (no such band: the ArduPilot-like boat beats at 42 deg). A straight leg
+        exactly at the no-go angle was followed along the zone's edge, the field 1e-15
+        outside it: the realistic boat made 0.91 m/s there for 520 s, where beating at its
+        58 deg makes good 1.84. Only straight: a curved path sweeps through the band as it
+        turns, and beating there tacked it in and out (a figure-eight 9 % slower)."""
+        edge = self.no_go + 0.5 * self.band
+        return edge if self.beat_angle is not None and self.beat_angle > edge else self.no_go
+
     @property
     def let_fly(self) -> float:
         """[rad] the guided modes let the sheet fly with the bow closer than this to the
@@ -259,6 +272,7 @@ class Situation(NamedTuple):
     bearing: Num  # [rad] of the gate ahead's centre
     to_gate: Num  # [rad] that bearing off the wind
     gate_clear: Mask  # near a gate whose centre bears outside the padded zone, ahead of abeam
+    straight: Mask  # the path straight where the boat is (a line, a straight leg)
 
 
 def situation(field: VectorField, params: TackingParams, state: BoatState, wind: Wind,
@@ -290,7 +304,7 @@ def situation(field: VectorField, params: TackingParams, state: BoatState, wind:
                   & (m.abs(to_gate) <= 0.5 * math.pi))
     return Situation(m, x1, x2, v, eye, alpha, bow, e, tau, view,
                      zero, m.where(bow < 0.0, -1.0, 1.0), ret_heading, bearing, to_gate,
-                     gate_clear)
+                     gate_clear, path_straight(field, x1, x2))
 
 
 def tack_toward_path(params: TackingParams, s: Situation) -> Num:
@@ -360,7 +374,8 @@ def back_on_path(s: Situation, ts: TackState) -> TackState:
 
 
 def follow_or_beat(params: TackingParams, s: Situation, ts: TackState) -> TackState:
-    """FOLLOW -> BEAT when the field points inside the no-go zone (|alpha| < zeta); BEAT ->
+    """FOLLOW -> BEAT when the field points inside the no-go zone (|alpha| < zeta), or a
+    straight path heads just outside it (:attr:`TackingParams.straight_beat`); BEAT ->
     FOLLOW once it points outside the padded zone (|alpha| >= zeta_b), the band between the
     hysteresis, and the path itself heads outside it too (its way tau, not only the field's
     pull toward it: beating at the best VMG angle, a few metres off the path the field points
@@ -368,7 +383,9 @@ def follow_or_beat(params: TackingParams, s: Situation, ts: TackState) -> TackSt
     in the no-go zone, slowly, into irons on the ArduPilot-like boat; the beat's own tacks are
     at the corridor's edges and on the laylines, hard over and trimmed)."""
     m, zero, mode = s.m, s.zero, ts.mode
-    enter = (mode == _FOLLOW) & (m.abs(s.alpha) < params.no_go)
+    way = m.abs(wrap_pi(s.tau - s.eye))
+    enter = (mode == _FOLLOW) & ((m.abs(s.alpha) < params.no_go) | (
+        s.straight & (way >= params.no_go) & (way < params.straight_beat)))
     leave = ((mode == _BEAT) & (m.abs(s.alpha) >= params.close_hauled)
              & (m.abs(wrap_pi(s.tau - s.eye)) >= params.close_hauled))
     return TackState(m.where(enter, zero + _BEAT, m.where(leave, zero + _FOLLOW, mode)), ts.tack,
