@@ -30,8 +30,9 @@ half-width there (:class:`companion.core.corridor.Corridor`). Modes (:class:`Mod
   :func:`companion.core.law.control_step`, and its sail with the ``paper`` sail law), but a
   slow boat's turn of more than 135 deg whose
   short way goes through the wind is made the other way (:func:`turns_through_the_wind`).
-  Goes to ``BEAT`` when the field asks for a heading inside the no-go zone (|alpha| < zeta),
-  to ``RETURN`` when the boat is outside the corridor.
+  Goes to ``BEAT`` when the field asks for a heading inside the no-go zone (|alpha| < zeta)
+  or the path is straight and heads just outside it (``TackingParams.straight_beat``), to
+  ``RETURN`` when the boat is outside the corridor.
 * ``BEAT``: close-hauled on tack q, heading ``eye + q zeta_b``. The tack is kept (hysteresis)
   until the boat is past the corridor's edge on the side the tack takes it to (|e| > w and the
   tack takes it further out), as in Jaulin and Le Bars' line following and ArduPilot Rover:
