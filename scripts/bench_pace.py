@@ -46,7 +46,7 @@ from companion.core.frames import DEFAULT_X1_BEARING_DEG, Wind  # noqa: E402
 from companion.core.metrics import tacks  # noqa: E402
 from companion.core.pace import pace_legs  # noqa: E402
 from companion.core.polar import Polar  # noqa: E402
-from companion.core.tacking import BEAT, FOLLOW, RECOVER, RETURN, tacking_for  # noqa: E402
+from companion.core.tacking import BEAT, FOLLOW, RECOVER, RETURN, RUN, tacking_for  # noqa: E402
 from companion.mission import Mission, MissionError, parse_mission  # noqa: E402
 from companion.sim.sailing import course_points, mission_pace_bound, mission_polar  # noqa: E402
 from companion.sim.simulate import Trajectory, simulate, start_states  # noqa: E402
@@ -180,12 +180,13 @@ def fly(name: str, boat: str, directions: int) -> tuple[list[Row], str]:
 #   or anything else ("acc");
 # sailing straight and steady, split in two: angle, 1 - V(h) cos(theta - leg) / G, the polar's
 #   speed at the heading's true wind angle h made good along the leg against the best (beating,
-#   "ang-beat", or following and returning, "ang-fol"), and slow, (V(h) - v) cos / G, the
+#   "ang-beat", following and returning, "ang-fol", or running at the best downwind angle,
+#   "ang-run"), and slow, (V(h) - v) cos / G, the
 #   speed below the polar's at that angle (the trim, or the rudder's drag).
 TURN_RATE = math.radians(4.0)  # [rad/s]
 ACCELERATING = 0.05  # [m/s^2]
-CAUSES = ("irons", "tack", "tack-acc", "turn", "acc", "ang-beat", "ang-fol", "slow",
-          "geometry")
+CAUSES = ("irons", "tack", "tack-acc", "turn", "acc", "ang-beat", "ang-fol", "ang-run",
+          "slow", "geometry")
 
 
 @dataclass
@@ -263,6 +264,7 @@ def leg_losses(traj: Trajectory, boat: int, wind: Wind, polar: Polar,
             "acc": float(loss[on & acc & ~after_tack].sum()),
             "ang-beat": float(angle[on & steady & beating].sum()),
             "ang-fol": float(angle[on & steady & fol].sum()),
+            "ang-run": float(angle[on & steady & (mode == RUN)].sum()),
             "slow": float(slow[on & steady].sum()),
         }
         time = float(pt[leg.leg + 1] - pt[leg.leg])
