@@ -63,6 +63,26 @@ def test_a_beat_closing_on_a_fence_line_tacks_off_it_within_the_margin_and_room(
     assert tack_off(bank, near, north, following, zeta_b) == following
 
 
+def test_a_run_closing_on_a_fence_line_gybes_off_it_within_the_margin_and_room():
+    """Running at the best downwind angle (RUN, 151 deg off the eye) on a gybe whose course
+    closes on a fence line: gybed off it within the margin and room, as a beat tacks; a
+    gybe opening from the line, a boat farther off, and a run with no running angle are
+    left as they are."""
+    bank = Fence((Zone.polygon([(-30, -100), (30, -100), (30, 100), (-30, 100)], True),))
+    north = Wind(1.0, -math.pi / 2)  # from the north: running toward -x2
+    run_angle = math.radians(151.0)
+    # q = -1: eye - 151 deg, south-east (the eye north, +x2): toward the east bank
+    run = TackState(float(Mode.RUN), -1.0, 0.0)
+    near = BoatState(30.0 - bank.margin - TACK_ROOM + 0.5, 0.0, math.radians(-61.0), 1.0)
+    assert math.cos(north.toward + math.pi - run_angle) > 0.0  # that gybe heads east
+    assert tack_off(bank, near, north, run, math.radians(55.0), run_angle).tack == 1.0
+    assert tack_off(bank, near._replace(x1=near.x1 - 1.0), north, run, math.radians(55.0),
+                    run_angle) == run
+    opening = TackState(float(Mode.RUN), 1.0, 0.0)  # south-west: away from the east bank
+    assert tack_off(bank, near, north, opening, math.radians(55.0), run_angle) == opening
+    assert tack_off(bank, near, north, run, math.radians(55.0)) == run  # no running angle
+
+
 def test_the_channels_items_are_10_m_inside_its_sides(tmp_path):
     mission = load_mission(_channel(tmp_path))
     fence = laid_fence(mission)

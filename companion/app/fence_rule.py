@@ -61,8 +61,10 @@ class FenceRule:
         return away_command(self.gains, self.params, state, wind, verdict.target), ""
 
     def tack(self, state: BoatState, wind: Wind, ts: TackState) -> TackState:
-        """The beating corridor clipped to the fence (:func:`companion.core.fence_guard.tack_off`):
-        the tack state the guidance goes on from."""
+        """The beating (and running) corridor clipped to the fence
+        (:func:`companion.core.fence_guard.tack_off`): the tack state the guidance goes on
+        from."""
         if not self.fence or self.params is None:
             return ts
-        return tack_off(self.fence, state, wind, ts, self.params.close_hauled)
+        return tack_off(self.fence, state, wind, ts, self.params.close_hauled,
+                        self.params.run_angle)

@@ -153,18 +153,26 @@ def rule_step(fence: Fence, params: TackingParams | None, state: BoatState, wind
 
 
 def tack_off(fence: Fence, state: BoatState, wind: Wind, ts: TackState,
-             close_hauled: float) -> TackState:
+             close_hauled: float, run_angle: float | None = None) -> TackState:
     """The beating corridor clipped to the fence (issue 22, item 4): a boat beating on a tack
     whose course closes on a fence line tacks once it is within the margin and
     :data:`TACK_ROOM` of it, however wide its corridor (``corridor_max_m``) would let it go;
     the guidance (:func:`companion.core.guidance.guided_step`) then carries on from the new
-    tack. Any other state is returned as it is."""
-    if float(ts.mode) != float(Mode.BEAT) or not fence:
+    tack. A boat running at the best downwind angle (``run_angle`` off the eye, the mode
+    RUN) gybes off the line the same way. Any other state is returned as it is."""
+    mode = float(ts.mode)
+    if mode == float(Mode.BEAT):
+        angle = close_hauled
+    elif mode == float(Mode.RUN) and run_angle is not None:
+        angle = run_angle
+    else:
+        return ts
+    if not fence:
         return ts
     x1, x2 = float(state.x1), float(state.x2)
     if float(fence.clearance(x1, x2)) >= fence.margin + TACK_ROOM:
         return ts
-    course = wind.toward + math.pi + float(ts.tack) * close_hauled
+    course = wind.toward + math.pi + float(ts.tack) * angle
     if math.cos(course - opening(fence, x1, x2)) >= 0.0:
         return ts  # this tack opens from the line already
     return ts._replace(tack=-ts.tack)

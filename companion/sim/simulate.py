@@ -185,7 +185,7 @@ class _Run:
         else:
             if self.fence:  # the corridor clipped to the fence: tack off its lines
                 self.tack_state = tack_off(self.fence, boat_state, self.wind, self.tack_state,
-                                           self.params.close_hauled)
+                                           self.params.close_hauled, self.params.run_angle)
             cmd, self.tack_state = guided_step(field, self.gains, self.params, boat_state,
                                                self.wind, self.tack_state, self.corridor,
                                                expected, self.period)
