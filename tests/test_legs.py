@@ -297,16 +297,15 @@ def _plan_mission(tmp_path: Path, name: str, model: str, wind: tuple[float, floa
 def test_a_real_survey_that_comes_back_the_way_it_came_is_sailed_at_the_default_radius(
         tmp_path, model):
     """Ulysse's survey at each boat's own turn radius (1.8 m, 2 m): it was refused, the turns
-    from item 17 to 18 and from 37 to 38 needing 0.56 m and 0.02 m. Now exactly the turns
-    back the way the course came go wide (derived from the waypoints, :func:`_backward_legs`;
-    the turns between lines, 10 m apart and more in the order sailed, fit), the path turns
-    no tighter than the boat can, and the boat passes all 41 waypoints in order."""
+    from item 17 to 18 and from 37 to 38 needing 0.56 m and 0.02 m; then exactly those two,
+    back the way the course came (:func:`_backward_legs`), went wide. Now each waypoint is
+    crossed on the bisector of its two legs (it is turned at), and no turn needs to: the path
+    turns no tighter than the boat can, and the boat passes all 41 waypoints in order."""
     # the lines run 165-345 deg: a wind across them, a reach both ways, as a sailed survey
     # would be planned
     mission = load_mission(_plan_mission(tmp_path, ULYSSE_SURVEY, model, (4, 255)))
     points = _survey_points(read_plan(DATA / ULYSSE_SURVEY))
-    assert [(w.after, w.before) for w in mission.race.wide] == [
-        (i, i + 1) for i in _backward_legs(points)]
+    assert len(_backward_legs(points)) == 2 and not mission.race.wide
     assert mission.field.max_curvature() <= 1.0 / mission.race.min_turn_radius + 1e-9
     s = simulate(mission).summary()
     assert s.all_gates and s.gates_total == 41, s.lines()
@@ -321,9 +320,9 @@ def test_a_real_survey_whose_successive_lines_are_closer_than_the_turning_diamet
         tmp_path):
     """Ulysse's survey on an ArduPilot-like boat of a 6 m turning circle (its path radius
     6 m, SIM_Sailboat's turning_circle): two of its hairpins join lines sailed one after the
-    other 10 m apart, closer than the 12 m across a turn of the path. Each goes wide and the
-    boat passes all 41 waypoints. (A 6 m circle was refused before: the loop's circle,
-    wider than its distance ahead, took the buoy in.)"""
+    other 10 m apart, closer than the 12 m across a turn of the path. The path turns no
+    tighter than the boat and the boat passes all 41 waypoints. (A 6 m circle was refused
+    before: the loop's circle, wider than its distance ahead, took the buoy in.)"""
     path = _plan_mission(tmp_path, ULYSSE_SURVEY, "ardupilot", (4, 255))
     doc = yaml.safe_load(path.read_text())
     doc["boat"]["turning_circle"] = 6.0
@@ -339,23 +338,36 @@ def test_a_real_survey_whose_successive_lines_are_closer_than_the_turning_diamet
         if gap < 2.0 * radius:
             close.append((last - 1, first - 1))
     assert len(close) == 2
-    for last, first in close:  # a wide turn at the hairpin, or on the leg into the line
-        assert any(last - 1 <= w.after <= first for w in mission.race.wide), (last, first)
+    # a wide turn at one hairpin at least (the other, its waypoints crossed on the bisector
+    # of their legs, swings out on the legs into and out of it): none tighter than the boat
+    assert any(last - 1 <= w.after <= first for last, first in close
+               for w in mission.race.wide)
     assert mission.field.max_curvature() <= 1.0 / radius + 1e-9
     s = simulate(mission).summary()
     assert s.all_gates and s.gates_total == 41, s.lines()
 
 
-def test_a_course_too_tight_for_a_12_m_circle_is_refused_in_one_line(tmp_path):
-    """The same survey on a boat of a 12 m turning circle: refused in one line naming the
-    turns, where laying it again round two wide turns one chunk apart divided by zero."""
+@pytest.mark.e2e  # 3.1 km, ~2,500 s sailed: ~10 s each
+@pytest.mark.parametrize("circle", [10.0, 12.0])
+def test_the_survey_on_a_boat_whose_turn_is_wider_than_its_lines_are_apart_is_sailed(
+        tmp_path, circle):
+    """The same survey on a boat of a 10 or 12 m turning circle, wider than the 5-10 m
+    between its lines: refused in one line before ("3 turns tighter than the boat's 12 m"),
+    whatever the bulbs' size, because the turn from each line's last waypoint was laid along
+    the chord of its neighbours, far off the leg into it. Each waypoint now crossed on the
+    bisector of its legs, the hairpins go wide, the path turns no tighter than the boat, and
+    the boat passes all 41 waypoints."""
     path = _plan_mission(tmp_path, ULYSSE_SURVEY, "ardupilot", (4, 255))
     doc = yaml.safe_load(path.read_text())
-    doc["boat"]["turning_circle"] = 12.0
+    doc["boat"]["turning_circle"] = circle
+    doc["end"]["duration_s"] = 6000
     path.write_text(yaml.safe_dump(doc))
-    with pytest.raises(MissionError, match="turns tighter than the boat's 12 m") as refused:
-        load_mission(path)
-    assert "\n" not in str(refused.value)
+    mission = load_mission(path)
+    assert mission.race.min_turn_radius == pytest.approx(circle)
+    assert len(mission.race.wide) >= 5
+    assert mission.field.max_curvature() <= 1.0 / circle + 1e-9
+    s = simulate(mission).summary()
+    assert s.all_gates and s.gates_total == 41, s.lines()
 
 
 def _rounds_and_climb(monkeypatch, lay):
@@ -417,14 +429,15 @@ def test_a_wide_turn_is_laid_at_the_rung_a_climb_of_one_a_round_reaches_in_fewer
 @pytest.mark.parametrize("model", ["ardupilot", "realistic"])
 def test_a_qgc_survey_with_a_corner_10_m_past_a_gate_is_laid_and_sailed(tmp_path, model):
     """QGroundControl's survey sample (tests/data): gate 3 on a line 10 m before gate 4, where
-    the survey turns through 90 deg to a line 25 m away. That corner needs a 1.75 m radius,
-    tighter than the boat's default 1.8 m, and the two loops of a wide turn do not fit in
-    10 m: it was refused. Now it goes wide round one loop outside the corner, and the boat
-    passes all 8 gates with the default turn radius."""
+    the survey turns through 90 deg to a line 25 m away. Crossed along the chord of its
+    neighbours, that corner needed a 1.75 m radius, tighter than the boat's default 1.8 m,
+    and the two loops of a wide turn do not fit in 10 m: it was refused, then went wide
+    round one loop outside the corner. Crossed on the bisector of its legs, it is a plain
+    turn the boat makes, and the boat passes all 8 gates with the default turn radius."""
     name = "mavsdk_qgroundcontrol_sample_with_survey.plan"
     mission = load_mission(_plan_mission(tmp_path, name, model, (3, 0)))
     radius = mission.race.min_turn_radius
-    assert (2, 3) in [(w.after, w.before) for w in mission.race.wide]  # and 5-6 on 2 m
+    assert not mission.race.wide
     assert mission.field.max_curvature() <= 1.0 / radius + 1e-9
     s = simulate(mission).summary()
     assert s.all_gates and s.gates_total == 8, s.lines()
@@ -476,7 +489,8 @@ def test_a_mission_whose_turns_go_wide_lists_them_in_check(tmp_path):
     wide = [line for line in proc.stdout.splitlines() if "goes wide" in line or "sailed wide"
             in line]
     assert wide[0].startswith("goes wide at 1 turn tighter than the boat's 2 m (")
-    assert "from gates[1] to gates[2]: needs 0.2" in wide[1] and " m, ~" in wide[1]
+    needed = float(wide[1].split("from gates[1] to gates[2]: needs ")[1].split(" m")[0])
+    assert 0.0 < needed < 2.0 and " m, ~" in wide[1]
 
 
 def test_gate_path_field_keeps_its_interface_on_straight_legs(tmp_path):

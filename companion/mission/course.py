@@ -111,7 +111,29 @@ def place_buoys(buoys: Sequence[Buoy], origin: Origin, min_turn_radius: float = 
                      float(compass_to_heading(math.radians(b.bearing_deg),
                                               origin.x1_bearing_deg)))
         placed.append(GateSpec(center, float(b.width_m or 0.0), direction))
-    return placed
+    return _turned_at(placed)
+
+
+def _turned_at(items: list[GateSpec | Mark]) -> list[GateSpec | Mark]:
+    """Each gate with no bearing of its own between two others crossed on the bisector of
+    its two legs (a buoy is turned at, the turn as sharp on both sides of it), not along the
+    chord between its neighbours, which at a corner between a short leg and a long one lies
+    far off the short one."""
+    out = list(items)
+    for i in range(1, len(items) - 1):
+        it, a, b = items[i], items[i - 1], items[i + 1]
+        if not (isinstance(it, GateSpec) and it.direction is None
+                and isinstance(a, GateSpec) and isinstance(b, GateSpec)):
+            continue
+        ax, ay = it.center[0] - a.center[0], it.center[1] - a.center[1]
+        bx, by = b.center[0] - it.center[0], b.center[1] - it.center[1]
+        la, lb = math.hypot(ax, ay), math.hypot(bx, by)
+        if la < 1e-9 or lb < 1e-9:
+            continue
+        sx, sy = ax / la + bx / lb, ay / la + by / lb
+        if math.hypot(sx, sy) > 1e-6:  # (a reversal has no bisector: the chord's way)
+            out[i] = GateSpec(it.center, it.width, math.atan2(sy, sx))
+    return out
 
 
 def lay_course(
