@@ -3,11 +3,12 @@
 process's peak RSS for each (issue 21, item 5: 60,000 in <= 10 s, <= 300 MB).
 
 The file is a lawnmower as survey planners write it: lines 400 m long with a waypoint every
-10 m, the lines mostly 25 m apart and every fourth 8 m apart, for the realistic boat (2 m
-turns) in a 4 m/s wind. The turns that go wide are the corners at the 25 m gaps' line ends
-(a gate is crossed along the chord of its neighbours, 68 deg off the 10 m leg into the
-corner; see docs/benchmarks.md), 2,196 of them at 60,000 waypoints. Each size runs
-``slalom check`` in its own process, in a temporary directory.
+10 m, the lines mostly 25 m apart and every fourth 8 m apart (``--tight-gap``), for the
+realistic boat (2 m turns) in a 4 m/s wind. Its waypoints crossed along the chord of their
+neighbours, the corners of the 25 m hairpins went wide (2,196 turns at 60,000 waypoints);
+crossed on the bisector of their legs, none does. ``--tight-gap 3``, closer than the boat's
+4 m turning diameter, makes every fourth hairpin go wide (365 turns at 60,000). Each size
+runs ``slalom check`` in its own process, in a temporary directory.
 Run: ``python scripts/bench_size.py [--sizes 1000 10000 60000]``.
 """
 
@@ -24,11 +25,12 @@ from pathlib import Path
 SIZES = (1000, 10_000, 60_000)
 LAT0, LON0 = 48.39, -4.486
 M_PER_DEG_LAT = 111_132.0  # near 48 deg N: enough for a realistic spacing, not a survey datum
-LINE_M, STEP_M, GAPS_M = 400.0, 10.0, (25.0, 25.0, 25.0, 8.0)
+LINE_M, STEP_M, GAP_M, TIGHT_GAP_M = 400.0, 10.0, 25.0, 8.0  # every fourth gap the tight one
 
 
-def survey_rows(n: int) -> list[str]:
-    """``n`` waypoints (NAV_WAYPOINT, frame 3) of the lawnmower, home line first."""
+def survey_rows(n: int, tight_gap: float = TIGHT_GAP_M) -> list[str]:
+    """``n`` waypoints (NAV_WAYPOINT, frame 3) of the lawnmower, home line first; every
+    fourth line ``tight_gap`` [m] past the one before."""
     import math
 
     per_line = int(LINE_M / STEP_M) + 1
@@ -38,16 +40,16 @@ def survey_rows(n: int) -> list[str]:
     for i in range(n):
         line, k = divmod(i, per_line)
         if k == 0 and line > 0:
-            north += GAPS_M[(line - 1) % len(GAPS_M)]
+            north += tight_gap if line % 4 == 0 else GAP_M
         east = STEP_M * (k if line % 2 == 0 else per_line - 1 - k)
         rows.append(f"{i + 1}\t0\t3\t16\t0\t0\t0\t0\t{LAT0 + north / M_PER_DEG_LAT:.8f}\t"
                     f"{LON0 + east / m_per_deg_lon:.8f}\t0\t1")
     return rows
 
 
-def write_case(folder: Path, n: int) -> Path:
+def write_case(folder: Path, n: int, tight_gap: float = TIGHT_GAP_M) -> Path:
     """The WPL file and a mission file naming it; the mission's path."""
-    (folder / "survey.txt").write_text("\n".join(survey_rows(n)) + "\n")
+    (folder / "survey.txt").write_text("\n".join(survey_rows(n, tight_gap)) + "\n")
     mission = folder / "survey.yaml"
     mission.write_text(
         "name: survey\npath: {kind: through_gates}\n"
@@ -89,17 +91,22 @@ def run_check(mission: Path, timeout: float
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
+    parser.add_argument("--tight-gap", type=float, default=TIGHT_GAP_M, metavar="M",
+                        help="every fourth line this far [m] past the one before (default "
+                             f"{TIGHT_GAP_M:g}; 3, closer than the boat's 4 m turning "
+                             "diameter: those hairpins go wide)")
     parser.add_argument("--timeout", type=float, default=300.0,
                         help="stop a check after this many seconds (default 300)")
     args = parser.parse_args(argv)
     load = os.getloadavg()[0]
-    print(f"slalom check of a survey WPL file (load average {load:.2f} on "
-          f"{os.cpu_count()} cores):")
+    print(f"slalom check of a survey WPL file, every fourth gap {args.tight_gap:g} m (load "
+          f"average {load:.2f} on {os.cpu_count()} cores):")
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.sizes:
             case = Path(tmp) / str(n)
             case.mkdir()
-            wall, cpu, rss, code, first = run_check(write_case(case, n), args.timeout)
+            wall, cpu, rss, code, first = run_check(write_case(case, n, args.tight_gap),
+                                                    args.timeout)
             if code is None:
                 print(f"  {n:>6,} waypoints: stopped after {wall:.0f} s, peak RSS by then "
                       f"{rss:5.0f} MB", flush=True)
