@@ -135,17 +135,10 @@ def test_a_light_air_run_is_said_when_it_begins_and_at_each_gybe():
     """The ArduPilot-like boat 150 m dead downwind in 1 m/s, where its polar runs at 151 deg
     on both gybes (RUN): the live loop says the run once when it begins and each gybe once,
     as it says a beat and its tacks (it said neither)."""
-    mission = parse_mission("""
-name: run
-path: {kind: through_gates}
-gates:
-  - {center: [0, 0], width_m: 10}
-  - {center: [0, -150], width_m: 10}
-wind: {speed_mps: 1.0, from_compass_deg: 0}
-boat: {model: ardupilot}
-start: {x1_m: 0, x2_m: 15, heading_deg: 180}
-end: {after_last_gate: true, duration_s: 600}
-""", "run.yaml")
+    from tests.test_tacking import _RUN_YAML
+
+    mission = parse_mission(_RUN_YAML.replace("WIND", "1.0").replace("-400", "-150"),
+                            "run.yaml")
     flown = _fly(mission)
     assert flown.result.summary.all_gates, flown.result.summary.gates_missed
     mode, tack = flown.column("mode"), flown.column("tack")
