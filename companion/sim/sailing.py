@@ -87,7 +87,7 @@ def _polar(model: BoatModel, wind: Wind, gains: ControlGains) -> np.ndarray:
 
 
 _POLAR_STEP_DEG = 1.0  # [deg] between the best polar's true wind angles
-_SHEET_STEP_DEG = 1.0  # [deg] between the sheets it tries, at last
+_SHEET_STEP_DEG = 1.0  # [deg] between the sheets it tries in its second pass
 _COARSE_SHEETS = 5  # the first pass tries every fifth of them; the second, those around the best
 _POLAR_S = 40.0  # [s] each heading held; the boats settle within a few seconds
 _POLAR_DT = 0.2  # [s] (RK4; 0.1 changes no speed outside the no-go zone by 0.01 m/s)
@@ -100,8 +100,8 @@ def best_polar(model: BoatModel, wind_speed: float) -> Polar:
     fixed sheet from 0 to 90 deg from the wind's own speed (so that the fastest steady state
     is the one reached), after 40 s; the fastest sheet kept. The sheets are searched every
     5 deg, then every degree within 4 deg of the fastest of those: speed rises to one best
-    sheet and falls past it, so this is the best of every degree, in two batches of 5,068
-    boats where one of 16,471 took three times as long; about half a second; cached.
+    sheet and falls past it, so this is the best of every degree: 5,068 boats in two batches,
+    where one batch of 16,471 took three times as long; about half a second; cached.
     Inside the realistic boat's no-go zone the speeds left (a few tenths of a m/s) are the
     keel's stiction chattering, not headway, and not one-peaked: there the two passes may
     keep another sheet than trying every degree would (tested: nowhere else)."""
