@@ -370,6 +370,19 @@ def test_the_survey_on_a_boat_whose_turn_is_wider_than_its_lines_are_apart_is_sa
     assert s.all_gates and s.gates_total == 41, s.lines()
 
 
+def test_the_survey_as_local_gates_too_tight_for_a_12_m_circle_is_refused_in_one_line():
+    """Ulysse's waypoints as local gates, crossed along the chord of their neighbours, on a
+    12 m circle: refused in one line naming the turns, the tightest first (laying it again
+    round two wide turns one chunk apart once divided by zero here)."""
+    points = _survey_points(read_plan(DATA / ULYSSE_SURVEY))
+    with pytest.raises(CourseItemError, match="turns tighter than the boat's 12 m") as refused:
+        lay_race([GateSpec(p, 4.0) for p in points], min_turn_radius=12.0)
+    assert "\n" not in str(refused.value)
+    needed = [float(part.split("needs ")[1].split(" m")[0])
+              for part in str(refused.value).split(": ", 1)[1].split("; ")]
+    assert needed == sorted(needed) and len(needed) >= 2
+
+
 def _rounds_and_climb(monkeypatch, lay):
     """(what ``lay()`` lays, its rounds of refits) as the wide turns are laid, and the same
     with every bulb grown a rung of BULB_GROWTH a round (``_rungs_short`` 1), as before."""
