@@ -370,13 +370,51 @@ def test_the_survey_on_a_boat_whose_turn_is_wider_than_its_lines_are_apart_is_sa
     assert s.all_gates and s.gates_total == 41, s.lines()
 
 
-def test_the_survey_as_local_gates_too_tight_for_a_12_m_circle_is_refused_in_one_line():
-    """Ulysse's waypoints as local gates, crossed along the chord of their neighbours, on a
-    12 m circle: refused in one line naming the turns, the tightest first (laying it again
-    round two wide turns one chunk apart once divided by zero here)."""
+def test_local_gates_too_tight_along_their_chords_are_turned_at_on_their_bisectors():
+    """Ulysse's waypoints as local gates (no direction of their own: crossed along the chord
+    of their neighbours) on a 12 m circle: refused so ("3 turns tighter than the boat's
+    12 m"). Where the chords cannot be laid, the gates between two others are crossed on the
+    bisector of their legs instead, listed in ``turned`` and by ``check``'s lines, and the
+    course is laid, none of it tighter than the boat."""
     points = _survey_points(read_plan(DATA / ULYSSE_SURVEY))
-    with pytest.raises(CourseItemError, match="turns tighter than the boat's 12 m") as refused:
-        lay_race([GateSpec(p, 4.0) for p in points], min_turn_radius=12.0)
+    gates = [GateSpec(p, 4.0) for p in points]
+    course = lay_race(gates, min_turn_radius=12.0)
+    assert course.turned == tuple(range(1, len(gates) - 1)) and course.wide
+    assert course.field.max_curvature() <= 1.0 / 12.0 + 1e-9
+    assert all(it.direction is not None for it in course.items[1:-1])
+    chords = lay_race(gates[:5], min_turn_radius=2.0)  # laid along the chords: none turned
+    assert chords.turned == ()
+
+
+def test_a_mission_whose_gates_are_turned_at_says_so_in_check_and_is_sailed():
+    """Five gates 7-15 m apart turning 34, 70 and 75 deg, for a 2 m radius: refused along
+    the chords (the turn round gate 3 needed 1.65 m); laid on the bisectors, ``check`` says
+    which gates are turned at, and the realistic boat passes all five."""
+    text = yaml.safe_dump({
+        "name": "turned", "path": {"kind": "through_gates", "min_turn_radius_m": 2},
+        "gates": [{"center": c, "width_m": 2} for c in
+                  [[0.0, 0.0], [5.9, -3.8], [11.8, -17.1], [18.9, -16.6], [20.9, -22.5]]],
+        "wind": {"speed_mps": 3, "from_compass_deg": 0}, "boat": {"model": "realistic"},
+        "controller": {"rudder_effectiveness": 1.0},
+        "end": {"after_last_gate": True, "duration_s": 900}})
+    from companion.mission import parse_mission
+
+    mission = parse_mission(text, "turned.yaml")
+    assert mission.race.turned == (1, 2, 3)
+    assert wide_lines(mission)[0].startswith("turned at on the bisector of their legs")
+    assert "gates[1], gates[2], gates[3]" in wide_lines(mission)[0]
+    s = simulate(mission).summary()
+    assert s.all_gates, s.lines()
+
+
+def test_a_course_that_cannot_be_laid_either_way_is_refused_in_one_line_as_along_its_chords():
+    """Eight gates 3-15 m apart that turn back and forth, for a 3 m radius: neither along
+    the chords nor on the bisectors; refused in one line naming the turns the chords need,
+    the tightest first."""
+    centres = [(0.0, 0.0), (7.2, 4.4), (1.4, -7.0), (13.0, -1.8), (-0.4, 4.0), (6.6, 15.4),
+               (0.4, 12.8), (9.2, 11.4)]
+    with pytest.raises(CourseItemError, match="turns tighter than the boat's 3 m") as refused:
+        lay_race([GateSpec(c, 2.0) for c in centres], min_turn_radius=3.0)
     assert "\n" not in str(refused.value)
     needed = [float(part.split("needs ")[1].split(" m")[0])
               for part in str(refused.value).split(": ", 1)[1].split("; ")]

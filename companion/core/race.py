@@ -65,7 +65,7 @@ from companion.core.marks import PORT, STARBOARD, Mark, clearance_that_works, ro
 from companion.core.route import obstacles, route, route_length
 
 __all__ = ["APPROACH_BEHIND_M", "BEYOND_M", "PORT", "STARBOARD", "CourseItemError", "GateSpec",
-           "Mark", "RaceCourse", "WideTurn", "lay_race"]
+           "Mark", "RaceCourse", "WideTurn", "lay_race", "turned_at"]
 
 APPROACH_BEHIND_M = 15.0  # [m] at least: the approach joins a gate's axis this far behind it
 BEYOND_M = 10.0  # [m]: this far past the end of its window, the boat has missed the item
@@ -116,6 +116,9 @@ class RaceCourse:
     gain: float
     approach: int = 0  # points of the path before the first item's
     wide: tuple[WideTurn, ...] = ()  # the turns sailed wide, in course order
+    # the items (in the lap) crossed on the bisector of their legs, not along the chord of
+    # their neighbours, where along it the course could not be laid (:func:`lay_race`)
+    turned: tuple[int, ...] = ()
     # the exclusion zones its legs are routed round (companion.core.route), the margin kept
     # from them [m], and the legs so routed, in course order
     avoid: tuple[Zone, ...] = ()
@@ -219,8 +222,10 @@ class RaceCourse:
         course as it is (its lead-in the approach, ``approach`` 0) where none can be laid
         from there (a boat inside the first mark's clearance, a turn it cannot make)."""
         try:
-            return lay_race(self.items, self.laps, self.min_turn_radius, self.gain,
-                            start=(x1, x2), avoid=self.avoid, margin=self.margin)
+            return dataclasses.replace(
+                lay_race(self.items, self.laps, self.min_turn_radius, self.gain,
+                         start=(x1, x2), avoid=self.avoid, margin=self.margin),
+                turned=self.turned)
         except CourseItemError:
             return self
 
@@ -229,8 +234,9 @@ class RaceCourse:
         """This course laid again with its legs routed round the exclusion zones of
         ``zones`` (``margin`` [m] kept from them: :mod:`companion.core.route`). Raises
         :class:`CourseItemError`."""
-        return lay_race(self.items, self.laps, self.min_turn_radius, self.gain, label=label,
-                        avoid=zones, margin=margin)
+        return dataclasses.replace(
+            lay_race(self.items, self.laps, self.min_turn_radius, self.gain, label=label,
+                     avoid=zones, margin=margin), turned=self.turned)
 
     def length(self) -> float:
         """[m] of path from the first item to the last (the approach and the rays excluded)."""
@@ -245,8 +251,56 @@ def lay_race(items: Sequence[Item], laps: int = 1, min_turn_radius: float = 2.0,
     position: an approach is laid from there, see the module docstring) or, with None, from
     the lead-in ray. ``label`` names an item (its index in the lap) in messages; default
     'gate 2', 'mark 3'. A leg that crosses an exclusion zone of ``avoid`` or its ``margin``
-    goes round it (:func:`_routed`). Raises :class:`CourseItemError`."""
+    goes round it (:func:`_routed`). Raises :class:`CourseItemError`.
+
+    A gate with no direction of its own is crossed along the chord between its neighbours
+    (a slalom's gates); where the course cannot be laid so for its turns, the gates between
+    two others are crossed on the bisector of their legs instead (:func:`turned_at`: each
+    is turned at), and :attr:`RaceCourse.turned` lists them. Only if that fails too is the
+    course refused, as laid along the chords."""
     items = tuple(items)
+    try:
+        return _lay_race(items, laps, min_turn_radius, gain, start, label, avoid, margin)
+    except CourseItemError as exc:
+        bisected = turned_at(items)
+        if exc.kind != "turn" or bisected == items:
+            raise
+        try:
+            course = _lay_race(bisected, laps, min_turn_radius, gain, start, label, avoid,
+                               margin)
+        except CourseItemError:
+            raise exc from None
+    return dataclasses.replace(course, turned=tuple(
+        i for i, (a, b) in enumerate(zip(items, bisected, strict=True)) if a is not b))
+
+
+def turned_at(items: Sequence[Item]) -> tuple[Item, ...]:
+    """``items`` with each gate that has no direction of its own, between two gates, crossed
+    on the bisector of its two legs (turned at, the turn as sharp on both sides of it), not
+    along the chord between its neighbours, which at a corner between a short leg and a long
+    one lies far off the short one; a gate where the course reverses (no bisector) as it is.
+    """
+    out = list(items)
+    for i in range(1, len(items) - 1):
+        it, a, b = items[i], items[i - 1], items[i + 1]
+        if not (isinstance(it, GateSpec) and it.direction is None
+                and isinstance(a, GateSpec) and isinstance(b, GateSpec)):
+            continue
+        ax, ay = it.center[0] - a.center[0], it.center[1] - a.center[1]
+        bx, by = b.center[0] - it.center[0], b.center[1] - it.center[1]
+        la, lb = math.hypot(ax, ay), math.hypot(bx, by)
+        if la < 1e-9 or lb < 1e-9:
+            continue
+        sx, sy = ax / la + bx / lb, ay / la + by / lb
+        if math.hypot(sx, sy) > 1e-6:
+            out[i] = GateSpec(it.center, it.width, math.atan2(sy, sx))
+    return tuple(out)
+
+
+def _lay_race(items: tuple[Item, ...], laps: int, min_turn_radius: float, gain: float,
+              start: tuple[float, float] | None, label: Callable[[int], str] | None,
+              avoid: Sequence[Zone], margin: float) -> RaceCourse:
+    """:func:`lay_race` with the items' directions as they are."""
     name = _namer(items, label)
     if laps < 1:
         raise CourseItemError("laps", (), f"laps must be at least 1, got {laps}")

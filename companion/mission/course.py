@@ -24,7 +24,7 @@ from companion.core.frames import DEFAULT_X1_BEARING_DEG, compass_to_heading
 from companion.core.gate_path import GatePathField
 from companion.core.geo import LocalFrame, Origin
 from companion.core.marks import SIDES, Mark
-from companion.core.race import CourseItemError, GateSpec, RaceCourse, lay_race
+from companion.core.race import CourseItemError, GateSpec, RaceCourse, lay_race, turned_at
 from companion.mission.errors import CourseError
 from companion.mission.model import Mission, Start
 from companion.mission.plan_files import PlanWaypoint, read_plan
@@ -111,29 +111,7 @@ def place_buoys(buoys: Sequence[Buoy], origin: Origin, min_turn_radius: float = 
                      float(compass_to_heading(math.radians(b.bearing_deg),
                                               origin.x1_bearing_deg)))
         placed.append(GateSpec(center, float(b.width_m or 0.0), direction))
-    return _turned_at(placed)
-
-
-def _turned_at(items: list[GateSpec | Mark]) -> list[GateSpec | Mark]:
-    """Each gate with no bearing of its own between two others crossed on the bisector of
-    its two legs (a buoy is turned at, the turn as sharp on both sides of it), not along the
-    chord between its neighbours, which at a corner between a short leg and a long one lies
-    far off the short one."""
-    out = list(items)
-    for i in range(1, len(items) - 1):
-        it, a, b = items[i], items[i - 1], items[i + 1]
-        if not (isinstance(it, GateSpec) and it.direction is None
-                and isinstance(a, GateSpec) and isinstance(b, GateSpec)):
-            continue
-        ax, ay = it.center[0] - a.center[0], it.center[1] - a.center[1]
-        bx, by = b.center[0] - it.center[0], b.center[1] - it.center[1]
-        la, lb = math.hypot(ax, ay), math.hypot(bx, by)
-        if la < 1e-9 or lb < 1e-9:
-            continue
-        sx, sy = ax / la + bx / lb, ay / la + by / lb
-        if math.hypot(sx, sy) > 1e-6:  # (a reversal has no bisector: the chord's way)
-            out[i] = GateSpec(it.center, it.width, math.atan2(sy, sx))
-    return out
+    return list(turned_at(placed))  # a buoy is turned at: on the bisector of its legs
 
 
 def lay_course(
@@ -246,14 +224,15 @@ def wide_lines(mission: Mission, speed_mps: float | None = None) -> list[str]:
     r"""Where the course goes wide (issue 20): each turn tighter than the boat can make, now
     sailed past the item, round and back, with the radius it would need and what it costs,
     the path it adds [m] and, at ``speed_mps`` (default: half the wind's speed, a reach's
-    pace), the time; the tightest first. Empty when no turn goes wide.
+    pace), the time; the tightest first; first, the gates turned at on the bisector of their
+    legs (:attr:`RaceCourse.turned`). Empty when no turn goes wide and none is turned at.
 
     >>> from companion.mission import load_mission
     >>> wide_lines(load_mission("buoys"))
     []
     """
     race, course = mission.race, mission.course
-    if race is None or course is None or not race.wide:
+    if race is None or course is None or not (race.wide or race.turned):
         return []
     n = len(race.items)
     labels = course.labels or tuple(f"item {i + 1}" for i in range(n))
@@ -264,11 +243,18 @@ def wide_lines(mission: Mission, speed_mps: float | None = None) -> list[str]:
         lap = f" (lap {judge // n + 1})" if race.laps > 1 else ""
         return f"{labels[judge % n]}{lap}"
 
+    turned = ([f"turned at on the bisector of their legs (along the chord of their neighbours "
+               f"the turns were too tight for the boat): {', '.join(map(name, race.turned))}"]
+              if race.turned else [])
+    if not race.wide:
+        return turned
+
     speed = speed_mps if speed_mps is not None else (
         0.5 * mission.wind.speed if mission.wind is not None else None)
     extra = sum(w.extra_m for w in race.wide)
     cost = f"{extra:.0f} m" + (f", ~{extra / speed:.0f} s" if speed else "")
-    lines = [f"goes wide at {len(race.wide)} turn{'s' * (len(race.wide) != 1)} tighter than "
+    lines = [*turned,
+             f"goes wide at {len(race.wide)} turn{'s' * (len(race.wide) != 1)} tighter than "
              f"the boat's {race.min_turn_radius:g} m ({cost} more), the tightest first:"]
     for w in sorted(race.wide, key=lambda w: w.needed_m):
         where = (f"round {name(w.after)}" if w.after == w.before
