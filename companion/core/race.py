@@ -234,9 +234,9 @@ class RaceCourse:
         """This course laid again with its legs routed round the exclusion zones of
         ``zones`` (``margin`` [m] kept from them: :mod:`companion.core.route`). Raises
         :class:`CourseItemError`."""
-        return dataclasses.replace(
-            lay_race(self.items, self.laps, self.min_turn_radius, self.gain, label=label,
-                     avoid=zones, margin=margin), turned=self.turned)
+        course = lay_race(self.items, self.laps, self.min_turn_radius, self.gain, label=label,
+                          avoid=zones, margin=margin)
+        return course if course.turned else dataclasses.replace(course, turned=self.turned)
 
     def length(self) -> float:
         """[m] of path from the first item to the last (the approach and the rays excluded)."""
@@ -257,14 +257,15 @@ def lay_race(items: Sequence[Item], laps: int = 1, min_turn_radius: float = 2.0,
     (a slalom's gates); where the course cannot be laid so for its turns, the gates between
     two others are crossed on the bisector of their legs instead (:func:`turned_at`: each
     is turned at), and :attr:`RaceCourse.turned` lists them. Only if that fails too is the
-    course refused, as laid along the chords."""
+    course refused, as laid along the chords. Not from a ``start``: an approach laid from the
+    boat keeps the gates' ways of the course it joins."""
     items = tuple(items)
     try:
         return _lay_race(items, laps, min_turn_radius, gain, start, label, avoid, margin)
     except CourseItemError as exc:
         bisected = turned_at(items)
-        if exc.kind != "turn" or bisected == items:
-            raise
+        if exc.kind != "turn" or bisected == items or start is not None:
+            raise  # (an approach from the boat: the course as checked, or none)
         try:
             course = _lay_race(bisected, laps, min_turn_radius, gain, start, label, avoid,
                                margin)
