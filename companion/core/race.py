@@ -467,7 +467,6 @@ def _lay_path(knots: list[Knot], radius: float, gain: float,
         _refit(base, chunks, fitted, touched)
         failing = sorted({c for c in touched if (fitted[c][1] * radius > 1.0 + 1e-9).any()}
                          | (set(failing) - set(touched)))
-    scales = {b: _scale(rung) for b, rung in rungs.laid.items()}
     if failing:
         turns = [(k.owner, (chunks[c] + [base[c + 1]])[j + 1].owner, 1.0 / float(w))
                  for c in failing for j, (k, w) in enumerate(zip(chunks[c], fitted[c][1],
@@ -479,9 +478,9 @@ def _lay_path(knots: list[Knot], radius: float, gain: float,
     check_places(gates)
     controls = np.concatenate([c for c, _ in fitted])
     path = GatePathField(tuple(gates), float(radius), float(gain), controls)
-    if not scales:
+    if not rungs.laid:
         return path, full, []
-    widened = sorted(scales)
+    widened = sorted(rungs.laid)
     starts = list(itertools.accumulate((len(c) for c in chunks), initial=0))
     tight = segment_lengths(tight_controls[widened])  # those only: a long course's would fill
     wide = [WideTurn(base[b].owner, base[b + 1].owner,  # memory (65 points a segment)
