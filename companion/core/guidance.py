@@ -388,7 +388,7 @@ def follow_or_beat(params: TackingParams, s: Situation, ts: TackState) -> TackSt
     enter = (mode == _FOLLOW) & ((m.abs(s.alpha) < params.no_go) | (
         s.straight & (way >= params.no_go) & (way < params.straight_beat)))
     leave = ((mode == _BEAT) & (m.abs(s.alpha) >= params.close_hauled)
-             & (m.abs(wrap_pi(s.tau - s.eye)) >= params.close_hauled))
+             & (way >= params.close_hauled))
     return TackState(m.where(enter, zero + _BEAT, m.where(leave, zero + _FOLLOW, mode)), ts.tack,
                      m.where(enter | leave, zero, ts.timer))
 
