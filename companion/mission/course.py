@@ -244,7 +244,8 @@ def wide_lines(mission: Mission, speed_mps: float | None = None) -> list[str]:
         return f"{labels[judge % n]}{lap}"
 
     turned = ([f"turned at on the bisector of their legs (along the chord of their neighbours "
-               f"the turns were too tight for the boat): {', '.join(map(name, race.turned))}"]
+               f"the turns were too tight for the boat): "
+               f"{', '.join(labels[i] for i in race.turned)}"]  # (the same in every lap)
               if race.turned else [])
     if not race.wide:
         return turned
