@@ -387,38 +387,67 @@ def test_local_gates_too_tight_along_their_chords_are_turned_at_on_their_bisecto
 
 
 def test_a_mission_whose_gates_are_turned_at_says_so_in_check_and_is_sailed():
-    """Five gates 7-15 m apart turning 34, 70 and 75 deg, for a 2 m radius: refused along
-    the chords (the turn round gate 3 needed 1.65 m); laid on the bisectors, ``check`` says
-    which gates are turned at, and the realistic boat passes all five."""
+    """Four gates 3-7 m apart turning back on themselves, for a 4 m radius: refused along
+    the chords (the turn from gate 2 to gate 3 needs 2.28 m, however wide its loops); laid
+    on the bisectors, ``check`` says which gates are turned at, and the realistic boat
+    passes all four."""
     text = yaml.safe_dump({
-        "name": "turned", "path": {"kind": "through_gates", "min_turn_radius_m": 2},
+        "name": "turned", "path": {"kind": "through_gates", "min_turn_radius_m": 4},
         "gates": [{"center": c, "width_m": 2} for c in
-                  [[0.0, 0.0], [5.9, -3.8], [11.8, -17.1], [18.9, -16.6], [20.9, -22.5]]],
+                  [[0.0, 0.0], [-2.2, -1.9], [0.6, -2.2], [-4.5, 2.6]]],
         "wind": {"speed_mps": 3, "from_compass_deg": 0}, "boat": {"model": "realistic"},
-        "controller": {"rudder_effectiveness": 1.0},
+        "controller": {"rudder_effectiveness": 0.5},
         "end": {"after_last_gate": True, "duration_s": 900}})
     from companion.mission import parse_mission
 
     mission = parse_mission(text, "turned.yaml")
-    assert mission.race.turned == (1, 2, 3)
+    assert mission.race.turned == (1, 2) and mission.race.wide
     assert wide_lines(mission)[0].startswith("turned at on the bisector of their legs")
-    assert "gates[1], gates[2], gates[3]" in wide_lines(mission)[0]
+    assert "gates[1], gates[2]" in wide_lines(mission)[0]
+    assert mission.field.max_curvature() <= 1.0 / 4.0 + 1e-9
     s = simulate(mission).summary()
     assert s.all_gates, s.lines()
 
 
-def test_a_course_that_cannot_be_laid_either_way_is_refused_in_one_line_as_along_its_chords():
-    """Eight gates 3-15 m apart that turn back and forth, for a 3 m radius: neither along
-    the chords nor on the bisectors; refused in one line naming the turns the chords need,
-    the tightest first."""
+def test_a_course_refused_both_ways_before_is_laid_wide_on_its_bisectors():
+    """Eight gates 3-15 m apart that turn back and forth, for a 3 m radius: refused along
+    the chords and on the bisectors alike, because a long sideways step's two loops were
+    taken for circles that do not join (two rounds of finding their tangent were not
+    enough) and its wide turns stopped at BULB_GROWTH ** 7. Now it is laid on the
+    bisectors, every turn the boat's or wider."""
     centres = [(0.0, 0.0), (7.2, 4.4), (1.4, -7.0), (13.0, -1.8), (-0.4, 4.0), (6.6, 15.4),
                (0.4, 12.8), (9.2, 11.4)]
-    with pytest.raises(CourseItemError, match="turns tighter than the boat's 3 m") as refused:
-        lay_race([GateSpec(c, 2.0) for c in centres], min_turn_radius=3.0)
-    assert "\n" not in str(refused.value)
-    needed = [float(part.split("needs ")[1].split(" m")[0])
-              for part in str(refused.value).split(": ", 1)[1].split("; ")]
-    assert needed == sorted(needed) and len(needed) >= 2
+    course = lay_race([GateSpec(c, 2.0) for c in centres], min_turn_radius=3.0)
+    assert course.turned == tuple(range(1, 7)) and course.wide
+    assert course.field.max_curvature() <= 1.0 / 3.0 + 1e-9
+
+
+def test_a_long_sideways_steps_two_loops_are_joined_along_their_tangent():
+    """Gate 2 lies 12.8 m off to the right of gate 1's way, crossed 3 deg from it: a step
+    sideways, laid as two loops joined by their common tangent. Found in two rounds, the
+    tangent was 11 deg or more off the first loop's way at every size, the step was taken for a
+    corner and laid as one loop outside it, which reached gate 2 at 116 deg off its way.
+    The loops now leave gate 1 and reach gate 2 along their ways, at every size."""
+    a, b = Gate((7.2, 4.4), 2.0, -0.7464), Gate((1.4, -7.0), 2.0, -0.8100)
+    for rung in range(8):
+        points, _ = bulb(a, b, 3.0, 1.3**rung)
+        first, last = points[0], points[-1]
+        assert math.cos(first.direction - a.direction) > math.cos(math.radians(5.0)), rung
+        assert math.cos(last.direction - b.direction) > math.cos(math.radians(5.0)), rung
+
+
+def test_a_wide_turns_loop_laid_onto_a_point_of_its_own_is_laid_wider_not_refused():
+    """Eight gates for a 1.5 m radius whose wide turn from gate 2 to gate 3, its loops
+    joined along their tangent, put two of its points 0.44 m apart: refused as 'gate 3
+    (lap 4) is at the same place as gate 2 (lap 4)', of a one-lap course whose gates are
+    metres apart. Two points of a loop at one place are now a turn laid wider."""
+    centres = [(0.0, 0.0), (3.964, 12.466), (1.15, 14.652), (0.728, 17.133),
+               (-6.045, 10.305), (-17.165, 7.628), (-27.21, 10.044), (-19.367, 11.451)]
+    course = lay_race([GateSpec(c, 2.0) for c in centres], min_turn_radius=1.5)
+    assert course.wide and course.turned == ()
+    points = np.array([g.center for g in course.field.gates])
+    assert np.hypot(*np.diff(points, axis=0).T).min() >= 0.5
+    assert course.field.max_curvature() <= 1.0 / 1.5 + 1e-9
 
 
 def _rounds_and_climb(monkeypatch, lay):
@@ -459,7 +488,7 @@ def test_a_wide_turn_is_laid_at_the_rung_a_climb_of_one_a_round_reaches_in_fewer
     survey benchmark's corners need five rungs, and a rung a round was six rounds of refits
     of every one at 60,000 waypoints). The rung kept is the one climbing a rung a round
     kept: the same path to the bit, on lines 25 m apart (whose corners go wide: 6 rounds
-    then, 3 now), on 5 m lines for a 4 m radius, and on Ulysse's real survey."""
+    then, 5 now), on 5 m lines for a 4 m radius, and on Ulysse's real survey."""
     path = _plan_mission(tmp_path, ULYSSE_SURVEY, "ardupilot", (4, 255))
     doc = yaml.safe_load(path.read_text())
     doc["boat"]["turning_circle"] = 6.0
@@ -473,7 +502,7 @@ def test_a_wide_turn_is_laid_at_the_rung_a_climb_of_one_a_round_reaches_in_fewer
             w.segments for w in climbed.wide]
         assert np.array_equal(jumped.field.controls, climbed.field.controls)
         counts.append((fewer, rounds))
-    assert counts[0] == (3, 6) and counts[1][0] < counts[1][1]
+    assert counts[0] == (5, 6) and counts[1][0] < counts[1][1]
     assert counts[2][0] <= counts[2][1]  # Ulysse's rounds are those of a corner that climbs
 
 

@@ -50,6 +50,7 @@ STRAIGHT_MIN = 1.0  # [turn radii]: a leg gets straight knots only with this muc
 BULB_RADIUS = 1.3  # [turn radii]: the circle of a bulb
 BULB_AHEAD = 2.5  # [turn radii]: how far beyond the pair the bulb's circle begins
 BULB_GROWTH = 1.3  # a bulb the boat cannot turn is laid this much larger
+_JOIN_ROUNDS = 12  # rounds of finding where a wide turn's two arcs leave and join
 _JOINED_DEG = math.radians(5.0)  # a straight between two arcs off their ways by more: no join
 
 
@@ -187,12 +188,16 @@ def _bulb(a: Gate, b: Gate, radius: float, scale: float, other: bool = False
                  b.center[1] - ahead * ub[1] + second * rho * ub[0]), second, rho)
     out = last.center
     try:
-        for _ in range(2):  # where each arc leaves and joins depends on the other's
+        # where each arc leaves and joins depends on the other's: a fixed point, most
+        # often met in two rounds; where the circles lie nearly abreast (a long sideways
+        # step) it creeps, and stopping early would take the loop below for a step that
+        # has a tangent
+        for round_ in range(_JOIN_ROUNDS):
             r1 = rounding(first, a.center, out)
             r2 = rounding(last, r1.points[-1].center, b.center)
             out = r2.points[0].center
-        if _joined(r1.points[-1], r2.points[0]):
-            return [*r1.points, *r2.points], [*r1.curvatures, *r2.curvatures]
+            if round_ >= 1 and _joined(r1.points[-1], r2.points[0]):
+                return [*r1.points, *r2.points], [*r1.curvatures, *r2.curvatures]
     except ValueError:
         pass
     # the two circles too close to be joined by a tangent (a sharp corner a few metres past

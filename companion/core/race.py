@@ -74,7 +74,7 @@ BEYOND_M = 10.0  # [m]: this far past the end of its window, the boat has missed
 AIM_FRACTION = 0.6
 _CONE = 0.25  # behind the first gate within atan(0.25) = 14 deg of its axis: the lead-in will do
 _TRIES = 4  # an approach that turns too tight is laid again wider, this many times
-_WIDE_TRIES = 8  # a bulb the boat cannot turn is laid larger, up to BULB_GROWTH ** 7
+_WIDE_TRIES = 12  # a bulb the boat cannot turn is laid larger, up to BULB_GROWTH ** 11
 _WIDE_ROUNDS = 2 * _WIDE_TRIES  # rounds of refits, each laying the bulbs that change
 
 
@@ -453,6 +453,11 @@ def _lay_path(knots: list[Knot], radius: float, gain: float,
     rungs = _Rungs()
     needed: dict[int, float] = {}
     failing = sorted(set(np.flatnonzero(worst * radius > 1.0 + 1e-9).tolist()))
+
+    def fails(c: int) -> bool:  # too tight, or a loop's point on another (loops abreast)
+        return bool((fitted[c][1] * radius > 1.0 + 1e-9).any()) or _crowded(
+            chunks[c] + [base[c + 1]])
+
     for round_ in range(_WIDE_ROUNDS):
         grow = rungs.next(failing, lambda b: float(fitted[b][1].max()) * radius,
                           probe=round_ < _WIDE_ROUNDS - 2)  # the last: back up, not down
@@ -465,8 +470,7 @@ def _lay_path(knots: list[Knot], radius: float, gain: float,
                 strict=True)]
         touched = sorted({c for b in grow for c in (b - 1, b, b + 1) if 0 <= c < len(chunks)})
         _refit(base, chunks, fitted, touched)
-        failing = sorted({c for c in touched if (fitted[c][1] * radius > 1.0 + 1e-9).any()}
-                         | (set(failing) - set(touched)))
+        failing = sorted({c for c in touched if fails(c)} | (set(failing) - set(touched)))
     if failing:
         turns = [(k.owner, (chunks[c] + [base[c + 1]])[j + 1].owner, 1.0 / float(w))
                  for c in failing for j, (k, w) in enumerate(zip(chunks[c], fitted[c][1],
@@ -475,7 +479,11 @@ def _lay_path(knots: list[Knot], radius: float, gain: float,
         raise TurnTooTight.of(sorted(turns, key=lambda t: t[2]), radius)
     full = [k for chunk in chunks for k in chunk] + [base[-1]]
     gates = [k.gate for k in full]
-    check_places(gates)
+    try:
+        check_places(gates)
+    except CoincidentGates as exc:  # (two loops' chunks meeting: named by their judges)
+        raise CoincidentGates(full[exc.first].owner, full[exc.second].owner,
+                              exc.distance) from None
     controls = np.concatenate([c for c, _ in fitted])
     path = GatePathField(tuple(gates), float(radius), float(gain), controls)
     if not rungs.laid:
@@ -489,6 +497,16 @@ def _lay_path(knots: list[Knot], radius: float, gain: float,
                      turn_side(base[b].gate, base[b + 1].gate) * (-1 if b in other else 1))
             for j, b in enumerate(widened)]
     return path, full, wide
+
+
+def _crowded(knots: list[Knot]) -> bool:
+    """Whether two successive ``knots`` lie at one place (a wide turn's loop laid onto a
+    knot of its own or of the next: it is laid wider, as a turn too tight is)."""
+    try:
+        check_places([k.gate for k in knots])
+    except CoincidentGates:
+        return True
+    return False
 
 
 @dataclasses.dataclass
