@@ -304,6 +304,46 @@ def test_cli_check_and_sim_accept_the_shipped_course():
     assert sim.returncode == 0 and "gates passed      6/6" in sim.stdout, sim.stdout
 
 
+@pytest.mark.parametrize(("section", "key", "value", "says"), [
+    ("path", "min_turn_radius_m", 1e300, "path.min_turn_radius_m: must be between 0.5 and 1000"),
+    ("path", "min_turn_radius_m", 1e-300, "path.min_turn_radius_m: must be between 0.5 and"),
+    ("controller", "rudder_effectiveness", 1e300,
+     "controller.rudder_effectiveness: must be between 0.002 and 4"),
+    ("boat", "turning_circle", 1e300,
+     "controller.rudder_effectiveness: the ardupilot boat's own from its parameters is 2e-300"),
+])
+def test_a_turn_radius_no_boat_has_is_refused_in_one_line_naming_the_key(section, key, value,
+                                                                        says):
+    """A radius of 1e300 m overflowed in laying the loops (the hypothesis run above saw the
+    warnings) and was laid as a path of NaN; one of 1e-300 m divided by zero (a traceback),
+    and 0.001 m was refused as 'gates[0] is at the same place as gates[0]'. A course's turn
+    radius is 0.5-1000 m, said by the key it comes from: the path's, the controller's rudder
+    effectiveness (2 / it) or, when neither is given, the boat model's own."""
+    doc = _doc()
+    if section == "boat":
+        doc["boat"] = {"model": "ardupilot", key: value}
+        del doc["controller"]["rudder_effectiveness"]
+    else:
+        doc[section][key] = value
+    if section != "path":
+        del doc["path"]["min_turn_radius_m"]
+    with pytest.raises(MissionError) as refused:
+        parse_mission(yaml.safe_dump(doc), "fuzz.yaml")
+    assert "\n" not in str(refused.value) and says in str(refused.value)
+
+
+def test_a_rudder_effectiveness_on_the_command_line_no_boat_has_is_refused_in_one_line(capsys):
+    """`slalom run --rudder-effectiveness` replaces the file's: the same range, said by argparse."""
+    from companion.app.cli import build_parser
+
+    with pytest.raises(SystemExit) as refused:
+        build_parser().parse_args(["run", str(BUOYS), "--connect", "udpin:127.0.0.1:14550",
+                                   "--rudder-effectiveness", "100"])
+    assert refused.value.code == 2
+    assert "--rudder-effectiveness: expected a number in 0.002..4, got '100'" in (
+        capsys.readouterr().err)
+
+
 # -- and nothing else escapes ---------------------------------------------------------------
 
 scalars = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6),

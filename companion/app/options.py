@@ -12,6 +12,7 @@ from typing import Literal
 from companion.argtypes import check_lat_lon, floats, number, whole
 from companion.core.geo import Origin
 from companion.mission import END_MODES
+from companion.mission.course import RUDDER_EFFECTIVENESS_RANGE
 from companion.mission.shipped import DEMO_MISSION
 
 __all__ = ["DEFAULT_MAX_RECORD_MB", "CalibrateOptions", "DemoOptions", "LinkOptions",
@@ -164,7 +165,8 @@ def add_run_parser(sub: argparse._SubParsersAction, func: Command) -> None:
                    help="auto: the autopilot's WIND message when present, else the mission's")
     _end_mode(p)
     p.add_argument("--no-anticipation", action="store_true", help="the classical baseline")
-    p.add_argument("--rudder-effectiveness", type=_positive, metavar="RAD_PER_M",
+    p.add_argument("--rudder-effectiveness", type=number(*RUDDER_EFFECTIVENESS_RANGE),
+                   metavar="RAD_PER_M",
                    help="override the mission's (what 'slalom calibrate' measures)")
     p.set_defaults(func=func)
 

@@ -32,8 +32,10 @@ from companion.mission.plan_files import PlanWaypoint, read_plan
 __all__ = [
     "DEFAULT_CLEARANCE_M",
     "MAX_CLEARANCE_M",
+    "RUDDER_EFFECTIVENESS_RANGE",
     "START_BEHIND_M",
     "TURN_MARGIN",
+    "TURN_RADIUS_RANGE_M",
     "Buoy",
     "CourseError",
     "PlanWaypoint",
@@ -53,6 +55,12 @@ __all__ = [
 # The path may turn at most 1/TURN_MARGIN as tight as the boat at full rudder (turn rate per
 # metre sailed = the controller's rudder effectiveness), leaving the law room to correct.
 TURN_MARGIN = 2.0
+# [m] a course's turn radius: below it a turn's straight knots (two radii off a gate) are at
+# one place with it; above it, a loop laid larger overflows. Out of it is a typing mistake
+TURN_RADIUS_RANGE_M = (0.5, 1000.0)
+# [rad/m] the rudder effectiveness whose default turn radius (TURN_MARGIN / it) is in range
+RUDDER_EFFECTIVENESS_RANGE = (TURN_MARGIN / TURN_RADIUS_RANGE_M[1],
+                              TURN_MARGIN / TURN_RADIUS_RANGE_M[0])
 START_BEHIND_M = 15.0  # [m]: a start taken from the gates is this far behind the first one
 DEFAULT_CLEARANCE_M = 5.0  # [m]: a mark's clearance when none is given (or the boat's turn)
 MAX_CLEARANCE_M = 100.0  # [m]: a clearance larger than this is a mistake (a mark is a buoy)

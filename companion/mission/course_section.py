@@ -20,6 +20,7 @@ from companion.core.marks import SIDES, Mark
 from companion.core.race import GateSpec, RaceCourse
 from companion.mission.course import (
     MAX_CLEARANCE_M,
+    TURN_RADIUS_RANGE_M,
     Buoy,
     CourseError,
     clearance_for,
@@ -40,7 +41,8 @@ from companion.mission.plan_course import numbered, plan_course
 def through_options(doc: Located) -> tuple[float, float | None, int]:
     """(gain, min_turn_radius_m or None for the default, laps) of a through_gates path."""
     return (doc.number("gain", DEFAULT_GAIN, positive=True),
-            doc.number("min_turn_radius_m", None, positive=True),
+            doc.number("min_turn_radius_m", None, low=TURN_RADIUS_RANGE_M[0],
+                       high=TURN_RADIUS_RANGE_M[1]),
             doc.integer("laps", 1, low=1))
 
 

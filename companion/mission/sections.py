@@ -20,6 +20,7 @@ from companion.core.gate_path import GatePathField
 from companion.core.gates import GATE_PLACES, Gate, sine_gates
 from companion.core.law import APPARENT, PAPER, SAIL_LAWS, ControlGains
 from companion.mission.course import (
+    RUDDER_EFFECTIVENESS_RANGE,
     start_behind,
 )
 from companion.mission.document import REQUIRED, Located, kind_of
@@ -138,7 +139,14 @@ def controller(doc: Located, boat: BoatSpec, rudder_effectiveness: float | None
                                                                  doc.lines)
     rate = ctl.number("rate_hz", 10.0, low=RATE_RANGE_HZ[0], high=RATE_RANGE_HZ[1])
     effectiveness = ctl.number("rudder_effectiveness", _model_effectiveness(boat),
-                               positive=True)
+                               low=RUDDER_EFFECTIVENESS_RANGE[0],
+                               high=RUDDER_EFFECTIVENESS_RANGE[1])
+    low, high = RUDDER_EFFECTIVENESS_RANGE
+    if not low <= effectiveness <= high:  # (not given: the boat model's own, unchecked)
+        raise ctl.error("rudder_effectiveness",
+                        f"the {boat.model} boat's own from its parameters is "
+                        f"{effectiveness:g} rad/m; give one between {low:g} and {high:g}, "
+                        "or boat parameters of a real boat")
     table = SAIL_IDEAL_DEFAULT_DEG.get(boat.model)
     law = ctl.choice("sail_law", SAIL_LAWS, PAPER if table is None else APPARENT)
     if law == APPARENT and table is None:
