@@ -616,3 +616,31 @@ def test_the_picture_draws_marks_as_marks_the_legs_and_where_the_course_goes_wid
     out = tmp_path / "wide.png"
     plot_run(mission, tr.t, tr.state[:, 0, 0], tr.state[:, 1, 0], out)
     assert out.stat().st_size > 10_000
+
+
+def test_a_gate_its_own_loop_passes_next_to_is_not_counted_passed_before_it(tmp_path):
+    """A race's tracker looks one gate ahead: a boat that passes the next gate has missed
+    the one it expected. A wide turn's loop into gate k can pass right by gate k + 1 (a
+    keyhole past a survey waypoint, round and back into it, beside the next one on the
+    line): a boat beating up that loop crossed waypoint 34 and waypoint 33 was counted
+    missed (Ulysse's survey on a 16 m turning circle). Where gate k's own loop passes within
+    a turn radius of gate k + 1's edge, the tracker counts only gate k there."""
+    from companion.core.gates import GateTracker
+
+    gates = (Gate((0.0, 0.0), 2.0, 0.0), Gate((10.0, 0.0), 2.0, 0.0))
+    for blind, passed in ((frozenset(), [False, True]), (frozenset({0}), [False, False])):
+        for batch in (False, True):
+            tracker = GateTracker(gates, 2 if batch else 1, lookahead=1, no_lookahead=blind)
+            move = ((9.0, 0.2, 11.0, 0.2) if not batch
+                    else tuple(np.array([v, v]) for v in (9.0, 0.2, 11.0, 0.2)))
+            tracker.update(*move, 1.0)
+            assert tracker.passed[0].tolist() == passed, (blind, batch)
+    # and a course: Ulysse's waypoints as buoys on a 16 m circle, whose loop into waypoint
+    # 33 passes 16 m from waypoint 34, 2 m wide
+    path = _plan_mission(tmp_path, ULYSSE_SURVEY, "ardupilot", (4, 255))
+    doc = yaml.safe_load(path.read_text())
+    doc["boat"]["turning_circle"] = 16.0
+    path.write_text(yaml.safe_dump(doc))
+    race = load_mission(path).race
+    assert race is not None and 32 in race.through_next
+    assert len(race.through_next) < len(race.wide)  # not every loop passes near the next

@@ -221,7 +221,8 @@ class _Flight:
         self.race = race.approach_from(x1, x2)
         if self.on_course is not None:
             self.on_course(self.race)
-        self.tracker = GateTracker(self.race.judges, lookahead=1)
+        self.tracker = GateTracker(self.race.judges, lookahead=1,
+                                   no_lookahead=self.race.through_next)
         self.metrics = RunMetrics(self.race, self.race.count)
         if self.tacking is not None:
             self.corridor = corridor_for(self.mission, self.race)

@@ -105,8 +105,13 @@ class GateTracker:
     # None: any. A course that comes back near itself looks one ahead: its later passages of
     # the same place are not this one
     lookahead: int | None = None
+    # the gates expected whose own way to them passes through the next one (a wide turn's
+    # loop past the gate, round and back into it): a move counts only the one expected there
+    no_lookahead: frozenset[int] = frozenset()
 
     def __post_init__(self) -> None:
+        self._blind = np.zeros(len(self.gates) + 1, dtype=bool)
+        self._blind[sorted(g for g in self.no_lookahead if 0 <= g < len(self.gates))] = True
         self.next_gate = np.zeros(self.n, dtype=int)
         self.pass_time = np.full((self.n, len(self.gates)), np.nan)
         # next_gate as Python ints too: a live cycle reads it for its one boat, and a numpy
@@ -129,7 +134,8 @@ class GateTracker:
         for g, gate in enumerate(self.gates):
             hit = crosses(gate, a1, a2, b1, b2) & (self.next_gate <= g)
             if self.lookahead is not None:
-                hit &= g <= self.next_gate + self.lookahead
+                hit &= g <= self.next_gate + np.where(self._blind[self.next_gate], 0,
+                                                      self.lookahead)
             for boat in np.flatnonzero(hit):
                 self._passed(int(boat), g, t)
                 events.append((int(boat), g))
@@ -138,19 +144,24 @@ class GateTracker:
     def _update_one(self, a1: float, a2: float, b1: float, b2: float, t: float):
         step = math.hypot(b1 - a1, b2 - a2)
         events = []
-        last = len(self.gates) if self.lookahead is None else min(
-            len(self.gates), self._next[0] + self.lookahead + 1)
         g = self._next[0]
+        last = self._last_looked(g)
         while g < last:
             gate = self.gates[g]
             near = math.hypot(b1 - gate.center[0], b2 - gate.center[1]) <= 0.5 * gate.width + step
             if near and crosses(gate, a1, a2, b1, b2):
                 self._passed(0, g, t)
                 events.append((0, g))
-                if self.lookahead is not None:  # the window moves on with the boat
-                    last = min(len(self.gates), g + self.lookahead + 2)
+                last = self._last_looked(g + 1)  # the window moves on with the boat
             g += 1
         return events
+
+    def _last_looked(self, expected: int) -> int:
+        """One past the last gate a move may pass while ``expected`` is expected."""
+        if self.lookahead is None:
+            return len(self.gates)
+        ahead = 0 if self._blind[min(expected, len(self.gates))] else self.lookahead
+        return min(len(self.gates), expected + ahead + 1)
 
     def skip(self, boat: int = 0) -> None:
         """The gate ``boat`` expects is behind it, not passed: expect the next one."""

@@ -192,6 +192,30 @@ class RaceCourse:
         return bool(out) if type(next_item) is int else out
 
     @cached_property
+    def through_next(self) -> frozenset[int]:
+        """The judges whose own part of the path, a wide turn's loop, passes within a turn
+        radius of the next judge's edge (a keyhole past a waypoint, round and back into it,
+        beside the next waypoint on the same survey line). A boat on that loop, beating up
+        its way back in the corridor, may cross the next one first; a tracker that looks
+        one ahead would count it passed and this one missed (Ulysse's survey on a 16 m
+        turning circle, waypoint 33), so it looks at this one only there
+        (:class:`~companion.core.gates.GateTracker`'s ``no_lookahead``). A boat that misses
+        it is counted so at the window's end (:meth:`missed`), as before."""
+        if not self.wide:
+            return frozenset()
+        bounds = self._bounds_table()
+        out: set[int] = set()
+        for turn in self.wide:
+            first, last = turn.segments
+            loop, _ = self.field.headings(per_segment=24, segments=(first, last))
+            for k in np.flatnonzero((bounds[:-2, 0] <= first) & (bounds[:-2, 1] >= last - 1)):
+                gate = self.judges[k + 1]
+                reach = 0.5 * gate.width + self.min_turn_radius
+                if (np.hypot(*(loop - np.asarray(gate.center)).T) <= reach).any():
+                    out.add(int(k))
+        return frozenset(out)
+
+    @cached_property
     def _path_points(self) -> tuple[np.ndarray, np.ndarray]:
         """(points, unit tangents) of the path's points: ``missed`` reads them every cycle."""
         gates = self.field.gates

@@ -155,7 +155,8 @@ class _Run:
             race = race.approach_from(float(starts[0, 0]), float(starts[0, 1]))
         self.race = race
         self.tracker = (GateTracker(mission.gates, self.boats) if race is None
-                        else GateTracker(race.judges, self.boats, lookahead=1))
+                        else GateTracker(race.judges, self.boats, lookahead=1,
+                                    no_lookahead=race.through_next))
         self.stop_at = math.inf
         self.hint: Any = None  # a course's foot point of the cycle before (its progress)
         self.states: list[tuple] = [self.x]
