@@ -105,8 +105,8 @@ class GateTracker:
     # None: any. A course that comes back near itself looks one ahead: its later passages of
     # the same place are not this one
     lookahead: int | None = None
-    # the gates expected whose own way to them passes through the next one (a wide turn's
-    # loop past the gate, round and back into it): a move counts only the one expected there
+    # the gates expected whose own way to them passes by the next one (a wide turn's loop
+    # past the gate, round and back into it): a move counts only the one expected there
     no_lookahead: frozenset[int] = frozenset()
 
     def __post_init__(self) -> None:
