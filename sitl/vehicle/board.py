@@ -45,6 +45,13 @@ OVERRIDE_IGNORE = 65535  # UINT16_MAX: leave the channel as it is
 OVERRIDE_RELEASE_HIGH = 65534  # channels 9-18: UINT16_MAX - 1 releases
 RADIO_NEUTRAL_US = 1500  # SITL's radio: every stick centred
 MODE_SWITCH_EDGES_US = (1231, 1361, 1491, 1621, 1750)  # positions 1..6 of MODE_CH
+
+
+def _switch_position(pwm: int) -> int:
+    """The position 1..6 of a mode switch reading ``pwm`` [us]."""
+    return sum(pwm >= edge for edge in MODE_SWITCH_EDGES_US) + 1
+
+
 HOLD_INPUTS = (0.0, 100.0)  # (steering, sail %) of a sailboat holding: rudder centred, eased
 
 
@@ -107,7 +114,11 @@ class Vehicle:
         self.ignored_override_count = 0
         self._overrides: dict[int, _Override] = {}
         self._servo_direct: dict[int, int] = {}  # DO_SET_SERVO
-        self._switch_position: int | None = None
+        # the radio's switch position from boot on (ArduPilot reads the switch every loop),
+        # so that a first override moving it changes the mode. Unknown until the first
+        # override, that override's position was taken for the switch's own and the mode
+        # stayed: a test sent first to a fresh SITL saw no mode change
+        self._switch_position = _switch_position(RADIO_NEUTRAL_US)
         self.geofence = Geofence()  # none until the board's fence says otherwise
 
     # ---- what each board says of its modes
@@ -253,8 +264,8 @@ class Vehicle:
         pwm = self.channel_pwm(self.params.int("MODE_CH"), t)
         if not 900 <= pwm <= 2200:
             return
-        position = sum(pwm >= edge for edge in MODE_SWITCH_EDGES_US) + 1
-        if self._switch_position is not None and position != self._switch_position:
+        position = _switch_position(pwm)
+        if position != self._switch_position:
             self.select_mode_number(self.params.int(f"MODE{position}"))
         self._switch_position = position
 
