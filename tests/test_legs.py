@@ -425,9 +425,9 @@ def test_a_course_refused_both_ways_before_is_laid_wide_on_its_bisectors():
 def test_a_long_sideways_steps_two_loops_are_joined_along_their_tangent():
     """Gate 2 lies 12.8 m off to the right of gate 1's way, crossed 3 deg from it: a step
     sideways, laid as two loops joined by their common tangent. Found in two rounds, the
-    tangent was 11 deg or more off the first loop's way at every size, the step was taken for a
-    corner and laid as one loop outside it, which reached gate 2 at 116 deg off its way.
-    The loops now leave gate 1 and reach gate 2 along their ways, at every size."""
+    tangent was 11 deg or more off the first loop's way at every size, the step was taken
+    for a corner and laid as one loop outside it, which reached gate 2 at 116 deg off its
+    way. The loops now leave gate 1 and reach gate 2 along their ways, at every size."""
     a, b = Gate((7.2, 4.4), 2.0, -0.7464), Gate((1.4, -7.0), 2.0, -0.8100)
     for rung in range(8):
         points, _ = bulb(a, b, 3.0, 1.3**rung)
@@ -636,7 +636,7 @@ def test_a_gate_its_own_loop_passes_next_to_is_not_counted_passed_before_it(tmp_
             tracker.update(*move, 1.0)
             assert tracker.passed[0].tolist() == passed, (blind, batch)
     # and a course: Ulysse's waypoints as buoys on a 16 m circle, whose loop into waypoint
-    # 33 passes 16 m from waypoint 34, 2 m wide
+    # 33 passes 16 m from waypoint 34 (a gate 4 m wide)
     path = _plan_mission(tmp_path, ULYSSE_SURVEY, "ardupilot", (4, 255))
     doc = yaml.safe_load(path.read_text())
     doc["boat"]["turning_circle"] = 16.0
